@@ -1,0 +1,166 @@
+"""Coloured-marker detection: RGB image -> marker centroids in pixels.
+
+Pixel convention (SPEC.md §1): u = fx·X/Z + cx, v = fy·Y/Z + cy, with the centre of pixel
+(row 0, column 0) at (u, v) = (0, 0). A blob's pixel-index centroid is therefore directly (u, v).
+No pydrake here: this runs on any RGB array (rendered or from a real camera).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+
+@dataclass(frozen=True)
+class MarkerColor:
+    """One marker colour: the RGB it is painted with and the OpenCV hue (0..180) it is found at."""
+
+    name: str
+    rgb: tuple[float, float, float]  # diffuse colour in [0, 1]
+    hue: float  # OpenCV 8-bit hue, degrees / 2
+
+    @property
+    def rgba(self) -> tuple[float, float, float, float]:
+        return (*self.rgb, 1.0)
+
+
+# Pure hues 60 degrees apart: every channel is 0 or 1, so brightening by the light (and clipping at 255)
+# never changes the hue, and neighbours are 30 OpenCV hue units apart.
+MARKER_COLORS: tuple[MarkerColor, ...] = (
+    MarkerColor("red", (1.0, 0.0, 0.0), 0.0),
+    MarkerColor("green", (0.0, 1.0, 0.0), 60.0),
+    MarkerColor("blue", (0.0, 0.0, 1.0), 120.0),
+    MarkerColor("yellow", (1.0, 1.0, 0.0), 30.0),
+    MarkerColor("cyan", (0.0, 1.0, 1.0), 90.0),
+    MarkerColor("magenta", (1.0, 0.0, 1.0), 150.0),
+)
+
+
+def marker_color_from_rgb(name: str, rgb) -> MarkerColor:
+    """Extend the table: a MarkerColor for any saturated RGB (hue computed as OpenCV does)."""
+    rgb = tuple(float(c) for c in rgb)
+    px = np.uint8(np.round(np.array(rgb) * 255.0)).reshape(1, 1, 3)
+    hue = float(cv2.cvtColor(px, cv2.COLOR_RGB2HSV)[0, 0, 0])
+    return MarkerColor(name, rgb, hue)
+
+
+def default_colors(n: int) -> tuple[MarkerColor, ...]:
+    """The first n colours of the table (n <= 6; beyond that pass your own, further apart in hue or shape)."""
+    if n > len(MARKER_COLORS):
+        raise ValueError(f"only {len(MARKER_COLORS)} default marker colours, {n} requested")
+    return MARKER_COLORS[:n]
+
+
+def detect_markers(
+    rgb_image,
+    colors,
+    *,
+    hue_tolerance: float = 10.0,
+    min_saturation: int = 120,
+    min_value: int = 40,
+    min_area: int = 6,
+    fit_partial: bool = True,
+    contact_radius: int = 3,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Find one blob per colour and return its centre.
+
+    rgb_image: (H, W, 3) or (H, W, 4) uint8 RGB(A) (Drake's ImageRgba8U `.data` works directly).
+    colors: sequence of MarkerColor (or anything with a `.hue` in OpenCV units, 0..180).
+    Returns pixels (N, 2) float64 [u, v] and found (N,) bool. For each colour the largest connected
+    component of its mask is taken if it has at least `min_area` pixels, else the marker is not found and
+    its pixel is NaN (never a stale value).
+
+    The centre is the blob's area centroid. A blob cut by the image border or touching another marker
+    (partial occlusion: P3 behind P5 in the seed task-1 views) has a biased centroid (up to its radius);
+    with fit_partial, such a blob's centre is instead a least-squares circle fitted to its free outline
+    (outline pixels not on the border and not within `contact_radius` px of another saturated blob).
+    If that free outline is too short (less than half a circle), the marker is reported not found.
+    """
+    img = np.asarray(rgb_image)
+    if img.ndim != 3 or img.shape[2] not in (3, 4) or img.dtype != np.uint8:
+        raise ValueError(f"expected an (H, W, 3|4) uint8 RGB image, got {img.dtype} {img.shape}")
+    rgb = cv2.cvtColor(img, cv2.COLOR_RGBA2RGB) if img.shape[2] == 4 else np.ascontiguousarray(img)
+    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+    height, width = hsv.shape[:2]
+    n = len(colors)
+    pixels = np.full((n, 2), np.nan)
+    found = np.zeros(n, dtype=bool)
+    # One saturation/value mask for all colours, then classify only its pixels by hue: much cheaper
+    # than one full-image threshold and connected-components pass per colour.
+    sat = cv2.inRange(hsv, (0, int(min_saturation), int(min_value)), (180, 255, 255))
+    nz = cv2.findNonZero(sat)
+    if nz is None:
+        return pixels, found
+    pts = nz.reshape(-1, 2)
+    hue = hsv[pts[:, 1], pts[:, 0], 0].astype(np.int16)
+    for i, c in enumerate(colors):
+        dh = np.abs((hue - int(round(float(c.hue))) + 90) % 180 - 90)
+        p = pts[dh <= hue_tolerance]
+        if len(p) < min_area:
+            continue
+        x0, y0 = p.min(axis=0)
+        x1, y1 = p.max(axis=0)
+        sub = np.zeros((y1 - y0 + 1, x1 - x0 + 1), np.uint8)
+        sub[p[:, 1] - y0, p[:, 0] - x0] = 255
+        count, labels, stats, centroids = cv2.connectedComponentsWithStats(sub, connectivity=8)
+        if count < 2:
+            continue
+        k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        if stats[k, cv2.CC_STAT_AREA] < min_area:
+            continue
+        centre = (centroids[k, 0] + x0, centroids[k, 1] + y0)
+        if fit_partial:
+            centre = _partial_blob_centre(labels == k, x0, y0, sat, width, height, contact_radius, centre)
+            if centre is None:
+                continue
+        pixels[i] = centre
+        found[i] = True
+    return pixels, found
+
+
+_CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
+
+
+def _partial_blob_centre(comp, x0, y0, sat, width, height, r, centroid):
+    """Centroid if the blob is whole; circle fit on its free outline if cut/touching; None if too little is free."""
+    h, w = comp.shape
+    # Padded window around the blob, clipped to the image.
+    ax0, ay0 = max(x0 - r - 1, 0), max(y0 - r - 1, 0)
+    ax1, ay1 = min(x0 + w + r + 1, width), min(y0 + h + r + 1, height)
+    blob = np.zeros((ay1 - ay0, ax1 - ax0), np.uint8)
+    blob[y0 - ay0 : y0 - ay0 + h, x0 - ax0 : x0 - ax0 + w] = comp
+    edge = blob & ~cv2.erode(blob, _CROSS)  # 4-connected inner outline (0/1)
+    # Outline pixels on the image border: the blob continues outside the image.
+    on_border = np.zeros_like(edge)
+    if ax0 == 0 and x0 == 0:
+        on_border[:, 0] = 1
+    if ay0 == 0 and y0 == 0:
+        on_border[0, :] = 1
+    if ax1 == width and x0 + w == width:
+        on_border[:, -1] = 1
+    if ay1 == height and y0 + h == height:
+        on_border[-1, :] = 1
+    other = (sat[ay0:ay1, ax0:ax1] > 0).astype(np.uint8) & (1 - blob)
+    near_other = cv2.dilate(other, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    bad = edge & (on_border | near_other)
+    if not bad.any():
+        return centroid
+    ys, xs = np.nonzero(edge & (1 - bad))
+    if len(xs) < 10:
+        return None
+    xs = xs.astype(float) + ax0
+    ys = ys.astype(float) + ay0
+    # Kasa circle fit: x² + y² = 2a·x + 2b·y + c, linear least squares (centred for conditioning).
+    mx, my = xs.mean(), ys.mean()
+    dx, dy = xs - mx, ys - my
+    A = np.column_stack((2.0 * dx, 2.0 * dy, np.ones_like(dx)))
+    sol, *_ = np.linalg.lstsq(A, dx * dx + dy * dy, rcond=None)
+    cu, cv = sol[0] + mx, sol[1] + my
+    # The free outline must cover more than half the circle, else the centre is poorly determined.
+    ang = np.sort(np.arctan2(ys - cv, xs - cu))
+    gaps = np.diff(np.concatenate((ang, ang[:1] + 2.0 * np.pi)))
+    if gaps.max() > np.pi:
+        return None
+    return (cu, cv)

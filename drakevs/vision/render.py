@@ -1,0 +1,227 @@
+"""Drake building blocks that render the seed object: coloured marker spheres seen by an RgbdSensor.
+
+Camera frame C (Drake's RgbdSensor convention and SPEC.md §1): z along the optical axis, x right, y down.
+Drake puts pixel centres at u = fx·X/Z + center_x − 0.5, so CameraInfo gets cx + 0.5, cy + 0.5: the
+rendered image then follows u = fx·X/Z + cx with pixel (0, 0) centred at u = 0, as detect_markers assumes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (
+    Box,
+    ClippingRange,
+    ColorRenderCamera,
+    DepthRange,
+    DepthRenderCamera,
+    FramePoseVector,
+    GeometryFrame,
+    GeometryInstance,
+    IllustrationProperties,
+    LightParameter,
+    MakeRenderEngineVtk,
+    PerceptionProperties,
+    RenderCameraCore,
+    RenderEngineVtkParams,
+    RenderLabel,
+    Rgba,
+    Sphere,
+)
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from drakevs.vision.markers import MarkerColor, default_colors
+
+DEFAULT_RENDERER = "renderer"
+DEFAULT_MARKER_RADIUS = 0.025  # m: ~15 px at 1.7 m, blobs stay well apart in the seed views
+DEFAULT_NEAR = 0.1  # m; clipping for a working range of 0.3..6 m
+DEFAULT_FAR = 10.0
+PLATE_RGBA = (0.5, 0.5, 0.5, 1.0)  # neutral grey: zero saturation, never mistaken for a marker
+
+
+def as_rigid_transform(X) -> RigidTransform:
+    """RigidTransform from a RigidTransform or a 4x4 homogeneous matrix."""
+    if isinstance(X, RigidTransform):
+        return X
+    X = np.asarray(X, dtype=float)
+    if X.shape != (4, 4):
+        raise ValueError(f"expected a RigidTransform or a 4x4 matrix, got shape {X.shape}")
+    return RigidTransform(X)
+
+
+def render_engine_params(light_intensity: float = 2.0) -> RenderEngineVtkParams:
+    """VTK parameters for flat, saturated marker colours.
+
+    One point light at the camera centre: its direction to a surface point is the viewing ray, so the
+    shading of a sphere is symmetric about the ray through its centre (the default headlight is a
+    directional light along the optical axis, which darkens one side of an off-axis sphere and biases
+    its centroid). The intensity > 1 drives the lit part of a pure-hue sphere to full value (channels clip
+    at 255; zero channels stay zero, so hue and saturation are unchanged) and leaves only a thin,
+    symmetric dark rim.
+    """
+    light = LightParameter(
+        type="point",
+        frame="camera",
+        position=[0.0, 0.0, 0.0],
+        intensity=float(light_intensity),
+        attenuation_values=[1.0, 0.0, 0.0],
+    )
+    return RenderEngineVtkParams(lights=[light])
+
+
+def ensure_renderer(scene_graph, name: str = DEFAULT_RENDERER, params: RenderEngineVtkParams | None = None):
+    """Add a RenderEngineVtk called `name` unless SceneGraph already has one; returns the name."""
+    if not scene_graph.HasRenderer(name):
+        scene_graph.AddRenderer(name, MakeRenderEngineVtk(params if params is not None else render_engine_params()))
+    return name
+
+
+def _perception(rgba, label: int) -> PerceptionProperties:
+    props = PerceptionProperties()
+    props.AddProperty("phong", "diffuse", Rgba(*rgba))
+    props.AddProperty("label", "id", RenderLabel(int(label)))
+    return props
+
+
+def _illustration(rgba) -> IllustrationProperties:
+    props = IllustrationProperties()
+    props.AddProperty("phong", "diffuse", Rgba(*rgba))
+    return props
+
+
+def add_marker_object(
+    scene_graph,
+    source_id,
+    X_WO,
+    object_points_O,
+    colors=None,
+    radius: float = DEFAULT_MARKER_RADIUS,
+    *,
+    plate: bool = True,
+    plate_center_O=(0.0, 0.0, 0.15),
+    plate_size=(0.7, 0.7, 0.01),
+    name: str = "marker_object",
+    first_label: int = 1,
+):
+    """Register the object as anchored geometry: one coloured sphere per object point and a grey plate.
+
+    X_WO: object pose in world (RigidTransform or 4x4). object_points_O: (N, 3) sphere centres in O (m).
+    colors: N MarkerColor (default: the first N of MARKER_COLORS). The plate (default: 0.7 x 0.7 x 0.01 m,
+    centred 0.15 m along +z_O, i.e. behind every seed point as seen from the seed cameras) is only a neutral
+    backdrop; pass plate=False for floating spheres. Every geometry gets illustration (Meshcat) and
+    perception (RgbdSensor) roles; sphere i has render label first_label + i.
+    Returns (sphere GeometryIds list, plate GeometryId or None).
+    """
+    X_WO = as_rigid_transform(X_WO)
+    pts = np.asarray(object_points_O, dtype=float).reshape(-1, 3)
+    if colors is None:
+        colors = default_colors(len(pts))
+    if len(colors) != len(pts):
+        raise ValueError(f"{len(pts)} object points but {len(colors)} colours")
+    sphere_ids = []
+    for i, (p, c) in enumerate(zip(pts, colors)):
+        rgba = c.rgba if isinstance(c, MarkerColor) else tuple(c) + (1.0,) * (4 - len(c))
+        inst = GeometryInstance(X_WO @ RigidTransform(p), Sphere(float(radius)), f"{name}::marker{i + 1}")
+        gid = scene_graph.RegisterAnchoredGeometry(source_id, inst)
+        scene_graph.AssignRole(source_id, gid, _illustration(rgba))
+        scene_graph.AssignRole(source_id, gid, _perception(rgba, first_label + i))
+        sphere_ids.append(gid)
+    plate_id = None
+    if plate:
+        inst = GeometryInstance(X_WO @ RigidTransform(np.asarray(plate_center_O, float)), Box(*plate_size), f"{name}::plate")
+        plate_id = scene_graph.RegisterAnchoredGeometry(source_id, inst)
+        scene_graph.AssignRole(source_id, plate_id, _illustration(PLATE_RGBA))
+        scene_graph.AssignRole(source_id, plate_id, _perception(PLATE_RGBA, first_label + len(pts)))
+    return sphere_ids, plate_id
+
+
+def make_camera_models(intrinsics, renderer_name: str = DEFAULT_RENDERER, near: float = DEFAULT_NEAR, far: float = DEFAULT_FAR):
+    """(ColorRenderCamera, DepthRenderCamera) for intrinsics (fx, fy, cx, cy, width, height) in the SPEC convention."""
+    fx, fy, cx, cy, width, height = intrinsics
+    info = CameraInfo(int(width), int(height), float(fx), float(fy), float(cx) + 0.5, float(cy) + 0.5)
+    core = RenderCameraCore(renderer_name, info, ClippingRange(near, far), RigidTransform())
+    return ColorRenderCamera(core, False), DepthRenderCamera(core, DepthRange(near * 1.01, far * 0.99))
+
+
+class CameraPoseToGeometry(LeafSystem):
+    """X_WC (AbstractValue RigidTransform input) -> FramePoseVector for one SceneGraph frame."""
+
+    def __init__(self, source_id, frame_id):
+        super().__init__()
+        self._frame_id = frame_id
+        self._in = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractOutputPort("geometry_pose", lambda: AbstractValue.Make(FramePoseVector()), self._calc)
+
+    def _calc(self, context, output):
+        poses = output.get_mutable_value()
+        poses.clear()
+        poses.set_value(self._frame_id, self._in.Eval(context))
+
+
+def _add_sensor(builder, scene_graph, parent_frame_id, X_PC, intrinsics, renderer_name, near, far, name):
+    color_cam, depth_cam = make_camera_models(intrinsics, renderer_name, near, far)
+    sensor = builder.AddSystem(RgbdSensor(parent_frame_id, as_rigid_transform(X_PC), color_cam, depth_cam))
+    sensor.set_name(name)
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    return sensor
+
+
+def add_rendered_camera(
+    builder,
+    scene_graph,
+    intrinsics,
+    X_WC_output_port,
+    *,
+    renderer_name: str = DEFAULT_RENDERER,
+    engine_params: RenderEngineVtkParams | None = None,
+    near: float = DEFAULT_NEAR,
+    far: float = DEFAULT_FAR,
+    name: str = "camera",
+):
+    """A free-flying rendered camera whose pose comes from an upstream port.
+
+    X_WC_output_port: an output port of a system already in `builder` producing an AbstractValue
+    RigidTransform, the camera pose in world (camera frame: z optical axis, x right, y down).
+    Adds (if missing) the RenderEngineVtk `renderer_name`, a SceneGraph source and frame for the camera,
+    a CameraPoseToGeometry writing that frame's pose, and an RgbdSensor on the frame.
+    Returns (color_port, sensor): color_port is the sensor's `color_image` output (ImageRgba8U,
+    height x width x 4; `.data[..., :3]` is RGB). Rendering happens when that port is evaluated (~18 ms).
+    """
+    ensure_renderer(scene_graph, renderer_name, engine_params)
+    source_id = scene_graph.RegisterSource(f"{name}_pose_source")
+    frame_id = scene_graph.RegisterFrame(source_id, GeometryFrame(f"{name}_frame"))
+    pose_sys = builder.AddSystem(CameraPoseToGeometry(source_id, frame_id))
+    pose_sys.set_name(f"{name}_pose_to_geometry")
+    builder.Connect(X_WC_output_port, pose_sys.get_input_port(0))
+    builder.Connect(pose_sys.get_output_port(0), scene_graph.get_source_pose_port(source_id))
+    sensor = _add_sensor(builder, scene_graph, frame_id, RigidTransform(), intrinsics, renderer_name, near, far, name)
+    return sensor.color_image_output_port(), sensor
+
+
+def add_plant_camera(
+    builder,
+    scene_graph,
+    plant,
+    body,
+    X_BC,
+    intrinsics,
+    *,
+    renderer_name: str = DEFAULT_RENDERER,
+    engine_params: RenderEngineVtkParams | None = None,
+    near: float = DEFAULT_NEAR,
+    far: float = DEFAULT_FAR,
+    name: str = "camera",
+):
+    """A rendered camera rigidly attached to a MultibodyPlant body (e.g. the iiwa's last link).
+
+    X_BC: camera pose in the body frame (RigidTransform or 4x4). The plant must be registered with
+    `scene_graph` (AddMultibodyPlant...), so SceneGraph already receives the body pose.
+    Returns (color_port, sensor) as add_rendered_camera. Note the robot's own visual geometry also has the
+    perception role and is rendered: keep it out of the view (or near-clip it) with X_BC / `near`.
+    """
+    ensure_renderer(scene_graph, renderer_name, engine_params)
+    frame_id = plant.GetBodyFrameIdOrThrow(body.index())
+    sensor = _add_sensor(builder, scene_graph, frame_id, X_BC, intrinsics, renderer_name, near, far, name)
+    return sensor.color_image_output_port(), sensor
