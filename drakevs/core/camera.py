@@ -1,0 +1,81 @@
+"""Pinhole camera: intrinsics, projection, normalised coordinates and distances to the image border."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drakevs.core.se3 import transform_points_inverse
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """u = fx·X/Z + cx, v = fy·Y/Z + cy; pixel (0, 0) is the centre of the top-left pixel (OpenCV)."""
+
+    fx: float = 1000.0
+    fy: float = 1000.0
+    cx: float = 320.0
+    cy: float = 240.0
+    width: int = 640
+    height: int = 480
+
+    def __post_init__(self):
+        for name in ("fx", "fy", "cx", "cy", "width", "height"):
+            value = getattr(self, name)
+            if not np.isfinite(value):
+                raise ValueError(f"intrinsics.{name} is not finite ({value})")
+        for name in ("fx", "fy", "width", "height"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"intrinsics.{name} must be positive, got {getattr(self, name)}")
+        # Cached arrays: the hot path uses them at every control step.
+        object.__setattr__(self, "focal", np.array([self.fx, self.fy], dtype=float))
+        object.__setattr__(self, "center", np.array([self.cx, self.cy], dtype=float))
+        object.__setattr__(self, "size", np.array([self.width, self.height], dtype=float))
+
+    @property
+    def K(self) -> np.ndarray:
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def with_errors(self, focal_scale: float = 1.0, principal_offset_px=(0.0, 0.0)) -> "Intrinsics":
+        """The intrinsics a miscalibrated camera model would report."""
+        return Intrinsics(self.fx * focal_scale, self.fy * focal_scale, self.cx + principal_offset_px[0],
+                          self.cy + principal_offset_px[1], self.width, self.height)
+
+
+def points_in_camera(X_WC: np.ndarray, p_WP: np.ndarray) -> np.ndarray:
+    """Points (..., N, 3) given in W, expressed in C."""
+    return transform_points_inverse(X_WC, p_WP)
+
+
+def project(p_CP: np.ndarray, intrinsics: Intrinsics):
+    """Pixels (..., N, 2) and depths Z (..., N) of points in the camera frame.
+
+    Points at or behind the camera plane get NaN pixels (their projection is meaningless).
+    """
+    Z = p_CP[..., 2]
+    Z_front = np.where(Z > 0, Z, np.nan)  # NaN propagates quietly, no warning
+    return p_CP[..., :2] / Z_front[..., None] * intrinsics.focal + intrinsics.center, Z
+
+
+def normalize(pixels: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """Normalised image coordinates (x, y) of pixels (..., N, 2)."""
+    return (pixels - intrinsics.center) / intrinsics.focal
+
+
+def border_distance(pixels: np.ndarray, intrinsics: Intrinsics, margin_u: float = 0.0,
+                    margin_v: float = 0.0) -> np.ndarray:
+    """Signed distance (px) of each point to the border of the image shrunk by the margins.
+
+    Negative outside; NaN pixels (behind the camera) give -inf.
+    """
+    margin = np.array([margin_u, margin_v])
+    low = pixels - margin
+    high = intrinsics.size - margin - pixels
+    d = np.minimum(low, high).min(axis=-1)
+    return np.where(np.isnan(d), -np.inf, d)
+
+
+def in_image(pixels: np.ndarray, depths: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """True where a point is in front of the camera and inside the image rectangle."""
+    inside = (pixels >= 0.0) & (pixels <= intrinsics.size)  # NaN compares False
+    return (depths > 0) & inside[..., 0] & inside[..., 1]

@@ -1,0 +1,164 @@
+"""The one weighted law V_C = −μ (ΛJ)⁺ Λe (SPEC §3) and the methods as weight selections over the row stack."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drakevs.core.camera import Intrinsics
+from drakevs.core.features import RowLayout
+from drakevs.core.weights import (WeightParams, distance_to_segment, hybrid_weights, joint_margin_weight,
+                                  kc2011_weights, log_gaussian, log_visibility_weight, safe_area_distance)
+
+
+@dataclass(frozen=True)
+class Method:
+    """Which rows a method uses and how each group is weighted (SPEC §3 table).
+
+    points: "all" | "reference" | "none"; point_weight / pose_weight: "one" | "lambda1" | "lambda2" |
+    "visibility" (ω2D) | "kc2011" (h per coordinate) | "joint_margin".
+    """
+
+    name: str
+    summary: str
+    points: str
+    point_weight: str
+    log_depth: bool
+    translation: bool
+    rotation: bool
+    pose_weight: str
+
+
+METHODS: dict[str, Method] = {m.name: m for m in (
+    Method("ibvs", "image-based: every image point, weight 1", "all", "one", False, False, False, "one"),
+    Method("pbvs", "position-based: translation and θu, weight 1", "none", "one", False, True, True, "one"),
+    Method("2.5d", "Malis 1999: (x, y, log Z) of the reference point and θu", "reference", "one", True, False,
+           True, "one"),
+    Method("kc2011", "Kermorgant & Chaumette 2011: pose rows at 1, each image coordinate weighted by its h",
+           "all", "kc2011", False, True, True, "one"),
+    Method("hybrid", "Abdul Hafez: points at λ1, pose at λ2, from visibility and straight-path weights", "all",
+           "lambda1", False, True, True, "lambda2"),
+    Method("hybrid-ibvs", "paper case 1: points at 1, pose rows rising near joint limits", "all", "one", False,
+           True, True, "joint_margin"),
+    Method("hybrid-pbvs", "paper case 2: pose at 1, points rising near the image border", "all", "visibility",
+           False, True, True, "one"),
+)}
+
+
+def get_method(name: str) -> Method:
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise ValueError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}") from None
+
+
+@dataclass(frozen=True)
+class WeightInputs:
+    """What the weights depend on besides the method: measured pixels and the straight segment.
+
+    camera_position / segment_start: camera origin now and at the start, in the desired camera frame (the
+    segment ends at the origin); joint_* only for robot runs (None on the free camera).
+    """
+
+    pixels: np.ndarray
+    visible: np.ndarray
+    camera_position: np.ndarray
+    segment_start: np.ndarray
+    joint_positions: np.ndarray | None = None
+    joint_lower: np.ndarray | None = None
+    joint_upper: np.ndarray | None = None
+
+
+def row_weights(method: Method, inputs: WeightInputs, intrinsics: Intrinsics, params: WeightParams,
+                reference_point: int = 0, path_scale: float = 1.0):
+    """Row weights (..., 3N+6) of `method`, and the two summary weights (λ1, λ2) that the log records.
+
+    Rows of points that are not visible get weight 0. For per-row methods the summaries are the mean weight
+    over the point rows and over the pose rows (SPEC §7). `path_scale` multiplies σ_r (the task's scale s).
+    """
+    visible = inputs.visible
+    n = visible.shape[-1]
+    layout = RowLayout(n)
+    batch = visible.shape[:-1]
+    w = np.zeros(batch + (layout.size,))
+    ones = np.ones(batch)
+
+    lam1 = lam2 = None
+    if method.point_weight in ("lambda1", "visibility") or method.pose_weight == "lambda2":
+        log_w2d = log_visibility_weight(safe_area_distance(inputs.pixels, visible, intrinsics, params), params)
+        if method.point_weight == "visibility":
+            lam1 = np.exp(log_w2d)
+        else:
+            r = distance_to_segment(inputs.camera_position, inputs.segment_start, np.zeros(3))
+            lam1, lam2 = hybrid_weights(log_w2d, log_gaussian(r, params.sigma_r * path_scale))
+    if method.pose_weight == "joint_margin":
+        if inputs.joint_positions is None:
+            lam2 = np.zeros(batch)  # no joint limits on a free camera (SPEC §3, hybrid-ibvs)
+        else:
+            lam2 = joint_margin_weight(inputs.joint_positions, inputs.joint_lower, inputs.joint_upper, params)
+
+    # Point rows.
+    vis2 = np.repeat(visible, 2, axis=-1).astype(float)
+    if method.points == "all":
+        if method.point_weight == "kc2011":
+            h = kc2011_weights(inputs.pixels, intrinsics, params).reshape(batch + (2 * n,))
+            w[..., layout.points] = h * vis2
+        else:
+            g = ones if method.point_weight == "one" else lam1
+            w[..., layout.points] = np.asarray(g)[..., None] * vis2
+    elif method.points == "reference":
+        k = reference_point
+        w[..., 2 * k:2 * k + 2] = vis2[..., 2 * k:2 * k + 2]
+        if method.log_depth:
+            w[..., layout.log_depth.start + k] = visible[..., k]
+
+    # Pose rows.
+    g_pose = ones if method.pose_weight == "one" else lam2
+    if method.translation:
+        w[..., layout.translation] = np.asarray(g_pose)[..., None]
+    if method.rotation:
+        w[..., layout.rotation] = np.asarray(g_pose)[..., None]
+
+    summary1 = lam1 if lam1 is not None else _mean_nonzero(w[..., layout.points], method.points != "none")
+    summary2 = lam2 if lam2 is not None else _mean_nonzero(w[..., layout.pose],
+                                                           method.translation or method.rotation)
+    return w, np.asarray(summary1, dtype=float), np.asarray(summary2, dtype=float)
+
+
+def _mean_nonzero(block: np.ndarray, used: bool) -> np.ndarray:
+    if not used:
+        return np.zeros(block.shape[:-1])
+    counts = np.count_nonzero(block, axis=-1)
+    return np.where(counts > 0, block.sum(axis=-1) / np.maximum(counts, 1), 0.0)
+
+
+def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np.ndarray:
+    """V_C = −μ (ΛJ)⁺ Λe with Λ = diag(w), batched over leading dimensions.
+
+    Rows with weight 0 drop out (their e and J may be NaN). Solved through the 6x6 normal equations when ΛJ has
+    full column rank, which equals the pseudo-inverse; falls back to the pseudo-inverse otherwise.
+    """
+    active = w != 0
+    Jw = np.where(active[..., None], J * w[..., None], 0.0)
+    ew = np.where(active, e * w, 0.0)
+    JwT = np.swapaxes(Jw, -1, -2)
+    A = JwT @ Jw
+    b = (JwT @ ew[..., None])[..., 0]
+    try:
+        V = np.linalg.solve(A, b[..., None])[..., 0]
+        ok = np.all(np.isfinite(V), axis=-1) & (rank_deficiency(A) == 0)
+    except np.linalg.LinAlgError:
+        V = np.zeros_like(b)
+        ok = np.zeros(b.shape[:-1], dtype=bool)
+    if not np.all(ok):
+        V = np.where(ok[..., None], V, (np.linalg.pinv(Jw) @ ew[..., None])[..., 0])
+    return -gain * V
+
+
+def rank_deficiency(A: np.ndarray, rcond: float = 1e-12) -> np.ndarray:
+    """How far the symmetric positive semi-definite A (..., 6, 6) is from full rank, cheaply: via its diagonal
+    Cholesky pivots would be costlier; the ratio of determinant to the product of diagonals is a scale-free test."""
+    diag = np.einsum("...ii->...i", A)
+    scale = np.prod(np.where(diag > 0, diag, 1.0), axis=-1)
+    det = np.linalg.det(A)
+    return np.where((np.min(diag, axis=-1) > 0) & (det > rcond * scale), 0, 1)

@@ -1,0 +1,116 @@
+"""One function wires the closed loop for a task and a run configuration; `run` simulates it (SPEC §5, §7)."""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink
+
+from drakevs.config import RunConfig
+from drakevs.core.camera import normalize
+from drakevs.core.law import get_method
+from drakevs.core.metrics import Trajectory, compute_metrics
+from drakevs.robots.free_camera import FreeFlyingCamera
+from drakevs.scenarios.tasks import Task
+from drakevs.systems.camera_model import CameraModel
+from drakevs.systems.feature_extractor import FeatureExtractor
+from drakevs.systems.hybrid_controller import HybridController
+from drakevs.systems.pose_estimator import GroundTruthPoseEstimator
+from drakevs.systems.pose_vector import PoseVector, poses_from_vectors
+from drakevs.systems.weight_computer import WeightComputer
+
+# Names of the blocks as the diagram shows them (ARCHITECTURE.md).
+VISION_CHAIN = ("camera_model", "feature_extractor", "pose_estimator", "weight_computer", "hybrid_controller")
+
+
+@dataclass
+class ClosedLoop:
+    diagram: object
+    task: Task
+    config: RunConfig
+    loggers: dict = field(default_factory=dict)
+    monitored: dict = field(default_factory=dict)
+
+
+def desired_features(task: Task, config: RunConfig):
+    """What the controller stores as its goal: the desired view through its own (estimated) camera model."""
+    pixels, depths = task.view(task.X_WC_desired)
+    intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
+                                                      config.estimation.principal_offset_px)
+    return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
+
+
+def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
+    if config.robot != "free":
+        raise NotImplementedError(f"robot {config.robot!r} is not wired yet")
+    method = get_method(config.method)
+    n = task.n_points
+    period = config.period
+    intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
+                                                      config.estimation.principal_offset_px)
+    builder = DiagramBuilder()
+
+    plant = builder.AddNamedSystem("free_camera", FreeFlyingCamera(task.X_WC_initial, period))
+    X_WC_port = plant.GetOutputPort("X_WC")
+
+    camera = builder.AddNamedSystem("camera_model", CameraModel(task.points_W, task.intrinsics))
+    extractor = builder.AddNamedSystem("feature_extractor",
+                                       FeatureExtractor(n, intrinsics_estimate, config.estimation.depth_scale))
+    estimator = builder.AddNamedSystem("pose_estimator",
+                                       GroundTruthPoseEstimator(n, task.X_WO, task.X_WC_desired))
+    weights = builder.AddNamedSystem("weight_computer", WeightComputer(
+        method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
+        reference_point=config.reference_point))
+    xy_des, Z_des = desired_features(task, config)
+    controller = builder.AddNamedSystem("hybrid_controller", HybridController(
+        xy_des, Z_des, config.gain, period, config.interaction))
+
+    builder.Connect(X_WC_port, camera.GetInputPort("X_WC"))
+    for name in ("pixels", "depths", "visible"):
+        builder.Connect(camera.GetOutputPort(name), extractor.GetInputPort(name))
+    builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
+    builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
+    builder.Connect(X_WC_port, estimator.GetInputPort("X_WC"))
+    builder.Connect(extractor.GetOutputPort("pixels"), weights.GetInputPort("pixels"))
+    builder.Connect(extractor.GetOutputPort("visible"), weights.GetInputPort("visible"))
+    builder.Connect(estimator.GetOutputPort("X_CdesC"), weights.GetInputPort("X_CdesC"))
+    builder.Connect(extractor.GetOutputPort("features"), controller.GetInputPort("features"))
+    builder.Connect(extractor.GetOutputPort("depth_estimates"), controller.GetInputPort("depth_estimates"))
+    builder.Connect(estimator.GetOutputPort("X_CdesC"), controller.GetInputPort("X_CdesC"))
+    builder.Connect(weights.GetOutputPort("row_weights"), controller.GetInputPort("row_weights"))
+    builder.Connect(controller.GetOutputPort("V_C"), plant.GetInputPort("V_C"))
+
+    signals = {
+        "pose": _as_vector(builder, "camera_pose_vector", X_WC_port),
+        "pixels": camera.GetOutputPort("pixels"),
+        "V_C": controller.GetOutputPort("V_C"),
+        "lambdas": weights.GetOutputPort("lambdas"),
+        "error_norm": controller.GetOutputPort("error_norm"),
+        # What the controller used, for the stability module (SPEC §6).
+        "features": extractor.GetOutputPort("features"),
+        "depth_estimates": extractor.GetOutputPort("depth_estimates"),
+        "visible": extractor.GetOutputPort("visible"),
+        "row_weights": weights.GetOutputPort("row_weights"),
+        "X_CdesC_estimate": _as_vector(builder, "X_CdesC_vector", estimator.GetOutputPort("X_CdesC")),
+    }
+    loggers = _add_loggers(builder, signals, period)
+    return ClosedLoop(builder.Build(), task, config, loggers, monitored={
+        "V_C": controller.GetOutputPort("V_C"), "visible": extractor.GetOutputPort("visible")})
+
+
+def _as_vector(builder, name, pose_port):
+    converter = builder.AddNamedSystem(name, PoseVector())
+    builder.Connect(pose_port, converter.GetInputPort("X"))
+    return converter.GetOutputPort("pose_vector")
+
+
+def _add_loggers(builder, signals: dict, period: float) -> dict:
+    loggers = {}
+    for name, port in signals.items():
+        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
+        builder.Connect(port, sink.get_input_port())
+        loggers[name] = sink
+    return loggers

@@ -1,0 +1,206 @@
+"""Simulate a closed loop and report it: status, SPEC §5 metrics and the SPEC §7 log."""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import EventStatus
+
+from drakevs.config import RunConfig
+from drakevs.core.law import get_method
+from drakevs.core.metrics import Trajectory, compute_metrics
+from drakevs.core.se3 import theta_u
+from drakevs.loop import ClosedLoop, build_closed_loop
+from drakevs.scenarios.tasks import Task
+from drakevs.systems.pose_vector import poses_from_vectors
+
+STATUSES = ("converged", "timeout", "features_lost", "joint_limit", "diverged", "error")
+MIN_IMAGE_POINTS = 4
+
+
+@dataclass
+class RunLog:
+    """One row per control step k at t_k = k·period: the state before the twist computed at t_k is applied."""
+
+    t: np.ndarray
+    p_WC: np.ndarray
+    R_WC: np.ndarray
+    pixels: np.ndarray
+    V_C: np.ndarray
+    lambdas: np.ndarray
+    error_norm: np.ndarray
+    features: np.ndarray
+    depth_estimates: np.ndarray
+    visible: np.ndarray
+    row_weights: np.ndarray
+    X_CdesC_estimate: np.ndarray
+    joint_positions: np.ndarray | None = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def n_steps(self) -> int:
+        return self.t.shape[0]
+
+    def columns(self):
+        n = self.pixels.shape[1]
+        names = ["t", "x", "y", "z", "tux", "tuy", "tuz"]
+        names += [f"{c}{i + 1}" for i in range(n) for c in ("u", "v")]
+        names += ["vx", "vy", "vz", "wx", "wy", "wz", "lambda1", "lambda2", "error_norm"]
+        data = np.column_stack([self.t, self.p_WC, theta_u(self.R_WC), self.pixels.reshape(self.n_steps, -1),
+                                self.V_C, self.lambdas, self.error_norm])
+        if self.joint_positions is not None:
+            names += [f"q{j + 1}" for j in range(self.joint_positions.shape[1])]
+            data = np.column_stack([data, self.joint_positions])
+        for key, values in self.extra.items():
+            names.append(key)
+            data = np.column_stack([data, values])
+        return names, data
+
+    def write_csv(self, path: Path) -> None:
+        names, data = self.columns()
+        with open(path, "w", newline="") as f:
+            writer = csv.writer(f)
+            writer.writerow(names)
+            writer.writerows(data.tolist())
+
+
+@dataclass
+class Result:
+    task: str
+    method: str
+    robot: str
+    status: str
+    metrics: dict
+    wall_time_s: float
+    sim_time_s: float
+    scale: float = 1.0
+    message: str = ""
+    log: RunLog | None = None
+    loop: ClosedLoop | None = None
+    notes: list = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        """The one JSON object of SPEC §7 (non-finite numbers become null)."""
+        out = {"task": self.task, "method": self.method, "robot": self.robot, "status": self.status,
+               "metrics": {k: _finite_or_none(v) for k, v in self.metrics.items()},
+               "wall_time_s": self.wall_time_s, "sim_time_s": self.sim_time_s, "scale": self.scale}
+        if self.message:
+            out["message"] = self.message
+        if self.notes:
+            out["notes"] = list(self.notes)
+        return out
+
+    def write(self, out_dir: Path) -> None:
+        """log.csv and result.json; written to temporary names first so a crash leaves nothing half-written."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if self.log is not None:
+            tmp = out_dir / "log.csv.partial"
+            self.log.write_csv(tmp)
+            tmp.replace(out_dir / "log.csv")
+        tmp = out_dir / "result.json.partial"
+        tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+        tmp.replace(out_dir / "result.json")
+
+
+def _finite_or_none(v):
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
+def min_visible_points(config: RunConfig) -> int:
+    """How many visible points the method needs to go on (issue 8): 4 for image-point laws and for PnP."""
+    method = get_method(config.method)
+    needed = 0
+    if method.points == "all" and method.point_weight == "one" and not (method.translation and
+                                                                      config.robot != "free"):
+        needed = MIN_IMAGE_POINTS
+    if config.pose == "pnp":
+        needed = MIN_IMAGE_POINTS
+    return needed
+
+
+def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
+    """Build, simulate for config.duration and report. A run that fails mid-way returns its status."""
+    wall0 = time.perf_counter()
+    loop = build_closed_loop(task, config)
+    simulator = Simulator(loop.diagram)
+    context = simulator.get_mutable_context()
+    period = config.period
+    n_steps = int(round(config.duration / period)) + 1
+    needed = min_visible_points(config)
+    method = get_method(config.method)
+    reference = config.reference_point
+    stop = {"status": None, "message": ""}
+    V_port, visible_port = loop.monitored["V_C"], loop.monitored["visible"]
+
+    def monitor(root_context):
+        V = V_port.Eval(loop.diagram.GetSubsystemContext(V_port.get_system(), root_context)
+                        if False else _port_context(loop, V_port, root_context))
+        if not np.all(np.isfinite(V)):
+            stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
+            return EventStatus.ReachedTermination(loop.diagram, stop["message"])
+        visible = visible_port.Eval(_port_context(loop, visible_port, root_context)) > 0.5
+        lost = int(np.count_nonzero(visible)) < needed or (method.points == "reference" and not visible[reference])
+        if lost:
+            stop.update(status="features_lost",
+                        message=f"{int(np.count_nonzero(visible))} points visible at t = "
+                                f"{root_context.get_time():.2f} s")
+            return EventStatus.ReachedTermination(loop.diagram, stop["message"])
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    simulator.Initialize()
+    status, message = None, ""
+    try:
+        # One sample more than the steps: the sink at t_k records the state of step k-1 (see collect_log).
+        simulator.AdvanceTo(n_steps * period + 1e-9)
+    except RuntimeError as err:
+        status, message = "error", str(err).splitlines()[0]
+    log = collect_log(loop, context)
+    sim_time = float(context.get_time())
+    if stop["status"] is not None:
+        status, message = stop["status"], stop["message"]
+    metrics = compute_run_metrics(task, config, log)
+    if status is None:
+        status = "converged" if metrics["converged"] else "timeout"
+    result = Result(task=task.name, method=config.method, robot=config.robot, status=status, metrics=metrics,
+                    wall_time_s=time.perf_counter() - wall0, sim_time_s=min(sim_time, config.duration),
+                    scale=task.scale, message=message, log=log, loop=loop if keep_loop else None)
+    if config.method == "hybrid-ibvs" and config.robot == "free":
+        result.notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 (pure IBVS)")
+    return result
+
+
+def _port_context(loop: ClosedLoop, port, root_context):
+    return port.get_system().GetMyContextFromRoot(root_context)
+
+
+def collect_log(loop: ClosedLoop, context) -> RunLog:
+    """Read the log sinks. Sinks publish after the updates of the *previous* instant, so sample k+1 holds step k."""
+    data = {name: sink.FindLog(context).data().T[1:] for name, sink in loop.loggers.items()}
+    steps = min(d.shape[0] for d in data.values())
+    data = {k: v[:steps] for k, v in data.items()}
+    n = loop.task.n_points
+    p, R = poses_from_vectors(data["pose"])
+    return RunLog(
+        t=np.arange(steps) * loop.config.period, p_WC=p, R_WC=R, pixels=data["pixels"].reshape(steps, n, 2),
+        V_C=data["V_C"], lambdas=data["lambdas"], error_norm=data["error_norm"][:, 0],
+        features=data["features"].reshape(steps, n, 2), depth_estimates=data["depth_estimates"],
+        visible=data["visible"] > 0.5, row_weights=data["row_weights"], X_CdesC_estimate=data["X_CdesC_estimate"],
+        joint_positions=data.get("joint_positions"))
+
+
+def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
+    pixels_desired, _ = task.view(task.X_WC_desired)
+    traj = Trajectory(t=log.t, p_WC=log.p_WC, R_WC=log.R_WC, pixels=log.pixels, twists=log.V_C,
+                      joint_positions=log.joint_positions)
+    return compute_metrics(traj, task.X_WC_desired[:3, 3], task.X_WC_desired[:3, :3], pixels_desired,
+                           task.intrinsics, scale=task.scale)

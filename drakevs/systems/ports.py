@@ -1,0 +1,18 @@
+"""Port conventions shared by the systems: poses travel as RigidTransform values, vectors as numpy arrays."""
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+
+
+def pose_value() -> AbstractValue:
+    return AbstractValue.Make(RigidTransform())
+
+
+def to_matrix(X: RigidTransform) -> np.ndarray:
+    return X.GetAsMatrix4()
+
+
+def to_rigid_transform(X: np.ndarray) -> RigidTransform:
+    return RigidTransform(X)
