@@ -96,8 +96,9 @@ def theta_u(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
     cos_t = np.clip((tr - 1.0) / 2.0, -1.0, 1.0)
-    theta = np.arccos(cos_t)
     vee = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    # atan2 keeps θ accurate near 0 and π, where arccos alone loses half the digits.
+    theta = np.arctan2(np.linalg.norm(vee, axis=-1) / 2.0, cos_t)
     sin_t = np.sin(theta)
     near_pi = cos_t < -0.99
     scale = np.where(theta < _SMALL_ANGLE, 0.5 + theta**2 / 12.0, theta / (2.0 * np.where(sin_t == 0, 1.0, sin_t)))
@@ -108,8 +109,10 @@ def theta_u(R: np.ndarray) -> np.ndarray:
 
 
 def _theta_u_near_pi(R, theta, vee):
-    # Near π the skew part vanishes: take the axis from R + I = 2uuᵀ (largest column), signed by vee.
-    B = (R + np.eye(3)) / 2.0
+    # Near π the skew part vanishes: the axis comes from sym(R) = cosθ·I + (1 − cosθ)·uuᵀ (largest column),
+    # its sign from the skew part.
+    cos_t = np.cos(theta)[..., None, None]
+    B = ((R + np.swapaxes(R, -1, -2)) / 2.0 - cos_t * np.eye(3)) / (1.0 - cos_t)
     diag = np.stack([B[..., 0, 0], B[..., 1, 1], B[..., 2, 2]], -1)
     k = np.argmax(diag, axis=-1)
     col = np.take_along_axis(B, k[..., None, None].repeat(3, -2), -1)[..., 0]
