@@ -6,6 +6,8 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
+from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from drakevs.vision import render
@@ -154,6 +156,29 @@ def test_border_cut_and_touching_markers_are_fitted(seed_detections):
     plain, _ = detect_markers(image, default_colors(6), fit_partial=False)
     assert np.linalg.norm(plain[2] - truth[2]) > 0.5
     assert np.linalg.norm(pixels[2] - truth[2]) < 0.4
+
+
+def test_camera_on_plant_body_matches_free_camera(seed_detections):
+    # Variant (c): the sensor rides a MultibodyPlant body (here a free body placed at X_WB) with a fixed
+    # X_BC; it must see exactly what the free-flying camera sees at X_WC = X_WB·X_BC.
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+    body = plant.AddRigidBody("camera_mount", SpatialInertia.SolidSphereWithMass(0.1, 0.05))
+    plant.Finalize()
+    render.add_marker_object(scene_graph, scene_graph.RegisterSource("seed_object"), X_WO, POINTS_O, default_colors(6), RADIUS)
+    X_BC = np.eye(4)
+    X_BC[:3, :3] = _rz(0.4)
+    X_BC[:3, 3] = (0.05, -0.1, 0.08)
+    color_port, sensor = render.add_plant_camera(builder, scene_graph, plant, body, X_BC, INTRINSICS)
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    X_WC, _, pixels_free, found_free, truth = seed_detections["task2_initial"]
+    plant.SetFreeBodyPose(plant.GetMyMutableContextFromRoot(ctx), body, RigidTransform(X_WC @ np.linalg.inv(X_BC)))
+    image = color_port.Eval(sensor.GetMyContextFromRoot(ctx)).data
+    pixels, found = detect_markers(image, default_colors(6))
+    assert found.all() and found_free.all()
+    assert np.abs(pixels - pixels_free).max() < 0.05
+    assert np.linalg.norm(pixels - truth, axis=1).max() < 0.5
 
 
 # --- (2) not found -------------------------------------------------------------------------------------

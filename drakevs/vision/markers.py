@@ -81,29 +81,45 @@ def detect_markers(
     img = np.asarray(rgb_image)
     if img.ndim != 3 or img.shape[2] not in (3, 4) or img.dtype != np.uint8:
         raise ValueError(f"expected an (H, W, 3|4) uint8 RGB image, got {img.dtype} {img.shape}")
-    rgb = cv2.cvtColor(img, cv2.COLOR_RGBA2RGB) if img.shape[2] == 4 else np.ascontiguousarray(img)
-    hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    height, width = hsv.shape[:2]
+    height, width = img.shape[:2]
     n = len(colors)
     pixels = np.full((n, 2), np.nan)
     found = np.zeros(n, dtype=bool)
-    # One saturation/value mask for all colours, then classify only its pixels by hue: much cheaper
-    # than one full-image threshold and connected-components pass per colour.
-    sat = cv2.inRange(hsv, (0, int(min_saturation), int(min_value)), (180, 255, 255))
-    nz = cv2.findNonZero(sat)
+    hues = [int(round(float(c.hue))) for c in colors]
+    sat_lo = (0, int(min_saturation), int(min_value))
+    sat_hi = (180, 255, 255)
+    # Coarse pass on every second pixel (a quarter of the HSV work): where is each colour? The exact pass
+    # then runs in small crops only. Blobs under ~4 px area can fall between the samples (below min_area anyway).
+    small = cv2.resize(img, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)  # even pixels, fast
+    if small.shape[2] == 4:
+        small = cv2.cvtColor(small, cv2.COLOR_RGBA2RGB)
+    coarse = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
+    nz = cv2.findNonZero(cv2.inRange(coarse, sat_lo, sat_hi))
     if nz is None:
         return pixels, found
-    pts = nz.reshape(-1, 2)
-    hue = hsv[pts[:, 1], pts[:, 0], 0].astype(np.int16)
-    for i, c in enumerate(colors):
-        dh = np.abs((hue - int(round(float(c.hue))) + 90) % 180 - 90)
-        p = pts[dh <= hue_tolerance]
+    cpts = nz.reshape(-1, 2)
+    chue = coarse[cpts[:, 1], cpts[:, 0], 0].astype(np.int16)
+    pad = 4 + contact_radius + 2  # coarse sampling slack + the partial-fit window
+    for i, hue_i in enumerate(hues):
+        cp = cpts[_hue_distance(chue, hue_i) <= hue_tolerance]
+        if len(cp) == 0:
+            continue
+        (cx0, cy0), (cx1, cy1) = cp.min(axis=0), cp.max(axis=0)
+        ox, oy = max(2 * int(cx0) - pad, 0), max(2 * int(cy0) - pad, 0)
+        ex, ey = min(2 * int(cx1) + pad + 1, width), min(2 * int(cy1) + pad + 1, height)
+        crop_hsv = cv2.cvtColor(np.ascontiguousarray(img[oy:ey, ox:ex, :3]), cv2.COLOR_RGB2HSV)
+        sat = cv2.inRange(crop_hsv, sat_lo, sat_hi)
+        nzc = cv2.findNonZero(sat)
+        if nzc is None:
+            continue
+        pts = nzc.reshape(-1, 2)
+        p = pts[_hue_distance(crop_hsv[pts[:, 1], pts[:, 0], 0].astype(np.int16), hue_i) <= hue_tolerance]
         if len(p) < min_area:
             continue
         x0, y0 = p.min(axis=0)
         x1, y1 = p.max(axis=0)
         sub = np.zeros((y1 - y0 + 1, x1 - x0 + 1), np.uint8)
-        sub[p[:, 1] - y0, p[:, 0] - x0] = 255
+        sub[p[:, 1] - y0, p[:, 0] - x0] = 1
         count, labels, stats, centroids = cv2.connectedComponentsWithStats(sub, connectivity=8)
         if count < 2:
             continue
@@ -112,21 +128,33 @@ def detect_markers(
             continue
         centre = (centroids[k, 0] + x0, centroids[k, 1] + y0)
         if fit_partial:
-            centre = _partial_blob_centre(labels == k, x0, y0, sat, width, height, contact_radius, centre)
+            borders = (ox == 0, oy == 0, ex == width, ey == height)
+            blob = (labels == k).astype(np.uint8)
+            centre = _partial_blob_centre(blob, int(x0), int(y0), sat, borders, contact_radius, centre)
             if centre is None:
                 continue
-        pixels[i] = centre
+        pixels[i] = (centre[0] + ox, centre[1] + oy)
         found[i] = True
     return pixels, found
+
+
+def _hue_distance(hue, h0):
+    """Circular distance in OpenCV hue units (period 180)."""
+    return np.abs((hue - h0 + 90) % 180 - 90)
 
 
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
-def _partial_blob_centre(comp, x0, y0, sat, width, height, r, centroid):
-    """Centroid if the blob is whole; circle fit on its free outline if cut/touching; None if too little is free."""
+def _partial_blob_centre(comp, x0, y0, sat, borders, r, centroid):
+    """Centroid if the blob is whole; circle fit on its free outline if cut/touching; None if too little is free.
+
+    comp: 0/1 blob mask whose pixel (0, 0) is at (x0, y0) in `sat`, the crop's saturated mask;
+    borders: whether the crop's left, top, right, bottom edges are image borders.
+    """
+    height, width = sat.shape
     h, w = comp.shape
-    # Padded window around the blob, clipped to the image.
+    # Padded window around the blob, clipped to the crop.
     ax0, ay0 = max(x0 - r - 1, 0), max(y0 - r - 1, 0)
     ax1, ay1 = min(x0 + w + r + 1, width), min(y0 + h + r + 1, height)
     blob = np.zeros((ay1 - ay0, ax1 - ax0), np.uint8)
@@ -134,16 +162,16 @@ def _partial_blob_centre(comp, x0, y0, sat, width, height, r, centroid):
     edge = blob & ~cv2.erode(blob, _CROSS)  # 4-connected inner outline (0/1)
     # Outline pixels on the image border: the blob continues outside the image.
     on_border = np.zeros_like(edge)
-    if ax0 == 0 and x0 == 0:
+    if borders[0] and x0 == 0:
         on_border[:, 0] = 1
-    if ay0 == 0 and y0 == 0:
+    if borders[1] and y0 == 0:
         on_border[0, :] = 1
-    if ax1 == width and x0 + w == width:
+    if borders[2] and x0 + w == width:
         on_border[:, -1] = 1
-    if ay1 == height and y0 + h == height:
+    if borders[3] and y0 + h == height:
         on_border[-1, :] = 1
     other = (sat[ay0:ay1, ax0:ax1] > 0).astype(np.uint8) & (1 - blob)
-    near_other = cv2.dilate(other, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1)))
+    near_other = cv2.dilate(other, _disc(r))
     bad = edge & (on_border | near_other)
     if not bad.any():
         return centroid
@@ -164,3 +192,12 @@ def _partial_blob_centre(comp, x0, y0, sat, width, height, r, centroid):
     if gaps.max() > np.pi:
         return None
     return (cu, cv)
+
+
+_DISCS: dict[int, np.ndarray] = {}
+
+
+def _disc(r):
+    if r not in _DISCS:
+        _DISCS[r] = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return _DISCS[r]
