@@ -60,8 +60,8 @@ Q_LOWER = -Q_UPPER
 V_LIMIT = np.deg2rad([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0])
 EFFORT_LIMIT = np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0])
 
-# A well-conditioned configuration (elbow and wrist bent, camera looking forward along world +x),
-# used as the default initial state and as an IK seed.
+# Elbow and wrist bent, camera 0.70 m in front of the base at 0.43 m height looking along
+# world +x: the station's default state (at rest, q_d = q) and the first IK seed.
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.75, 0.0, -0.8, 0.0])
 
 # Computed-torque gains: error dynamics e'' + kd e' + kp e = 0 with natural frequency
@@ -164,6 +164,7 @@ def add_iiwa_station(
             f"iiwa's {NUM_JOINTS} to be the only ones (weld scene objects)"
         )
     camera_frame = plant.GetFrameByName(CAMERA_FRAME_NAME, model)
+    plant.SetDefaultPositions(model, Q_HOME)
 
     # The controller gets its own robot-only plant: the scene's plant may hold more bodies.
     control_plant = make_iiwa_plant()
@@ -177,6 +178,7 @@ def add_iiwa_station(
     # One input feeding both the integrator (q_d) and the desired velocity (v_d).
     command = builder.AddNamedSystem("iiwa_joint_velocity_command", PassThrough(NUM_JOINTS))
     integrator = builder.AddNamedSystem("iiwa_q_desired", Integrator(NUM_JOINTS))
+    integrator.set_default_integral_value(Q_HOME)
     mux = builder.AddNamedSystem("iiwa_desired_state", Multiplexer([NUM_JOINTS, NUM_JOINTS]))
     builder.Connect(command.get_output_port(), integrator.get_input_port())
     builder.Connect(integrator.get_output_port(), mux.get_input_port(0))

@@ -38,6 +38,7 @@ class _Command:
     def __init__(self, nv: int):
         self.v = np.zeros(nv)
         self.scale = np.zeros(1)
+        self.V_wv = np.zeros(6)  # scratch: the twist reordered to Drake's [w; v]
 
     def __deepcopy__(self, memo):
         clone = _Command(self.v.size)
@@ -60,7 +61,8 @@ class TwistToJoints(LeafSystem):
     The solve is ``DoDifferentialInverseKinematics`` with the camera Jacobian, time step
     ``period``, joint position and velocity limits. If a limit binds DiffIK shrinks the twist,
     keeping its direction: ``twist_scale`` is the achieved fraction alpha (J q_dot = alpha V_C),
-    1 when nothing binds. Any status other than success gives zero velocity and scale 0.
+    1 when nothing binds. Any status other than success (no solution, or "stuck": alpha below
+    the parameters' 0.01) gives zero velocity and scale 0.
 
     ``plant`` must have the robot's joints as its only degrees of freedom (nq == nv).
     """
@@ -88,13 +90,11 @@ class TwistToJoints(LeafSystem):
         q_lower = plant.GetPositionLowerLimits() if q_lower is None else np.asarray(q_lower, float)
         q_upper = plant.GetPositionUpperLimits() if q_upper is None else np.asarray(q_upper, float)
         v_limit = plant.GetVelocityUpperLimits() if v_limit is None else np.asarray(v_limit, float)
-        self._q_lower, self._q_upper, self._v_limit = q_lower, q_upper, v_limit
         params = DifferentialInverseKinematicsParameters(nq, nv)
         params.set_time_step(self._period)
         params.set_joint_position_limits((q_lower, q_upper))
         params.set_joint_velocity_limits((-v_limit, v_limit))
         self._params = params
-        self._V_wv = np.zeros(6)  # twist reordered to Drake's [w; v]
         self._zero3 = np.zeros(3)
 
         self._V_C = self.DeclareVectorInputPort("V_C", 6)
@@ -164,11 +164,10 @@ class TwistToJoints(LeafSystem):
         kin = self._kinematics.Eval(context)
         x = context.get_discrete_state(self._xd_index).value()
         V = self._V_C.Eval(context)
-        V_wv = self._V_wv
-        V_wv[:3] = V[3:]
-        V_wv[3:] = V[:3]
+        cmd.V_wv[:3] = V[3:]
+        cmd.V_wv[3:] = V[:3]
         result = DoDifferentialInverseKinematics(
-            x[: self._nv], x[self._nv :], V_wv, kin.J_wv, self._params
+            x[: self._nv], x[self._nv :], cmd.V_wv, kin.J_wv, self._params
         )
         if result.status != DifferentialInverseKinematicsStatus.kSolutionFound:
             cmd.v[:] = 0.0
