@@ -169,6 +169,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     if stop["status"] is not None:
         status, message = stop["status"], stop["message"]
     metrics = compute_run_metrics(task, config, log)
+    metrics.update(stability_metrics(stability_of(task, config, log)))  # SPEC §5/§6, issue 4
     if status is None:
         status = "converged" if metrics["converged"] else "timeout"
     result = Result(task=task.name, method=config.method, robot=config.robot, status=status, metrics=metrics,
@@ -204,3 +205,26 @@ def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
                       joint_positions=log.joint_positions)
     return compute_metrics(traj, task.X_WC_desired[:3, 3], task.X_WC_desired[:3, :3], pixels_desired,
                            task.intrinsics, scale=task.scale)
+
+
+# --- Stability along the run (issue 4): the truth from the task, the estimates from what the controller logged.
+
+def stability_of(task: Task, config: RunConfig, log: RunLog):
+    """drakevs.core.stability.StabilityAnalysis of a logged run (SPEC §6)."""
+    from drakevs.core.stability import analyse_trajectory
+    from drakevs.loop import desired_features
+
+    xy_des, Z_des = desired_features(task, config)
+    p, R = poses_from_vectors(log.X_CdesC_estimate)
+    X_CdesC = np.zeros((log.n_steps, 4, 4))
+    X_CdesC[:, :3, :3], X_CdesC[:, :3, 3], X_CdesC[:, 3, 3] = R, p, 1.0
+    est = config.estimation
+    return analyse_trajectory(
+        log.t, log.p_WC, log.R_WC, task.points_W, task.X_WC_desired, task.intrinsics, log.features,
+        log.depth_estimates, X_CdesC, log.row_weights, log.V_C, xy_des, Z_des, config.interaction,
+        task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px))
+
+
+def stability_metrics(analysis) -> dict:
+    from drakevs.core.stability import metrics_from
+    return metrics_from(analysis)
