@@ -8,6 +8,7 @@ rendered image then follows u = fx·X/Z + cx with pixel (0, 0) centred at u = 0,
 from __future__ import annotations
 
 import numpy as np
+from pydrake.common import MemoryFile
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
     Box,
@@ -19,8 +20,10 @@ from pydrake.geometry import (
     GeometryFrame,
     GeometryInstance,
     IllustrationProperties,
+    InMemoryMesh,
     LightParameter,
     MakeRenderEngineVtk,
+    Mesh,
     PerceptionProperties,
     RenderCameraCore,
     RenderEngineVtkParams,
@@ -91,6 +94,40 @@ def _illustration(rgba) -> IllustrationProperties:
     return props
 
 
+def uv_sphere_obj(radius: float, n_lon: int = 24, n_lat: int = 16) -> str:
+    """OBJ text of a UV sphere with smooth normals (n_lon meridians, n_lat bands)."""
+    verts = [(0.0, 0.0, 1.0)]
+    for i in range(1, n_lat):
+        th = np.pi * i / n_lat
+        for j in range(n_lon):
+            ph = 2.0 * np.pi * j / n_lon
+            verts.append((np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)))
+    verts.append((0.0, 0.0, -1.0))
+
+    def ring(i, j):  # 1-based OBJ index of vertex j on latitude ring i (1..n_lat-1)
+        return 2 + (i - 1) * n_lon + j % n_lon
+
+    last = len(verts)
+    faces = [(1, ring(1, j), ring(1, j + 1)) for j in range(n_lon)]
+    for i in range(1, n_lat - 1):
+        for j in range(n_lon):
+            a, b, c, d = ring(i, j), ring(i + 1, j), ring(i + 1, j + 1), ring(i, j + 1)
+            faces += [(a, b, c), (a, c, d)]
+    faces += [(ring(n_lat - 1, j), last, ring(n_lat - 1, j + 1)) for j in range(n_lon)]
+    lines = [f"v {radius * x:.7f} {radius * y:.7f} {radius * z:.7f}" for x, y, z in verts]
+    lines += [f"vn {x:.7f} {y:.7f} {z:.7f}" for x, y, z in verts]
+    lines += [f"f {a}//{a} {b}//{b} {c}//{c}" for a, b, c in faces]
+    return "\n".join(lines) + "\n"
+
+
+def _perception_sphere(radius, resolution):
+    if resolution is None:
+        return Sphere(float(radius))
+    n_lon, n_lat = resolution
+    text = uv_sphere_obj(float(radius), int(n_lon), int(n_lat))
+    return Mesh(InMemoryMesh(mesh_file=MemoryFile(text, ".obj", f"marker_sphere_{n_lon}x{n_lat}.obj")))
+
+
 def add_marker_object(
     scene_graph,
     source_id,
@@ -104,6 +141,7 @@ def add_marker_object(
     plate_size=(0.7, 0.7, 0.01),
     name: str = "marker_object",
     first_label: int = 1,
+    perception_sphere_resolution=(24, 16),
 ):
     """Register the object as anchored geometry: one coloured sphere per object point and a grey plate.
 
@@ -112,7 +150,11 @@ def add_marker_object(
     centred 0.15 m along +z_O, i.e. behind every seed point as seen from the seed cameras) is only a neutral
     backdrop; pass plate=False for floating spheres. Every geometry gets illustration (Meshcat) and
     perception (RgbdSensor) roles; sphere i has render label first_label + i.
-    Returns (sphere GeometryIds list, plate GeometryId or None).
+    Rendering speed: Drake's own Sphere is finely tessellated and costs ~2 ms per sphere per frame in the
+    software renderer; the camera therefore sees a 24 x 16 UV-sphere mesh of the same radius (same centroid
+    accuracy, measured) while Meshcat gets the exact Sphere: two geometries per marker.
+    perception_sphere_resolution=None renders Drake's Sphere instead.
+    Returns (list of per-marker (illustration id, perception id), plate GeometryId or None).
     """
     X_WO = as_rigid_transform(X_WO)
     pts = np.asarray(object_points_O, dtype=float).reshape(-1, 3)
@@ -123,11 +165,17 @@ def add_marker_object(
     sphere_ids = []
     for i, (p, c) in enumerate(zip(pts, colors)):
         rgba = c.rgba if isinstance(c, MarkerColor) else tuple(c) + (1.0,) * (4 - len(c))
-        inst = GeometryInstance(X_WO @ RigidTransform(p), Sphere(float(radius)), f"{name}::marker{i + 1}")
-        gid = scene_graph.RegisterAnchoredGeometry(source_id, inst)
-        scene_graph.AssignRole(source_id, gid, _illustration(rgba))
-        scene_graph.AssignRole(source_id, gid, _perception(rgba, first_label + i))
-        sphere_ids.append(gid)
+        X_WP = X_WO @ RigidTransform(p)
+        vis = scene_graph.RegisterAnchoredGeometry(
+            source_id, GeometryInstance(X_WP, Sphere(float(radius)), f"{name}::marker{i + 1}")
+        )
+        scene_graph.AssignRole(source_id, vis, _illustration(rgba))
+        seen = scene_graph.RegisterAnchoredGeometry(
+            source_id,
+            GeometryInstance(X_WP, _perception_sphere(radius, perception_sphere_resolution), f"{name}::marker{i + 1}_camera"),
+        )
+        scene_graph.AssignRole(source_id, seen, _perception(rgba, first_label + i))
+        sphere_ids.append((vis, seen))
     plate_id = None
     if plate:
         inst = GeometryInstance(X_WO @ RigidTransform(np.asarray(plate_center_O, float)), Box(*plate_size), f"{name}::plate")
