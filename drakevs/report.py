@@ -1,0 +1,265 @@
+"""The stability report of one run (SPEC §6): report.md, a self-contained report.html and stability.json."""
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from drakevs.core.stability import StabilityAnalysis  # noqa: E402
+
+
+def make_report(task, config, out_dir) -> tuple:
+    """Run `task` with `config`, analyse it and write the report (plus the run's log.csv and result.json)."""
+    from drakevs.runner import run, stability_of
+
+    result = run(task, config)
+    analysis = stability_of(task, config, result.log)
+    out_dir = Path(out_dir)
+    result.write(out_dir)
+    write_stability_report(result, analysis, out_dir, config=config)
+    return result, analysis
+
+
+def report_main(args) -> int:
+    """CLI entry: args has task, method, robot, out and the estimation/interaction options of `drakevs run`."""
+    from drakevs.cli import _task, config_from_args  # the lead's CLI owns argument parsing
+
+    make_report(_task(args.task), config_from_args(args), args.out)
+    return 0
+
+
+# ---------------------------------------------------------------- writer
+
+def write_stability_report(result, analysis: StabilityAnalysis, out_dir, config=None) -> dict:
+    """Write report.md, report.html (figures embedded as base64 PNG) and stability.json into out_dir.
+
+    Returns the paths written.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    s = analysis.summary
+    figures = {name: _png(fig) for name, fig in _figures(result, analysis).items()}
+
+    payload = {"task": result.task, "method": result.method, "robot": result.robot, "status": result.status,
+               "config": _config_dict(config), "summary": _clean(s),
+               "per_step": {k: _clean(np.asarray(v).tolist()) for k, v in analysis.per_step().items()},
+               "eig_6x6": _clean(analysis.eig_6x6.tolist())}
+    paths = {"json": out_dir / "stability.json", "md": out_dir / "report.md", "html": out_dir / "report.html"}
+    paths["json"].write_text(json.dumps(payload, indent=1) + "\n")
+
+    sections = _sections(result, analysis, config)
+    md = [f"# Stability report: {result.task}, {result.method} ({result.robot})", "", f"**Verdict.** {s['verdict']}",
+          ""]
+    for title, lines in sections:
+        md += [f"## {title}", ""] + lines + [""]
+    fig_dir = out_dir / "figures"
+    fig_dir.mkdir(exist_ok=True)
+    md += ["## Figures", ""]
+    for name, data in figures.items():
+        (fig_dir / f"{name}.png").write_bytes(data)
+        md += [f"![{name}](figures/{name}.png)", ""]
+    paths["md"].write_text("\n".join(md))
+
+    body = [f"<h1>Stability report: {html.escape(result.task)}, {html.escape(result.method)} "
+            f"({html.escape(result.robot)})</h1>", f"<p><b>Verdict.</b> {html.escape(s['verdict'])}</p>"]
+    for title, lines in sections:
+        body.append(f"<h2>{html.escape(title)}</h2>")
+        body.append(_md_lines_to_html(lines))
+    body.append("<h2>Figures</h2>")
+    for name, data in figures.items():
+        body.append(f'<figure><img alt="{name}" src="data:image/png;base64,{base64.b64encode(data).decode()}">'
+                    f"<figcaption>{name}</figcaption></figure>")
+    paths["html"].write_text("<!DOCTYPE html><html><head><meta charset='utf-8'><title>drakevs stability report"
+                             "</title><style>body{font-family:sans-serif;max-width:1000px;margin:auto}"
+                             "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 8px}"
+                             "img{max-width:100%}</style></head><body>" + "\n".join(body) + "</body></html>\n")
+    return paths
+
+
+def _sections(result, a: StabilityAnalysis, config):
+    s = a.summary
+    T = s["n_steps"]
+    out = []
+    run_lines = [f"- status: `{result.status}`; {T} control steps logged"]
+    if config is not None:
+        est = config.estimation
+        run_lines.append(f"- gain μ = {config.gain}, period {config.period} s, interaction `{config.interaction}`, "
+                         f"depth scale {est.depth_scale}, focal scale {est.focal_scale}, principal offset "
+                         f"{tuple(est.principal_offset_px)} px")
+    if result.message:
+        run_lines.append(f"- {result.message}")
+    out.append(("Run", run_lines))
+    if T == 0:
+        return out
+
+    cond = [f"- sym(Ĵ_h⁺ J_h) (6x6) positive definite at {100 * s['condition_holds_fraction']:.1f} % of steps.",
+            f"- smallest eigenvalue {_f(s['min_stability_eig'])} at t = {_f(s['min_stability_eig_time_s'])} s; "
+            f"largest {_f(s['max_stability_eig'])}."]
+    if s["condition_holds_everywhere"]:
+        cond.append("- It never fails along this run.")
+    else:
+        cond.append(f"- It fails at {s['failing_steps']} steps, first at t = {_f(s['first_failure_time_s'])} s, "
+                    f"by up to {_f(s['worst_violation'])} below zero.")
+        cond.append("- Failure intervals (s): " + ", ".join(f"[{_f(x)}, {_f(y)}]" for x, y in
+                                                             s["failure_intervals_s"][:20]))
+        deficient = int(np.count_nonzero(~a.holds & (a.rank < 6)))
+        if deficient:
+            cond.append(f"- {deficient} of the failing steps have rank(Ĵ_h) < 6 (too few rows: lost points).")
+    out.append(("Sufficient condition (SPEC §6)", cond))
+
+    rows = [f"- active rows: {s['min_active_rows']}–{s['max_active_rows']}; rank(Ĵ_h) ≥ {s['min_rank']} "
+            f"({s['rank_deficient_steps']} rank-deficient steps); largest condition number "
+            f"{_f(s['max_condition_number'])} at t = {_f(s['max_condition_number_time_s'])} s.",
+            f"- sym(J_h Ĵ_h⁺) over the active rows: eigenvalues in [{_f(s['min_rows_eig'])}, "
+            f"{_f(s['max_rows_eig'])}]; positive definite at {100 * s['rows_positive_definite_fraction']:.1f} % "
+            "of steps (the paper's Eq. 35 literally; impossible with more than 6 rows, rank ≤ 6)."]
+    out.append(("Rank and conditioning", rows))
+
+    lyap = [f"- L = ½‖Λê‖² from {_f(s['L_initial'])} to {_f(s['L_final'])} (with the true error: "
+            f"{_f(s['L_true_initial'])} to {_f(s['L_true_final'])})."]
+    if s.get("lyapunov_decrease_fraction") is not None:
+        lyap.append(f"- L_(k+1) < L_k at {100 * s['lyapunov_decrease_fraction']:.2f} % of steps "
+                    f"({s['lyapunov_increase_steps']} increases, first at t = "
+                    f"{_f(s['first_lyapunov_increase_time_s'])} s, largest relative increase "
+                    f"{_f(s['max_relative_lyapunov_increase'])}).")
+    out.append(("Lyapunov function", lyap))
+
+    wr = []
+    if not s["weights_time_varying"]:
+        wr.append("- The weights are constant along this run: the term êᵀΛ̇Λê is zero.")
+    else:
+        wr.append(f"- |êᵀΛ̇Λê| / |êᵀΛ²JV| per step: median {_f(s.get('weight_rate_ratio_median'))}, "
+                  f"95th percentile {_f(s.get('weight_rate_ratio_p95'))}, max {_f(s.get('weight_rate_ratio_max'))} "
+                  f"at t = {_f(s.get('weight_rate_ratio_max_time_s'))} s.")
+        wr.append(f"- Integrated over the run: ∫|êᵀΛ̇Λê| / ∫|êᵀΛ²JV| = {_f(s.get('weight_rate_integral_ratio'))}; "
+                  f"the neglected term dominates and raises L at "
+                  f"{100 * (s.get('weight_rate_dominant_fraction') or 0):.1f} % of steps.")
+    out.append(("Neglected weight-rate term (time-varying weights)", wr))
+    return out
+
+
+def _figures(result, a: StabilityAnalysis) -> dict:
+    figs = {}
+    t = a.t
+    if t.size == 0:
+        return figs
+    fails = ~a.holds
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for j in range(6):
+        ax.plot(t, a.eig_6x6[:, j], lw=1, label=f"eig {j + 1}")
+    ax.axhline(0, color="k", lw=0.8)
+    _shade(ax, t, fails)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("eig sym(Ĵ_h⁺ J_h)")
+    ax.set_title("6x6 sufficient condition (red: fails)")
+    ax.legend(fontsize=7, ncol=6)
+    figs["eigenvalues_6x6"] = fig
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    er = a.eig_rows
+    ax.plot(t, np.nanmin(er, axis=-1), label="min")
+    ax.plot(t, np.nanmax(er, axis=-1), label="max")
+    ax.axhline(0, color="k", lw=0.8)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("eig sym(J_h Ĵ_h⁺)")
+    ax.set_title("Eigenvalue range of the rows x rows matrix (active rows)")
+    ax.legend(fontsize=8)
+    figs["eigenvalues_rows"] = fig
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    L = np.where(a.L > 0, a.L, np.nan)
+    ax.semilogy(t, L, label="L = ½‖Λê‖²")
+    ax.semilogy(t, np.where(a.L_true > 0, a.L_true, np.nan), "--", lw=0.8, label="with the true error")
+    up = np.flatnonzero(~a.L_decreased) + 1
+    if up.size:
+        ax.semilogy(t[up], L[up], "r.", ms=3, label="L increased")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("L")
+    ax.set_title("Lyapunov function")
+    ax.legend(fontsize=8)
+    figs["lyapunov"] = fig
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    ax.semilogy(t, a.condition, label="cond(Ĵ_h)")
+    ax.set_xlabel("t (s)")
+    ax.set_title("Condition number of Ĵ_h")
+    figs["condition_number"] = fig
+
+    if np.any(np.isfinite(a.weight_rate_ratio) & (a.weight_rate_ratio > 0)):
+        fig, ax = plt.subplots(figsize=(8, 3.6))
+        ax.semilogy(t, np.abs(a.weight_rate_term), label="|êᵀΛ̇Λê| (neglected)")
+        ax.semilogy(t, np.abs(a.main_term), label="|êᵀΛ²JV| (kept)")
+        ax.set_xlabel("t (s)")
+        ax.set_title("Terms of dL/dt")
+        ax.legend(fontsize=8)
+        figs["weight_rate_term"] = fig
+    return figs
+
+
+def _shade(ax, t, mask):
+    for t0, t1 in _runs(t, mask):
+        ax.axvspan(t0, t1, color="red", alpha=0.2, lw=0)
+
+
+def _runs(t, mask):
+    m = np.concatenate([[False], mask, [False]]).astype(int)
+    d = np.diff(m)
+    dt = t[1] - t[0] if t.size > 1 else 0.0
+    return [(t[a], t[b - 1] + dt) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
+
+
+def _png(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.tight_layout()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _md_lines_to_html(lines) -> str:
+    items = "".join(f"<li>{html.escape(line[2:] if line.startswith('- ') else line).replace('`', '')}</li>"
+                    for line in lines)
+    return f"<ul>{items}</ul>"
+
+
+def _f(x) -> str:
+    if x is None:
+        return "n/a"
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    return f"{x:.4g}" if isinstance(x, float) else str(x)
+
+
+def _clean(v):
+    """JSON cannot hold NaN/inf: they become null."""
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (float, np.floating)):
+        return float(v) if math.isfinite(v) else None
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+def _config_dict(config):
+    if config is None:
+        return None
+    est = config.estimation
+    return {"method": config.method, "robot": config.robot, "gain": config.gain, "period": config.period,
+            "duration": config.duration, "interaction": config.interaction,
+            "depth_scale": est.depth_scale, "focal_scale": est.focal_scale,
+            "principal_offset_px": list(est.principal_offset_px)}
