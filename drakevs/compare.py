@@ -30,8 +30,8 @@ def compare(task: Task, configs: list[RunConfig], out_dir: Path, progress: bool 
     plots.camera_paths(results, out_dir / "camera_path.png", f"{task.name}: camera path")
     plots.weights_over_time(results, out_dir / "weights.png", f"{task.name}: weights λ1, λ2")
     if results[0][0].log.joint_positions is not None:
-        from drakevs.robots.iiwa import JOINT_LOWER, JOINT_UPPER
-        plots.joint_positions(results, out_dir / "joints.png", JOINT_LOWER, JOINT_UPPER,
+        from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
+        plots.joint_positions(results, out_dir / "joints.png", Q_LOWER, Q_UPPER,
                               f"{task.name}: joint positions")
     write_metrics_table([r for r, _ in results], out_dir)
     return [r for r, _ in results]

@@ -160,8 +160,8 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     simulator.Initialize()
     status, message = None, ""
     try:
-        # One sample more than the steps: the sink at t_k records the state of step k-1 (see collect_log).
-        simulator.AdvanceTo(n_steps * period + 1e-9)
+        # One sample more than the steps: the held twist of the last step is logged at the next instant.
+        simulator.AdvanceTo(n_steps * period)
     except RuntimeError as err:
         status, message = "error", str(err).splitlines()[0]
     log = collect_log(loop, context)
@@ -184,19 +184,29 @@ def _port_context(loop: ClosedLoop, port, root_context):
     return port.get_system().GetMyContextFromRoot(root_context)
 
 
+# Controller states: the sink at t_k holds the value computed at t_k-1 (sinks publish before the updates at t_k).
+HELD_SIGNALS = ("V_C", "error_norm", "twist_scale")
+
+
 def collect_log(loop: ClosedLoop, context) -> RunLog:
-    """Read the log sinks. Sinks publish after the updates of the *previous* instant, so sample k+1 holds step k."""
-    data = {name: sink.FindLog(context).data().T[1:] for name, sink in loop.loggers.items()}
+    """Read the log sinks into one row per control step (SPEC §7).
+
+    Sinks publish at t_k before that instant's updates: signals computed from the plant (pose, pixels,
+    features, weights) are step k's, the controller's held states are step k-1's, so those shift by one.
+    """
+    raw = {name: sink.FindLog(context).data().T for name, sink in loop.loggers.items()}
+    data = {k: (v[1:] if k in HELD_SIGNALS else v) for k, v in raw.items()}
     steps = min(d.shape[0] for d in data.values())
     data = {k: v[:steps] for k, v in data.items()}
     n = loop.task.n_points
     p, R = poses_from_vectors(data["pose"])
+    extra = {"twist_scale": data["twist_scale"][:, 0]} if "twist_scale" in data else {}
     return RunLog(
         t=np.arange(steps) * loop.config.period, p_WC=p, R_WC=R, pixels=data["pixels"].reshape(steps, n, 2),
         V_C=data["V_C"], lambdas=data["lambdas"], error_norm=data["error_norm"][:, 0],
         features=data["features"].reshape(steps, n, 2), depth_estimates=data["depth_estimates"],
         visible=data["visible"] > 0.5, row_weights=data["row_weights"], X_CdesC_estimate=data["X_CdesC_estimate"],
-        joint_positions=data.get("joint_positions"))
+        joint_positions=data.get("joint_positions"), extra=extra)
 
 
 def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:

@@ -9,24 +9,29 @@ from drakevs.systems.ports import pose_value, to_rigid_transform
 
 
 class FreeFlyingCamera(LeafSystem):
-    """X_WC(t + h) = X_WC(t) · exp(h · V_C), V_C held over each control period.
+    """X_WC(t) = X_WC(t_k) · exp((t − t_k) · V_C) on [t_k, t_k+1), V_C held over each control period.
 
-    The pose advances in a periodic *unrestricted* update: Drake handles unrestricted updates before discrete
-    ones at the same instant, so the controller's discrete update at t_k sees the pose at t_k (no added delay).
+    The state is the pose at the last control instant t_k; the output is the exact pose at any time, so at
+    t_k+1 the controller (and the log) see X_WC(t_k+1) = X_WC(t_k)·exp(h·V_C), like a continuous plant.
     """
 
     def __init__(self, X_WC_initial: np.ndarray, period: float):
         super().__init__()
-        self._period = float(period)
         self._V = self.DeclareVectorInputPort("V_C", 6)
         self._pose = self.DeclareDiscreteState(np.asarray(X_WC_initial, dtype=float).ravel())
-        self.DeclareAbstractOutputPort("X_WC", pose_value, self._calc_X_WC, {self.xd_ticket()})
-        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._advance)
+        self._t_last = self.DeclareDiscreteState(1)
+        self.DeclareAbstractOutputPort("X_WC", pose_value, self._calc_X_WC,
+                                       {self.xd_ticket(), self.time_ticket(), self._V.ticket()})
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._advance)
 
-    def _advance(self, context, state):
+    def _pose_now(self, context) -> np.ndarray:
         X = context.get_discrete_state(self._pose).value().reshape(4, 4)
-        V = self._V.Eval(context)
-        state.get_mutable_discrete_state(self._pose).set_value((X @ exp_twist(V, self._period)).ravel())
+        dt = context.get_time() - context.get_discrete_state(self._t_last).value()[0]
+        return X if dt == 0.0 else X @ exp_twist(self._V.Eval(context), dt)
+
+    def _advance(self, context, discrete_state):
+        discrete_state.set_value(self._pose, self._pose_now(context).ravel())
+        discrete_state.set_value(self._t_last, [context.get_time()])
 
     def _calc_X_WC(self, context, value):
-        value.set_value(to_rigid_transform(context.get_discrete_state(self._pose).value().reshape(4, 4)))
+        value.set_value(to_rigid_transform(self._pose_now(context)))
