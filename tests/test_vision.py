@@ -123,12 +123,22 @@ def seed_detections(scene):
 # --- (1) centroid accuracy -----------------------------------------------------------------------------
 
 
-def test_rendered_image_shape_and_background(scene):
-    image = scene.render(pose_from_row(VIEWS["task1_initial"]))
+def test_rendered_image_shape_background_and_marker_colours(scene):
+    X_WC = pose_from_row(VIEWS["task1_initial"])
+    image = scene.render(X_WC)
     assert image.shape == (H, W, 4) and image.dtype == np.uint8
+    hsv = cv2.cvtColor(np.ascontiguousarray(image[..., :3]), cv2.COLOR_RGB2HSV)
     # A corner sees only the background: low saturation, so never a marker.
-    hsv = cv2.cvtColor(np.ascontiguousarray(image[:5, :5, :3]), cv2.COLOR_RGB2HSV)
-    assert hsv[..., 1].max() < 100
+    assert hsv[:5, :5, 1].max() < 100
+    # The light makes each sphere's core the full, saturated colour (a 5x5 patch at its projected centre;
+    # P3 is skipped: P5 covers part of it in this view).
+    truth, _ = project(X_WC, X_WO, POINTS_O)
+    for i, (u, v) in enumerate(np.round(truth).astype(int)):
+        if i == 2:
+            continue
+        patch = image[v - 2 : v + 3, u - 2 : u + 3, :3].reshape(-1, 3).astype(int)
+        expected = np.array(default_colors(6)[i].rgb) * 255
+        assert np.abs(patch - expected).max() <= 40, (i, patch.min(axis=0), patch.max(axis=0))
 
 
 def test_centroids_match_analytic_projection(seed_detections):
@@ -165,7 +175,10 @@ def test_camera_on_plant_body_matches_free_camera(seed_detections):
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
     body = plant.AddRigidBody("camera_mount", SpatialInertia.SolidSphereWithMass(0.1, 0.05))
     plant.Finalize()
-    render.add_marker_object(scene_graph, scene_graph.RegisterSource("seed_object"), X_WO, POINTS_O, default_colors(6), RADIUS)
+    # With the grey backdrop plate this time: it must not disturb the detection.
+    render.add_marker_object(
+        scene_graph, scene_graph.RegisterSource("seed_object"), X_WO, POINTS_O, default_colors(6), RADIUS, plate=True
+    )
     X_BC = np.eye(4)
     X_BC[:3, :3] = _rz(0.4)
     X_BC[:3, 3] = (0.05, -0.1, 0.08)
@@ -177,7 +190,8 @@ def test_camera_on_plant_body_matches_free_camera(seed_detections):
     image = color_port.Eval(sensor.GetMyContextFromRoot(ctx)).data
     pixels, found = detect_markers(image, default_colors(6))
     assert found.all() and found_free.all()
-    assert np.abs(pixels - pixels_free).max() < 0.05
+    # Not bit-identical: VTK anti-aliases the sphere outlines against the grey plate instead of the sky.
+    assert np.abs(pixels - pixels_free).max() < 0.25
     assert np.linalg.norm(pixels - truth, axis=1).max() < 0.5
 
 

@@ -136,19 +136,19 @@ def add_marker_object(
     colors=None,
     radius: float = DEFAULT_MARKER_RADIUS,
     *,
-    plate: bool = True,
+    plate: bool = False,
     plate_center_O=(0.0, 0.0, 0.15),
     plate_size=(0.7, 0.7, 0.01),
     name: str = "marker_object",
     first_label: int = 1,
     perception_sphere_resolution=(24, 16),
 ):
-    """Register the object as anchored geometry: one coloured sphere per object point and a grey plate.
+    """Register the object as anchored geometry: one coloured sphere per object point (and optionally a grey plate).
 
     X_WO: object pose in world (RigidTransform or 4x4). object_points_O: (N, 3) sphere centres in O (m).
     colors: N MarkerColor (default: the first N of MARKER_COLORS). The plate (default: 0.7 x 0.7 x 0.01 m,
     centred 0.15 m along +z_O, i.e. behind every seed point as seen from the seed cameras) is only a neutral
-    backdrop; pass plate=False for floating spheres. Every geometry gets illustration (Meshcat) and
+    backdrop, off by default: its ~0.5 m² of lit fragments costs ~5-10 ms per frame in the software renderer. Every geometry gets illustration (Meshcat) and
     perception (RgbdSensor) roles; sphere i has render label first_label + i.
     Rendering speed: Drake's own Sphere is finely tessellated and costs ~2 ms per sphere per frame in the
     software renderer; the camera therefore sees a 24 x 16 UV-sphere mesh of the same radius (same centroid
