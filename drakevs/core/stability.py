@@ -105,10 +105,7 @@ def analyse_stacks(t: np.ndarray, e_hat: np.ndarray, J_hat: np.ndarray, J_true: 
     e_hat = np.where(active, e_hat, 0.0)
     e_true = e_hat if e_true is None else np.where(active, e_true, 0.0)
     Jh_hat = _weighted(J_hat, w, active)
-    Jh_true = _weighted(J_true, w, active)
-
-    pinv = np.linalg.pinv(Jh_hat, rcond=RANK_RCOND) if T else np.zeros((0, 6, M))
-    P6 = pinv @ Jh_true
+    P6, P_rows = closed_loop_matrices(Jh_hat, _weighted(J_true, w, active))
     eig6 = np.linalg.eigvalsh(_sym(P6)) if T else np.zeros((0, 6))
     min_eig = eig6[:, 0] if T else np.zeros(0)
 
@@ -118,7 +115,7 @@ def analyse_stacks(t: np.ndarray, e_hat: np.ndarray, J_hat: np.ndarray, J_true: 
     with np.errstate(divide="ignore", invalid="ignore"):
         condition = np.where(s[:, -1] > 0, s[:, 0] / s[:, -1], np.inf) if T else np.zeros(0)
 
-    eig_rows = _active_row_eigs(Jh_true @ pinv, active)
+    eig_rows = _active_row_eigs(P_rows, active)
 
     we = w * e_hat
     L = 0.5 * np.sum(we * we, axis=-1)
@@ -142,6 +139,12 @@ def analyse_stacks(t: np.ndarray, e_hat: np.ndarray, J_hat: np.ndarray, J_true: 
                           weight_rate_ratio=ratio)
     a.summary = summarise(a)
     return a
+
+
+def closed_loop_matrices(Jh_hat: np.ndarray, Jh_true: np.ndarray):
+    """(Ĵ_h⁺ J_h (..., 6, 6), J_h Ĵ_h⁺ (..., M, M)) from the weighted stacks (..., M, 6); zero rows drop out."""
+    pinv = np.linalg.pinv(Jh_hat, rcond=RANK_RCOND)
+    return pinv @ Jh_true, Jh_true @ pinv
 
 
 def _zero_inactive(J, active):
