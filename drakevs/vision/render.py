@@ -7,6 +7,8 @@ rendered image then follows u = fx·X/Z + cx with pixel (0, 0) centred at u = 0,
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from pydrake.common import MemoryFile
 from pydrake.common.value import AbstractValue
@@ -94,6 +96,7 @@ def _illustration(rgba) -> IllustrationProperties:
     return props
 
 
+@functools.lru_cache(maxsize=16)
 def uv_sphere_obj(radius: float, n_lon: int = 24, n_lat: int = 16) -> str:
     """OBJ text of a UV sphere with smooth normals (n_lon meridians, n_lat bands)."""
     verts = [(0.0, 0.0, 1.0)]
@@ -148,8 +151,9 @@ def add_marker_object(
     X_WO: object pose in world (RigidTransform or 4x4). object_points_O: (N, 3) sphere centres in O (m).
     colors: N MarkerColor (default: the first N of MARKER_COLORS). The plate (default: 0.7 x 0.7 x 0.01 m,
     centred 0.15 m along +z_O, i.e. behind every seed point as seen from the seed cameras) is only a neutral
-    backdrop, off by default: its ~0.5 m² of lit fragments costs ~5-10 ms per frame in the software renderer. Every geometry gets illustration (Meshcat) and
-    perception (RgbdSensor) roles; sphere i has render label first_label + i.
+    backdrop, off by default: its ~0.5 m² of lit fragments costs ~5-10 ms per frame in the software
+    renderer. Every geometry gets illustration (Meshcat) and/or perception (RgbdSensor) roles; marker i
+    has render label first_label + i.
     Rendering speed: Drake's own Sphere is finely tessellated and costs ~2 ms per sphere per frame in the
     software renderer; the camera therefore sees a 24 x 16 UV-sphere mesh of the same radius (same centroid
     accuracy, measured) while Meshcat gets the exact Sphere: two geometries per marker.
