@@ -2,7 +2,8 @@
 
 Plain script: python3 tests/benchmarks/bench_render.py [--frames 100]
 The camera moves every frame (a small orbit around the task-1 initial pose), so every render is a real
-render and not a cache hit. The budget for the 30 Hz closed loop is 33 ms per frame on one core.
+render and not a cache hit. The budget for the 30 Hz closed loop is 33 ms per frame on one core: run with LP_NUM_THREADS=1 to keep
+Mesa's software rasteriser (llvmpipe, used by RenderEngineVtk headless) on one thread.
 """
 
 import argparse
@@ -56,14 +57,16 @@ def main():
     src_ctx.get_mutable_abstract_state(0).set_value(pose(0))
     port.Eval(sensor_ctx)  # first render builds the VTK pipeline (~1 s): not timed
 
-    t_render, t_detect, t_pnp, t_detect_warm = [], [], [], []
+    t_render, t_detect, t_pnp, t_detect_warm, c_render = [], [], [], [], []
     X_prev = None
     n_ok = 0
     for k in range(1, args.frames + 1):
         src_ctx.get_mutable_abstract_state(0).set_value(pose(k))
+        c0 = time.process_time()
         t0 = time.perf_counter()
         image = port.Eval(sensor_ctx).data
         t1 = time.perf_counter()
+        c_render.append(time.process_time() - c0)  # CPU of all threads: Mesa's llvmpipe may use several
         pixels, found = detect_markers(image, colors)
         t2 = time.perf_counter()
         X_CO, ok = estimate_pose(pixels, found, POINTS_O, K, X_prev)
@@ -83,6 +86,7 @@ def main():
 
     print(f"{args.frames} frames 640x480, PnP ok in {n_ok}")
     stat("render", t_render)
+    stat("render CPU (all threads)", c_render)
     stat("detect", t_detect)
     stat("detect (same image again)", t_detect_warm)
     stat("pnp", t_pnp)
