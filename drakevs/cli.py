@@ -58,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_run_options(p)
     p.add_argument("--out", type=Path, help="write log.csv and result.json here")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    p.add_argument("--meshcat", action="store_true", help="replay the run in Meshcat on localhost (Ctrl-C ends)")
+    p.add_argument("--html", type=Path, metavar="FILE", help="write a self-contained 3D replay page of the run")
 
     p = sub.add_parser("compare", help="every method on one task: figures and metrics table")
     _add_run_options(p, method=False)
@@ -67,6 +69,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("report", help="stability report of one run")
     _add_run_options(p)
     p.add_argument("--out", type=Path, required=True)
+
+    p = sub.add_parser("diagram", help="the closed loop's block diagram as .dot and .svg")
+    _add_run_options(p)
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--max-depth", type=int, default=1, help="levels of nested diagrams to expand (default 1)")
+    p.add_argument("--loggers", action="store_true", help="also draw the log sinks")
 
     p = sub.add_parser("demo", help="the main job: both seed tasks, every method, figures, tables")
     p.add_argument("--out", type=Path, default=Path("drakevs-results"))
@@ -94,9 +102,16 @@ def cmd_run(args) -> int:
     from drakevs.runner import run
     config = config_from_args(args)
     task = _task(args.task)
-    result = run(task, config)
+    if args.meshcat:
+        from drakevs.replay import serve_live
+        result, _ = serve_live(task, lambda: run(task, config))
+    else:
+        result = run(task, config)
     if args.out:
         result.write(args.out)
+    if args.html:
+        from drakevs.replay import write_replay_html
+        write_replay_html(task, result, args.html)
     if args.json:
         print(json.dumps(result.to_json()))
     else:
@@ -126,13 +141,22 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_diagram(args) -> int:
+    from drakevs.diagrams import write_diagram
+    dot_path, svg_path = write_diagram(_task(args.task), config_from_args(args), args.out,
+                                       max_depth=args.max_depth, loggers=args.loggers)
+    print(f"diagram written to {dot_path} and {svg_path}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from drakevs.compare import demo
     demo(args.out, robot=args.robot)
     return 0
 
 
-COMMANDS = {"run": cmd_run, "compare": cmd_compare, "report": cmd_report, "demo": cmd_demo}
+COMMANDS = {"run": cmd_run, "compare": cmd_compare, "report": cmd_report, "diagram": cmd_diagram,
+            "demo": cmd_demo}
 
 
 def main(argv=None) -> int:
