@@ -35,6 +35,53 @@ class Estimation:
 
 
 @dataclass(frozen=True)
+class Faults:
+    """Faults injected into a run (issue 8), all off by default; every random draw derives from `seed`.
+
+    pixel_noise_px: σ of Gaussian noise on every measured pixel. latency_steps: the twist reaches the robot this
+    many control periods late. occlusions: ((point, t0, t1), ...), point 0-based, hidden for t0 <= t < t1.
+    hand_eye: pose row (Tx, Ty, Tz, R, P, Y) of the modelled camera frame in the true one (the mount error); the
+    twist is executed in the modelled frame. nan_from_s: from this time on point 1's pixel is NaN (a corrupted
+    measurement), to check that a run stops as `diverged`.
+    """
+
+    pixel_noise_px: float = 0.0
+    latency_steps: int = 0
+    occlusions: tuple = ()
+    hand_eye: tuple = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    nan_from_s: float | None = None
+    seed: int = 0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.pixel_noise_px) and self.pixel_noise_px >= 0):
+            raise ValueError(f"faults: pixel_noise_px must be a non-negative finite number, got {self.pixel_noise_px}")
+        if isinstance(self.latency_steps, bool) or int(self.latency_steps) != self.latency_steps \
+                or self.latency_steps < 0:
+            raise ValueError(f"faults: latency_steps must be a non-negative integer, got {self.latency_steps}")
+        object.__setattr__(self, "latency_steps", int(self.latency_steps))
+        occlusions = []
+        for occ in self.occlusions:
+            if len(occ) != 3:
+                raise ValueError(f"faults: an occlusion is (point, t0, t1), got {occ!r}")
+            point, t0, t1 = occ
+            if isinstance(point, bool) or int(point) != point or point < 0:
+                raise ValueError(f"faults: occluded point must be a non-negative index, got {point!r}")
+            if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
+                raise ValueError(f"faults: occlusion interval must be finite with t0 < t1, got [{t0}, {t1}]")
+            occlusions.append((int(point), float(t0), float(t1)))
+        object.__setattr__(self, "occlusions", tuple(occlusions))
+        hand_eye = tuple(float(x) for x in self.hand_eye)
+        if len(hand_eye) != 6 or not np.all(np.isfinite(hand_eye)):
+            raise ValueError(f"faults: hand_eye must be 6 finite numbers (Tx, Ty, Tz, R, P, Y), got {self.hand_eye}")
+        object.__setattr__(self, "hand_eye", hand_eye)
+        if self.nan_from_s is not None and not np.isfinite(self.nan_from_s):
+            raise ValueError(f"faults: nan_from_s must be finite, got {self.nan_from_s}")
+        if isinstance(self.seed, bool) or int(self.seed) != self.seed:
+            raise ValueError(f"faults: seed must be an integer, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+
+
+@dataclass(frozen=True)
 class RunConfig:
     method: str = "hybrid"
     robot: str = "free"
@@ -47,9 +94,12 @@ class RunConfig:
     pose: str = "ground-truth"
     weights: WeightParams = field(default_factory=WeightParams)
     estimation: Estimation = field(default_factory=Estimation)
+    faults: Faults = field(default_factory=Faults)
 
     def __post_init__(self):
         get_method(self.method)
+        if not isinstance(self.faults, Faults):
+            raise ValueError(f"faults must be a drakevs.config.Faults, got {type(self.faults).__name__}")
         for name in ("gain", "period", "duration"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):

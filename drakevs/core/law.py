@@ -67,6 +67,7 @@ class WeightInputs:
     joint_positions: np.ndarray | None = None
     joint_lower: np.ndarray | None = None
     joint_upper: np.ndarray | None = None
+    visibility: np.ndarray | None = None  # per-point factor in [0, 1] (the border fade); None: 1 where visible
 
 
 def row_weights(method: Method, inputs: WeightInputs, intrinsics: Intrinsics, params: WeightParams,
@@ -98,7 +99,8 @@ def row_weights(method: Method, inputs: WeightInputs, intrinsics: Intrinsics, pa
             lam2 = joint_margin_weight(inputs.joint_positions, inputs.joint_lower, inputs.joint_upper, params)
 
     # Point rows.
-    vis2 = np.repeat(visible, 2, axis=-1).astype(float)
+    fade = visible.astype(float) if inputs.visibility is None else np.where(visible, inputs.visibility, 0.0)
+    vis2 = np.repeat(fade, 2, axis=-1)
     if method.points == "all":
         if method.point_weight == "kc2011":
             h = kc2011_weights(inputs.pixels, intrinsics, params).reshape(batch + (2 * n,))
@@ -110,7 +112,7 @@ def row_weights(method: Method, inputs: WeightInputs, intrinsics: Intrinsics, pa
         k = reference_point
         w[..., 2 * k:2 * k + 2] = vis2[..., 2 * k:2 * k + 2]
         if method.log_depth:
-            w[..., layout.log_depth.start + k] = visible[..., k]
+            w[..., layout.log_depth.start + k] = fade[..., k]
 
     # Pose rows.
     g_pose = ones if method.pose_weight == "one" else lam2
@@ -141,6 +143,11 @@ def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np
     active = w != 0
     Jw = np.where(active[..., None], J * w[..., None], 0.0)
     ew = np.where(active, e * w, 0.0)
+    finite = np.all(np.isfinite(Jw), axis=(-2, -1)) & np.all(np.isfinite(ew), axis=-1)
+    if not np.all(finite):  # a non-finite row in use: NaN twist (the run stops as diverged), not an SVD error
+        Jw = np.where(finite[..., None, None], Jw, 0.0)
+        ew = np.where(finite[..., None], ew, 0.0)
+        return np.where(finite[..., None], weighted_law(ew, Jw, np.ones(ew.shape), gain), np.nan)
     JwT = np.swapaxes(Jw, -1, -2)
     A = JwT @ Jw
     b = (JwT @ ew[..., None])[..., 0]

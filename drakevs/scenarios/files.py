@@ -14,7 +14,7 @@ from typing import Optional
 
 from pydrake.common.yaml import yaml_load, yaml_load_typed
 
-from drakevs.config import Estimation, RunConfig
+from drakevs.config import Estimation, Faults, RunConfig
 from drakevs.core.camera import Intrinsics
 from drakevs.core.se3 import pose_from_row
 from drakevs.core.weights import WeightParams
@@ -64,6 +64,18 @@ class EstimationFile:
 
 
 @dataclass
+class FaultsFile:
+    """drakevs.config.Faults, field for field; occlusions as [point, t0, t1] lists, point 0-based."""
+
+    pixel_noise_px: Optional[float] = None
+    latency_steps: Optional[int] = None
+    occlusions: Optional[list[list[float]]] = field(default=None, metadata={LENGTH: 3})
+    hand_eye: Optional[list[float]] = field(default=None, metadata={LENGTH: 6})
+    nan_from_s: Optional[float] = None
+    seed: Optional[int] = None
+
+
+@dataclass
 class RunFile:
     """drakevs.config.RunConfig, field for field; the CLI's options override what the file gives."""
 
@@ -78,6 +90,7 @@ class RunFile:
     pose: Optional[str] = None
     weights: Optional[WeightsFile] = None
     estimation: Optional[EstimationFile] = None
+    faults: Optional[FaultsFile] = None
 
 
 @dataclass
@@ -145,7 +158,7 @@ def task_from_spec(spec: TaskFile, default_name: str = "task") -> Task:
 def run_overrides(run: RunFile) -> dict:
     """The fields the file gives, as RunConfig.replace keyword arguments; RunConfig checks their values."""
     changes = {f.name: getattr(run, f.name) for f in fields(RunFile)
-               if getattr(run, f.name) is not None and f.name not in ("weights", "estimation")}
+               if getattr(run, f.name) is not None and f.name not in ("weights", "estimation", "faults")}
     if run.weights is not None:
         given = {f.name: getattr(run.weights, f.name) for f in fields(WeightsFile)
                  if getattr(run.weights, f.name) is not None}
@@ -156,6 +169,12 @@ def run_overrides(run: RunFile) -> dict:
         if "principal_offset_px" in given:
             given["principal_offset_px"] = tuple(given["principal_offset_px"])
         changes["estimation"] = _section("run.estimation", Estimation, given)
+    if run.faults is not None:
+        given = {f.name: getattr(run.faults, f.name) for f in fields(FaultsFile)
+                 if getattr(run.faults, f.name) is not None}
+        if "occlusions" in given:
+            given["occlusions"] = tuple(tuple(o) for o in given["occlusions"])
+        changes["faults"] = _section("run.faults", Faults, given)
     try:
         RunConfig().replace(**changes)
     except ValueError as err:

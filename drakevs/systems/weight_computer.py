@@ -50,7 +50,8 @@ class WeightComputer(LeafSystem):
     def _calc_weights(self, context, value):
         inputs = WeightInputs(
             pixels=self._pixels.Eval(context).reshape(-1, 2),
-            visible=self._visible.Eval(context) > 0.5,
+            visible=self._visible.Eval(context) > 0.0,  # a fading point is still seen, at its weight
+            visibility=self._visible.Eval(context),
             camera_position=to_matrix(self._X_CdesC.Eval(context))[:3, 3],
             segment_start=self._segment_start,
             joint_positions=None if self._q is None else self._q.Eval(context),

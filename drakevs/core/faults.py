@@ -1,0 +1,76 @@
+"""Faults injected into a run (issue 8): pixel noise, occlusion, the border fade, and the hand-eye twist map.
+
+Pure functions of their arguments, so the LeafSystems that apply them stay deterministic: noise is a function of
+(seed, control step), never of a generator's hidden state.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from drakevs.core.camera import Intrinsics, border_distance
+from drakevs.core.se3 import skew
+
+# Width (px) of the band inside the image border over which a leaving point's visibility falls from 1 to 0. Two
+# pixels: wide enough that an image-point weight goes to zero continuously (no step in the twist), narrow enough
+# that no seed run comes near it (the closest, seed1, ends 3.4 px from the border).
+FADE_BAND_PX = 2.0
+
+
+def border_fade(pixels: np.ndarray, intrinsics: Intrinsics, band_px: float = FADE_BAND_PX) -> np.ndarray:
+    """Visibility factor (..., N) in [0, 1]: 1 deeper than band_px inside the image, 0 on or past its border.
+
+    Smoothstep of the distance, so the weight and its slope are continuous; NaN pixels (behind) give 0.
+    """
+    d = border_distance(pixels, intrinsics)
+    s = np.clip(np.where(np.isfinite(d), d, -1.0) / band_px, 0.0, 1.0)
+    return s * s * (3.0 - 2.0 * s)
+
+
+def pixel_noise(seed: int, step: int, shape, sigma_px: float) -> np.ndarray:
+    """Gaussian pixel noise of control step `step`: the same (seed, step) always gives the same draw."""
+    if sigma_px == 0.0:
+        return np.zeros(shape)
+    rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, int(step)])
+    return rng.normal(0.0, sigma_px, size=shape)
+
+
+def occlusion_mask(n_points: int, occlusions, t: float) -> np.ndarray:
+    """(N,) bool, True where a point is hidden at time t; occlusions = ((point, t0, t1), ...), t0 <= t < t1."""
+    hidden = np.zeros(n_points, dtype=bool)
+    for point, t0, t1 in occlusions:
+        if t0 <= t < t1:
+            hidden[point] = True
+    return hidden
+
+
+def measured_view(pixels: np.ndarray, visibility: np.ndarray, intrinsics: Intrinsics, t: float, step: int,
+                  seed: int, sigma_px: float, occlusions=(), nan_from_s: float | None = None):
+    """What the vision front end reports: (pixels (N, 2), visibility (N,) in [0, 1]).
+
+    Noise is added to every point; visibility is the camera's times the border fade of the *measured* pixel,
+    0 while a point is occluded. From nan_from_s on, point 1's pixel is NaN while still reported visible: a
+    corrupted measurement, which the run must stop on (status `diverged`), not silently drop.
+    """
+    measured = pixels + pixel_noise(seed, step, pixels.shape, sigma_px)
+    vis = np.asarray(visibility, dtype=float) * border_fade(measured, intrinsics)
+    vis = np.where(occlusion_mask(pixels.shape[0], occlusions, t), 0.0, vis)
+    if nan_from_s is not None and t >= nan_from_s:
+        measured = measured.copy()
+        measured[0] = np.nan
+        vis = vis.copy()
+        vis[0] = 1.0
+    return measured, vis
+
+
+def twist_adjoint(X_CM: np.ndarray) -> np.ndarray:
+    """6x6 map of a twist [v; w] expressed in frame M to the same motion expressed in C (X_CM: M in C).
+
+    Hand-eye error: the robot executes the commanded twist in its modelled camera frame M while the true camera C
+    sits at X_MC = X_CM⁻¹ from it, so C moves with Ad(X_CM)·V.
+    """
+    R, p = X_CM[:3, :3], X_CM[:3, 3]
+    Ad = np.zeros((6, 6))
+    Ad[:3, :3] = R
+    Ad[:3, 3:] = skew(p) @ R
+    Ad[3:, 3:] = R
+    return Ad

@@ -1,0 +1,85 @@
+"""fault_injector: what the vision front end reports, between camera_model and feature_extractor (issue 8).
+
+Pixels and visibility in, measured pixels and visibility out (visibility in [0, 1]: the border fade and the
+occlusions of drakevs.core.faults). `add_faults` / `add_twist_faults` wire it and the actuation faults (latency,
+hand-eye error) into a diagram.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.primitives import DiscreteTimeDelay, MatrixGain
+
+from drakevs.config import Faults
+from drakevs.core.camera import Intrinsics
+from drakevs.core.faults import measured_view, twist_adjoint
+from drakevs.core.se3 import pose_from_row
+
+
+class FaultInjector(LeafSystem):
+    """Stateless: the noise of control step k = floor(t / period) is drawn from (seed, k), so any evaluation
+    order, and any number of evaluations, gives the same measurement."""
+
+    def __init__(self, n_points: int, intrinsics: Intrinsics, faults: Faults, period: float):
+        super().__init__()
+        for point, _, _ in faults.occlusions:
+            if point >= n_points:
+                raise ValueError(f"faults: occluded point {point + 1} does not exist (the task has {n_points})")
+        self._intrinsics = intrinsics
+        self._faults = faults
+        self._period = float(period)
+        n = n_points
+        self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
+        self._visible = self.DeclareVectorInputPort("visible", n)
+        prerequisites = {self._pixels.ticket(), self._visible.ticket(), self.time_ticket()}
+        self._view = self.DeclareCacheEntry(
+            "view", ValueProducer(allocate=AbstractValue.Make((np.zeros((n, 2)), np.zeros(n))).Clone,
+                                  calc=self._calc_view), prerequisites)
+        self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self._view.ticket()})
+        self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self._view.ticket()})
+
+    def _calc_view(self, context, value):
+        t = context.get_time()
+        step = math.floor(t / self._period + 1e-6)  # t_k = k·period up to rounding
+        f = self._faults
+        value.set_value(measured_view(self._pixels.Eval(context).reshape(-1, 2), self._visible.Eval(context),
+                                      self._intrinsics, t, step, f.seed, f.pixel_noise_px, f.occlusions,
+                                      f.nan_from_s))
+
+    def _calc_pixels(self, context, output):
+        output.SetFromVector(self._view.Eval(context)[0].ravel())
+
+    def _calc_visible(self, context, output):
+        output.SetFromVector(self._view.Eval(context)[1])
+
+
+def add_faults(builder, pixels_port, visible_port, n_points: int, intrinsics: Intrinsics, faults: Faults,
+               period: float):
+    """Insert the fault injector after a vision source; returns the (pixels, visible) ports to read instead.
+
+    Always inserted, fault-free too: its border fade is what makes a leaving point's weight fall continuously.
+    """
+    injector = builder.AddNamedSystem("fault_injector", FaultInjector(n_points, intrinsics, faults, period))
+    builder.Connect(pixels_port, injector.GetInputPort("pixels"))
+    builder.Connect(visible_port, injector.GetInputPort("visible"))
+    return injector.GetOutputPort("pixels"), injector.GetOutputPort("visible")
+
+
+def add_twist_faults(builder, twist_port, faults: Faults, period: float):
+    """Latency (k control periods, Drake's DiscreteTimeDelay) and hand-eye error (the twist mapped by the
+    mount error's adjoint) on the command path; returns the port the robot should read (twist_port if none)."""
+    port = twist_port
+    if faults.latency_steps > 0:
+        # The twist is itself a discrete state updated at the same instants, so the delay's sampling adds one
+        # period by itself: k - 1 buffered steps make the robot apply at t_j the twist computed at t_(j-k).
+        delay = builder.AddNamedSystem("latency", DiscreteTimeDelay(period, faults.latency_steps - 1, 6))
+        builder.Connect(port, delay.get_input_port())
+        port = delay.get_output_port()
+    if any(faults.hand_eye):
+        mount = builder.AddNamedSystem("hand_eye_error", MatrixGain(twist_adjoint(pose_from_row(faults.hand_eye))))
+        builder.Connect(port, mount.get_input_port())
+        port = mount.get_output_port()
+    return port
