@@ -69,8 +69,10 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         xy_des, Z_des, config.gain, period, config.interaction))
 
     builder.Connect(X_WC_port, camera.GetInputPort("X_WC"))
-    for name in ("pixels", "depths", "visible"):
-        builder.Connect(camera.GetOutputPort(name), extractor.GetInputPort(name))
+    builder.Connect(camera.GetOutputPort("depths"), extractor.GetInputPort("depths"))
+    measured = _add_faults(builder, camera.GetOutputPort("pixels"), camera.GetOutputPort("visible"), task, config)
+    builder.Connect(measured[0], extractor.GetInputPort("pixels"))
+    builder.Connect(measured[1], extractor.GetInputPort("visible"))
     builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
     builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
     builder.Connect(X_WC_port, estimator.GetInputPort("X_WC"))
@@ -81,7 +83,8 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
     builder.Connect(extractor.GetOutputPort("depth_estimates"), controller.GetInputPort("depth_estimates"))
     builder.Connect(estimator.GetOutputPort("X_CdesC"), controller.GetInputPort("X_CdesC"))
     builder.Connect(weights.GetOutputPort("row_weights"), controller.GetInputPort("row_weights"))
-    builder.Connect(controller.GetOutputPort("V_C"), plant.GetInputPort("V_C"))
+    V_applied = _add_twist_faults(builder, controller.GetOutputPort("V_C"), config)
+    builder.Connect(V_applied, plant.GetInputPort("V_C"))
 
     signals = {
         "pose": _as_vector(builder, "camera_pose_vector", X_WC_port),
@@ -96,9 +99,24 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         "row_weights": weights.GetOutputPort("row_weights"),
         "X_CdesC_estimate": _as_vector(builder, "X_CdesC_vector", estimator.GetOutputPort("X_CdesC")),
     }
+    if V_applied is not controller.GetOutputPort("V_C"):  # latency or hand-eye error: log what the robot got
+        signals["V_applied"] = V_applied
     loggers = _add_loggers(builder, signals, period)
     return ClosedLoop(builder.Build(), task, config, loggers, monitored={
         "V_C": controller.GetOutputPort("V_C"), "visible": extractor.GetOutputPort("visible")})
+
+
+def _add_faults(builder, pixels_port, visible_port, task: Task, config: RunConfig):
+    """Issue 8: the fault injector between the vision source and the extractor; the ports to read instead."""
+    from drakevs.systems.fault_injector import add_faults
+    return add_faults(builder, pixels_port, visible_port, task.n_points, task.intrinsics, config.faults,
+                      config.period)
+
+
+def _add_twist_faults(builder, twist_port, config: RunConfig):
+    """Issue 8: latency and hand-eye error on the command path; the port the robot should read."""
+    from drakevs.systems.fault_injector import add_twist_faults
+    return add_twist_faults(builder, twist_port, config.faults, config.period)
 
 
 def _as_vector(builder, name, pose_port):
