@@ -5,7 +5,7 @@ import csv
 import json
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -147,7 +147,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
         if not np.all(np.isfinite(V)):
             stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
             return EventStatus.ReachedTermination(loop.diagram, stop["message"])
-        visible = visible_port.Eval(_port_context(loop, visible_port, root_context)) > 0.5
+        visible = visible_port.Eval(_port_context(loop, visible_port, root_context)) > 0.0  # fading: still seen
         lost = int(np.count_nonzero(visible)) < needed or (method.points == "reference" and not visible[reference])
         if lost:
             stop.update(status="features_lost",
@@ -169,7 +169,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     if stop["status"] is not None:
         status, message = stop["status"], stop["message"]
     metrics = compute_run_metrics(task, config, log)
-    metrics.update(stability_metrics(stability_of(task, config, log)))  # SPEC §5/§6, issue 4
+    metrics.update(stability_metrics(stability_of(task, config, finite_prefix(log))))  # SPEC §5/§6, issue 4
     if status is None:
         status = "converged" if metrics["converged"] else "timeout"
     result = Result(task=task.name, method=config.method, robot=config.robot, status=status, metrics=metrics,
@@ -180,12 +180,22 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     return result
 
 
+def finite_prefix(log: RunLog) -> RunLog:
+    """The steps before the first non-finite twist (a diverged run keeps its whole log; this is for analyses)."""
+    bad = np.flatnonzero(~np.all(np.isfinite(log.V_C), axis=1))
+    if bad.size == 0 or bad[0] == 0:
+        return log
+    k = int(bad[0])
+    cut = {f.name: getattr(log, f.name)[:k] for f in fields(log) if isinstance(getattr(log, f.name), np.ndarray)}
+    return replace(log, **cut, extra={name: v[:k] for name, v in log.extra.items()})
+
+
 def _port_context(loop: ClosedLoop, port, root_context):
     return port.get_system().GetMyContextFromRoot(root_context)
 
 
 # Controller states: the sink at t_k holds the value computed at t_k-1 (sinks publish before the updates at t_k).
-HELD_SIGNALS = ("V_C", "error_norm", "twist_scale")
+HELD_SIGNALS = ("V_C", "error_norm", "twist_scale", "V_applied", "pose_fallbacks")
 
 
 def collect_log(loop: ClosedLoop, context) -> RunLog:
@@ -201,12 +211,23 @@ def collect_log(loop: ClosedLoop, context) -> RunLog:
     n = loop.task.n_points
     p, R = poses_from_vectors(data["pose"])
     extra = {"twist_scale": data["twist_scale"][:, 0]} if "twist_scale" in data else {}
+    extra.update(_extra_columns(data))
     return RunLog(
         t=np.arange(steps) * loop.config.period, p_WC=p, R_WC=R, pixels=data["pixels"].reshape(steps, n, 2),
         V_C=data["V_C"], lambdas=data["lambdas"], error_norm=data["error_norm"][:, 0],
         features=data["features"].reshape(steps, n, 2), depth_estimates=data["depth_estimates"],
-        visible=data["visible"] > 0.5, row_weights=data["row_weights"], X_CdesC_estimate=data["X_CdesC_estimate"],
+        visible=data["visible"] > 0.0, row_weights=data["row_weights"], X_CdesC_estimate=data["X_CdesC_estimate"],
         joint_positions=data.get("joint_positions"), extra=extra)
+
+
+# Logged signals beyond SPEC §7's columns (issue 8), appended to log.csv under these names.
+EXTRA_SIGNALS = {"V_applied": ("vx_applied", "vy_applied", "vz_applied", "wx_applied", "wy_applied", "wz_applied"),
+                 "pose_fallbacks": ("pose_fallbacks",)}
+
+
+def _extra_columns(data: dict) -> dict:
+    return {name: data[signal][:, k] for signal, names in EXTRA_SIGNALS.items() if signal in data
+            for k, name in enumerate(names)}
 
 
 def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
