@@ -9,7 +9,7 @@ import json
 import sys
 from pathlib import Path
 
-from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, Estimation, RunConfig
+from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, Estimation, Faults, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 
@@ -33,6 +33,28 @@ def _float_pair(text: str):
     return (a, b)
 
 
+def _occlusion(text: str):
+    """'K:T0:T1' -> (point index from 0, t0, t1); K counts from 1 like P1..PN and the log's u1, v1."""
+    try:
+        k, t0, t1 = text.split(":")
+        k, t0, t1 = int(k), float(t0), float(t1)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'K:T0:T1' (point from 1, seconds), got {text!r}") from None
+    if k < 1:
+        raise argparse.ArgumentTypeError(f"occluded point counts from 1, got {k}")
+    return (k - 1, t0, t1)
+
+
+def _pose_row(text: str):
+    try:
+        row = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        row = ()
+    if len(row) != 6:
+        raise argparse.ArgumentTypeError(f"expected a pose row 'TX,TY,TZ,R,P,Y' (m, rad), got {text!r}")
+    return row
+
+
 def _add_run_options(p: argparse.ArgumentParser, method: bool = True) -> None:
     p.add_argument("--task", default="seed2", help="seed1, seed2 or a task file (.yaml)")
     if method:
@@ -47,6 +69,14 @@ def _add_run_options(p: argparse.ArgumentParser, method: bool = True) -> None:
     p.add_argument("--depth-scale", type=float, help="depth estimates = true depths x this factor")
     p.add_argument("--focal-scale", type=float, help="controller's focal length = true x this factor")
     p.add_argument("--principal-offset", type=_float_pair, help="controller's principal point error 'DU,DV' px")
+    faults = p.add_argument_group("faults (issue 8)")
+    faults.add_argument("--pixel-noise", type=float, metavar="PX", help="Gaussian pixel noise σ in px")
+    faults.add_argument("--latency", type=int, metavar="K", help="the twist reaches the robot K periods late")
+    faults.add_argument("--occlude", type=_occlusion, action="append", metavar="K:T0:T1",
+                        help="hide point K (from 1) for T0 <= t < T1 s; repeatable")
+    faults.add_argument("--hand-eye", type=_pose_row, metavar="ROW",
+                        help="camera mount error: pose row 'TX,TY,TZ,R,P,Y' of the modelled camera in the true one")
+    faults.add_argument("--seed", type=int, help="seed of the injected noise (default 0)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -90,7 +120,13 @@ def config_from_args(args, method: str | None = None) -> RunConfig:
                       ("principal_offset", "principal_offset_px")):
         if getattr(args, arg, None) is not None:
             est[name] = getattr(args, arg)
-    return RunConfig(method=method or args.method, robot=args.robot, estimation=Estimation(**est), **changes)
+    faults = {}
+    for arg, name in (("pixel_noise", "pixel_noise_px"), ("latency", "latency_steps"), ("occlude", "occlusions"),
+                      ("hand_eye", "hand_eye"), ("seed", "seed")):
+        if getattr(args, arg, None) is not None:
+            faults[name] = getattr(args, arg)
+    return RunConfig(method=method or args.method, robot=args.robot, estimation=Estimation(**est),
+                     faults=Faults(**faults), **changes)
 
 
 def _task(name: str):
