@@ -1,25 +1,24 @@
 """One function wires the closed loop for a task and a run configuration; `run` simulates it (SPEC §5, §7)."""
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from drakevs.config import RunConfig
 from drakevs.core.camera import normalize
 from drakevs.core.law import get_method
-from drakevs.core.metrics import Trajectory, compute_metrics
+from drakevs.core.se3 import inverse
 from drakevs.robots.free_camera import FreeFlyingCamera
 from drakevs.scenarios.tasks import Task
 from drakevs.systems.camera_model import CameraModel
 from drakevs.systems.feature_extractor import FeatureExtractor
 from drakevs.systems.hybrid_controller import HybridController
 from drakevs.systems.pose_estimator import GroundTruthPoseEstimator
-from drakevs.systems.pose_vector import PoseVector, poses_from_vectors
+from drakevs.systems.pose_vector import PoseVector
+from drakevs.systems.scene_pose import ScenePose
 from drakevs.systems.weight_computer import WeightComputer
 
 # Names of the blocks as the diagram shows them (ARCHITECTURE.md).
@@ -28,11 +27,25 @@ VISION_CHAIN = ("camera_model", "feature_extractor", "pose_estimator", "weight_c
 
 @dataclass
 class ClosedLoop:
+    """The built diagram with what a runner needs: log sinks, monitored ports and the robot's handles."""
+
     diagram: object
     task: Task
     config: RunConfig
     loggers: dict = field(default_factory=dict)
     monitored: dict = field(default_factory=dict)
+    station: object = None
+    q_initial: np.ndarray | None = None
+
+    def set_initial_conditions(self, root_context) -> None:
+        if self.station is not None:
+            from drakevs.robots.iiwa import set_initial_state
+            set_initial_state(self.station, root_context, self.q_initial)
+
+    def configure(self, simulator) -> None:
+        if self.station is not None:
+            from drakevs.robots.iiwa import configure_simulator
+            configure_simulator(simulator)
 
 
 def desired_features(task: Task, config: RunConfig):
@@ -44,17 +57,42 @@ def desired_features(task: Task, config: RunConfig):
 
 
 def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
-    if config.robot != "free":
-        raise NotImplementedError(f"robot {config.robot!r} is not wired yet")
+    """camera_model → feature_extractor → pose_estimator → weight_computer → hybrid_controller → robot.
+
+    On the iiwa, `task` must already be placed (drakevs.scenarios.placement.place_for_iiwa): its X_RW puts the
+    scene in the robot's world, and the initial joint configuration is the IK of the initial camera pose.
+    """
     method = get_method(config.method)
     n = task.n_points
     period = config.period
     intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
                                                       config.estimation.principal_offset_px)
     builder = DiagramBuilder()
-
-    plant = builder.AddNamedSystem("free_camera", FreeFlyingCamera(task.X_WC_initial, period))
-    X_WC_port = plant.GetOutputPort("X_WC")
+    station = q_initial = None
+    joint_limits = None
+    if config.robot == "free":
+        plant = builder.AddNamedSystem("free_camera", FreeFlyingCamera(task.X_WC_initial, period))
+        X_WC_port = plant.GetOutputPort("X_WC")
+        twist_input = plant.GetInputPort("V_C")
+    else:
+        from drakevs.robots.iiwa import Q_HOME, Q_LOWER, Q_UPPER, add_iiwa_station, solve_camera_ik
+        from drakevs.robots.twist_to_joints import TwistToJoints
+        from pydrake.math import RigidTransform
+        from pydrake.systems.primitives import Demultiplexer
+        # Seed the start's IK from the goal's so both sit on the same branch of the arm's redundancy.
+        q_desired = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_desired), Q_HOME)
+        q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired)
+        station = add_iiwa_station(builder)
+        scene_pose = builder.AddNamedSystem("camera_pose_in_scene", ScenePose(inverse(task.X_RW)))
+        builder.Connect(station.X_RC, scene_pose.GetInputPort("X_RC"))
+        X_WC_port = scene_pose.GetOutputPort("X_WC")
+        twist = builder.AddNamedSystem("twist_to_joints", TwistToJoints(station.plant, station.camera_frame, period))
+        builder.Connect(station.joint_state, twist.GetInputPort("joint_state"))
+        builder.Connect(twist.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
+        twist_input = twist.GetInputPort("V_C")
+        joint_split = builder.AddNamedSystem("joint_positions", Demultiplexer([7, 7]))
+        builder.Connect(station.joint_state, joint_split.get_input_port())
+        joint_limits = (Q_LOWER, Q_UPPER)
 
     camera = builder.AddNamedSystem("camera_model", CameraModel(task.points_W, task.intrinsics))
     extractor = builder.AddNamedSystem("feature_extractor",
@@ -63,7 +101,7 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
                                        GroundTruthPoseEstimator(n, task.X_WO, task.X_WC_desired))
     weights = builder.AddNamedSystem("weight_computer", WeightComputer(
         method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
-        reference_point=config.reference_point))
+        reference_point=config.reference_point, joint_limits=joint_limits))
     xy_des, Z_des = desired_features(task, config)
     controller = builder.AddNamedSystem("hybrid_controller", HybridController(
         xy_des, Z_des, config.gain, period, config.interaction))
@@ -84,7 +122,9 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
     builder.Connect(estimator.GetOutputPort("X_CdesC"), controller.GetInputPort("X_CdesC"))
     builder.Connect(weights.GetOutputPort("row_weights"), controller.GetInputPort("row_weights"))
     V_applied = _add_twist_faults(builder, controller.GetOutputPort("V_C"), config)
-    builder.Connect(V_applied, plant.GetInputPort("V_C"))
+    builder.Connect(V_applied, twist_input)
+    if station is not None:
+        builder.Connect(joint_split.get_output_port(0), weights.GetInputPort("joint_positions"))
 
     signals = {
         "pose": _as_vector(builder, "camera_pose_vector", X_WC_port),
@@ -101,9 +141,13 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
     }
     if V_applied is not controller.GetOutputPort("V_C"):  # latency or hand-eye error: log what the robot got
         signals["V_applied"] = V_applied
+    if station is not None:
+        signals["joint_positions"] = joint_split.get_output_port(0)
+        signals["twist_scale"] = twist.GetOutputPort("twist_scale")
     loggers = _add_loggers(builder, signals, period)
     return ClosedLoop(builder.Build(), task, config, loggers, monitored={
-        "V_C": controller.GetOutputPort("V_C"), "visible": extractor.GetOutputPort("visible")})
+        "V_C": controller.GetOutputPort("V_C"), "visible": extractor.GetOutputPort("visible")},
+        station=station, q_initial=q_initial)
 
 
 def _add_faults(builder, pixels_port, visible_port, task: Task, config: RunConfig):

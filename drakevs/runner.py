@@ -17,6 +17,7 @@ from drakevs.core.law import get_method
 from drakevs.core.metrics import Trajectory, compute_metrics
 from drakevs.core.se3 import theta_u
 from drakevs.loop import ClosedLoop, build_closed_loop
+from drakevs.scenarios.placement import place_for_iiwa
 from drakevs.scenarios.tasks import Task
 from drakevs.systems.pose_vector import poses_from_vectors
 
@@ -130,9 +131,13 @@ def min_visible_points(config: RunConfig) -> int:
 def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     """Build, simulate for config.duration and report. A run that fails mid-way returns its status."""
     wall0 = time.perf_counter()
+    if config.robot == "iiwa":
+        task = place_for_iiwa(task)
     loop = build_closed_loop(task, config)
     simulator = Simulator(loop.diagram)
+    loop.configure(simulator)
     context = simulator.get_mutable_context()
+    loop.set_initial_conditions(context)
     period = config.period
     n_steps = int(round(config.duration / period)) + 1
     needed = min_visible_points(config)
@@ -142,8 +147,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     V_port, visible_port = loop.monitored["V_C"], loop.monitored["visible"]
 
     def monitor(root_context):
-        V = V_port.Eval(loop.diagram.GetSubsystemContext(V_port.get_system(), root_context)
-                        if False else _port_context(loop, V_port, root_context))
+        V = V_port.Eval(_port_context(loop, V_port, root_context))
         if not np.all(np.isfinite(V)):
             stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
             return EventStatus.ReachedTermination(loop.diagram, stop["message"])
@@ -171,13 +175,21 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     metrics = compute_run_metrics(task, config, log)
     metrics.update(stability_metrics(stability_of(task, config, finite_prefix(log))))  # SPEC §5/§6, issue 4
     if status is None:
-        status = "converged" if metrics["converged"] else "timeout"
+        status = "converged" if metrics["converged"] else _unconverged_status(metrics)
     result = Result(task=task.name, method=config.method, robot=config.robot, status=status, metrics=metrics,
                     wall_time_s=time.perf_counter() - wall0, sim_time_s=min(sim_time, config.duration),
                     scale=task.scale, message=message, log=log, loop=loop if keep_loop else None)
     if config.method == "hybrid-ibvs" and config.robot == "free":
         result.notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 (pure IBVS)")
     return result
+
+
+JOINT_LIMIT_MARGIN_RAD = 1e-2
+
+
+def _unconverged_status(metrics: dict) -> str:
+    margin = metrics.get("min_joint_margin_rad")
+    return "joint_limit" if margin is not None and margin < JOINT_LIMIT_MARGIN_RAD else "timeout"
 
 
 def finite_prefix(log: RunLog) -> RunLog:
@@ -234,8 +246,12 @@ def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
     pixels_desired, _ = task.view(task.X_WC_desired)
     traj = Trajectory(t=log.t, p_WC=log.p_WC, R_WC=log.R_WC, pixels=log.pixels, twists=log.V_C,
                       joint_positions=log.joint_positions)
+    limits = {}
+    if log.joint_positions is not None:
+        from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
+        limits = {"joint_lower": Q_LOWER, "joint_upper": Q_UPPER}
     return compute_metrics(traj, task.X_WC_desired[:3, 3], task.X_WC_desired[:3, :3], pixels_desired,
-                           task.intrinsics, scale=task.scale)
+                           task.intrinsics, scale=task.scale, **limits)
 
 
 # --- Stability along the run (issue 4): the truth from the task, the estimates from what the controller logged.
