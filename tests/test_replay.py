@@ -1,0 +1,100 @@
+"""The 3D replay page: built from a Result alone, self-contained, and it draws something in a browser."""
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from drakevs.cli import main
+from drakevs.config import RunConfig
+from drakevs.replay import CAMERA, ROBOT_PREFIX, SCENE, record_replay, write_replay_html
+from drakevs.runner import run
+from drakevs.scenarios.tasks import seed_task
+
+CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)),
+                None)
+
+
+@pytest.fixture(scope="module")
+def meshcat():
+    from pydrake.geometry import Meshcat
+    return Meshcat()
+
+
+@pytest.fixture(scope="module")
+def short_run():
+    task = seed_task("seed2")
+    return task, run(task, RunConfig(duration=2.0))
+
+
+class TimedTransforms:
+    """A Meshcat that also keeps the recorded (timed) transforms, which Meshcat's Python API cannot read back."""
+
+    def __init__(self, meshcat):
+        self._meshcat, self.timed = meshcat, []
+
+    def __getattr__(self, name):
+        return getattr(self._meshcat, name)
+
+    def SetTransform(self, path, X, time_in_recording=None):
+        if time_in_recording is None:
+            return self._meshcat.SetTransform(path, X)
+        self.timed.append((path, time_in_recording, X.GetAsMatrix4()))
+        return self._meshcat.SetTransform(path, X, time_in_recording)
+
+
+def test_replay_draws_the_scene_and_animates_the_camera_along_the_log(meshcat, short_run):
+    task, result = short_run
+    meshcat.Delete()
+    spy = TimedTransforms(meshcat)
+    record_replay(spy, task, result)
+    for path in (f"{CAMERA}/frustum", f"{SCENE}/camera_path", f"{SCENE}/straight_segment",
+                 f"{SCENE}/desired_camera/body", *(f"{SCENE}/object/P{i + 1}" for i in range(task.n_points))):
+        assert meshcat.HasPath(path), path
+    frames = [(t, X) for path, t, X in spy.timed if path == CAMERA]
+    log = result.log
+    assert [t for t, _ in frames] == list(log.t)  # 50 Hz log: one key frame per control step
+    assert np.allclose(frames[-1][1][:3, 3], log.p_WC[-1]) and np.allclose(frames[-1][1][:3, :3], log.R_WC[-1])
+    assert np.allclose(frames[0][1], task.X_WC_initial, atol=1e-9)
+
+
+def test_replay_draws_the_iiwa_when_the_log_has_joint_positions(meshcat, short_run):
+    from dataclasses import replace
+
+    from drakevs.robots.iiwa import Q_HOME
+    task, result = short_run
+    n = result.log.n_steps
+    q = Q_HOME + np.outer(np.linspace(0.0, 1.0, n), np.full(7, 0.1))
+    robot_result = replace(result, log=replace(result.log, joint_positions=q))
+    meshcat.Delete()
+    record_replay(meshcat, task, robot_result)
+    assert meshcat.HasPath(ROBOT_PREFIX)
+
+
+def test_replay_without_a_log_fails_clearly(meshcat, short_run):
+    from dataclasses import replace
+    task, result = short_run
+    with pytest.raises(ValueError, match="no log"):
+        record_replay(meshcat, task, replace(result, log=None))
+
+
+@pytest.mark.slow  # ~6 s: Chromium start-up and WebGL
+@pytest.mark.skipif(CHROMIUM is None, reason="no Chromium/Chrome on this machine to open the replay page")
+def test_replay_page_draws_something_in_headless_chromium(tmp_path):
+    from PIL import Image
+    html = tmp_path / "replay.html"
+    assert main(["run", "--task", "seed2", "--duration", "3", "--html", str(html)]) == 0
+    text = html.read_text()
+    assert "<html" in text.lower() and "http://localhost" not in text.split("<script")[0]
+    shot = tmp_path / "shot.png"
+    subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+                    "--disable-component-update", "--disable-sync", "--no-first-run",
+                    f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=800,600",
+                    "--virtual-time-budget=10000", html.as_uri()], capture_output=True, timeout=120, check=True)
+    pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
+    # The page's only text is a control bar on top; below it WebGL must have drawn the scene.
+    body = pixels[40:]
+    assert body.std() > 5.0
+    # Coloured (saturated) pixels: the blue camera and path, the points; a grey-only page has none.
+    saturation = body.max(axis=-1) - body.min(axis=-1)
+    assert np.count_nonzero(saturation > 60) > 200
