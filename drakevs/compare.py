@@ -64,5 +64,20 @@ def demo(out_dir: Path, robot: str = "free") -> None:
     out_dir = Path(out_dir)
     for name in SEED_TASKS:
         configs = [RunConfig(method=m, robot=robot) for m in METHODS]
-        compare(seed_task(name), configs, out_dir / name, progress=True)
-    print(f"results in {out_dir}/ (figures, metrics.md per task)")
+        task = seed_task(name)
+        results = compare(task, configs, out_dir / name, progress=True)
+        if name == "seed2":
+            _demo_extras(task, configs[list(METHODS).index("hybrid")], results[list(METHODS).index("hybrid")],
+                         out_dir)
+    print(f"results in {out_dir}/ (figures, metrics.md per task; diagram.svg, replay.html)")
+
+
+def _demo_extras(task: Task, config: RunConfig, result, out_dir: Path) -> None:
+    """The loop's block diagram and a 3D replay page of the hybrid run on seed2."""
+    from drakevs.diagrams import write_diagram
+    from drakevs.replay import write_replay_html
+    write_replay_html(task, result, out_dir / "replay.html")
+    try:
+        write_diagram(task, config, out_dir, stem="diagram")
+    except ValueError as err:  # no Graphviz `dot`: the results stand without the picture
+        print(f"note: no diagram.svg: {err}", file=sys.stderr)
