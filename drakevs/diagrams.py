@@ -18,6 +18,9 @@ _BOOKKEEPING = re.compile(r"name=(log_\w+|camera_pose_vector|X_CdesC_vector|\w+_
 def closed_loop_dot(task: Task, config: RunConfig, max_depth: int = 1, loggers: bool = False) -> str:
     """The Graphviz text of the closed loop for this task and configuration."""
     from drakevs.loop import build_closed_loop
+    if config.robot == "iiwa":  # as runner.run does: the scene scaled and placed in the robot's workspace
+        from drakevs.scenarios.placement import place_for_iiwa
+        task = place_for_iiwa(task)
     try:
         loop = build_closed_loop(task, config)
     except NotImplementedError as err:
@@ -25,6 +28,9 @@ def closed_loop_dot(task: Task, config: RunConfig, max_depth: int = 1, loggers: 
                          f"{str(err).splitlines()[0]}") from None
     loop.diagram.set_name(f"drakevs closed loop: {config.method}, {config.robot} robot, {config.vision} vision")
     dot = loop.diagram.GetGraphvizString(max_depth=max_depth)
+    if config.vision == "rendered" and "color_image" not in dot:
+        # A loop that ignores the vision mode would give a picture of the ideal chain under a wrong title.
+        raise ValueError("rendered vision is not wired into the closed loop yet (no color_image port)")
     return dot if loggers else _without_bookkeeping(dot)
 
 

@@ -53,8 +53,7 @@ def draw_scene(meshcat, task: Task, log=None) -> None:
     meshcat.SetTransform(SCENE, RigidTransform(task.X_RW))
     p0, p1 = task.X_WC_initial[:3, 3], task.X_WC_desired[:3, 3]
     everything = np.vstack([task.points_W, p0, p1] + ([log.p_WC] if log is not None else []))
-    lo, hi = everything.min(axis=0), everything.max(axis=0)
-    diag = float(np.linalg.norm(hi - lo))
+    diag = float(np.linalg.norm(np.ptp(everything, axis=0)))
     reach = float(np.linalg.norm(p0 - task.X_WO[:3, 3]))
     size, depth = 0.04 * reach, 0.25 * reach
     radius = max(0.04 * float(np.ptp(task.points_O, axis=0).max()), 0.01 * diag)
@@ -69,16 +68,29 @@ def draw_scene(meshcat, task: Task, log=None) -> None:
     meshcat.SetLine(f"{SCENE}/straight_segment", np.column_stack([p0, p1 + 1e-9]), 3.0, _rgba("tab:green"))
     if log is not None:
         meshcat.SetLine(f"{SCENE}/camera_path", np.ascontiguousarray(log.p_WC.T), 3.0, _rgba("tab:blue"))
-    if not np.allclose(task.X_RW, np.eye(4)):
-        pass  # on a robot the floor grid is the robot's floor: keep it
-    else:
+    on_robot = not np.allclose(task.X_RW, np.eye(4))
+    if not on_robot:
         meshcat.SetProperty("/Grid", "visible", False)  # the seed scene straddles z = 0: a grid would cut it
-    # View from above and to the side of the scene's bounding box, far enough to see all of it.
-    centre = 0.5 * (lo + hi)
-    direction = np.array([0.55, -1.0, 0.75]) / np.linalg.norm([0.55, -1.0, 0.75])
-    eye = centre + 0.8 * max(diag, 1e-3) * direction
+    _set_view(meshcat, task, everything, on_robot)
+
+
+def _set_view(meshcat, task: Task, points_W: np.ndarray, on_robot: bool) -> None:
+    """Look at the scene (and the robot standing at the world origin) from the side, far enough to see it all."""
     R, p = task.X_RW[:3, :3], task.X_RW[:3, 3]
-    meshcat.SetCameraPose(R @ eye + p, R @ centre + p)
+    pts = points_W @ R.T + p
+    if on_robot:
+        pts = np.vstack([pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.3]])  # iiwa base and flange height
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre, diag = 0.5 * (lo + hi), max(float(np.linalg.norm(hi - lo)), 1e-3)
+    if on_robot:  # across the line from the robot base to the object, so the arm does not hide the scene
+        reach = task.X_RW[:3, :3] @ task.X_WO[:3, 3] + p
+        side = np.cross([0.0, 0.0, 1.0], reach)
+        side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, -1.0, 0.0])
+        direction = side + np.array([0.0, 0.0, 0.6])
+    else:
+        direction = np.array([0.55, -1.0, 0.75])
+    eye = centre + (1.0 if on_robot else 0.8) * diag * direction / np.linalg.norm(direction)
+    meshcat.SetCameraPose(eye, centre)
 
 
 class _RobotGeometry:
@@ -114,6 +126,9 @@ def record_replay(meshcat, task: Task, result, max_fps: float = 50.0) -> None:
     log = result.log
     if log is None or log.n_steps == 0:
         raise ValueError("the result has no log to replay")
+    if result.robot == "iiwa":  # as runner.run did: the log is in the placed, scaled scene
+        from drakevs.scenarios.placement import place_for_iiwa
+        task = place_for_iiwa(task)
     draw_scene(meshcat, task, log)
     robot = _RobotGeometry(meshcat) if log.joint_positions is not None else None
     dt = float(log.t[1] - log.t[0]) if log.n_steps > 1 else 1.0
