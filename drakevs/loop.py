@@ -36,6 +36,9 @@ class ClosedLoop:
     monitored: dict = field(default_factory=dict)
     station: object = None
     q_initial: np.ndarray | None = None
+    # Logged signals that are held states in this loop, beyond runner.HELD_SIGNALS (rendered vision: all that
+    # derive from the image, which is searched in an update at t_k, after the sinks' t_k publish).
+    held_signals: tuple = ()
 
     def set_initial_conditions(self, root_context) -> None:
         if self.station is not None:
@@ -50,7 +53,12 @@ class ClosedLoop:
 
 def desired_features(task: Task, config: RunConfig):
     """What the controller stores as its goal: the desired view through its own (estimated) camera model."""
-    pixels, depths = task.view(task.X_WC_desired)
+    if config.vision == "rendered" or config.pose == "pnp":  # issue 5: as the front end measures it
+        from drakevs.vision.chain import desired_view
+        view = desired_view(task, config)
+        pixels, depths = view.pixels, view.depths
+    else:
+        pixels, depths = task.view(task.X_WC_desired)
     intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
                                                       config.estimation.principal_offset_px)
     return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
@@ -94,11 +102,9 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         builder.Connect(station.joint_state, joint_split.get_input_port())
         joint_limits = (Q_LOWER, Q_UPPER)
 
+    # The camera model stays in every mode: the log's true pixels and the true depths come from it.
     camera = builder.AddNamedSystem("camera_model", CameraModel(task.points_W, task.intrinsics))
-    extractor = builder.AddNamedSystem("feature_extractor",
-                                       FeatureExtractor(n, intrinsics_estimate, config.estimation.depth_scale))
-    estimator = builder.AddNamedSystem("pose_estimator",
-                                       GroundTruthPoseEstimator(n, task.X_WO, task.X_WC_desired))
+    extractor, estimator = _add_vision(builder, task, config, camera, X_WC_port, station)
     weights = builder.AddNamedSystem("weight_computer", WeightComputer(
         method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
         reference_point=config.reference_point, joint_limits=joint_limits))
@@ -107,13 +113,6 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         xy_des, Z_des, config.gain, period, config.interaction))
 
     builder.Connect(X_WC_port, camera.GetInputPort("X_WC"))
-    builder.Connect(camera.GetOutputPort("depths"), extractor.GetInputPort("depths"))
-    measured = _add_faults(builder, camera.GetOutputPort("pixels"), camera.GetOutputPort("visible"), task, config)
-    builder.Connect(measured[0], extractor.GetInputPort("pixels"))
-    builder.Connect(measured[1], extractor.GetInputPort("visible"))
-    builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
-    builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
-    builder.Connect(X_WC_port, estimator.GetInputPort("X_WC"))
     builder.Connect(extractor.GetOutputPort("pixels"), weights.GetInputPort("pixels"))
     builder.Connect(extractor.GetOutputPort("visible"), weights.GetInputPort("visible"))
     builder.Connect(estimator.GetOutputPort("X_CdesC"), weights.GetInputPort("X_CdesC"))
@@ -141,13 +140,54 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
     }
     if V_applied is not controller.GetOutputPort("V_C"):  # latency or hand-eye error: log what the robot got
         signals["V_applied"] = V_applied
+    if config.pose == "pnp":
+        signals["pose_fallbacks"] = estimator.GetOutputPort("pose_fallbacks")
     if station is not None:
         signals["joint_positions"] = joint_split.get_output_port(0)
         signals["twist_scale"] = twist.GetOutputPort("twist_scale")
     loggers = _add_loggers(builder, signals, period)
     return ClosedLoop(builder.Build(), task, config, loggers, monitored={
         "V_C": controller.GetOutputPort("V_C"), "visible": extractor.GetOutputPort("visible")},
-        station=station, q_initial=q_initial)
+        station=station, q_initial=q_initial,
+        held_signals=RENDERED_HELD_SIGNALS if config.vision == "rendered" else ())
+
+
+RENDERED_HELD_SIGNALS = ("features", "depth_estimates", "visible", "row_weights", "lambdas", "X_CdesC_estimate")
+
+
+def _add_vision(builder, task: Task, config: RunConfig, camera, X_WC_port, station):
+    """Issue 5: feature extractor (ideal: camera model → fault injector; rendered: RgbdSensor image) and pose
+    estimator (ground truth, or PnP on the measured pixels), wired to each other; returns both.
+
+    Depths: the true ones (camera model) with the ground-truth pose, those of the model points under the PnP
+    estimate with pnp, so an estimated pose means nothing the controller reads comes from the truth.
+    """
+    n = task.n_points
+    if config.vision == "rendered":
+        from drakevs.vision.chain import add_rendered_vision
+        extractor = add_rendered_vision(builder, task, config, X_WC_port, station)  # faults applied inside
+    else:
+        extractor = builder.AddNamedSystem("feature_extractor", FeatureExtractor(
+            n, task.intrinsics.with_errors(config.estimation.focal_scale, config.estimation.principal_offset_px),
+            config.estimation.depth_scale))
+        measured = _add_faults(builder, camera.GetOutputPort("pixels"), camera.GetOutputPort("visible"), task,
+                               config)
+        builder.Connect(measured[0], extractor.GetInputPort("pixels"))
+        builder.Connect(measured[1], extractor.GetInputPort("visible"))
+    if config.pose == "pnp":
+        from drakevs.vision.chain import add_pnp_estimator
+        estimator = add_pnp_estimator(builder, task, config)
+        builder.Connect(extractor.GetOutputPort("pixels"), estimator.GetInputPort("pixels"))
+        depths = estimator.GetOutputPort("depths")
+    else:
+        estimator = builder.AddNamedSystem("pose_estimator",
+                                           GroundTruthPoseEstimator(n, task.X_WO, task.X_WC_desired))
+        builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
+        builder.Connect(X_WC_port, estimator.GetInputPort("X_WC"))
+        depths = camera.GetOutputPort("depths")
+    builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
+    builder.Connect(depths, extractor.GetInputPort("depths"))
+    return extractor, estimator
 
 
 def _add_faults(builder, pixels_port, visible_port, task: Task, config: RunConfig):

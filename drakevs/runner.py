@@ -217,7 +217,8 @@ def collect_log(loop: ClosedLoop, context) -> RunLog:
     features, weights) are step k's, the controller's held states are step k-1's, so those shift by one.
     """
     raw = {name: sink.FindLog(context).data().T for name, sink in loop.loggers.items()}
-    data = {k: (v[1:] if k in HELD_SIGNALS else v) for k, v in raw.items()}
+    held = HELD_SIGNALS + tuple(loop.held_signals)
+    data = {k: (v[1:] if k in held else v) for k, v in raw.items()}
     steps = min(d.shape[0] for d in data.values())
     data = {k: v[:steps] for k, v in data.items()}
     n = loop.task.n_points

@@ -1,0 +1,75 @@
+"""image_feature_extractor: a rendered colour image → the ports of the ideal feature_extractor (issue 5).
+
+Detection runs in a periodic *unrestricted* update at the control period: Drake handles unrestricted updates before
+the discrete ones at the same instant, so the controller's update at t_k sees the t_k image, and the image is
+rendered and searched once per period however many blocks read the outputs (they read the state).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import EventStatus, LeafSystem
+from pydrake.systems.sensors import ImageRgba8U
+
+from drakevs.config import Faults
+from drakevs.core.camera import Intrinsics, normalize
+from drakevs.vision.tracking import measure_image
+
+
+class ImageFeatureExtractor(LeafSystem):
+    """Inputs `color_image` (ImageRgba8U) and `depths` (N, the depth source: true depths, or the PnP estimate's).
+
+    Outputs, as FeatureExtractor: `features` (2N, normalised with the controller's intrinsics), `depth_estimates`
+    (N, depths × depth_scale), `pixels` (2N, measured; NaN where a marker was not found) and `visible` (N, in [0, 1]
+    with the border fade; 0 where not found or occluded). Faults (noise, occlusion, NaN) are applied to the
+    detections with the fault injector's own model, at the step of the update.
+    """
+
+    def __init__(self, n_points: int, colors, intrinsics: Intrinsics, intrinsics_estimate: Intrinsics,
+                 period: float, depth_scale: float = 1.0, faults: Faults | None = None):
+        super().__init__()
+        self._colors = tuple(colors)
+        if len(self._colors) != n_points:
+            raise ValueError(f"{n_points} points but {len(self._colors)} marker colours")
+        self._intrinsics = intrinsics
+        self._estimate = intrinsics_estimate
+        self._period = float(period)
+        self._depth_scale = float(depth_scale)
+        self._faults = faults or Faults()
+        n = n_points
+        self._image = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
+        self._depths = self.DeclareVectorInputPort("depths", n)
+        # Before the first update nothing has been seen.
+        self._pixels = self.DeclareDiscreteState(np.full(2 * n, np.nan))
+        self._visible = self.DeclareDiscreteState(np.zeros(n))
+        self.DeclareVectorOutputPort("features", 2 * n, self._calc_features, {self.xd_ticket()})
+        self.DeclareVectorOutputPort("depth_estimates", n, self._calc_depths, {self._depths.ticket()})
+        self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self.xd_ticket()})
+        self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self.xd_ticket()})
+        # At initialisation too, so a monitor or logger at t = 0 sees the first image, not "nothing visible".
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._detect)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._detect)
+
+    def _detect(self, context, state):
+        t = context.get_time()
+        step = math.floor(t / self._period + 1e-6)  # same step numbering as the fault injector's noise
+        pixels, visible = measure_image(self._image.Eval(context).data, self._colors, self._intrinsics, t, step,
+                                        self._faults)
+        state.get_mutable_discrete_state(self._pixels).set_value(pixels.ravel())
+        state.get_mutable_discrete_state(self._visible).set_value(visible)
+        return EventStatus.Succeeded()
+
+    def _calc_features(self, context, output):
+        pixels = context.get_discrete_state(self._pixels).value().reshape(-1, 2)
+        output.SetFromVector(normalize(pixels, self._estimate).ravel())
+
+    def _calc_depths(self, context, output):
+        output.SetFromVector(self._depth_scale * self._depths.Eval(context))
+
+    def _calc_pixels(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._pixels).value())
+
+    def _calc_visible(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._visible).value())
