@@ -1,0 +1,330 @@
+"""Vectorised batch evaluator: B free-camera tasks stepped together through drakevs.core's batch functions.
+
+Same discrete-time semantics as the Drake diagram (SPEC §7): at t_k the twist V_k is computed from the state at
+t_k and applied over [t_k, t_k + h): X_{k+1} = X_k · exp(h V_k). Step k is logged as the state at t_k with V_k; a
+run stops after logging the step at which the twist is non-finite (`diverged`) or too few points are visible
+(`features_lost`, same rule as drakevs.runner.min_visible_points), exactly where the diagram's monitor stops.
+
+Only the diagram's free camera with ideal vision and ground-truth poses is reproduced (its estimation knobs
+included). Tasks with the same number of points and intrinsics share a batch; within a batch, a task that stops is
+dropped from the working arrays so the others go on at full width.
+
+Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
+each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from drakevs.config import RunConfig
+from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
+from drakevs.core.features import feature_stack
+from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
+from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
+                                  pixel_errors)
+from drakevs.core.se3 import exp_twist, inverse, rotation_distance
+from drakevs.core.stability import RANK_RCOND, measurement_gains, true_stack
+from drakevs.core.weights import distance_to_segment
+from drakevs.loop import desired_features
+from drakevs.runner import (Result, RunLog, compute_run_metrics, min_visible_points, stability_metrics,
+                            stability_of)
+from drakevs.scenarios.tasks import Task
+
+DEFAULT_MAX_BATCH = 10_000
+
+
+def check_batch_config(config: RunConfig) -> None:
+    """The batch engine reproduces only the free camera with ideal vision and ground-truth poses."""
+    if config.robot != "free" or config.vision != "ideal" or config.pose != "ground-truth":
+        raise ValueError("the batch engine runs the free camera with ideal vision and ground-truth poses only; "
+                         f"got robot={config.robot!r}, vision={config.vision!r}, pose={config.pose!r} "
+                         "(use the diagram engine)")
+
+
+def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False, stability: bool = True,
+                   max_batch: int = DEFAULT_MAX_BATCH) -> list[Result]:
+    """Run every task under `config` on the free camera; one Result per task, in the order of `tasks`.
+
+    Results carry status, metrics (SPEC §5), sim_time_s and scale like drakevs.runner.run;
+    wall_time_s is the task's share of its batch's wall time; `log` is set only with keep_logs.
+    stability=False leaves the two SPEC §6 metrics None and saves about a third of the time (a pinv per step).
+    """
+    check_batch_config(config)
+    groups: dict[tuple, list[int]] = {}
+    for i, task in enumerate(tasks):
+        groups.setdefault((task.n_points, task.intrinsics), []).append(i)
+    results: list[Result | None] = [None] * len(tasks)
+    for indices in groups.values():
+        for start in range(0, len(indices), max_batch):
+            chunk = indices[start:start + max_batch]
+            for i, result in zip(chunk, _BatchLoop([tasks[i] for i in chunk], config, keep_logs,
+                                                                     stability).run()):
+                results[i] = result
+    return results
+
+
+@dataclass
+class _Accumulators:
+    """Running SPEC §5 quantities, one entry per task (see drakevs.core.metrics.compute_metrics)."""
+
+    path_length: np.ndarray
+    max_deviation: np.ndarray
+    max_retreat: np.ndarray
+    max_abs_vz: np.ndarray
+    min_border: np.ndarray
+    last_unsettled: np.ndarray  # last step whose mean pixel error was not below 1 px (-1: none)
+    last_px_error: np.ndarray
+    last_p: np.ndarray
+    last_R: np.ndarray
+    # SPEC §6 along the run, as drakevs.core.stability.analyse_trajectory defines them.
+    last_L: np.ndarray
+    lyapunov_decreases: np.ndarray
+    min_eig: np.ndarray
+
+
+class _BatchLoop:
+    def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool):
+        self.tasks = tasks
+        self.stability = stability
+        self.config = config
+        self.keep_logs = keep_logs
+        self.method = get_method(config.method)
+        self.needed = min_visible_points(config)
+        self.n = tasks[0].n_points
+        self.intrinsics = tasks[0].intrinsics
+        est = config.estimation
+        self.intrinsics_estimate = self.intrinsics.with_errors(est.focal_scale, est.principal_offset_px)
+        B = len(tasks)
+        self.X = np.stack([t.X_WC_initial for t in tasks]).astype(float)
+        self.points_W = np.stack([t.points_W for t in tasks])
+        X_WCdes = np.stack([t.X_WC_desired for t in tasks])
+        self.X_WCdes = X_WCdes
+        self.X_CdesW = inverse(X_WCdes)
+        self.p_des, self.R_des = X_WCdes[:, :3, 3], X_WCdes[:, :3, :3]
+        self.segment_start = np.stack([t.X_CdesC_initial[:3, 3] for t in tasks])
+        self.scale = np.array([t.scale for t in tasks], dtype=float)
+        des = [desired_features(t, config) for t in tasks]
+        self.xy_des = np.stack([d[0] for d in des])
+        self.Z_des = np.stack([d[1] for d in des])
+        self.pixels_des = np.stack([t.view(t.X_WC_desired)[0] for t in tasks])
+        self.p0 = self.X[:, :3, 3].copy()
+        self.z0 = self.X[:, :3, 2].copy()
+        self.ids = np.arange(B)  # task index of each working row
+        self.gains = measurement_gains(self.n, self.intrinsics, self.intrinsics_estimate)
+
+    def _view(self):
+        """True pixels, depths and visibility of the working rows at their current poses."""
+        pixels, Z = project(points_in_camera(self.X, self.points_W), self.intrinsics)
+        return pixels, Z, in_image(pixels, Z, self.intrinsics)
+
+    def _step_quantities(self, pixels, Z, visible):
+        """Everything the diagram computes at one control instant, for the working rows."""
+        cfg = self.config
+        xy = normalize(pixels, self.intrinsics_estimate)
+        Z_hat = cfg.estimation.depth_scale * Z
+        X_CdesC = self.X_CdesW @ self.X
+        inputs = WeightInputs(pixels=pixels, visible=visible, camera_position=X_CdesC[:, :3, 3],
+                              segment_start=self.segment_start)
+        w, lam1, lam2 = row_weights(self.method, inputs, self.intrinsics_estimate, cfg.weights,
+                                    cfg.reference_point, self.scale)
+        e, J = feature_stack(xy, Z_hat, self.xy_des, self.Z_des, X_CdesC, cfg.interaction)
+        V = _law(e, J, w, cfg.gain)
+        used = w != 0
+        error_norm = np.sqrt(np.sum(np.where(used, e * e, 0.0), axis=-1))
+        lambdas = np.stack([np.broadcast_to(lam1, w.shape[:1]), np.broadcast_to(lam2, w.shape[:1])], -1)
+        return dict(pixels=pixels, Z_hat=Z_hat, visible=visible, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
+                    lambdas=lambdas, error_norm=error_norm, e=e, J=J)
+
+    def _stability(self, q):
+        """L = ½‖Λê‖² and the smallest eigenvalue of sym(Ĵ_h⁺ J_h) at this step (core.stability's maths)."""
+        w = q["w"]
+        active = (w != 0) & np.isfinite(w)
+        w = np.where(active, w, 0.0)
+        e_hat = np.where(active, q["e"], 0.0)
+        _, J_true = true_stack(self.X, self.points_W, self.X_WCdes, self.intrinsics)
+        J_true = J_true * self.gains[:, None]
+        Jh_hat = np.where(active[..., None], q["J"], 0.0) * w[..., None]
+        Jh_true = np.where(active[..., None], J_true, 0.0) * w[..., None]
+        P6 = np.linalg.pinv(Jh_hat, rcond=RANK_RCOND) @ Jh_true
+        min_eig = np.linalg.eigvalsh(0.5 * (P6 + np.swapaxes(P6, -1, -2)))[:, 0]
+        we = w * e_hat
+        return 0.5 * np.sum(we * we, axis=-1), min_eig
+
+    def run(self) -> list[Result]:
+        wall0 = time.perf_counter()
+        cfg = self.config
+        h = cfg.period
+        n_steps = int(round(cfg.duration / h)) + 1
+        B = len(self.tasks)
+        acc = _Accumulators(path_length=np.zeros(B), max_deviation=np.zeros(B), max_retreat=np.zeros(B),
+                            max_abs_vz=np.zeros(B), min_border=np.full(B, np.inf), last_unsettled=np.full(B, -1),
+                            last_px_error=np.zeros(B), last_p=self.p0.copy(), last_R=self.X[:, :3, :3].copy(),
+                            last_L=np.zeros(B), lyapunov_decreases=np.zeros(B, dtype=int),
+                            min_eig=np.full(B, np.nan))
+        steps = np.full(B, n_steps)
+        status = np.array([""] * B, dtype=object)
+        message = [""] * B
+        logs = [dict(t=[], p=[], R=[], pixels=[], V=[], lambdas=[], error_norm=[], features=[], depths=[],
+                     visible=[], w=[], X_CdesC=[]) for _ in range(B)] if self.keep_logs else None
+        reference = cfg.reference_point
+
+        # The diagram's monitor runs at each t_k before that instant's update: it stops on too few visible
+        # points at X_k (step k not logged, clock at t_k) or on a non-finite V_{k-1} (step k-1 logged, clock at
+        # t_k); the last check sees X at t = n_steps·h, one period after the last logged step.
+        for k in range(n_steps + 1):
+            view = self._view()
+            n_visible = np.count_nonzero(view[2], axis=-1)
+            lost = n_visible < self.needed
+            if self.method.points == "reference":
+                lost |= ~view[2][:, reference]
+            if np.any(lost):
+                for j in np.flatnonzero(lost):
+                    i = self.ids[j]
+                    steps[i], status[i] = k, "features_lost"
+                    message[i] = f"{int(n_visible[j])} points visible at t = {k * h:.2f} s"
+                view = tuple(a[~lost] for a in view)
+                self._compact(~lost)
+            if self.ids.size == 0 or k == n_steps:
+                break
+            q = self._step_quantities(*view)
+            ids = self.ids
+            p = self.X[:, :3, 3]
+            R = self.X[:, :3, :3]
+            self._accumulate(acc, ids, k, p, R, q)
+            if logs is not None:
+                self._log(logs, ids, k * h, p, R, q)
+            finite = np.all(np.isfinite(q["V"]), axis=-1)
+            if not np.all(finite):
+                for j in np.flatnonzero(~finite):
+                    i = ids[j]
+                    steps[i], status[i] = k + 1, "diverged"
+                    message[i] = f"non-finite twist at t = {(k + 1) * h:.2f} s"
+                self._compact(finite)
+                q["V"] = q["V"][finite]
+            self.X = self.X @ exp_twist(q["V"], h)
+
+        wall = time.perf_counter() - wall0
+        results = []
+        final_errors = (np.linalg.norm(acc.last_p - self.p_des, axis=-1), rotation_distance(acc.last_R, self.R_des))
+        for i, task in enumerate(self.tasks):
+            if logs is not None:
+                log = _to_run_log(logs[i], self.n)
+                metrics = compute_run_metrics(task, cfg, log)
+                if self.stability:
+                    metrics.update(stability_metrics(stability_of(task, cfg, log)))
+            else:
+                log = None
+                metrics = self._metrics(acc, i, steps[i], final_errors)
+            st = status[i] or ("converged" if metrics["converged"] else "timeout")
+            sim_time = min(steps[i] * h, cfg.duration)  # where the diagram's clock stops (see above)
+            results.append(Result(task=task.name, method=cfg.method, robot="free", status=st, metrics=metrics,
+                                  wall_time_s=wall / B, sim_time_s=float(sim_time), scale=task.scale,
+                                  message=message[i], log=log))
+            if cfg.method == "hybrid-ibvs":
+                results[-1].notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 "
+                                         "(pure IBVS)")
+        return results
+
+    def _compact(self, keep: np.ndarray) -> None:
+        for name in ("X", "points_W", "X_WCdes", "X_CdesW", "segment_start", "scale", "xy_des", "Z_des", "ids"):
+            setattr(self, name, getattr(self, name)[keep])
+
+    def _accumulate(self, acc: _Accumulators, ids, k, p, R, q):
+        if k > 0:
+            acc.path_length[ids] += np.linalg.norm(p - acc.last_p[ids], axis=-1)
+        acc.last_p[ids] = p
+        acc.last_R[ids] = R
+        p0, z0 = self.p0[ids], self.z0[ids]
+        acc.max_deviation[ids] = np.maximum(acc.max_deviation[ids],
+                                            distance_to_segment(p, p0, self.p_des[ids]))
+        acc.max_retreat[ids] = np.maximum(acc.max_retreat[ids],
+                                          np.maximum(0.0, -np.einsum("bi,bi->b", p - p0, z0)))
+        acc.max_abs_vz[ids] = np.maximum(acc.max_abs_vz[ids], np.abs(q["V"][:, 2]))
+        acc.min_border[ids] = np.minimum(acc.min_border[ids],
+                                         border_distance(q["pixels"], self.intrinsics).min(axis=-1))
+        px_err = pixel_errors(q["pixels"], self.pixels_des[ids])
+        acc.last_px_error[ids] = px_err
+        unsettled = ~(px_err < SETTLED_PIXEL_ERROR_PX)
+        acc.last_unsettled[ids[unsettled]] = k
+        if self.stability:
+            L, min_eig = self._stability(q)
+            if k > 0:
+                acc.lyapunov_decreases[ids] += L < acc.last_L[ids]
+            acc.last_L[ids] = L
+            acc.min_eig[ids] = np.fmin(acc.min_eig[ids], min_eig)  # fmin skips NaN, as core's summary does
+
+    def _metrics(self, acc: _Accumulators, i: int, steps: int, final_errors) -> dict:
+        """compute_metrics of drakevs.core.metrics from the accumulators (same definitions)."""
+        h = self.config.period
+        pos_err, rot_err = float(final_errors[0][i]), float(final_errors[1][i])
+        final_px = float(acc.last_px_error[i])
+        last = int(acc.last_unsettled[i])
+        settle = None if last == steps - 1 else float(0.0 if last < 0 else (last + 1) * h)
+        return {
+            "converged": bool(pos_err < POSITION_TOL_M * self.tasks[i].scale and rot_err < ROTATION_TOL_RAD
+                              and final_px < PIXEL_TOL_PX),
+            "convergence_time_s": settle,
+            "final_position_error_m": pos_err,
+            "final_rotation_error_rad": rot_err,
+            "final_pixel_error_px": final_px,
+            "path_length_m": float(acc.path_length[i]),
+            "straight_line_distance_m": float(np.linalg.norm(self.p_des[i] - self.p0[i])),
+            "max_path_deviation_m": float(acc.max_deviation[i]),
+            "camera_retreat_m": float(acc.max_retreat[i]),
+            "max_abs_vz": float(acc.max_abs_vz[i]),
+            "min_border_distance_px": float(acc.min_border[i]),
+            "features_left_image": bool(acc.min_border[i] < 0),
+            "min_joint_margin_rad": None,
+            "lyapunov_decrease_fraction": (float(acc.lyapunov_decreases[i] / (steps - 1))
+                                           if self.stability and steps > 1 else None),
+            "min_stability_eig": (float(acc.min_eig[i]) if self.stability and np.isfinite(acc.min_eig[i])
+                                  else None),
+        }
+
+    def _log(self, logs, ids, t, p, R, q):
+        for j, i in enumerate(ids):
+            L = logs[i]
+            L["t"].append(t)
+            L["p"].append(p[j].copy())
+            L["R"].append(R[j].copy())
+            L["pixels"].append(q["pixels"][j])
+            L["V"].append(q["V"][j])
+            L["lambdas"].append(q["lambdas"][j])
+            L["error_norm"].append(q["error_norm"][j])
+            L["features"].append(q["xy"][j])
+            L["depths"].append(q["Z_hat"][j])
+            L["visible"].append(q["visible"][j])
+            L["w"].append(q["w"][j])
+            X = q["X_CdesC"][j]
+            L["X_CdesC"].append(np.concatenate([X[:3, 3], X[:3, :3].ravel()]))
+
+
+def _to_run_log(L: dict, n: int) -> RunLog:
+    return RunLog(t=np.array(L["t"]), p_WC=np.array(L["p"]), R_WC=np.array(L["R"]),
+                  pixels=np.array(L["pixels"]).reshape(-1, n, 2), V_C=np.array(L["V"]),
+                  lambdas=np.array(L["lambdas"]), error_norm=np.array(L["error_norm"]),
+                  features=np.array(L["features"]).reshape(-1, n, 2), depth_estimates=np.array(L["depths"]),
+                  visible=np.array(L["visible"]), row_weights=np.array(L["w"]),
+                  X_CdesC_estimate=np.array(L["X_CdesC"]))
+
+
+def _law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np.ndarray:
+    """core.weighted_law over the batch, task by task where fewer than 6 rows are active.
+
+    weighted_law solves the whole batch at once and, if one matrix is exactly singular (LinAlgError), falls back
+    to the pseudo-inverse for every task, which differs from a single-task solve in the last bits. A structurally
+    singular ΛJ needs fewer than 6 active rows, so those tasks go alone, as they would in the diagram.
+    """
+    few = np.count_nonzero(w, axis=-1) < 6
+    if not np.any(few):
+        return weighted_law(e, J, w, gain)
+    V = np.empty(w.shape[:-1] + (6,))
+    ok = ~few
+    if np.any(ok):
+        V[ok] = weighted_law(e[ok], J[ok], w[ok], gain)
+    for j in np.flatnonzero(few):
+        V[j] = weighted_law(e[j], J[j], w[j], gain)
+    return V
