@@ -96,6 +96,7 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         X_WC_port = scene_pose.GetOutputPort("X_WC")
         twist = builder.AddNamedSystem("twist_to_joints", TwistToJoints(station.plant, station.camera_frame, period))
         builder.Connect(station.joint_state, twist.GetInputPort("joint_state"))
+        builder.Connect(station.q_desired, twist.GetInputPort("q_desired"))
         builder.Connect(twist.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
         twist_input = twist.GetInputPort("V_C")
         joint_split = builder.AddNamedSystem("joint_positions", Demultiplexer([7, 7]))
