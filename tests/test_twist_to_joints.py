@@ -21,6 +21,7 @@ from drakevs.robots.iiwa import (
     set_initial_state,
     solve_camera_ik,
 )
+from drakevs.core.se3 import exp_twist, theta_u
 from drakevs.robots.twist_to_joints import TwistToJoints
 
 Q_TEST = np.array([0.3, 0.5, -0.4, -1.4, 0.6, -0.9, 0.2])
@@ -37,11 +38,16 @@ def t2j(plant):
     return TwistToJoints(plant, plant.GetFrameByName(CAMERA_FRAME_NAME), period=0.02)
 
 
-def solve(system, q, V, v=None):
+@pytest.fixture
+def diffik_only(plant):
+    return TwistToJoints(plant, plant.GetFrameByName(CAMERA_FRAME_NAME), 0.02, exact_step=False)
+
+
+def solve(system, q, V, v=None, q_desired=None):
     context = system.CreateDefaultContext()
     system.GetInputPort("joint_state").FixValue(context, np.r_[q, np.zeros(7)])
     system.GetInputPort("V_C").FixValue(context, np.asarray(V, float))
-    system.set_sampled_state(context, q, v)
+    system.set_sampled_state(context, q, v, q_desired)
     qdot = system.GetOutputPort("joint_velocity_command").Eval(context).copy()
     scale = system.GetOutputPort("twist_scale").Eval(context)[0]
     return qdot, scale, context
@@ -58,18 +64,67 @@ def camera_jacobian_vw(plant, q):
     return np.vstack([J[3:], J[:3]])
 
 
-def test_no_limit_binding_realises_the_twist(plant, t2j):
-    qdot, scale, context = solve(t2j, Q_TEST, V_SMALL)
+def test_no_limit_binding_realises_the_twist(plant, diffik_only):
+    qdot, scale, context = solve(diffik_only, Q_TEST, V_SMALL)
     J = camera_jacobian_vw(plant, Q_TEST)
     np.testing.assert_allclose(J @ qdot, V_SMALL, atol=1e-9)
-    np.testing.assert_allclose(t2j.camera_jacobian(context), J, atol=1e-14)
+    np.testing.assert_allclose(diffik_only.camera_jacobian(context), J, atol=1e-14)
     assert scale == pytest.approx(1.0, abs=1e-9)
     assert np.all(np.abs(qdot) < V_LIMIT)
+    assert not diffik_only.exact_step_used(context)
 
 
-def test_twist_convention_by_finite_differences(t2j):
+def pose_error(X_a, X_b):
+    """Largest |translation| (m) and rotation angle (rad) of X_a^-1 X_b, 4x4 arrays."""
+    E = np.linalg.inv(X_a) @ X_b
+    return np.abs(E[:3, 3]).max(), np.linalg.norm(theta_u(E[:3, :3]))
+
+
+@pytest.mark.parametrize("lag", [0.0, 1e-4, 2e-3])
+def test_exact_step_lands_on_the_free_camera_pose(plant, t2j, diffik_only, lag):
+    # q_d ahead of the measured q (tracking lag): the target is based on the measured pose, and
+    # q_d integrated over one period must end where the camera sits at X_C(q) exp(h V).
+    V = 4.0 * V_SMALL
+    q_desired = Q_TEST + lag * np.linspace(-1.0, 1.0, 7)
+    h = t2j.period
+    X_target = camera_pose(Q_TEST).GetAsMatrix4() @ exp_twist(V, h)
+    qdot, scale, context = solve(t2j, Q_TEST, V, q_desired=q_desired)
+    assert t2j.exact_step_used(context) and scale == pytest.approx(1.0, abs=1e-9)
+    dp, dr = pose_error(camera_pose(q_desired + h * qdot).GetAsMatrix4(), X_target)
+    assert dp < 2e-10 and dr < 2e-10  # TwistToJoints.CORRECTION_TOLERANCE
+    # Holding DiffIK's first-order q_dot misses the target by O(h^2) (~1e-4 here).
+    qdot_diffik, _, _ = solve(diffik_only, Q_TEST, V, q_desired=q_desired)
+    dp, dr = pose_error(camera_pose(Q_TEST + h * qdot_diffik).GetAsMatrix4(), X_target)
+    assert max(dp, dr) > 1e-5
+    # The correction is second order: the exact command stays close to DiffIK's.
+    np.testing.assert_allclose(qdot, qdot_diffik + (Q_TEST - q_desired) / h, atol=2e-2)
+
+
+def test_limit_binding_keeps_diffiks_scaled_command(t2j, diffik_only):
+    V = 25.0 * V_SMALL
+    qdot, scale, context = solve(t2j, Q_TEST, V, q_desired=Q_TEST + 1e-4)
+    qdot_diffik, scale_diffik, _ = solve(diffik_only, Q_TEST, V)
+    assert scale < 1.0 and not t2j.exact_step_used(context)
+    np.testing.assert_array_equal(qdot, qdot_diffik)
+    assert scale == scale_diffik
+
+
+def test_q_desired_is_sampled_and_falls_back_to_q(t2j):
+    context = t2j.CreateDefaultContext()
+    t2j.GetInputPort("joint_state").FixValue(context, np.r_[Q_TEST, np.zeros(7)])
+    t2j.GetInputPort("V_C").FixValue(context, V_SMALL)
+    # Unconnected: the sampled q stands for q_d.
+    context.SetDiscreteState(t2j.EvalUniquePeriodicDiscreteUpdate(context))
+    np.testing.assert_array_equal(context.get_discrete_state(1).value(), Q_TEST)
+    t2j.GetInputPort("q_desired").FixValue(context, Q_HOME)
+    context.SetDiscreteState(t2j.EvalUniquePeriodicDiscreteUpdate(context))
+    np.testing.assert_array_equal(context.get_discrete_state(1).value(), Q_HOME)
+    np.testing.assert_array_equal(context.get_discrete_state(0).value()[:7], Q_TEST)
+
+
+def test_twist_convention_by_finite_differences(diffik_only):
     # X_WC(h) = X_WC(0) exp(h V_C): linear part first, both parts expressed in C.
-    qdot, _, _ = solve(t2j, Q_TEST, V_SMALL)
+    qdot, _, _ = solve(diffik_only, Q_TEST, V_SMALL)
     h = 1e-5
     X0 = camera_pose(Q_TEST)
     X_minus = camera_pose(Q_TEST - h * qdot)
@@ -177,6 +232,7 @@ def test_closed_loop_tracks_a_servo_like_command():
     builder.Connect(sine.get_output_port(0), hold.get_input_port())
     builder.Connect(hold.get_output_port(), t2j.GetInputPort("V_C"))
     builder.Connect(station.joint_state, t2j.GetInputPort("joint_state"))
+    builder.Connect(station.q_desired, t2j.GetInputPort("q_desired"))
     builder.Connect(t2j.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
     q_log = builder.AddSystem(VectorLogSink(14, 0.005))
     qd_log = builder.AddSystem(VectorLogSink(7, 0.005))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.inverse_kinematics import (
@@ -24,36 +26,77 @@ class _Kinematics:
         self.plant_context = plant_context
         self.J_wv = np.zeros((6, nv))  # rows [w; v]: Drake's order, for DiffIK
         self.J = np.zeros((6, nv))  # rows [v; w]: this project's twist order
+        self.R = np.eye(3)  # measured camera pose X_WC(q_k)
+        self.p = np.zeros(3)
 
     def __deepcopy__(self, memo):
         clone = _Kinematics(self.plant_context.Clone(), self.J.shape[1])
         clone.J_wv[:] = self.J_wv
         clone.J[:] = self.J
+        clone.R[:] = self.R
+        clone.p[:] = self.p
         return clone
 
 
 class _Command:
-    """Per-context result of one DiffIK solve."""
+    """Per-context result of one solve."""
 
     def __init__(self, nv: int):
         self.v = np.zeros(nv)
         self.scale = np.zeros(1)
+        self.corrected = np.zeros(1)  # 1 if the exact step replaced DiffIK's q_dot
         self.V_wv = np.zeros(6)  # scratch: the twist reordered to Drake's [w; v]
+        self.err_wv = np.zeros(6)  # scratch: the exact step's pose error, [w; v]
 
     def __deepcopy__(self, memo):
         clone = _Command(self.v.size)
         clone.v[:] = self.v
         clone.scale[:] = self.scale
+        clone.corrected[:] = self.corrected
         return clone
+
+
+def _exp_se3(V: np.ndarray, h: float):
+    """(R, p) = exp(h V^) for one twist V = [v; w]; scalar code, ~10x faster than the batched se3 one."""
+    v = h * V[:3]
+    w = h * V[3:]
+    x, y, z = w
+    theta2 = x * x + y * y + z * z
+    if theta2 < 1e-12:
+        a, b, c = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0
+    else:
+        theta = math.sqrt(theta2)
+        s, co = math.sin(theta), math.cos(theta)
+        a, b, c = s / theta, (1.0 - co) / theta2, (theta - s) / (theta2 * theta)
+    W = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    W2 = W @ W
+    R = a * W + b * W2
+    R[0, 0] += 1.0
+    R[1, 1] += 1.0
+    R[2, 2] += 1.0
+    p = v + (b * W + c * W2) @ v
+    return R, p
+
+
+def _log_so3_small(R: np.ndarray, out: np.ndarray) -> None:
+    """theta*u of a rotation well below pi (the correction's residuals are ~1e-4 rad)."""
+    out[0] = R[2, 1] - R[1, 2]
+    out[1] = R[0, 2] - R[2, 0]
+    out[2] = R[1, 0] - R[0, 1]
+    s = 0.5 * math.sqrt(float(out @ out))  # sin(theta)
+    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
+    theta = math.atan2(s, c)
+    out *= 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
 
 
 class TwistToJoints(LeafSystem):
     """Maps the camera twist V_C = [v; w] (expressed in the camera frame C) to joint velocities.
 
-    Inputs:  ``V_C`` (6), ``joint_state`` (2 nv: [q; v]).
+    Inputs:  ``V_C`` (6), ``joint_state`` (2 nv: [q; v]), ``q_desired`` (nv, optional: the joint
+    loop's integrated position command q_d).
     Outputs: ``joint_velocity_command`` (nv), ``twist_scale`` (1).
 
-    Timing: a periodic discrete update samples [q; v] every ``period`` s (and once at
+    Timing: a periodic discrete update samples [q; v] and q_d every ``period`` s (and once at
     initialization). Both outputs depend only on that sample and on ``V_C``, so they are
     recomputed once per period (when V_C or the sample changes), never at plant steps, and a
     V_C produced by a controller's discrete update at the same instant is used at once.
@@ -64,8 +107,24 @@ class TwistToJoints(LeafSystem):
     1 when nothing binds. Any status other than success (no solution, or "stuck": alpha below
     the parameters' 0.01) gives zero velocity and scale 0.
 
+    Exact step (when nothing binds): DiffIK's q_dot is first order, so holding it over the period
+    misses the ideal camera's X_C(q_k) exp(h V_C) by O(h^2). The command is instead
+    (q_target - q_d,k) / h, with q_target from Gauss-Newton on the camera pose starting at
+    q_d,k + h q_dot_DiffIK: the integrated q_d then ends the period exactly at a configuration
+    whose camera pose is the target (based on the *measured* pose, as the free camera's step is
+    based on its current pose), and any tracking lag q_k - q_d,k is taken out too. Without a
+    connected ``q_desired`` the sampled q stands for q_d,k. If the corrected command would break a
+    velocity or position limit, DiffIK's own q_dot is kept.
+
     ``plant`` must have the robot's joints as its only degrees of freedom (nq == nv).
     """
+
+    # Gauss-Newton on the camera pose: stop below this error (m, rad). From the O(h^2) start one
+    # step usually reaches it and the second evaluation confirms.
+    CORRECTION_TOLERANCE = 1e-10
+    CORRECTION_MAX_STEPS = 4
+    # DiffIK's alpha counts as "nothing binds" within this of 1 (its QP is solved to ~1e-12).
+    UNSCALED_TOLERANCE = 1e-6
 
     def __init__(
         self,
@@ -76,6 +135,7 @@ class TwistToJoints(LeafSystem):
         q_lower=None,
         q_upper=None,
         v_limit=None,
+        exact_step: bool = True,
     ):
         super().__init__()
         nq, nv = plant.num_positions(), plant.num_velocities()
@@ -86,10 +146,12 @@ class TwistToJoints(LeafSystem):
         self._world = plant.world_frame()
         self._nv = nv
         self._period = float(period)
+        self._exact_step = bool(exact_step)
 
         q_lower = plant.GetPositionLowerLimits() if q_lower is None else np.asarray(q_lower, float)
         q_upper = plant.GetPositionUpperLimits() if q_upper is None else np.asarray(q_upper, float)
         v_limit = plant.GetVelocityUpperLimits() if v_limit is None else np.asarray(v_limit, float)
+        self._q_lower, self._q_upper, self._v_limit = q_lower, q_upper, v_limit
         params = DifferentialInverseKinematicsParameters(nq, nv)
         params.set_time_step(self._period)
         params.set_joint_position_limits((q_lower, q_upper))
@@ -99,7 +161,9 @@ class TwistToJoints(LeafSystem):
 
         self._V_C = self.DeclareVectorInputPort("V_C", 6)
         self._joint_state = self.DeclareVectorInputPort("joint_state", 2 * nv)
+        self._q_desired = self.DeclareVectorInputPort("q_desired", nv)
         self._xd_index = self.DeclareDiscreteState(2 * nv)
+        self._qd_index = self.DeclareDiscreteState(nv)
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
 
@@ -119,7 +183,11 @@ class TwistToJoints(LeafSystem):
             ValueProducer(
                 allocate=lambda: AbstractValue.Make(_Command(nv)), calc=self._calc_command
             ),
-            {self._kinematics.ticket(), self.input_port_ticket(self._V_C.get_index())},
+            {
+                self._kinematics.ticket(),
+                self.discrete_state_ticket(self._qd_index),
+                self.input_port_ticket(self._V_C.get_index()),
+            },
         )
         command_ticket = {self._command.ticket()}
         self.DeclareVectorOutputPort(
@@ -133,20 +201,30 @@ class TwistToJoints(LeafSystem):
     def period(self) -> float:
         return self._period
 
-    def set_sampled_state(self, context: Context, q, v=None) -> None:
-        """Overwrites the sampled [q; v] (only needed outside a Simulator, e.g. in tests)."""
+    def set_sampled_state(self, context: Context, q, v=None, q_desired=None) -> None:
+        """Overwrites the sampled [q; v] and q_d (default q) (only needed outside a Simulator)."""
         value = np.zeros(2 * self._nv)
         value[: self._nv] = q
         if v is not None:
             value[self._nv :] = v
         context.SetDiscreteState(self._xd_index, value)
+        context.SetDiscreteState(self._qd_index, q if q_desired is None else q_desired)
 
     def camera_jacobian(self, context: Context) -> np.ndarray:
         """The 6 x nv Jacobian of V_C = [v; w] (in C) at the sampled q."""
         return self._kinematics.Eval(context).J
 
+    def exact_step_used(self, context: Context) -> bool:
+        """Whether the command is the exact step (else DiffIK's own q_dot, or zero)."""
+        return bool(self._command.Eval(context).corrected[0])
+
     def _sample(self, context: Context, discrete_state) -> None:
-        discrete_state.set_value(self._xd_index, self._joint_state.Eval(context))
+        x = self._joint_state.Eval(context)
+        discrete_state.set_value(self._xd_index, x)
+        if self._q_desired.HasValue(context):
+            discrete_state.set_value(self._qd_index, self._q_desired.Eval(context))
+        else:
+            discrete_state.set_value(self._qd_index, x[: self._nv])
 
     def _calc_kinematics(self, context: Context, value: AbstractValue) -> None:
         kin = value.get_mutable_value()
@@ -158,6 +236,9 @@ class TwistToJoints(LeafSystem):
         )
         kin.J[:3] = kin.J_wv[3:]
         kin.J[3:] = kin.J_wv[:3]
+        X = self._frame.CalcPoseInWorld(kin.plant_context)
+        kin.R[:] = X.rotation().matrix()
+        kin.p[:] = X.translation()
 
     def _calc_command(self, context: Context, value: AbstractValue) -> None:
         cmd = value.get_mutable_value()
@@ -166,6 +247,7 @@ class TwistToJoints(LeafSystem):
         V = self._V_C.Eval(context)
         cmd.V_wv[:3] = V[3:]
         cmd.V_wv[3:] = V[:3]
+        cmd.corrected[0] = 0.0
         result = DoDifferentialInverseKinematics(
             x[: self._nv], x[self._nv :], cmd.V_wv, kin.J_wv, self._params
         )
@@ -177,6 +259,42 @@ class TwistToJoints(LeafSystem):
         VV = float(V @ V)
         # Achieved fraction of the twist: J v = alpha V, so alpha = <J v, V> / |V|^2.
         cmd.scale[0] = float((kin.J @ cmd.v) @ V) / VV if VV > 0.0 else 1.0
+        if self._exact_step and abs(cmd.scale[0] - 1.0) <= self.UNSCALED_TOLERANCE:
+            self._exact_step_command(context, kin, V, cmd)
+
+    def _exact_step_command(self, context: Context, kin: _Kinematics, V, cmd: _Command) -> None:
+        h = self._period
+        q_d = context.get_discrete_state(self._qd_index).value()
+        # Target: the measured pose moved by exp(h V), as the free camera moves.
+        R_step, p_step = _exp_se3(V, h)
+        R_T = kin.R @ R_step
+        p_T = kin.p + kin.R @ p_step
+        q = q_d + h * cmd.v
+        plant, ctx, err = self._plant, kin.plant_context, cmd.err_wv
+        for _ in range(self.CORRECTION_MAX_STEPS):
+            plant.SetPositions(ctx, q)
+            X = self._frame.CalcPoseInWorld(ctx)
+            R = X.rotation().matrix()
+            # Pose error in C, in Drake's [w; v] order to match its Jacobian's rows.
+            _log_so3_small(R.T @ R_T, err[:3])
+            err[3:] = R.T @ (p_T - X.translation())
+            if np.abs(err).max() < self.CORRECTION_TOLERANCE:
+                break
+            J = plant.CalcJacobianSpatialVelocity(
+                ctx, JacobianWrtVariable.kV, self._frame, self._zero3, self._world, self._frame
+            )
+            # Minimum-norm Gauss-Newton step: keeps DiffIK's null-space choice.
+            q += J.T @ np.linalg.solve(J @ J.T, err)
+        else:
+            return  # not converged (far from the DiffIK start): keep DiffIK's q_dot
+        v = (q - q_d) * (1.0 / h)
+        if (
+            (np.abs(v) <= self._v_limit).all()
+            and (q >= self._q_lower).all()
+            and (q <= self._q_upper).all()
+        ):
+            cmd.v[:] = v
+            cmd.corrected[0] = 1.0
 
     def _output_velocity(self, context: Context, output: BasicVector) -> None:
         output.SetFromVector(self._command.Eval(context).v)
