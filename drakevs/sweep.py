@@ -1,0 +1,353 @@
+"""Sweeps: every (task, method) pair, run on local processes or a Dask cluster, into a resumable runs.csv.
+
+    run_sweep(tasks, methods, robot="free", out_dir="sweep", workers=1, scheduler=None, progress=True,
+              engine="diagram", config=None) -> list of per-method summary rows
+
+Arguments (the `drakevs sweep` CLI maps onto them one to one, see `sweep_from_args`):
+  tasks      a task-set spec ('canonical', 'seed', 'random:N', 'random:N:SEED', a .yaml file, or several joined
+             by commas; drakevs.scenarios.benchmarks.get_task_set) or a list of Task objects.
+  methods    method names (list, or a comma-separated string; 'all' for every method of drakevs.core.law).
+  robot      'free' or 'iiwa'.
+  out_dir    holds runs.csv (one row per finished run, flushed row by row), summary.csv and summary.md.
+  workers    K local processes (concurrent.futures.ProcessPoolExecutor); 1 runs in this process.
+  scheduler  address of a running Dask distributed scheduler ('tcp://host:8786'), or a distributed.Client:
+             the runs go to that cluster instead of local processes. Results do not depend on the executor.
+  engine     'diagram' (drakevs.runner.run, the Drake diagram, any robot) or 'batch' (drakevs.batch, the
+             vectorised free-camera evaluator: the same trajectories, for 10^4-task sweeps; chunks of
+             `batch_chunk` tasks per work unit; the two stability metrics are left empty there).
+  config     base RunConfig (method and robot are set per run); default RunConfig().
+
+A rerun with the same out_dir skips the (task, method, robot) triples already in runs.csv, so an interrupted
+sweep is completed by running it again; a half-written last line (interrupted mid-write) is dropped.
+"""
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drakevs.config import RunConfig
+from drakevs.core.law import METHODS
+from drakevs.core.metrics import METRIC_NAMES
+
+ENGINES = ("diagram", "batch")
+RUN_FIELDS = ("task", "method", "robot", "engine", "status", *METRIC_NAMES, "path_length_ratio", "sim_time_s",
+              "wall_time_s", "scale", "message")
+SUMMARY_FIELDS = ("method", "runs", "converged_pct", "features_left_image_pct", "features_lost_pct",
+                  "joint_limit_pct", "timeout_pct", "diverged_or_error_pct", "median_convergence_time_s",
+                  "median_path_length_ratio")
+DEFAULT_BATCH_CHUNK = 1000
+# Shorter than this, the straight line is a point (pure rotations): the path-length ratio is undefined.
+MIN_STRAIGHT_LINE_M = 1e-6
+
+
+def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int = 1, scheduler=None,
+              progress: bool = True, engine: str = "diagram", config: RunConfig | None = None,
+              batch_chunk: int = DEFAULT_BATCH_CHUNK) -> list[dict]:
+    """Run the missing (task, method) pairs, append them to out_dir/runs.csv, write and return the summary."""
+    tasks = _resolve_tasks(tasks)
+    methods = _resolve_methods(methods)
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; expected one of {', '.join(ENGINES)}")
+    base = (config or RunConfig()).replace(robot=robot)
+    if engine == "batch":
+        from drakevs.batch import check_batch_config
+        check_batch_config(base)
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    names = [t.name for t in tasks]
+    if len(set(names)) != len(names):
+        raise ValueError("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs_path = out_dir / "runs.csv"
+    done = {(r["task"], r["method"], r["robot"]) for r in read_runs(runs_path)}
+    todo = [(t, m) for m in methods for t in tasks if (t.name, m, robot) not in done]
+    units = _work_units(todo, base, engine, batch_chunk)
+    total, finished = len(todo), 0
+    if progress:
+        print(f"sweep: {len(tasks)} tasks x {len(methods)} methods on {robot} ({engine} engine): "
+              f"{len(tasks) * len(methods) - total} done already, {total} to run", file=sys.stderr)
+    wall0 = time.perf_counter()
+    with _RunsWriter(runs_path) as writer:
+        for rows in _execute(units, workers, scheduler):
+            writer.write(rows)
+            finished += len(rows)
+            if progress:
+                _report(rows, finished, total, time.perf_counter() - wall0)
+    rows = [r for r in read_runs(runs_path) if r["robot"] == robot]
+    wanted = set(names)
+    summary = summarise([r for r in rows if r["task"] in wanted and r["method"] in methods], methods)
+    write_summary(summary, out_dir, title=f"{len(tasks)} tasks on {robot}, {engine} engine")
+    return summary
+
+
+def sweep_from_args(args) -> list[dict]:
+    """`drakevs sweep` entry: an argparse namespace with tasks, methods, robot, out, workers, scheduler, engine."""
+    return run_sweep(args.tasks, args.methods, robot=getattr(args, "robot", "free"), out_dir=args.out,
+                     workers=getattr(args, "workers", 1) or 1, scheduler=getattr(args, "scheduler", None),
+                     progress=not getattr(args, "quiet", False), engine=getattr(args, "engine", "diagram"))
+
+
+# ---------------------------------------------------------------- work units (picklable, top level)
+
+def run_unit(tasks, config: RunConfig, engine: str) -> list[dict]:
+    """Run one work unit in whatever process it lands in; failures become `error` rows, never exceptions."""
+    if engine == "batch":
+        from drakevs.batch import evaluate_batch
+        try:
+            return [result_row(r, engine) for r in evaluate_batch(list(tasks), config, stability=False)]
+        except Exception as err:  # a broken chunk must not stop the sweep
+            return [_error_row(t, config, engine, err) for t in tasks]
+    from drakevs.runner import run
+    rows = []
+    for task in tasks:
+        try:
+            result = run(task, config)
+            result.log = None  # do not ship the log back
+            rows.append(result_row(result, engine))
+        except Exception as err:
+            rows.append(_error_row(task, config, engine, err))
+    return rows
+
+
+def _work_units(todo, base: RunConfig, engine: str, chunk: int):
+    if engine == "diagram":
+        return [([t], base.replace(method=m), engine) for t, m in todo]
+    units = []
+    for m in dict.fromkeys(m for _, m in todo):
+        ts = [t for t, mm in todo if mm == m]
+        units += [(ts[i:i + chunk], base.replace(method=m), engine) for i in range(0, len(ts), chunk)]
+    return units
+
+
+def _execute(units, workers: int, scheduler):
+    """Yield each unit's rows as it finishes, from this process, a process pool or a Dask cluster."""
+    if not units:
+        return
+    if scheduler is not None:
+        yield from _execute_dask(units, scheduler)
+    elif workers == 1:
+        for unit in units:
+            yield run_unit(*unit)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+        # spawn, not fork: a forked Drake/BLAS process can inherit locked threads.
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            futures = [pool.submit(run_unit, *unit) for unit in units]
+            try:
+                for future in as_completed(futures):
+                    yield future.result()
+            except BaseException:
+                for f in futures:
+                    f.cancel()
+                raise
+
+
+def _execute_dask(units, scheduler):
+    from distributed import Client, as_completed
+    own = not isinstance(scheduler, Client)
+    client = Client(scheduler) if own else scheduler
+    try:
+        futures = [client.submit(run_unit, *unit, pure=False) for unit in units]
+        try:
+            for future in as_completed(futures):
+                yield future.result()
+        except BaseException:
+            client.cancel(futures)
+            raise
+    finally:
+        if own:
+            client.close()
+
+
+# ---------------------------------------------------------------- rows and runs.csv
+
+def result_row(result, engine: str) -> dict:
+    m = result.metrics
+    row = {"task": result.task, "method": result.method, "robot": result.robot, "engine": engine,
+           "status": result.status}
+    row.update({k: m.get(k) for k in METRIC_NAMES})
+    row["path_length_ratio"] = path_length_ratio(m.get("path_length_m"), m.get("straight_line_distance_m"))
+    row.update(sim_time_s=result.sim_time_s, wall_time_s=result.wall_time_s, scale=result.scale,
+               message=result.message)
+    return row
+
+
+def path_length_ratio(path_length, straight):
+    if path_length is None or straight is None or not straight > MIN_STRAIGHT_LINE_M:
+        return None
+    return path_length / straight
+
+
+def _error_row(task, config: RunConfig, engine: str, err: Exception) -> dict:
+    row = {k: None for k in RUN_FIELDS}
+    row.update(task=task.name, method=config.method, robot=config.robot, engine=engine, status="error",
+               scale=task.scale, message=f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}")
+    return row
+
+
+def _cell(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else str(v)  # repr: full precision, so reruns compare exactly
+    return str(v)
+
+
+class _RunsWriter:
+    """Appends rows to runs.csv, flushing each; drops a half-written last line left by an interruption."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def __enter__(self):
+        new = not self.path.exists() or self.path.stat().st_size == 0
+        if not new:
+            _drop_partial_line(self.path)
+            with open(self.path, newline="") as f:
+                header = next(csv.reader(f), None)
+            if header != list(RUN_FIELDS):
+                raise ValueError(f"{self.path} has other columns than a sweep's runs.csv; use another --out")
+        self.file = open(self.path, "a", newline="")
+        self.writer = csv.writer(self.file)
+        if new:
+            self.writer.writerow(RUN_FIELDS)
+            self.file.flush()
+        return self
+
+    def write(self, rows):
+        for row in rows:
+            self.writer.writerow([_cell(row.get(k)) for k in RUN_FIELDS])
+            self.file.flush()
+        os.fsync(self.file.fileno())
+
+    def __exit__(self, *exc):
+        self.file.close()
+
+
+def _drop_partial_line(path: Path) -> None:
+    data = path.read_bytes()
+    if data and not data.endswith(b"\n"):
+        path.write_bytes(data[:data.rfind(b"\n") + 1])
+
+
+def read_runs(path) -> list[dict]:
+    """The complete rows of a runs.csv (strings; empty for None); missing file: no rows."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with open(path, newline="") as f:
+        text = f.read()
+    if text and not text.endswith("\n"):
+        text = text[:text.rfind("\n") + 1]  # the half-written last line does not count
+    rows = list(csv.DictReader(text.splitlines()))
+    return [r for r in rows if r.get("status") and None not in r.values()]
+
+
+# ---------------------------------------------------------------- the success table
+
+def _float(s):
+    try:
+        return float(s) if s not in ("", None) else None
+    except ValueError:
+        return None
+
+
+def summarise(rows: list[dict], methods) -> list[dict]:
+    """Per method: % converged, % with a point ever outside the image, % per other status; medians over the
+    converged runs of the convergence time and of path_length / straight_line_distance (pure rotations, whose
+    straight line is a point, have no ratio)."""
+    out = []
+    for method in methods:
+        rs = [r for r in rows if r["method"] == method]
+        n = len(rs)
+
+        def pct(pred):
+            return 100.0 * sum(1 for r in rs if pred(r)) / n if n else None
+
+        conv = [r for r in rs if r["status"] == "converged"]
+        times = [x for x in (_float(r["convergence_time_s"]) for r in conv) if x is not None]
+        ratios = [x for x in (_float(r["path_length_ratio"]) for r in conv) if x is not None]
+        out.append({
+            "method": method, "runs": n,
+            "converged_pct": pct(lambda r: r["status"] == "converged"),
+            "features_left_image_pct": pct(lambda r: r["features_left_image"] == "True"),
+            "features_lost_pct": pct(lambda r: r["status"] == "features_lost"),
+            "joint_limit_pct": pct(lambda r: r["status"] == "joint_limit"),
+            "timeout_pct": pct(lambda r: r["status"] == "timeout"),
+            "diverged_or_error_pct": pct(lambda r: r["status"] in ("diverged", "error")),
+            "median_convergence_time_s": float(np.median(times)) if times else None,
+            "median_path_length_ratio": float(np.median(ratios)) if ratios else None,
+        })
+    return out
+
+
+def format_summary(summary: list[dict], title: str = "") -> str:
+    head = ["method", "runs", "converged %", "left image %", "features lost %", "joint limit %", "timeout %",
+            "diverged/error %", "median conv. time (s)", "median path ratio"]
+    lines = [f"# Sweep summary{': ' + title if title else ''}", "",
+             "Medians over the converged runs; path ratio = path_length / straight_line_distance (undefined for "
+             "pure rotations). 'left image' counts runs in which a point was ever outside the image.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s in summary:
+        cells = [s["method"], str(s["runs"])] + [_fmt(s[k], 1) for k in SUMMARY_FIELDS[2:8]]
+        cells += [_fmt(s["median_convergence_time_s"], 2), _fmt(s["median_path_length_ratio"], 3)]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt(v, digits):
+    return "–" if v is None else f"{v:.{digits}f}"
+
+
+def write_summary(summary: list[dict], out_dir, title: str = "") -> None:
+    out_dir = Path(out_dir)
+    with open(out_dir / "summary.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(SUMMARY_FIELDS)
+        for s in summary:
+            w.writerow([_cell(s[k]) for k in SUMMARY_FIELDS])
+    (out_dir / "summary.md").write_text(format_summary(summary, title))
+
+
+# ---------------------------------------------------------------- helpers
+
+def _resolve_tasks(tasks):
+    if isinstance(tasks, str):
+        from drakevs.scenarios.benchmarks import get_task_set
+        return get_task_set(tasks)
+    return list(tasks)
+
+
+def _resolve_methods(methods) -> list[str]:
+    if isinstance(methods, str):
+        methods = list(METHODS) if methods == "all" else [m.strip() for m in methods.split(",") if m.strip()]
+    methods = list(dict.fromkeys(methods))
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise ValueError(f"unknown method(s) {', '.join(unknown) or '(none given)'}; expected some of "
+                         f"{', '.join(METHODS)}")
+    return methods
+
+
+def _report(rows, finished: int, total: int, elapsed: float) -> None:
+    rate = finished / elapsed * 60.0 if elapsed > 0 else float("nan")
+    if len(rows) == 1:
+        r = rows[0]
+        print(f"[{finished}/{total}] {r['task']} {r['method']}: {r['status']} ({rate:.0f} runs/min)",
+              file=sys.stderr)
+    else:
+        statuses = {}
+        for r in rows:
+            statuses[r["status"]] = statuses.get(r["status"], 0) + 1
+        print(f"[{finished}/{total}] {rows[0]['method']}: {len(rows)} runs "
+              f"({', '.join(f'{k} {v}' for k, v in sorted(statuses.items()))}; {rate:.0f} runs/min)",
+              file=sys.stderr)
