@@ -112,17 +112,29 @@ def main():
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--robots", default="free,iiwa")
     ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--tables", help="only print the tables of an existing JSON (or .partial.jsonl) file")
     args = ap.parse_args()
+    if args.tables:
+        text = Path(args.tables).read_text()
+        rows = [json.loads(line) for line in text.splitlines() if line.strip()] if args.tables.endswith("l") \
+            else json.loads(text)
+        print(tables(rows))
+        return
     jobs = [(robot, task, method, mode, args.duration) for robot in args.robots.split(",") for task in SEED_TASKS
             for method in args.methods.split(",") for mode in ("rendered", "ideal")]
     rows = []
+    partial = Path(args.out).with_suffix(".partial.jsonl")  # one line per finished run: a long campaign keeps its rows
+    partial.parent.mkdir(parents=True, exist_ok=True)
+    partial.write_text("")
     with ProcessPoolExecutor(max_workers=args.jobs) as pool:
         for row in pool.map(one, jobs):
             rows.append(row)
+            with open(partial, "a") as f:
+                f.write(json.dumps(row) + "\n")
             print(f"{row['robot']} {row['task']} {row['method']} {row['mode']}: {row['status']} "
                   f"(wall {row['wall_time_s']:.1f} s, cpu {row['cpu_time_s']:.1f} s)", file=sys.stderr, flush=True)
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(rows, indent=1) + "\n")
+    partial.unlink()
     print(tables(rows))
 
 
