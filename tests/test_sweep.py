@@ -1,0 +1,107 @@
+"""Sweeps: the same rows whatever the executor, resumable runs.csv, and the success table."""
+import csv
+
+import pytest
+
+from drakevs.config import RunConfig
+from drakevs.scenarios.benchmarks import get_task_set
+from drakevs.sweep import RUN_FIELDS, read_runs, run_sweep, summarise
+
+SHORT = RunConfig(duration=1.0)  # a second of each run is enough to compare executors and files
+VOLATILE = ("wall_time_s",)
+
+
+def _rows_by_pair(path):
+    return {(r["task"], r["method"]): {k: v for k, v in r.items() if k not in VOLATILE} for r in read_runs(path)}
+
+
+def test_dask_cluster_gives_the_rows_of_the_local_executor(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    tasks = get_task_set("seed2,rotz-90")
+    methods = ["ibvs", "hybrid"]
+    run_sweep(tasks, methods, out_dir=tmp_path / "local", workers=1, progress=False, config=SHORT)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        run_sweep(tasks, methods, out_dir=tmp_path / "dask", scheduler=cluster.scheduler_address,
+                  progress=False, config=SHORT)
+    local, dask = _rows_by_pair(tmp_path / "local" / "runs.csv"), _rows_by_pair(tmp_path / "dask" / "runs.csv")
+    assert len(local) == 4
+    assert dask == local  # same strings: every metric to the last digit
+
+
+def test_process_pool_gives_the_rows_of_the_local_executor(tmp_path):
+    tasks = get_task_set("seed1,rotz-30")
+    run_sweep(tasks, ["pbvs"], out_dir=tmp_path / "one", workers=1, progress=False, config=SHORT)
+    run_sweep(tasks, ["pbvs"], out_dir=tmp_path / "two", workers=2, progress=False, config=SHORT)
+    assert _rows_by_pair(tmp_path / "two" / "runs.csv") == _rows_by_pair(tmp_path / "one" / "runs.csv")
+
+
+def test_an_interrupted_sweep_is_completed_and_done_rows_are_skipped(tmp_path):
+    tasks = get_task_set("seed,transz-away-0.5")
+    methods = ["ibvs", "2.5d"]
+    full = tmp_path / "full"
+    run_sweep(tasks, methods, out_dir=full, progress=False, config=SHORT, engine="batch")
+    lines = (full / "runs.csv").read_text().splitlines(keepends=True)
+    assert len(lines) == 1 + 6
+    # An interruption: two complete rows, one marked so that a rerun would show, and a half-written third.
+    kept = lines[1].rstrip("\n").rsplit(",", 1)[0] + ",kept by the resume\n"
+    part = tmp_path / "part"
+    part.mkdir()
+    (part / "runs.csv").write_text(lines[0] + kept + lines[2] + lines[3][:25])
+    summary = run_sweep(tasks, methods, out_dir=part, progress=False, config=SHORT, engine="batch")
+    rows = read_runs(part / "runs.csv")
+    assert len(rows) == 6 and len({(r["task"], r["method"]) for r in rows}) == 6
+    assert rows[0]["message"] == "kept by the resume"
+    resumed, reference = _rows_by_pair(part / "runs.csv"), _rows_by_pair(full / "runs.csv")
+    first = (rows[0]["task"], rows[0]["method"])
+    resumed[first]["message"] = reference[first]["message"]
+    assert resumed == reference
+    assert [s["runs"] for s in summary] == [3, 3]
+    assert (part / "summary.md").read_text().count("\n| ") == 3  # header + two methods
+    # A rerun of a complete sweep runs nothing and leaves the file as it is.
+    before = (part / "runs.csv").read_bytes()
+    run_sweep(tasks, methods, out_dir=part, progress=False, config=SHORT, engine="batch")
+    assert (part / "runs.csv").read_bytes() == before
+
+
+def test_runs_csv_of_another_layout_is_refused(tmp_path):
+    (tmp_path / "runs.csv").write_text("a,b\n1,2\n")
+    with pytest.raises(ValueError, match="other columns"):
+        run_sweep("seed1", ["ibvs"], out_dir=tmp_path, progress=False, config=SHORT)
+
+
+def test_success_table_counts_statuses_and_takes_medians_over_converged_runs():
+    def row(method, status, left, t, ratio):
+        r = {k: "" for k in RUN_FIELDS}
+        r.update(method=method, status=status, features_left_image=str(left), convergence_time_s=t,
+                 path_length_ratio=ratio)
+        return r
+
+    rows = [row("ibvs", "converged", False, "2.0", "1.5"), row("ibvs", "converged", True, "4.0", ""),
+            row("ibvs", "features_lost", True, "", "3.0"), row("ibvs", "joint_limit", False, "", ""),
+            row("pbvs", "timeout", False, "", "")]
+    ibvs, pbvs = summarise(rows, ["ibvs", "pbvs"])
+    assert ibvs["runs"] == 4
+    assert ibvs["converged_pct"] == 50.0 and ibvs["features_left_image_pct"] == 50.0
+    assert ibvs["features_lost_pct"] == 25.0 and ibvs["joint_limit_pct"] == 25.0
+    assert ibvs["median_convergence_time_s"] == 3.0
+    assert ibvs["median_path_length_ratio"] == 1.5  # the lost run's ratio does not count
+    assert pbvs["timeout_pct"] == 100.0 and pbvs["median_convergence_time_s"] is None
+
+
+def test_batch_engine_rows_match_the_diagram_rows(tmp_path):
+    run_sweep("seed2", ["hybrid"], out_dir=tmp_path / "d", progress=False, config=SHORT)
+    run_sweep("seed2", ["hybrid"], out_dir=tmp_path / "b", progress=False, config=SHORT, engine="batch")
+    (d,), (b,) = read_runs(tmp_path / "d" / "runs.csv"), read_runs(tmp_path / "b" / "runs.csv")
+    assert b["status"] == d["status"]
+    for k in ("final_position_error_m", "path_length_m", "max_path_deviation_m", "min_border_distance_px"):
+        assert float(b[k]) == pytest.approx(float(d[k]), abs=1e-9), k
+
+
+def test_unknown_methods_and_engines_are_refused(tmp_path):
+    with pytest.raises(ValueError, match="unknown method"):
+        run_sweep("seed1", "ibvs,foo", out_dir=tmp_path, progress=False)
+    with pytest.raises(ValueError, match="unknown engine"):
+        run_sweep("seed1", "ibvs", out_dir=tmp_path, progress=False, engine="gpu")
+    with pytest.raises(ValueError, match="free camera"):
+        run_sweep("seed1", "ibvs", robot="iiwa", out_dir=tmp_path, progress=False, engine="batch")
