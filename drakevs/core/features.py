@@ -6,70 +6,56 @@ the current camera frame C) to the rate of the feature.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from drakevs.core.se3 import theta_u
 
 INTERACTION_CHOICES = ("current", "desired", "mean")
+_EYE3 = np.eye(3)
 
 
-@dataclass(frozen=True)
 class RowLayout:
     """Row indices of the stacked feature vector for N points.
 
     points: 2N rows (x_i, y_i interleaved), log_depth: N rows, translation: 3 rows (t = p_C*C), rotation: 3 rows
-    (θu of R_C*C).
+    (θu of R_C*C). Instances are cached per N: the control loop asks for them at every step.
     """
 
-    n_points: int
+    _cache: dict = {}
 
-    @property
-    def points(self) -> slice:
-        return slice(0, 2 * self.n_points)
+    def __new__(cls, n_points: int):
+        layout = cls._cache.get(n_points)
+        if layout is None:
+            layout = super().__new__(cls)
+            n = int(n_points)
+            layout.n_points = n
+            layout.points = slice(0, 2 * n)
+            layout.log_depth = slice(2 * n, 3 * n)
+            layout.translation = slice(3 * n, 3 * n + 3)
+            layout.rotation = slice(3 * n + 3, 3 * n + 6)
+            layout.pose = slice(3 * n, 3 * n + 6)
+            layout.size = 3 * n + 6
+            cls._cache[n_points] = layout
+        return layout
 
-    @property
-    def log_depth(self) -> slice:
-        return slice(2 * self.n_points, 3 * self.n_points)
-
-    @property
-    def translation(self) -> slice:
-        return slice(3 * self.n_points, 3 * self.n_points + 3)
-
-    @property
-    def rotation(self) -> slice:
-        return slice(3 * self.n_points + 3, 3 * self.n_points + 6)
-
-    @property
-    def pose(self) -> slice:
-        return slice(3 * self.n_points, 3 * self.n_points + 6)
-
-    @property
-    def size(self) -> int:
-        return 3 * self.n_points + 6
+    def __repr__(self) -> str:
+        return f"RowLayout({self.n_points})"
 
 
 def point_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Interaction rows (..., 2N, 6) of normalised image points xy (..., N, 2) at depths Z (..., N)."""
     x, y = xy[..., 0], xy[..., 1]
     inv_z = 1.0 / Z
-    L = np.zeros(xy.shape[:-2] + (2 * xy.shape[-2], 6)) if out is None else out
-    Lx, Ly = L[..., 0::2, :], L[..., 1::2, :]
     xy_prod = x * y
-    Lx[..., 0] = -inv_z
-    Lx[..., 1] = 0.0
-    Lx[..., 2] = x * inv_z
-    Lx[..., 3] = xy_prod
-    Lx[..., 4] = -(1.0 + x * x)
-    Lx[..., 5] = y
-    Ly[..., 0] = 0.0
-    Ly[..., 1] = -inv_z
-    Ly[..., 2] = y * inv_z
-    Ly[..., 3] = 1.0 + y * y
-    Ly[..., 4] = -xy_prod
-    Ly[..., 5] = -x
-    return L
+    zero = np.zeros_like(x)
+    # Columns of the x row and the y row, stacked as (..., N, 2, 6) and read as (..., 2N, 6).
+    L = np.stack([-inv_z, zero, x * inv_z, xy_prod, -1.0 - x * x, y,
+                  zero, -inv_z, y * inv_z, 1.0 + y * y, -xy_prod, -x], axis=-1)
+    L = L.reshape(xy.shape[:-2] + (2 * xy.shape[-2], 6))
+    if out is None:
+        return L
+    out[...] = L
+    return out
 
 
 def log_depth_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -86,18 +72,19 @@ def log_depth_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None)
 def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
     """L_θu (..., 3, 3) with d(θu)/dt = L_θu · w for θu of R_C*C and w in C (SPEC §2: the '+' sign).
 
-    L = I + ½[θu]x + c(θ)[θu]x², c = (1 − sinc θ / sinc²(θ/2)) / θ², which tends to 1/12 at θ = 0.
+    L = I + ½[θu]x + c(θ)[θu]x², c = (1 − sinc θ / sinc²(θ/2)) / θ² = (1 − x·cot x)/θ² with x = θ/2,
+    by its series below 0.01 rad where the difference cancels.
     """
-    theta = np.linalg.norm(tu, axis=-1)
-    small = theta < 1e-4
-    th = np.where(small, 1.0, theta)
-    ratio = th * np.sin(th) / (2.0 * (1.0 - np.cos(th)))
-    c = np.where(small, 1.0 / 12.0 + theta**2 / 720.0, (1.0 - ratio) / th**2)
+    theta = np.sqrt(np.sum(tu * tu, axis=-1))
+    small = theta < 1e-2
+    x = np.where(small, 1.0, theta / 2.0)
+    t2 = theta * theta
+    c = np.where(small, 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0, (1.0 - x / np.tan(x)) / (4.0 * x * x))
     S = np.zeros(tu.shape[:-1] + (3, 3))
     S[..., 0, 1], S[..., 0, 2] = -tu[..., 2], tu[..., 1]
     S[..., 1, 0], S[..., 1, 2] = tu[..., 2], -tu[..., 0]
     S[..., 2, 0], S[..., 2, 1] = -tu[..., 1], tu[..., 0]
-    return np.eye(3) + 0.5 * S + c[..., None, None] * (S @ S)
+    return _EYE3 + 0.5 * S + c[..., None, None] * (S @ S)
 
 
 def pose_errors(X_CdesC: np.ndarray):
@@ -112,26 +99,24 @@ def feature_stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.n
     xy, Z: current normalised points and (estimated) depths; xy_des, Z_des: the desired ones; X_CdesC: the
     (estimated) pose of the current camera in the desired camera frame. `interaction` picks the depths and
     points the matrix is evaluated at (SPEC §2): `current`, `desired` (constant), or `mean` of the two matrices.
+    Rows of points behind the camera (Z ≤ 0 or NaN) come out NaN; the law drops them with their zero weight.
     """
+    if interaction not in INTERACTION_CHOICES:
+        raise ValueError(f"unknown interaction matrix choice {interaction!r}; expected one of {INTERACTION_CHOICES}")
     n = xy.shape[-2]
     layout = RowLayout(n)
     batch = xy.shape[:-2]
     e = np.empty(batch + (layout.size,))
-    J = np.empty(batch + (layout.size, 6))
+    J = np.zeros(batch + (layout.size, 6))
 
-    e_pts = e[..., layout.points]
-    e_pts[..., 0::2] = xy[..., 0] - xy_des[..., 0]
-    e_pts[..., 1::2] = xy[..., 1] - xy_des[..., 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        e[..., layout.log_depth] = np.log(Z / Z_des)
+    e[..., layout.points] = (xy - xy_des).reshape(batch + (2 * n,))
+    ratio = Z / Z_des
+    e[..., layout.log_depth] = np.log(np.where(ratio > 0, ratio, np.nan))  # NaN, not a warning, behind the camera
     t, tu = pose_errors(X_CdesC)
     e[..., layout.translation] = t
     e[..., layout.rotation] = tu
 
-    if interaction not in INTERACTION_CHOICES:
-        raise ValueError(f"unknown interaction matrix choice {interaction!r}; expected one of {INTERACTION_CHOICES}")
     J_pose = J[..., layout.pose, :]
-    J_pose[...] = 0.0
     if interaction == "current":
         point_rows(xy, Z, out=J[..., layout.points, :])
         log_depth_rows(xy, Z, out=J[..., layout.log_depth, :])
@@ -140,11 +125,11 @@ def feature_stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.n
     elif interaction == "desired":
         point_rows(xy_des, Z_des, out=J[..., layout.points, :])
         log_depth_rows(xy_des, Z_des, out=J[..., layout.log_depth, :])
-        J_pose[..., 0:3, 0:3] = np.eye(3)
-        J_pose[..., 3:6, 3:6] = np.eye(3)
+        J_pose[..., 0:3, 0:3] = _EYE3
+        J_pose[..., 3:6, 3:6] = _EYE3
     else:
         J[..., layout.points, :] = 0.5 * (point_rows(xy, Z) + point_rows(xy_des, Z_des))
         J[..., layout.log_depth, :] = 0.5 * (log_depth_rows(xy, Z) + log_depth_rows(xy_des, Z_des))
-        J_pose[..., 0:3, 0:3] = 0.5 * (X_CdesC[..., :3, :3] + np.eye(3))
-        J_pose[..., 3:6, 3:6] = 0.5 * (theta_u_interaction(tu) + np.eye(3))
+        J_pose[..., 0:3, 0:3] = 0.5 * (X_CdesC[..., :3, :3] + _EYE3)
+        J_pose[..., 3:6, 3:6] = 0.5 * (theta_u_interaction(tu) + _EYE3)
     return e, J

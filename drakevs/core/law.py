@@ -141,31 +141,36 @@ def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np
     full column rank, which equals the pseudo-inverse; falls back to the pseudo-inverse otherwise.
     """
     active = w != 0
-    Jw = np.where(active[..., None], J * w[..., None], 0.0)
-    ew = np.where(active, e * w, 0.0)
-    finite = np.all(np.isfinite(Jw), axis=(-2, -1)) & np.all(np.isfinite(ew), axis=-1)
+    Jw = J * w[..., None]
+    ew = e * w
+    Jw[~active] = 0.0
+    ew[~active] = 0.0
+    finite = np.isfinite(Jw).all(axis=(-2, -1)) & np.isfinite(ew).all(axis=-1)
     if not np.all(finite):  # a non-finite row in use: NaN twist (the run stops as diverged), not an SVD error
-        Jw = np.where(finite[..., None, None], Jw, 0.0)
-        ew = np.where(finite[..., None], ew, 0.0)
+        Jw[~finite] = 0.0
+        ew[~finite] = 0.0
         return np.where(finite[..., None], weighted_law(ew, Jw, np.ones(ew.shape), gain), np.nan)
     JwT = np.swapaxes(Jw, -1, -2)
     A = JwT @ Jw
-    b = (JwT @ ew[..., None])[..., 0]
+    b = JwT @ ew[..., None]
+    full_rank = _surely_full_rank(w, A)
     try:
-        V = np.linalg.solve(A, b[..., None])[..., 0]
-        ok = np.all(np.isfinite(V), axis=-1) & (rank_deficiency(A) == 0)
+        V = np.linalg.solve(A, b)[..., 0]
     except np.linalg.LinAlgError:
-        V = np.zeros_like(b)
-        ok = np.zeros(b.shape[:-1], dtype=bool)
-    if not np.all(ok):
-        V = np.where(ok[..., None], V, (np.linalg.pinv(Jw) @ ew[..., None])[..., 0])
+        V = np.zeros(b.shape[:-1])
+        full_rank = np.zeros(b.shape[:-2], dtype=bool)
+    if not np.all(full_rank):
+        V = np.where(full_rank[..., None], V, (np.linalg.pinv(Jw) @ ew[..., None])[..., 0])
     return -gain * V
 
 
-def rank_deficiency(A: np.ndarray, rcond: float = 1e-12) -> np.ndarray:
-    """How far the symmetric positive semi-definite A (..., 6, 6) is from full rank, cheaply: via its diagonal
-    Cholesky pivots would be costlier; the ratio of determinant to the product of diagonals is a scale-free test."""
+def _surely_full_rank(w: np.ndarray, A: np.ndarray) -> np.ndarray:
+    """Whether ΛJ has rank 6. A stack whose whole pose block (t, θu) has weight has: [R 0; 0 L_θu] is invertible.
+    Otherwise test A = (ΛJ)ᵀΛJ: its determinant against the product of its diagonal (scale-free)."""
+    pose = w[..., -6:]
+    pose_block = np.min(pose, axis=-1) >= 1e-6 * np.max(np.abs(w), axis=-1)
+    if np.all(pose_block):
+        return pose_block
     diag = np.einsum("...ii->...i", A)
     scale = np.prod(np.where(diag > 0, diag, 1.0), axis=-1)
-    det = np.linalg.det(A)
-    return np.where((np.min(diag, axis=-1) > 0) & (det > rcond * scale), 0, 1)
+    return pose_block | ((np.min(diag, axis=-1) > 0) & (np.linalg.det(A) > 1e-12 * scale))

@@ -4,9 +4,12 @@ Twists are ``[v; w]`` (linear first) expressed in the moving frame, as in SPEC �
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 _SMALL_ANGLE = 1e-6
+_SERIES_ANGLE = 1e-3
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -72,28 +75,55 @@ def transform_points_inverse(X_AB: np.ndarray, p_A: np.ndarray) -> np.ndarray:
     return (p_A - X_AB[..., None, :3, 3]) @ X_AB[..., :3, :3]
 
 
+def _exp_coefficients(theta):
+    """a = sin θ/θ, b = (1 − cos θ)/θ², c = (θ − sin θ)/θ³, by series below 1e-3 where the ratios cancel."""
+    small = theta < _SERIES_ANGLE
+    th = np.where(small, 1.0, theta)
+    t2 = theta * theta
+    a = np.where(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, np.sin(th) / th)
+    b = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * np.sin(th / 2.0) ** 2 / (th * th))
+    c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, (th - np.sin(th)) / (th * th * th))
+    return a, b, c
+
+
 def exp_twist(V: np.ndarray, h: float = 1.0) -> np.ndarray:
     """exp(h·V^) in SE(3) for twists V = [v; w] of shape (..., 6)."""
     V = np.asarray(V, dtype=float) * h
+    if V.ndim == 1:
+        return _exp_twist_single(V)
     v, w = V[..., :3], V[..., 3:]
-    theta = np.linalg.norm(w, axis=-1)[..., None, None]
+    a, b, c = _exp_coefficients(np.linalg.norm(w, axis=-1))
     W = skew(w)
     W2 = W @ W
-    small = theta < _SMALL_ANGLE
-    th = np.where(small, 1.0, theta)
-    # Series near zero keeps the exact map smooth; Rodrigues elsewhere.
-    a = np.where(small, 1.0 - theta**2 / 6.0, np.sin(th) / th)
-    b = np.where(small, 0.5 - theta**2 / 24.0, (1.0 - np.cos(th)) / th**2)
-    c = np.where(small, 1.0 / 6.0 - theta**2 / 120.0, (th - np.sin(th)) / th**3)
     eye = np.eye(3)
-    R = eye + a * W + b * W2
-    Vmat = eye + b * W + c * W2
-    return make_pose(R, np.einsum("...ij,...j->...i", Vmat, v))
+    R = eye + a[..., None, None] * W + b[..., None, None] * W2
+    Vmat = eye + b[..., None, None] * W + c[..., None, None] * W2
+    return make_pose(R, (Vmat @ v[..., None])[..., 0])
+
+
+def _exp_twist_single(V: np.ndarray) -> np.ndarray:
+    # The control loop calls this once per step: scalar maths avoids numpy's per-call overhead.
+    wx, wy, wz = float(V[3]), float(V[4]), float(V[5])
+    theta = math.sqrt(wx * wx + wy * wy + wz * wz)
+    if theta < _SERIES_ANGLE:
+        t2 = theta * theta
+        a, b, c = 1.0 - t2 / 6.0 + t2 * t2 / 120.0, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0
+    else:
+        s = math.sin(theta)
+        a, b, c = s / theta, 2.0 * math.sin(theta / 2.0) ** 2 / (theta * theta), (theta - s) / theta ** 3
+    W = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+    W2 = W @ W
+    X = np.eye(4)
+    X[:3, :3] += a * W + b * W2
+    X[:3, 3] = V[:3] + (b * W + c * W2) @ V[:3]
+    return X
 
 
 def theta_u(R: np.ndarray) -> np.ndarray:
     """Axis-angle vector θu of rotation(s) R (..., 3, 3), θ in [0, π], robust near 0 and π."""
     R = np.asarray(R, dtype=float)
+    if R.ndim == 2:
+        return _theta_u_single(R)
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
     cos_t = np.clip((tr - 1.0) / 2.0, -1.0, 1.0)
     vee = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
@@ -106,6 +136,17 @@ def theta_u(R: np.ndarray) -> np.ndarray:
     if np.any(near_pi):
         tu = np.where(near_pi[..., None], _theta_u_near_pi(R, theta, vee), tu)
     return tu
+
+
+def _theta_u_single(R: np.ndarray) -> np.ndarray:
+    # Same formulas as the batch path in scalar maths (once per control step).
+    cos_t = min(1.0, max(-1.0, (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0))
+    vx, vy, vz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    theta = math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz) / 2.0, cos_t)
+    if cos_t < -0.99:
+        return _theta_u_near_pi(R, np.asarray(theta), np.array([vx, vy, vz]))
+    scale = 0.5 + theta * theta / 12.0 if theta < _SMALL_ANGLE else theta / (2.0 * math.sin(theta))
+    return np.array([vx * scale, vy * scale, vz * scale])
 
 
 def _theta_u_near_pi(R, theta, vee):
