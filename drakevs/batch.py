@@ -37,11 +37,14 @@ DEFAULT_MAX_BATCH = 10_000
 
 
 def check_batch_config(config: RunConfig) -> None:
-    """The batch engine reproduces only the free camera with ideal vision and ground-truth poses."""
+    """The batch engine reproduces only the free camera with ideal vision, ground-truth poses and no faults."""
     if config.robot != "free" or config.vision != "ideal" or config.pose != "ground-truth":
         raise ValueError("the batch engine runs the free camera with ideal vision and ground-truth poses only; "
                          f"got robot={config.robot!r}, vision={config.vision!r}, pose={config.pose!r} "
                          "(use the diagram engine)")
+    faults = getattr(config, "faults", None)
+    if faults is not None and faults != type(faults)():
+        raise ValueError(f"the batch engine does not inject faults; got {faults} (use the diagram engine)")
 
 
 def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False, stability: bool = True,

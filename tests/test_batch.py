@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from drakevs.batch import evaluate_batch
-from drakevs.config import Estimation, RunConfig
+from drakevs.config import Estimation, Faults, RunConfig
 from drakevs.core.law import METHODS
 from drakevs.runner import run
 from drakevs.scenarios.benchmarks import get_task_set
@@ -83,3 +83,5 @@ def test_batch_results_do_not_depend_on_batch_composition():
 def test_batch_refuses_what_it_does_not_model():
     with pytest.raises(ValueError, match="diagram engine"):
         evaluate_batch([seed_task("seed1")], RunConfig(robot="iiwa"))
+    with pytest.raises(ValueError, match="faults"):
+        evaluate_batch([seed_task("seed1")], RunConfig(faults=Faults(pixel_noise_px=0.5)))

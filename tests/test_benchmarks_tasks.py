@@ -80,8 +80,12 @@ def test_task_set_specs():
 
 
 def test_yaml_list_of_task_sets(tmp_path):
-    (tmp_path / "list.yaml").write_text("tasks: [seed2, 'random:2:4', rotz-30]\n")
-    assert [t.name for t in get_task_set(str(tmp_path / "list.yaml"))] == [
-        "seed2", "random-4-00000", "random-4-00001", "rotz-30"]
+    (tmp_path / "mine.yaml").write_text("initial_camera: [0, -1.7, 0, 0, 0, -1.57]\n"
+                                        "desired_camera: [0, -1.7, 0, 0, 0.5, -1.57]\n")
+    (tmp_path / "list.yaml").write_text("tasks: [seed2, 'random:2:4', rotz-30, mine.yaml]\n")
+    tasks = get_task_set(str(tmp_path / "list.yaml"))
+    assert [t.name for t in tasks] == ["seed2", "random-4-00000", "random-4-00001", "rotz-30", "mine"]
+    # A single task file: 0.5 rad about the optical axis (-1.57 is not quite -pi/2, hence the tolerance).
+    np.testing.assert_allclose(_motion(tasks[-1])[1], [0.0, 0.0, -0.5], atol=1e-3)
     with pytest.raises(ValueError, match="does not exist"):
         get_task_set(str(tmp_path / "missing.yaml"))
