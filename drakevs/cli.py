@@ -5,6 +5,7 @@ Bad input ends with one line on stderr naming the problem and exit status 2; not
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -58,8 +59,8 @@ def _pose_row(text: str):
 def _add_run_options(p: argparse.ArgumentParser, method: bool = True) -> None:
     p.add_argument("--task", default="seed2", help="seed1, seed2 or a task file (.yaml)")
     if method:
-        p.add_argument("--method", default="hybrid", help=f"one of {', '.join(METHODS)}")
-    p.add_argument("--robot", default="free", help=f"one of {', '.join(ROBOTS)}")
+        p.add_argument("--method", help=f"one of {', '.join(METHODS)} (default hybrid, or the task file's)")
+    p.add_argument("--robot", help=f"one of {', '.join(ROBOTS)} (default free, or the task file's)")
     p.add_argument("--gain", type=float, help="μ of the law (default 0.5)")
     p.add_argument("--duration", type=float, help="simulated seconds (default 20)")
     p.add_argument("--period", type=float, help="control period in s (default 0.02)")
@@ -113,8 +114,17 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(args, method: str | None = None) -> RunConfig:
-    changes = {k: getattr(args, k) for k in ("gain", "duration", "period", "interaction", "vision", "pose")
+    """RunConfig defaults, then a task file's `run:` section, then the command line's options."""
+    base = RunConfig()
+    task_name = getattr(args, "task", None)
+    if task_name and task_name.endswith((".yaml", ".yml")):
+        from drakevs.scenarios.files import load_run_file
+        base = base.replace(**load_run_file(task_name)[1])
+    changes = {k: getattr(args, k) for k in ("robot", "gain", "duration", "period", "interaction", "vision", "pose")
                if getattr(args, k, None) is not None}
+    chosen_method = method or getattr(args, "method", None)
+    if chosen_method is not None:
+        changes["method"] = chosen_method
     est = {}
     for arg, name in (("depth_scale", "depth_scale"), ("focal_scale", "focal_scale"),
                       ("principal_offset", "principal_offset_px")):
@@ -125,8 +135,11 @@ def config_from_args(args, method: str | None = None) -> RunConfig:
                       ("hand_eye", "hand_eye"), ("seed", "seed")):
         if getattr(args, arg, None) is not None:
             faults[name] = getattr(args, arg)
-    return RunConfig(method=method or args.method, robot=args.robot, estimation=Estimation(**est),
-                     faults=Faults(**faults), **changes)
+    if est:
+        changes["estimation"] = dataclasses.replace(base.estimation, **est)
+    if faults:
+        changes["faults"] = dataclasses.replace(base.faults, **faults)
+    return base.replace(**changes)
 
 
 def _task(name: str):
