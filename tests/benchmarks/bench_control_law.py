@@ -1,0 +1,73 @@
+"""Speed of the hybrid law and of a whole free-camera run (issue 2). Plain script: python3 bench_control_law.py
+
+One control-law evaluation = what the diagram does per step for `hybrid` with 6 points: the row weights
+(visibility + straight-path weights), the feature stack and the weighted law. The run is seed2, 20 s simulated,
+every system of the diagram, the log sinks included; reported with and without the post-run analyses.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+import timeit
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from drakevs.config import RunConfig
+from drakevs.core.camera import normalize
+from drakevs.core.features import feature_stack
+from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
+from drakevs.core.se3 import inverse
+from drakevs.core.weights import WeightParams
+from drakevs.loop import build_closed_loop
+from drakevs.runner import run
+from drakevs.scenarios import seed_task
+
+
+def law_evaluation_us(repeats: int = 7, number: int = 2000) -> float:
+    task = seed_task("seed2")
+    intr = task.intrinsics
+    pixels, Z = task.view(task.X_WC_initial)
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    xy, xy_d = normalize(pixels, intr), normalize(pix_d, intr)
+    X_CdesC = inverse(task.X_WC_desired) @ task.X_WC_initial
+    method, params, visible = get_method("hybrid"), WeightParams(), np.ones(task.n_points, bool)
+    start = task.X_CdesC_initial[:3, 3]
+
+    def evaluate():
+        w, _, _ = row_weights(method, WeightInputs(pixels, visible, X_CdesC[:3, 3], start), intr, params)
+        e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC)
+        return weighted_law(e, J, w, 0.5)
+
+    times = timeit.repeat(evaluate, number=number, repeat=repeats)
+    return statistics.median(times) / number * 1e6
+
+
+def run_wall_s(method: str = "hybrid", repeats: int = 5):
+    task, config = seed_task("seed2"), RunConfig(method=method)
+    sim_only, whole = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        loop = build_closed_loop(task, config)
+        simulator = Simulator(loop.diagram)
+        simulator.Initialize()
+        simulator.AdvanceTo(config.duration + config.period)
+        sim_only.append(time.perf_counter() - t0)
+        whole.append(run(task, config).wall_time_s)
+    return statistics.median(sim_only), min(sim_only), statistics.median(whole), min(whole)
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--repeats", type=int, default=5)
+    args = parser.parse_args()
+    print(f"hybrid law, 6 points, weights included: median {law_evaluation_us():.1f} us per evaluation")
+    for method in ("hybrid", "ibvs"):
+        med, best, whole_med, whole_best = run_wall_s(method, args.repeats)
+        print(f"seed2 {method}, 20 s on the free camera: build + simulate median {med:.3f} s (best {best:.3f} s); "
+              f"run() with metrics and stability analysis median {whole_med:.3f} s (best {whole_best:.3f} s)")
+
+
+if __name__ == "__main__":
+    main()
