@@ -272,7 +272,7 @@ def stability_of(task: Task, config: RunConfig, log: RunLog):
     return analyse_trajectory(
         log.t, log.p_WC, log.R_WC, task.points_W, task.X_WC_desired, task.intrinsics, log.features,
         log.depth_estimates, X_CdesC, log.row_weights, log.V_C, xy_des, Z_des, config.interaction,
-        task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px))
+        task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px), length_scale=task.scale)
 
 
 def stability_metrics(analysis) -> dict:

@@ -130,3 +130,24 @@ def test_every_method_is_a_row_weight_selection():
         assert w.shape == (layout.size,) and np.all(np.isfinite(w)) and np.all(w >= 0), name
     with pytest.raises(ValueError, match="unknown method 'foo'"):
         get_method("foo")
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_law_is_scale_invariant_when_translation_rows_are_in_task_units(method):
+    """A scene scaled by s gives V = [s·v; ω] (SPEC §1), so image trajectories do not depend on s."""
+    s = 0.2
+    full, scaled = seed_task("seed2"), seed_task("seed2").scaled(s)
+    twists = []
+    for task in (full, scaled):
+        intr = task.intrinsics
+        X_WC = task.X_WC_initial
+        pixels, Z = task.view(X_WC)
+        pix_d, Z_d = task.view(task.X_WC_desired)
+        X_CdesC = inverse(task.X_WC_desired) @ X_WC
+        e, J = feature_stack(normalize(pixels, intr), Z, normalize(pix_d, intr), Z_d, X_CdesC,
+                             length_scale=task.scale)
+        inputs = WeightInputs(pixels, np.ones(task.n_points, bool), X_CdesC[:3, 3], task.X_CdesC_initial[:3, 3])
+        w, _, _ = row_weights(get_method(method), inputs, intr, WeightParams(), path_scale=task.scale)
+        twists.append(weighted_law(e, J, w, GAIN))
+    np.testing.assert_allclose(twists[1][:3], s * twists[0][:3], atol=1e-12)
+    np.testing.assert_allclose(twists[1][3:], twists[0][3:], atol=1e-12)

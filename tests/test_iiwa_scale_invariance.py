@@ -34,8 +34,6 @@ from drakevs.scenarios.placement import place_for_iiwa  # noqa: E402
 TOLERANCE_PX = 0.5
 UNSCALED = 1.0 - 1e-6  # TwistToJoints.UNSCALED_TOLERANCE
 TASKS = ("seed1", "seed2")
-# Fixed-weight mixes of pixel and metre rows: the free camera itself changes with the scene scale.
-SCALE_DEPENDENT_LAWS = ("kc2011", "hybrid", "hybrid-pbvs")
 
 
 def compare(task: str, method: str, duration: float | None = None, free_scene: str = "full"):
@@ -67,16 +65,9 @@ def test_fast_pbvs_seed2_matches_the_free_camera():
     assert worst < TOLERANCE_PX, worst
 
 
-def _law_xfail(method):
-    if method in SCALE_DEPENDENT_LAWS:
-        return pytest.param(method, marks=pytest.mark.xfail(
-            strict=True, reason="the law mixes pixel and metre rows at fixed weights: not scale invariant"))
-    return method
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("task", TASKS)
-@pytest.mark.parametrize("method", [_law_xfail(m) for m in METHODS])
+@pytest.mark.parametrize("method", list(METHODS))
 def test_every_method_matches_the_full_size_free_camera(task, method):
     worst, compared, steps, _ = compare(task, method)
     if compared == 1:  # seed2 ibvs, 2.5d, hybrid-ibvs: the first twists exceed the joint speed limits

@@ -93,13 +93,15 @@ def pose_errors(X_CdesC: np.ndarray):
 
 
 def feature_stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.ndarray, X_CdesC: np.ndarray,
-                  interaction: str = "current"):
+                  interaction: str = "current", length_scale: float = 1.0):
     """Error e (..., 3N+6) and interaction matrix J (..., 3N+6, 6) of the full row stack.
 
     xy, Z: current normalised points and (estimated) depths; xy_des, Z_des: the desired ones; X_CdesC: the
     (estimated) pose of the current camera in the desired camera frame. `interaction` picks the depths and
     points the matrix is evaluated at (SPEC §2): `current`, `desired` (constant), or `mean` of the two matrices.
     Rows of points behind the camera (Z ≤ 0 or NaN) come out NaN; the law drops them with their zero weight.
+    `length_scale` is the task's scale s: translation rows are t/s, so a scene scaled by s gives the same image
+    trajectories when image rows and translation rows are mixed (SPEC §1; hybrid and kc2011 mix them).
     """
     if interaction not in INTERACTION_CHOICES:
         raise ValueError(f"unknown interaction matrix choice {interaction!r}; expected one of {INTERACTION_CHOICES}")
@@ -113,7 +115,7 @@ def feature_stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.n
     ratio = Z / Z_des
     e[..., layout.log_depth] = np.log(np.where(ratio > 0, ratio, np.nan))  # NaN, not a warning, behind the camera
     t, tu = pose_errors(X_CdesC)
-    e[..., layout.translation] = t
+    e[..., layout.translation] = t if length_scale == 1.0 else t / length_scale
     e[..., layout.rotation] = tu
 
     J_pose = J[..., layout.pose, :]
@@ -132,4 +134,6 @@ def feature_stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.n
         J[..., layout.log_depth, :] = 0.5 * (log_depth_rows(xy, Z) + log_depth_rows(xy_des, Z_des))
         J_pose[..., 0:3, 0:3] = 0.5 * (X_CdesC[..., :3, :3] + _EYE3)
         J_pose[..., 3:6, 3:6] = 0.5 * (theta_u_interaction(tu) + _EYE3)
+    if length_scale != 1.0:
+        J_pose[..., 0:3, 0:3] /= length_scale
     return e, J

@@ -54,7 +54,8 @@ class StabilityAnalysis:
 
 # ---------------------------------------------------------------- stacks from the truth and from the estimates
 
-def true_stack(X_WC: np.ndarray, points_W: np.ndarray, X_WC_desired: np.ndarray, intrinsics: Intrinsics):
+def true_stack(X_WC: np.ndarray, points_W: np.ndarray, X_WC_desired: np.ndarray, intrinsics: Intrinsics,
+               length_scale: float = 1.0):
     """True error e (T, 3N+6) and interaction matrix J (T, 3N+6, 6) at camera poses X_WC (T, 4, 4).
 
     The truth is always the `current` matrix: it is the actual rate of the features, whatever matrix the
@@ -65,7 +66,7 @@ def true_stack(X_WC: np.ndarray, points_W: np.ndarray, X_WC_desired: np.ndarray,
     xy_des, Z_des = _normalised(points_in_camera(X_WC_desired, points_W))
     with np.errstate(divide="ignore", invalid="ignore"):
         return feature_stack(xy, Z, np.broadcast_to(xy_des, xy.shape), np.broadcast_to(Z_des, Z.shape),
-                             inverse(X_WC_desired) @ X_WC, "current")
+                             inverse(X_WC_desired) @ X_WC, "current", length_scale)
 
 
 def _normalised(p_C: np.ndarray):
@@ -271,8 +272,8 @@ def verdict(s: dict) -> str:
 
 def analyse_trajectory(t, p_WC, R_WC, points_W, X_WC_desired, intrinsics: Intrinsics, features, depth_estimates,
                        X_CdesC_estimate, row_weights, V_C, features_desired, depths_desired,
-                       interaction: str = "current", intrinsics_estimate: Intrinsics | None = None
-                       ) -> StabilityAnalysis:
+                       interaction: str = "current", intrinsics_estimate: Intrinsics | None = None,
+                       length_scale: float = 1.0) -> StabilityAnalysis:
     """The analysis of a logged run: the truth from the true poses, the estimates from what the controller used.
 
     p_WC (T, 3), R_WC (T, 3, 3) true camera poses; points_W (N, 3); features (T, N, 2) the controller's normalised
@@ -282,14 +283,14 @@ def analyse_trajectory(t, p_WC, R_WC, points_W, X_WC_desired, intrinsics: Intrin
     """
     X_WC = make_pose(np.asarray(R_WC, dtype=float), np.asarray(p_WC, dtype=float))
     e_true, J_true = true_stack(X_WC, np.asarray(points_W, dtype=float), np.asarray(X_WC_desired, dtype=float),
-                                intrinsics)
+                                intrinsics, length_scale)
     features = np.asarray(features, dtype=float)
     depth_estimates = np.asarray(depth_estimates, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
         e_hat, J_hat = feature_stack(features, depth_estimates,
                                      np.broadcast_to(features_desired, features.shape),
                                      np.broadcast_to(depths_desired, depth_estimates.shape),
-                                     np.asarray(X_CdesC_estimate, dtype=float), interaction)
+                                     np.asarray(X_CdesC_estimate, dtype=float), interaction, length_scale)
     gains = measurement_gains(features.shape[-2], intrinsics, intrinsics_estimate)
     return analyse_stacks(t, e_hat, J_hat, J_true * gains[:, None], row_weights, V_C, e_true)
 

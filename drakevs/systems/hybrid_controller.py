@@ -17,12 +17,13 @@ class HybridController(LeafSystem):
     """
 
     def __init__(self, features_desired: np.ndarray, depths_desired: np.ndarray, gain: float, period: float,
-                 interaction: str = "current"):
+                 interaction: str = "current", length_scale: float = 1.0):
         super().__init__()
         self._xy_des = np.asarray(features_desired, dtype=float).reshape(-1, 2)
         self._Z_des = np.asarray(depths_desired, dtype=float)
         self._gain = float(gain)
         self._interaction = interaction
+        self._length_scale = float(length_scale)
         n = self._xy_des.shape[0]
         self._features = self.DeclareVectorInputPort("features", 2 * n)
         self._depths = self.DeclareVectorInputPort("depth_estimates", n)
@@ -38,7 +39,7 @@ class HybridController(LeafSystem):
         xy = self._features.Eval(context).reshape(-1, 2)
         w = self._weights.Eval(context)
         e, J = feature_stack(xy, self._depths.Eval(context), self._xy_des, self._Z_des,
-                             to_matrix(self._X_CdesC.Eval(context)), self._interaction)
+                             to_matrix(self._X_CdesC.Eval(context)), self._interaction, self._length_scale)
         V = weighted_law(e, J, w, self._gain)
         discrete_state.set_value(self._V, V)
         used = w != 0
