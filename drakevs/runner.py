@@ -147,6 +147,11 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     V_port, visible_port = loop.monitored["V_C"], loop.monitored["visible"]
 
     def monitor(root_context):
+        # Only at control instants: between them (integrator steps on the iiwa) nothing the check reads changes,
+        # and evaluating the camera chain there would recompute it at every plant step.
+        t = root_context.get_time()
+        if abs(t / period - round(t / period)) > 1e-6:
+            return EventStatus.Succeeded()
         V = V_port.Eval(_port_context(loop, V_port, root_context))
         if not np.all(np.isfinite(V)):
             stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
