@@ -107,6 +107,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-depth", type=int, default=1, help="levels of nested diagrams to expand (default 1)")
     p.add_argument("--loggers", action="store_true", help="also draw the log sinks")
 
+    p = sub.add_parser("sweep", help="every (task, method) pair of a campaign; resumable; success table")
+    p.add_argument("--tasks", default="canonical", help="canonical | seed | random:N[:SEED] | FILE.yaml")
+    p.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods (default: all)")
+    p.add_argument("--robot", default="free", help=f"one of {', '.join(ROBOTS)}")
+    p.add_argument("--out", type=Path, required=True)
+    p.add_argument("--workers", type=int, default=1, help="local worker processes")
+    p.add_argument("--scheduler", help="address of an existing Dask distributed scheduler (tcp://host:port)")
+    p.add_argument("--engine", default="diagram", help="diagram (Drake simulation) or batch (vectorised, free camera)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+
     p = sub.add_parser("demo", help="the main job: both seed tasks, every method, figures, tables")
     p.add_argument("--out", type=Path, default=Path("drakevs-results"))
     p.add_argument("--robot", default="free", help=f"one of {', '.join(ROBOTS)}")
@@ -198,6 +208,13 @@ def cmd_diagram(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from drakevs.sweep import format_summary, sweep_from_args
+    summary = sweep_from_args(args)
+    print(format_summary(summary))
+    return 0
+
+
 def cmd_demo(args) -> int:
     from drakevs.compare import demo
     demo(args.out, robot=args.robot)
@@ -205,14 +222,14 @@ def cmd_demo(args) -> int:
 
 
 COMMANDS = {"run": cmd_run, "compare": cmd_compare, "report": cmd_report, "diagram": cmd_diagram,
-            "demo": cmd_demo}
+            "sweep": cmd_sweep, "demo": cmd_demo}
 
 
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return COMMANDS[args.command](args)
-    except (UsageError, ValueError, FileNotFoundError, KeyError) as err:
+    except (UsageError, ValueError, FileNotFoundError) as err:
         message = err.args[0] if err.args else str(err)
         print(f"drakevs: error: {message}".splitlines()[0], file=sys.stderr)
         return EXIT_BAD_INPUT
