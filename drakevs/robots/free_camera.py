@@ -20,8 +20,8 @@ class FreeFlyingCamera(LeafSystem):
         self._V = self.DeclareVectorInputPort("V_C", 6)
         self._pose = self.DeclareDiscreteState(np.asarray(X_WC_initial, dtype=float).ravel())
         self._t_last = self.DeclareDiscreteState(1)
-        self.DeclareAbstractOutputPort("X_WC", pose_value, self._calc_X_WC,
-                                       {self.xd_ticket(), self.time_ticket(), self._V.ticket()})
+        self._X_WC = self.DeclareAbstractOutputPort("X_WC", pose_value, self._calc_X_WC,
+                                                    {self.xd_ticket(), self.time_ticket(), self._V.ticket()})
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._advance)
 
     def _pose_now(self, context) -> np.ndarray:
@@ -30,7 +30,8 @@ class FreeFlyingCamera(LeafSystem):
         return X if dt == 0.0 else X @ exp_twist(self._V.Eval(context), dt)
 
     def _advance(self, context, discrete_state):
-        discrete_state.set_value(self._pose, self._pose_now(context).ravel())
+        # The output is cached: the controller already evaluated the pose at this instant.
+        discrete_state.set_value(self._pose, self._X_WC.Eval(context).GetAsMatrix4().ravel())
         discrete_state.set_value(self._t_last, [context.get_time()])
 
     def _calc_X_WC(self, context, value):
