@@ -111,7 +111,8 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         reference_point=config.reference_point, joint_limits=joint_limits))
     xy_des, Z_des = desired_features(task, config)
     controller = builder.AddNamedSystem("hybrid_controller", HybridController(
-        xy_des, Z_des, config.gain, period, config.interaction, length_scale=task.scale))
+        method, xy_des, Z_des, config.gain, period, config.interaction, length_scale=task.scale,
+        reference_point=config.reference_point))
 
     builder.Connect(X_WC_port, camera.GetInputPort("X_WC"))
     builder.Connect(extractor.GetOutputPort("pixels"), weights.GetInputPort("pixels"))

@@ -6,6 +6,8 @@ the current camera frame C) to the rate of the feature.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from drakevs.core.se3 import theta_u
@@ -75,6 +77,8 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
     L = I + ½[θu]x + c(θ)[θu]x², c = (1 − sinc θ / sinc²(θ/2)) / θ² = (1 − x·cot x)/θ² with x = θ/2,
     by its series below 0.01 rad where the difference cancels.
     """
+    if tu.ndim == 1:
+        return _theta_u_interaction_single(tu)
     theta = np.sqrt(np.sum(tu * tu, axis=-1))
     small = theta < 1e-2
     x = np.where(small, 1.0, theta / 2.0)
@@ -85,6 +89,19 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
     S[..., 1, 0], S[..., 1, 2] = tu[..., 2], -tu[..., 0]
     S[..., 2, 0], S[..., 2, 1] = -tu[..., 1], tu[..., 0]
     return _EYE3 + 0.5 * S + c[..., None, None] * (S @ S)
+
+
+def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:
+    # The same formula in scalar maths, once per control step.
+    ux, uy, uz = float(tu[0]), float(tu[1]), float(tu[2])
+    t2 = ux * ux + uy * uy + uz * uz
+    if t2 < 1e-4:
+        c = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
+    else:
+        x = math.sqrt(t2) / 2.0
+        c = (1.0 - x / math.tan(x)) / (4.0 * x * x)
+    S = np.array([[0.0, -uz, uy], [uz, 0.0, -ux], [-uy, ux, 0.0]])
+    return _EYE3 + 0.5 * S + c * (S @ S)
 
 
 def pose_errors(X_CdesC: np.ndarray):

@@ -1,6 +1,7 @@
 """Row weights of SPEC §4: the paper's visibility and path weights, joint-margin weights, and Kermorgant's h."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, fields
 
 import numpy as np
@@ -63,11 +64,24 @@ def safe_area_distance(pixels: np.ndarray, visible: np.ndarray, intrinsics: Intr
 
 def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance of points p (..., 3) to the segment [a, b]; a point segment when a == b."""
+    if np.ndim(p) == 1 and np.ndim(a) == 1 and np.ndim(b) == 1:
+        return _distance_to_segment_single(p, a, b)
     ab = b - a
     denom = np.einsum("...i,...i->...", ab, ab)
     s = np.einsum("...i,...i->...", p - a, ab) / np.where(denom > 0, denom, 1.0)
     s = np.clip(np.where(denom > 0, s, 0.0), 0.0, 1.0)
     return np.linalg.norm(p - (a + s[..., None] * ab), axis=-1)
+
+
+def _distance_to_segment_single(p, a, b) -> float:
+    # The same projection in scalar maths, once per control step.
+    px, py, pz = float(p[0]), float(p[1]), float(p[2])
+    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
+    bx, by, bz = float(b[0]) - ax, float(b[1]) - ay, float(b[2]) - az
+    denom = bx * bx + by * by + bz * bz
+    s = min(1.0, max(0.0, ((px - ax) * bx + (py - ay) * by + (pz - az) * bz) / denom)) if denom > 0 else 0.0
+    dx, dy, dz = px - ax - s * bx, py - ay - s * by, pz - az - s * bz
+    return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
 def log_visibility_weight(d: np.ndarray, params: WeightParams) -> np.ndarray:

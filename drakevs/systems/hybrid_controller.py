@@ -2,10 +2,10 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
-from drakevs.core.features import feature_stack
-from drakevs.core.law import weighted_law
+from drakevs.core.law import Method
+from drakevs.core.step import StepLaw
 from drakevs.systems.ports import pose_value, to_matrix
 
 
@@ -13,18 +13,16 @@ class HybridController(LeafSystem):
     """Every method of SPEC §3 is this one block with other row weights.
 
     Discrete state: `V_C` (the twist computed at the last control instant, held until the next: zero-order hold)
-    and `error_norm` (‖e‖ of the rows in use, weights not applied). The desired features are parameters.
+    and `error_norm` (‖e‖ of the rows in use, weights not applied). The desired features are parameters; the
+    method says which rows it can use (core.step.StepLaw).
     """
 
-    def __init__(self, features_desired: np.ndarray, depths_desired: np.ndarray, gain: float, period: float,
-                 interaction: str = "current", length_scale: float = 1.0):
+    def __init__(self, method: Method, features_desired: np.ndarray, depths_desired: np.ndarray, gain: float,
+                 period: float, interaction: str = "current", length_scale: float = 1.0, reference_point: int = 0):
         super().__init__()
-        self._xy_des = np.asarray(features_desired, dtype=float).reshape(-1, 2)
-        self._Z_des = np.asarray(depths_desired, dtype=float)
-        self._gain = float(gain)
-        self._interaction = interaction
-        self._length_scale = float(length_scale)
-        n = self._xy_des.shape[0]
+        self._law = StepLaw(method, features_desired, depths_desired, gain, interaction, length_scale,
+                            reference_point)
+        n = self._law.xy_des.shape[0]
         self._features = self.DeclareVectorInputPort("features", 2 * n)
         self._depths = self.DeclareVectorInputPort("depth_estimates", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
@@ -36,11 +34,7 @@ class HybridController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _update(self, context, discrete_state):
-        xy = self._features.Eval(context).reshape(-1, 2)
-        w = self._weights.Eval(context)
-        e, J = feature_stack(xy, self._depths.Eval(context), self._xy_des, self._Z_des,
-                             to_matrix(self._X_CdesC.Eval(context)), self._interaction, self._length_scale)
-        V = weighted_law(e, J, w, self._gain)
+        V, error_norm = self._law(self._features.Eval(context).reshape(-1, 2), self._depths.Eval(context),
+                                  to_matrix(self._X_CdesC.Eval(context)), self._weights.Eval(context))
         discrete_state.set_value(self._V, V)
-        used = w != 0
-        discrete_state.set_value(self._error, [np.sqrt(np.dot(e[used], e[used]))])
+        discrete_state.set_value(self._error, [error_norm])

@@ -7,7 +7,8 @@ from pydrake.common.value import AbstractValue
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.features import RowLayout
-from drakevs.core.law import Method, WeightInputs, row_weights
+from drakevs.core.law import Method
+from drakevs.core.step import StepWeights
 from drakevs.core.weights import WeightParams
 from drakevs.systems.ports import pose_value, to_matrix
 
@@ -23,13 +24,9 @@ class WeightComputer(LeafSystem):
                  segment_start: np.ndarray, path_scale: float = 1.0, reference_point: int = 0,
                  joint_limits: tuple | None = None):
         super().__init__()
-        self._method = method
-        self._intrinsics = intrinsics_estimate
-        self._params = params
-        self._segment_start = np.asarray(segment_start, dtype=float)
-        self._path_scale = float(path_scale)
-        self._reference_point = int(reference_point)
-        self._joint_limits = joint_limits
+        self._weights_of = StepWeights(method, n_points, intrinsics_estimate, params, segment_start,
+                                       reference_point=reference_point, path_scale=path_scale,
+                                       joint_limits=joint_limits)
         n = n_points
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._visible = self.DeclareVectorInputPort("visible", n)
@@ -48,18 +45,12 @@ class WeightComputer(LeafSystem):
         self.DeclareVectorOutputPort("lambdas", 2, self._calc_lambdas, {self._weights.ticket()})
 
     def _calc_weights(self, context, value):
-        inputs = WeightInputs(
-            pixels=self._pixels.Eval(context).reshape(-1, 2),
-            visible=self._visible.Eval(context) > 0.0,  # a fading point is still seen, at its weight
-            visibility=self._visible.Eval(context),
-            camera_position=to_matrix(self._X_CdesC.Eval(context))[:3, 3],
-            segment_start=self._segment_start,
-            joint_positions=None if self._q is None else self._q.Eval(context),
-            joint_lower=None if self._q is None else self._joint_limits[0],
-            joint_upper=None if self._q is None else self._joint_limits[1])
-        w, lam1, lam2 = row_weights(self._method, inputs, self._intrinsics, self._params, self._reference_point,
-                                    self._path_scale)
-        value.set_value((w, np.array([lam1, lam2], dtype=float)))
+        w, lam1, lam2 = self._weights_of(
+            self._pixels.Eval(context).reshape(-1, 2),
+            self._visible.Eval(context),  # a fading point is still seen, at its weight
+            to_matrix(self._X_CdesC.Eval(context))[:3, 3],
+            None if self._q is None else self._q.Eval(context))
+        value.set_value((w, np.array([lam1, lam2])))
 
     def _calc_row_weights(self, context, output):
         output.SetFromVector(self._weights.Eval(context)[0])

@@ -1,0 +1,198 @@
+"""One control step for one camera, as the diagram runs it: the maths of `weights`, `features` and `law`
+specialised per method, with the rows a method cannot use left out and scalar maths for the 3-vectors.
+
+The batched functions (`row_weights`, `feature_stack`, `weighted_law`) are the reference: tests check that these
+give the same numbers to rounding. The specialisation exists because numpy's per-call overhead (~1 µs) dominates
+a 24x6 problem: the batched path makes ~100 calls, this one ~30.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drakevs.core.camera import Intrinsics
+from drakevs.core.features import INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows, theta_u_interaction
+from drakevs.core.law import Method
+from drakevs.core.se3 import theta_u
+from drakevs.core.weights import WeightParams, distance_to_segment, kc2011_weights
+
+_EXP_CLIP = 700.0
+
+
+class StepWeights:
+    """`row_weights` of one method for one camera: (w (3N+6,), λ1, λ2) from pixels, visibility and position."""
+
+    def __init__(self, method: Method, n_points: int, intrinsics: Intrinsics, params: WeightParams,
+                 segment_start: np.ndarray, reference_point: int = 0, path_scale: float = 1.0,
+                 joint_limits: tuple | None = None):
+        self.method, self.n = method, n_points
+        self.intrinsics, self.params = intrinsics, params
+        self.layout = layout = RowLayout(n_points)
+        self.a = np.asarray(segment_start, dtype=float)
+        self._origin = np.zeros(3)
+        self.reference_point = reference_point
+        self.sigma_r = params.sigma_r * path_scale
+        self.limits = joint_limits
+        self._margin = np.array([params.margin_u, params.margin_v])
+        self._upper = intrinsics.size - self._margin
+        self._template = np.zeros(layout.size)
+        pose_one = method.pose_weight == "one"
+        if method.translation and pose_one:
+            self._template[layout.translation] = 1.0
+        if method.rotation and pose_one:
+            self._template[layout.rotation] = 1.0
+        self._needs_lambdas = method.point_weight in ("lambda1", "visibility") or method.pose_weight == "lambda2"
+
+    def __call__(self, pixels: np.ndarray, visibility: np.ndarray, camera_position, joint_positions=None):
+        m, layout = self.method, self.layout
+        w = self._template.copy()
+        lam1 = lam2 = None
+        if self._needs_lambdas:
+            d = np.minimum(pixels - self._margin, self._upper - pixels).min(axis=1)
+            d = np.where((visibility > 0) & ~np.isnan(d), np.maximum(d, 0.0), 0.0)
+            d_min = float(d.min())
+            log_w2d = -d_min * d_min / (2.0 * self.params.sigma_d ** 2)
+            if m.point_weight == "visibility":
+                lam1 = math.exp(log_w2d)
+            else:
+                r = distance_to_segment(camera_position, self.a, self._origin)
+                log_w3d = -r * r / (2.0 * self.sigma_r ** 2)
+                lam1 = 1.0 / (1.0 + math.exp(min(_EXP_CLIP, max(-_EXP_CLIP, log_w3d - log_w2d))))
+                lam2 = 1.0 - lam1
+        if m.pose_weight == "joint_margin":
+            if joint_positions is None:
+                lam2 = 0.0
+            else:
+                lo, hi = self.limits
+                margin = max(float(np.minimum(joint_positions - lo, hi - joint_positions).min()), 0.0)
+                lam2 = math.exp(-margin * margin / (2.0 * self.params.sigma_q ** 2))
+
+        fade = np.where(visibility > 0, visibility, 0.0)
+        if m.points == "all":
+            if m.point_weight == "kc2011":
+                w[layout.points] = kc2011_weights(pixels, self.intrinsics, self.params).ravel() * np.repeat(fade, 2)
+            else:
+                g = 1.0 if m.point_weight == "one" else lam1
+                w[layout.points] = np.repeat(fade * g, 2)
+        elif m.points == "reference":
+            k = self.reference_point
+            w[2 * k:2 * k + 2] = fade[k]
+            if m.log_depth:
+                w[layout.log_depth.start + k] = fade[k]
+        if m.pose_weight != "one":
+            if m.translation:
+                w[layout.translation] = lam2
+            if m.rotation:
+                w[layout.rotation] = lam2
+        if lam1 is None:
+            lam1 = _mean_nonzero(w[layout.points]) if m.points != "none" else 0.0
+        if lam2 is None:
+            lam2 = _mean_nonzero(w[layout.pose]) if (m.translation or m.rotation) else 0.0
+        return w, lam1, lam2
+
+
+class StepLaw:
+    """e, J of the rows a method can use and V = −μ (ΛJ)⁺ Λe, for one camera (`feature_stack` + `weighted_law`)."""
+
+    def __init__(self, method: Method, features_desired: np.ndarray, depths_desired: np.ndarray, gain: float,
+                 interaction: str = "current", length_scale: float = 1.0, reference_point: int = 0):
+        if interaction not in INTERACTION_CHOICES:
+            raise ValueError(f"unknown interaction matrix choice {interaction!r}; "
+                             f"expected one of {INTERACTION_CHOICES}")
+        self.xy_des = np.asarray(features_desired, dtype=float).reshape(-1, 2)
+        self.Z_des = np.asarray(depths_desired, dtype=float)
+        self.gain, self.interaction, self.s = float(gain), interaction, float(length_scale)
+        n = self.xy_des.shape[0]
+        layout = RowLayout(n)
+        rows = []
+        if method.points == "all":
+            rows += list(range(layout.points.start, layout.points.stop))
+        elif method.points == "reference":
+            rows += [2 * reference_point, 2 * reference_point + 1]
+        if method.log_depth:
+            rows.append(layout.log_depth.start + reference_point)
+        if method.translation:
+            rows += list(range(layout.translation.start, layout.translation.stop))
+        if method.rotation:
+            rows += list(range(layout.rotation.start, layout.rotation.stop))
+        self.rows = np.array(rows)
+        self.points = method.points
+        self.log_depth, self.translation, self.rotation = method.log_depth, method.translation, method.rotation
+        self.k = reference_point
+        self.full_pose = method.translation and method.rotation
+        self._sel = slice(None) if method.points == "all" else slice(reference_point, reference_point + 1)
+        self._J = np.zeros((len(rows), 6))
+        self._e = np.zeros(len(rows))
+        self._J_des_points = point_rows(self.xy_des[self._sel], self.Z_des[self._sel])
+        self._J_des_depth = log_depth_rows(self.xy_des, self.Z_des)
+
+    def __call__(self, xy: np.ndarray, Z: np.ndarray, X_CdesC: np.ndarray, w: np.ndarray):
+        """(V_C (6,), ‖e‖ over the rows in use) for features xy (N, 2), depths Z (N,), weights w (3N+6,)."""
+        J, e = self._J, self._e
+        J[...] = 0.0
+        i = 0
+        interaction = self.interaction
+        if self.points != "none":
+            pts, Zs = xy[self._sel], Z[self._sel]
+            m = 2 * pts.shape[0]
+            e[i:i + m] = (pts - self.xy_des[self._sel]).ravel()
+            J[i:i + m] = self._mix(point_rows(pts, Zs), self._J_des_points)
+            i += m
+        if self.log_depth:
+            k = self.k
+            ratio = Z[k] / self.Z_des[k]
+            e[i] = math.log(ratio) if ratio > 0 else math.nan
+            J[i] = self._mix(log_depth_rows(xy[k:k + 1], Z[k:k + 1])[0], self._J_des_depth[k])
+            i += 1
+        R = X_CdesC[:3, :3]
+        if self.translation:
+            e[i:i + 3] = X_CdesC[:3, 3] / self.s
+            J[i:i + 3, 0:3] = (R if interaction == "current" else 0.5 * (R + np.eye(3)) if interaction == "mean"
+                               else np.eye(3)) / self.s
+            i += 3
+        if self.rotation:
+            tu = theta_u(R)
+            e[i:i + 3] = tu
+            L = theta_u_interaction(tu)
+            J[i:i + 3, 3:6] = L if interaction == "current" else 0.5 * (L + np.eye(3)) if interaction == "mean" \
+                else np.eye(3)
+        wr = w[self.rows]
+        used = wr != 0
+        error_norm = math.sqrt(float(np.dot(e[used], e[used])))
+        Jw = J * wr[:, None]
+        ew = e * wr
+        Jw[~used] = 0.0
+        ew[~used] = 0.0
+        if not (np.isfinite(Jw).all() and np.isfinite(ew).all()):
+            return np.full(6, np.nan), error_norm
+        A = Jw.T @ Jw
+        b = Jw.T @ ew
+        if self.full_pose and wr[-6:].min() >= 1e-6 * np.abs(wr).max():
+            V = np.linalg.solve(A, b)  # a weighted pose block alone has rank 6
+        else:
+            V = _solve_or_pinv(A, b, Jw, ew)
+        return -self.gain * V, error_norm
+
+    def _mix(self, current, desired):
+        if self.interaction == "current":
+            return current
+        if self.interaction == "desired":
+            return desired
+        return 0.5 * (current + desired)
+
+
+def _mean_nonzero(block: np.ndarray) -> float:
+    nz = block[block != 0]
+    return float(nz.mean()) if nz.size else 0.0
+
+
+def _solve_or_pinv(A, b, Jw, ew):
+    diag = np.diagonal(A)
+    if diag.min() > 0:
+        try:
+            if np.linalg.det(A) > 1e-12 * np.prod(diag):
+                return np.linalg.solve(A, b)
+        except np.linalg.LinAlgError:
+            pass
+    return np.linalg.pinv(Jw) @ ew
