@@ -92,7 +92,7 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
 
 
 def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:
-    # The same formula in scalar maths, once per control step.
+    # The same formula in scalar maths, once per control step; [θu]x² = θu·θuᵀ − θ²·I.
     ux, uy, uz = float(tu[0]), float(tu[1]), float(tu[2])
     t2 = ux * ux + uy * uy + uz * uz
     if t2 < 1e-4:
@@ -100,8 +100,11 @@ def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:
     else:
         x = math.sqrt(t2) / 2.0
         c = (1.0 - x / math.tan(x)) / (4.0 * x * x)
-    S = np.array([[0.0, -uz, uy], [uz, 0.0, -ux], [-uy, ux, 0.0]])
-    return _EYE3 + 0.5 * S + c * (S @ S)
+    d = 1.0 - c * t2
+    cxy, cxz, cyz = c * ux * uy, c * ux * uz, c * uy * uz
+    return np.array([[d + c * ux * ux, cxy - 0.5 * uz, cxz + 0.5 * uy],
+                     [cxy + 0.5 * uz, d + c * uy * uy, cyz - 0.5 * ux],
+                     [cxz - 0.5 * uy, cyz + 0.5 * ux, d + c * uz * uz]])
 
 
 def pose_errors(X_CdesC: np.ndarray):

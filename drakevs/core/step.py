@@ -50,8 +50,8 @@ class StepWeights:
         lam1 = lam2 = None
         if self._needs_lambdas:
             d = np.minimum(pixels - self._margin, self._upper - pixels).min(axis=1)
-            d = np.where((visibility > 0) & ~np.isnan(d), np.maximum(d, 0.0), 0.0)
-            d_min = float(d.min())
+            # Clamped at 0 (fmax also maps NaN to 0); a lost point counts as on the border.
+            d_min = min(np.where(visibility > 0, np.fmax(d, 0.0), 0.0).tolist())
             log_w2d = -d_min * d_min / (2.0 * self.params.sigma_d ** 2)
             if m.point_weight == "visibility":
                 lam1 = math.exp(log_w2d)
@@ -68,7 +68,7 @@ class StepWeights:
                 margin = max(float(np.minimum(joint_positions - lo, hi - joint_positions).min()), 0.0)
                 lam2 = math.exp(-margin * margin / (2.0 * self.params.sigma_q ** 2))
 
-        fade = np.where(visibility > 0, visibility, 0.0)
+        fade = np.fmax(visibility, 0.0)
         if m.points == "all":
             if m.point_weight == "kc2011":
                 w[layout.points] = kc2011_weights(pixels, self.intrinsics, self.params).ravel() * np.repeat(fade, 2)
@@ -122,23 +122,41 @@ class StepLaw:
         self.k = reference_point
         self.full_pose = method.translation and method.rotation
         self._sel = slice(None) if method.points == "all" else slice(reference_point, reference_point + 1)
-        self._J = np.zeros((len(rows), 6))
+        self._J = np.zeros((len(rows), 6))  # structural zeros are never written
         self._e = np.zeros(len(rows))
+        m = 0 if method.points == "none" else 2 * (n if method.points == "all" else 1)
+        self._m = m
+        self._Jx, self._Jy = self._J[0:m:2], self._J[1:m:2]  # views: the x rows and the y rows of the points
         self._J_des_points = point_rows(self.xy_des[self._sel], self.Z_des[self._sel])
         self._J_des_depth = log_depth_rows(self.xy_des, self.Z_des)
+        self._xy_des_flat = self.xy_des[self._sel].ravel()
+        self._pose_from = m + (1 if method.log_depth else 0)
+        self._eye = np.eye(3)
 
     def __call__(self, xy: np.ndarray, Z: np.ndarray, X_CdesC: np.ndarray, w: np.ndarray):
         """(V_C (6,), ‖e‖ over the rows in use) for features xy (N, 2), depths Z (N,), weights w (3N+6,)."""
-        J, e = self._J, self._e
-        J[...] = 0.0
-        i = 0
-        interaction = self.interaction
-        if self.points != "none":
+        J, e, m = self._J, self._e, self._m
+        current = self.interaction == "current"
+        if m:
             pts, Zs = xy[self._sel], Z[self._sel]
-            m = 2 * pts.shape[0]
-            e[i:i + m] = (pts - self.xy_des[self._sel]).ravel()
-            J[i:i + m] = self._mix(point_rows(pts, Zs), self._J_des_points)
-            i += m
+            e[:m] = pts.ravel() - self._xy_des_flat
+            if current:  # the rows of SPEC §2, written column by column into J's views
+                x, y = pts[:, 0], pts[:, 1]
+                iz = 1.0 / Zs
+                Jx, Jy = self._Jx, self._Jy
+                Jx[:, 0] = -iz
+                Jx[:, 2] = x * iz
+                Jx[:, 3] = Jy[:, 4] = x * y
+                Jy[:, 4] *= -1.0
+                Jx[:, 4] = -1.0 - x * x
+                Jx[:, 5] = y
+                Jy[:, 1] = -iz
+                Jy[:, 2] = y * iz
+                Jy[:, 3] = 1.0 + y * y
+                Jy[:, 5] = -x
+            else:
+                J[:m] = self._mix(point_rows(pts, Zs), self._J_des_points)
+        i = m
         if self.log_depth:
             k = self.k
             ratio = Z[k] / self.Z_des[k]
@@ -148,31 +166,40 @@ class StepLaw:
         R = X_CdesC[:3, :3]
         if self.translation:
             e[i:i + 3] = X_CdesC[:3, 3] / self.s
-            J[i:i + 3, 0:3] = (R if interaction == "current" else 0.5 * (R + np.eye(3)) if interaction == "mean"
-                               else np.eye(3)) / self.s
+            J[i:i + 3, 0:3] = (R if current else 0.5 * (R + self._eye) if self.interaction == "mean"
+                               else self._eye) / self.s
             i += 3
         if self.rotation:
             tu = theta_u(R)
             e[i:i + 3] = tu
-            L = theta_u_interaction(tu)
-            J[i:i + 3, 3:6] = L if interaction == "current" else 0.5 * (L + np.eye(3)) if interaction == "mean" \
-                else np.eye(3)
+            if current:
+                J[i:i + 3, 3:6] = theta_u_interaction(tu)
+            else:
+                J[i:i + 3, 3:6] = 0.5 * (theta_u_interaction(tu) + self._eye) if self.interaction == "mean" \
+                    else self._eye
         wr = w[self.rows]
-        used = wr != 0
-        error_norm = math.sqrt(float(np.dot(e[used], e[used])))
         Jw = J * wr[:, None]
         ew = e * wr
-        Jw[~used] = 0.0
-        ew[~used] = 0.0
-        if not (np.isfinite(Jw).all() and np.isfinite(ew).all()):
-            return np.full(6, np.nan), error_norm
+        if np.count_nonzero(wr) == wr.shape[0]:
+            error_norm = math.sqrt(float(e @ e))
+        else:  # unused rows may hold NaN (a lost point): they drop out
+            used = wr != 0
+            error_norm = math.sqrt(float(np.dot(e[used], e[used])))
+            Jw[~used] = 0.0
+            ew[~used] = 0.0
         A = Jw.T @ Jw
         b = Jw.T @ ew
-        if self.full_pose and wr[-6:].min() >= 1e-6 * np.abs(wr).max():
-            V = np.linalg.solve(A, b)  # a weighted pose block alone has rank 6
+        # Weights are ≥ 0 and the pose rows share one weight: a weighted pose block alone has rank 6.
+        if self.full_pose and float(wr[self._pose_from]) * 1e6 >= float(wr.max()):
+            V = np.linalg.solve(A, b)
+        elif not math.isfinite(float(A.sum() + b.sum())):
+            return np.full(6, np.nan), error_norm
         else:
             V = _solve_or_pinv(A, b, Jw, ew)
-        return -self.gain * V, error_norm
+        V = -self.gain * V
+        if not all(map(math.isfinite, V.tolist())):  # a non-finite row in use: the run stops as diverged
+            return np.full(6, np.nan), error_norm
+        return V, error_norm
 
     def _mix(self, current, desired):
         if self.interaction == "current":

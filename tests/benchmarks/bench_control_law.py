@@ -19,29 +19,37 @@ from drakevs.core.camera import normalize
 from drakevs.core.features import feature_stack
 from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
 from drakevs.core.se3 import inverse
+from drakevs.core.step import StepLaw, StepWeights
 from drakevs.core.weights import WeightParams
 from drakevs.loop import build_closed_loop
 from drakevs.runner import run
 from drakevs.scenarios import seed_task
 
 
-def law_evaluation_us(repeats: int = 7, number: int = 2000) -> float:
+def law_evaluation_us(repeats: int = 7, number: int = 2000):
+    """(median µs of the diagram's per-step path, median µs of the batched reference functions)."""
     task = seed_task("seed2")
     intr = task.intrinsics
     pixels, Z = task.view(task.X_WC_initial)
     pix_d, Z_d = task.view(task.X_WC_desired)
     xy, xy_d = normalize(pixels, intr), normalize(pix_d, intr)
     X_CdesC = inverse(task.X_WC_desired) @ task.X_WC_initial
-    method, params, visible = get_method("hybrid"), WeightParams(), np.ones(task.n_points, bool)
+    method, params, visible = get_method("hybrid"), WeightParams(), np.ones(task.n_points)
     start = task.X_CdesC_initial[:3, 3]
+    weights = StepWeights(method, task.n_points, intr, params, start)
+    law = StepLaw(method, xy_d, Z_d, 0.5)
 
-    def evaluate():
-        w, _, _ = row_weights(method, WeightInputs(pixels, visible, X_CdesC[:3, 3], start), intr, params)
+    def per_step():
+        w, _, _ = weights(pixels, visible, X_CdesC[:3, 3])
+        return law(xy, Z, X_CdesC, w)
+
+    def batched():
+        w, _, _ = row_weights(method, WeightInputs(pixels, visible > 0, X_CdesC[:3, 3], start), intr, params)
         e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC)
         return weighted_law(e, J, w, 0.5)
 
-    times = timeit.repeat(evaluate, number=number, repeat=repeats)
-    return statistics.median(times) / number * 1e6
+    return tuple(statistics.median(timeit.repeat(f, number=number, repeat=repeats)) / number * 1e6
+                 for f in (per_step, batched))
 
 
 def run_wall_s(method: str = "hybrid", repeats: int = 5):
@@ -62,7 +70,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    print(f"hybrid law, 6 points, weights included: median {law_evaluation_us():.1f} us per evaluation")
+    step_us, batched_us = law_evaluation_us()
+    print(f"hybrid law, 6 points, weights included: median {step_us:.1f} us per evaluation "
+          f"(the batched reference functions on one camera: {batched_us:.1f} us)")
     for method in ("hybrid", "ibvs"):
         med, best, whole_med, whole_best = run_wall_s(method, args.repeats)
         print(f"seed2 {method}, 20 s on the free camera: build + simulate median {med:.3f} s (best {best:.3f} s); "
