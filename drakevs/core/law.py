@@ -141,18 +141,19 @@ def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np
     full column rank, which equals the pseudo-inverse; falls back to the pseudo-inverse otherwise.
     """
     active = w != 0
-    Jw = J * w[..., None]
-    ew = e * w
-    Jw[~active] = 0.0
-    ew[~active] = 0.0
-    finite = np.isfinite(Jw).all(axis=(-2, -1)) & np.isfinite(ew).all(axis=-1)
-    if not np.all(finite):  # a non-finite row in use: NaN twist (the run stops as diverged), not an SVD error
-        Jw[~finite] = 0.0
-        ew[~finite] = 0.0
-        return np.where(finite[..., None], weighted_law(ew, Jw, np.ones(ew.shape), gain), np.nan)
+    Jw = np.where(active[..., None], J, 0.0)  # zero-weight rows drop out, NaN or not
+    Jw *= w[..., None]
+    ew = np.where(active, e, 0.0) * w
     JwT = np.swapaxes(Jw, -1, -2)
     A = JwT @ Jw
     b = JwT @ ew[..., None]
+    # A non-finite row in use makes A or b non-finite: NaN twist (the run stops as diverged), not an SVD error.
+    finite = np.isfinite(A).all(axis=(-2, -1)) & np.isfinite(b).all(axis=(-2, -1))
+    if not np.all(finite):
+        A = np.where(finite[..., None, None], A, np.eye(6))
+        b = np.where(finite[..., None, None], b, 0.0)
+        Jw = np.where(finite[..., None, None], Jw, 0.0)
+        ew = np.where(finite[..., None], ew, 0.0)
     full_rank = _surely_full_rank(w, A)
     try:
         V = np.linalg.solve(A, b)[..., 0]
@@ -161,7 +162,7 @@ def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np
         full_rank = np.zeros(b.shape[:-2], dtype=bool)
     if not np.all(full_rank):
         V = np.where(full_rank[..., None], V, (np.linalg.pinv(Jw) @ ew[..., None])[..., 0])
-    return -gain * V
+    return np.where(finite[..., None], -gain * V, np.nan)
 
 
 def _surely_full_rank(w: np.ndarray, A: np.ndarray) -> np.ndarray:
