@@ -1,12 +1,12 @@
 """Issue 5 campaign: every method on both seed tasks, free camera and iiwa, ideal vision vs rendered images + PnP.
 
-    python3 examples/rendered_campaign.py [--out notes/rendered_campaign.json] [--jobs 2] [--duration 20]
+    python3 examples/rendered_campaign.py [--out examples/measurements/rendered_campaign.json] [--jobs 2] [--duration 20]
 
 Both columns run at the 30 Hz rendered-camera period (1/30 s), so the only difference is the vision front end:
 ideal = analytic pixels and ground-truth pose; rendered = RgbdSensor images, marker detection, PnP pose and PnP
 depths. Also reports the PnP pose error along each rendered run: X̂_C*C (from the two PnP estimates) against the
 true X_C*C, translation error in mm of the full-size scene (robot runs divided by the scene scale) and rotation
-error in mrad. Writes a JSON file and prints the Markdown tables of notes/rendered.md.
+error in mrad. Writes a JSON file and prints the Markdown tables of examples/measurements/rendered.md.
 """
 from __future__ import annotations
 
@@ -107,7 +107,7 @@ def tables(rows) -> str:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="notes/rendered_campaign.json")
+    ap.add_argument("--out", default="examples/measurements/rendered_campaign.json")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1))
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--robots", default="free,iiwa")

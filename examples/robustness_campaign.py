@@ -1,7 +1,7 @@
 """Robustness campaign (issue 8): success rate of each method under each fault at three levels.
 
-    PYTHONPATH=. python3 examples/robustness_campaign.py --tasks seed --out notes/robustness-seed.csv
-    PYTHONPATH=. python3 examples/robustness_campaign.py --tasks random --n-random 200 --out notes/robustness-random.csv
+    PYTHONPATH=. python3 examples/robustness_campaign.py --tasks seed --out examples/measurements/robustness-seed.csv
+    PYTHONPATH=. python3 examples/robustness_campaign.py --tasks random --n-random 200 --out examples/measurements/robustness-random.csv
 
 Every run is one row of the CSV (task, method, fault, level, status, convergence time, final pixel error, min
 border distance, largest pixel-error jump); the summary table (success = status `converged`) is printed.

@@ -1,4 +1,4 @@
-"""Numbers for notes/stability.md (issue 4): run `python3 examples/stability_investigations.py [--out FILE.json]`.
+"""Numbers for examples/measurements/stability.md (issue 4): run `python3 examples/stability_investigations.py [--out FILE.json]`.
 
 1. IBVS on a rotation of π about the optical axis (Chaumette 1998).
 2. The depth-estimate factor at which sym(Ĵ_h⁺J_h) > 0 first fails, per seed task and method.
