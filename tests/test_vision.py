@@ -55,7 +55,7 @@ VIEWS = {
     "task2_initial": (2.15, -2.09, 0, 0.8, -0.6, -1.57),
     "task2_desired": (0, -1.5, 0, 0, 0, -1.57),
 }
-RADIUS = 0.025
+RADIUS = render.DEFAULT_MARKER_RADIUS  # the marker size the closed loop renders
 
 
 def project(X_WC, X_WO, points_O):

@@ -12,6 +12,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+# RenderEngineVtk's default background (Drake 1.51): the rim of a marker blends into it.
+DRAKE_BACKGROUND_RGB = (204, 229, 255)
+
 
 @dataclass(frozen=True)
 class MarkerColor:
@@ -63,6 +66,7 @@ def detect_markers(
     min_area: int = 6,
     fit_partial: bool = True,
     contact_radius: int = 3,
+    background_rgb=DRAKE_BACKGROUND_RGB,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Find one blob per colour and return its centre.
 
@@ -72,7 +76,9 @@ def detect_markers(
     component of its mask is taken if it has at least `min_area` pixels, else the marker is not found and
     its pixel is NaN (never a stale value).
 
-    The centre is the blob's area centroid. A blob cut by the image border or touching another marker
+    The centre is the blob's centroid, weighted by how far each pixel is from the known `background_rgb` (the
+    anti-aliased rim counts by its coverage, so the centre moves continuously with the camera instead of in
+    pixel-flip steps); with `background_rgb=None`, the plain area centroid of the thresholded blob. A blob cut by the image border or touching another marker
     (partial occlusion: P3 behind P5 in the seed task-1 views) has a biased centroid (up to its radius);
     with fit_partial, such a blob's centre is instead a least-squares circle fitted to its free outline
     (outline pixels not on the border and not within `contact_radius` px of another saturated blob).
@@ -127,15 +133,62 @@ def detect_markers(
         if stats[k, cv2.CC_STAT_AREA] < min_area:
             continue
         centre = (centroids[k, 0] + x0, centroids[k, 1] + y0)
+        coverage = None
+        if background_rgb is not None:
+            centre, coverage = _soft_centroid(img[oy:ey, ox:ex, :3], labels == k, int(x0), int(y0),
+                                              background_rgb, colors[i])
         if fit_partial:
             borders = (ox == 0, oy == 0, ex == width, ey == height)
             blob = (labels == k).astype(np.uint8)
-            centre = _partial_blob_centre(blob, int(x0), int(y0), sat, borders, contact_radius, centre)
+            centre = _partial_blob_centre(blob, int(x0), int(y0), sat, borders, contact_radius, centre, coverage)
             if centre is None:
                 continue
         pixels[i] = (centre[0] + ox, centre[1] + oy)
         found[i] = True
     return pixels, found
+
+
+def _soft_centroid(crop_rgb, blob, x0, y0, background_rgb, color):
+    """Coverage-weighted centroid of a blob and its 1-px rim, in crop coordinates.
+
+    A rim pixel mixes the marker with the background: its distance to the background colour, against the
+    marker colour's, is its coverage (clipped to [0, 1]; the shaded interior stays at 1).
+    """
+    h, w = blob.shape
+    ax0, ay0 = max(x0 - 1, 0), max(y0 - 1, 0)
+    ax1, ay1 = min(x0 + w + 1, crop_rgb.shape[1]), min(y0 + h + 1, crop_rgb.shape[0])
+    window = np.zeros((ay1 - ay0, ax1 - ax0), np.uint8)
+    window[y0 - ay0:y0 - ay0 + h, x0 - ax0:x0 - ax0 + w] = blob
+    window = cv2.dilate(window, _SQUARE)
+    bg = np.asarray(background_rgb, dtype=float)
+    full = np.linalg.norm(255.0 * np.asarray(color.rgb, dtype=float) - bg)
+    rgb = crop_rgb[ay0:ay1, ax0:ax1].astype(float)
+    weight = np.clip(np.linalg.norm(rgb - bg, axis=-1) / (0.8 * full), 0.0, 1.0) * window
+    ys, xs = np.mgrid[ay0:ay1, ax0:ax1]
+    total = weight.sum()
+    return (float((weight * xs).sum() / total), float((weight * ys).sum() / total)), (weight, ax0, ay0)
+
+
+def _border_cut_centre(coverage, across_rows: bool):
+    """Centre of a disc cut by one image border, from its coverage: continuous in the camera pose.
+
+    Along the border the coverage centroid is unbiased (the cut is symmetric about the centre's line). Across
+    it, the chords c(s) = 2·sqrt(r² − (s − s_c)²) of the coverage rows (across_rows: a top or bottom border) or
+    columns satisfy c²/4 + s² = 2·s_c·s + (r² − s_c²): linear least squares in (s_c, r² − s_c²).
+    """
+    weight, ax0, ay0 = coverage
+    chords = weight.sum(axis=1 if across_rows else 0)
+    s = np.arange(chords.size, dtype=float) + (ay0 if across_rows else ax0)
+    use = chords > 0.3 * chords.max()  # the tips are all rim: their coverage is the least reliable
+    if np.count_nonzero(use) < 3:
+        return None
+    A = np.column_stack((s[use], np.ones(np.count_nonzero(use))))
+    sol, *_ = np.linalg.lstsq(A, chords[use] ** 2 / 4.0 + s[use] ** 2, rcond=None)
+    s_c = float(sol[0] / 2.0)
+    along = np.arange(weight.shape[1 if across_rows else 0], dtype=float) + (ax0 if across_rows else ay0)
+    profile = weight.sum(axis=0 if across_rows else 1)
+    a_c = float(profile @ along / profile.sum())
+    return (a_c, s_c) if across_rows else (s_c, a_c)
 
 
 def _hue_distance(hue, h0):
@@ -146,7 +199,7 @@ def _hue_distance(hue, h0):
 _CROSS = cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3))
 
 
-def _partial_blob_centre(comp, x0, y0, sat, borders, r, centroid):
+def _partial_blob_centre(comp, x0, y0, sat, borders, r, centroid, coverage=None):
     """Centroid if the blob is whole; circle fit on its free outline if cut/touching; None if too little is free.
 
     comp: 0/1 blob mask whose pixel (0, 0) is at (x0, y0) in `sat`, the crop's saturated mask;
@@ -175,6 +228,14 @@ def _partial_blob_centre(comp, x0, y0, sat, borders, r, centroid):
     bad = edge & (on_border | near_other)
     if not bad.any():
         return centroid
+    cut = [bool((edge & on_border)[:, 0].any()), bool((edge & on_border)[0, :].any()),
+           bool((edge & on_border)[:, -1].any()), bool((edge & on_border)[-1, :].any())]  # left, top, right, bottom
+    if coverage is not None and sum(cut) == 1 and not (edge & near_other).any():
+        # Cut by one border and touching nothing: the chord profile gives the centre without the jitter of an
+        # outline fit on whole pixels.
+        centre = _border_cut_centre(coverage, across_rows=cut[1] or cut[3])
+        if centre is not None:
+            return centre
     ys, xs = np.nonzero(edge & (1 - bad))
     if len(xs) < 10:
         return None
@@ -195,6 +256,7 @@ def _partial_blob_centre(comp, x0, y0, sat, borders, r, centroid):
 
 
 _DISCS: dict[int, np.ndarray] = {}
+_SQUARE = np.ones((3, 3), np.uint8)
 
 
 def _disc(r):

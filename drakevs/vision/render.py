@@ -40,7 +40,7 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from drakevs.vision.markers import MarkerColor, default_colors
 
 DEFAULT_RENDERER = "renderer"
-DEFAULT_MARKER_RADIUS = 0.025  # m: ~15 px at 1.7 m, blobs stay well apart in the seed views
+DEFAULT_MARKER_RADIUS = 0.018  # m: ~11 px at 1.7 m, so P3 and P5 (28 px apart in seed 1's goal view) do not touch
 DEFAULT_NEAR = 0.1  # m; clipping for a working range of 0.3..6 m
 DEFAULT_FAR = 10.0
 PLATE_RGBA = (0.5, 0.5, 0.5, 1.0)  # neutral grey: zero saturation, never mistaken for a marker
