@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.features import INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows, theta_u_interaction
@@ -18,6 +19,8 @@ from drakevs.core.se3 import theta_u
 from drakevs.core.weights import WeightParams, distance_to_segment, kc2011_weights
 
 _EXP_CLIP = 700.0
+_DIAG6 = (np.arange(6), np.arange(6))
+_RANK_TOL = 1e-12
 
 
 class StepWeights:
@@ -120,7 +123,6 @@ class StepLaw:
         self.points = method.points
         self.log_depth, self.translation, self.rotation = method.log_depth, method.translation, method.rotation
         self.k = reference_point
-        self.full_pose = method.translation and method.rotation
         self._sel = slice(None) if method.points == "all" else slice(reference_point, reference_point + 1)
         self._J = np.zeros((len(rows), 6))  # structural zeros are never written
         self._e = np.zeros(len(rows))
@@ -130,7 +132,6 @@ class StepLaw:
         self._J_des_points = point_rows(self.xy_des[self._sel], self.Z_des[self._sel])
         self._J_des_depth = log_depth_rows(self.xy_des, self.Z_des)
         self._xy_des_flat = self.xy_des[self._sel].ravel()
-        self._pose_from = m + (1 if method.log_depth else 0)
         self._eye = np.eye(3)
 
     def __call__(self, xy: np.ndarray, Z: np.ndarray, X_CdesC: np.ndarray, w: np.ndarray):
@@ -189,13 +190,13 @@ class StepLaw:
             ew[~used] = 0.0
         A = Jw.T @ Jw
         b = Jw.T @ ew
-        # Weights are ≥ 0 and the pose rows share one weight: a weighted pose block alone has rank 6.
-        if self.full_pose and float(wr[self._pose_from]) * 1e6 >= float(wr.max()):
-            V = np.linalg.solve(A, b)
-        elif not math.isfinite(float(A.sum() + b.sum())):
-            return np.full(6, np.nan), error_norm
-        else:
-            V = _solve_or_pinv(A, b, Jw, ew)
+        # Cholesky solve of the normal equations (LAPACK dposv: a fraction of numpy.linalg.solve's overhead); a
+        # failed or near-zero pivot means ΛJ has rank < 6: the pseudo-inverse then, as the law's definition says.
+        chol, V, info = _dposv(A, b)
+        if info != 0 or chol[_DIAG6].min() ** 2 <= _RANK_TOL * A[_DIAG6].max():
+            if not math.isfinite(float(A.sum() + b.sum())):
+                return np.full(6, np.nan), error_norm
+            V = np.linalg.pinv(Jw) @ ew
         V = -self.gain * V
         if not all(map(math.isfinite, V.tolist())):  # a non-finite row in use: the run stops as diverged
             return np.full(6, np.nan), error_norm
@@ -212,14 +213,3 @@ class StepLaw:
 def _mean_nonzero(block: np.ndarray) -> float:
     nz = block[block != 0]
     return float(nz.mean()) if nz.size else 0.0
-
-
-def _solve_or_pinv(A, b, Jw, ew):
-    diag = np.diagonal(A)
-    if diag.min() > 0:
-        try:
-            if np.linalg.det(A) > 1e-12 * np.prod(diag):
-                return np.linalg.solve(A, b)
-        except np.linalg.LinAlgError:
-            pass
-    return np.linalg.pinv(Jw) @ ew
