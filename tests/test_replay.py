@@ -78,7 +78,6 @@ def test_replay_without_a_log_fails_clearly(meshcat, short_run):
         record_replay(meshcat, task, replace(result, log=None))
 
 
-@pytest.mark.slow  # ~6 s: Chromium start-up and WebGL
 @pytest.mark.skipif(CHROMIUM is None, reason="no Chromium/Chrome on this machine to open the replay page")
 def test_replay_page_draws_something_in_headless_chromium(tmp_path):
     from PIL import Image
