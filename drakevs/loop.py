@@ -5,7 +5,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.primitives import Multiplexer, VectorLogSink
 
 from drakevs.config import RunConfig
 from drakevs.core.camera import normalize
@@ -212,9 +212,14 @@ def _as_vector(builder, name, pose_port):
 
 
 def _add_loggers(builder, signals: dict, period: float) -> dict:
-    loggers = {}
-    for name, port in signals.items():
-        sink = builder.AddNamedSystem(f"log_{name}", VectorLogSink(port.size(), period))
-        builder.Connect(port, sink.get_input_port())
-        loggers[name] = sink
-    return loggers
+    """One sink for every logged signal, through a Multiplexer: a sink's publish event costs far more than
+    copying a few numbers, so ten sinks made logging a third of a run. Returns {name: (sink, slice)}."""
+    names = list(signals)
+    sizes = [signals[k].size() for k in names]
+    mux = builder.AddNamedSystem("log_signals", Multiplexer(sizes))
+    for k, name in enumerate(names):
+        builder.Connect(signals[name], mux.get_input_port(k))
+    sink = builder.AddNamedSystem("log_run", VectorLogSink(sum(sizes), period))
+    builder.Connect(mux.get_output_port(0), sink.get_input_port())
+    offsets = np.concatenate([[0], np.cumsum(sizes)])
+    return {name: (sink, slice(int(offsets[k]), int(offsets[k + 1]))) for k, name in enumerate(names)}

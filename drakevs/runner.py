@@ -223,7 +223,12 @@ def collect_log(loop: ClosedLoop, context) -> RunLog:
     Sinks publish at t_k before that instant's updates: signals computed from the plant (pose, pixels,
     features, weights) are step k's, the controller's held states are step k-1's, so those shift by one.
     """
-    raw = {name: sink.FindLog(context).data().T for name, sink in loop.loggers.items()}
+    logs = {}
+    raw = {}
+    for name, (sink, columns) in loop.loggers.items():
+        if id(sink) not in logs:
+            logs[id(sink)] = sink.FindLog(context).data().T
+        raw[name] = logs[id(sink)][:, columns]
     held = HELD_SIGNALS + tuple(loop.held_signals)
     data = {k: (v[1:] if k in held else v) for k, v in raw.items()}
     steps = min(d.shape[0] for d in data.values())

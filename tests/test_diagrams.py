@@ -29,7 +29,7 @@ def test_loggers_are_drawn_on_request_and_edges_to_them_go_with_them():
     task, config = seed_task("seed1"), RunConfig()
     full = closed_loop_dot(task, config, loggers=True)
     lean = closed_loop_dot(task, config)
-    assert "name=log_V_C" in full and "name=log_V_C" not in lean
+    assert "name=log_run" in full and "name=log_run" not in lean
     assert lean.count("->") < full.count("->")
     # Every edge that remains joins two nodes that remain.
     import re
