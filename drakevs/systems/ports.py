@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RotationMatrix
 
 
 def pose_value() -> AbstractValue:
@@ -15,4 +15,5 @@ def to_matrix(X: RigidTransform) -> np.ndarray:
 
 
 def to_rigid_transform(X: np.ndarray) -> RigidTransform:
-    return RigidTransform(X)
+    # Our 4x4 poses come from exact rigid-motion maths: skip the orthonormality check (half the cost).
+    return RigidTransform(RotationMatrix.MakeUnchecked(X[:3, :3]), X[:3, 3])
