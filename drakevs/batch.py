@@ -5,8 +5,10 @@ t_k and applied over [t_k, t_k + h): X_{k+1} = X_k · exp(h V_k). Step k is logg
 run stops after logging the step at which the twist is non-finite (`diverged`) or too few points are visible
 (`features_lost`, same rule as drakevs.runner.min_visible_points), exactly where the diagram's monitor stops.
 
-Only the diagram's free camera with ideal vision and ground-truth poses is reproduced (its estimation knobs
-included). Tasks with the same number of points and intrinsics share a batch; within a batch, a task that stops is
+Only the diagram's free camera with ideal vision and ground-truth poses is reproduced, with its estimation
+errors and every fault of drakevs.config.Faults, applied by the functions the diagram's blocks call
+(core.faults.measured_view: noise of (seed, step), border fade, occlusions, NaN; latency as the
+DiscreteTimeDelay does it; hand-eye error as core.faults.twist_adjoint). Tasks with the same number of points and intrinsics share a batch; within a batch, a task that stops is
 dropped from the working arrays so the others go on at full width.
 
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
@@ -21,41 +23,50 @@ import numpy as np
 
 from drakevs.config import RunConfig
 from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
+from drakevs.core.faults import measured_view, twist_adjoint
 from drakevs.core.features import feature_stack
 from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
 from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
                                   pixel_errors)
-from drakevs.core.se3 import exp_twist, inverse, rotation_distance
+from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance
 from drakevs.core.stability import RANK_RCOND, measurement_gains, true_stack
 from drakevs.core.weights import distance_to_segment
 from drakevs.loop import desired_features
-from drakevs.runner import (Result, RunLog, compute_run_metrics, min_visible_points, stability_metrics,
-                            stability_of)
+from drakevs.runner import (Result, RunLog, compute_run_metrics, finite_prefix, min_visible_points,
+                            stability_metrics, stability_of)
 from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
 
 
 def check_batch_config(config: RunConfig) -> None:
-    """The batch engine reproduces only the free camera with ideal vision, ground-truth poses and no faults."""
+    """The batch engine reproduces only the free camera with ideal vision and ground-truth poses (any faults)."""
     if config.robot != "free" or config.vision != "ideal" or config.pose != "ground-truth":
         raise ValueError("the batch engine runs the free camera with ideal vision and ground-truth poses only; "
                          f"got robot={config.robot!r}, vision={config.vision!r}, pose={config.pose!r} "
                          "(use the diagram engine)")
-    faults = getattr(config, "faults", None)
-    if faults is not None and faults != type(faults)():
-        raise ValueError(f"the batch engine does not inject faults; got {faults} (use the diagram engine)")
 
 
 def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False, stability: bool = True,
-                   max_batch: int = DEFAULT_MAX_BATCH) -> list[Result]:
+                   max_batch: int = DEFAULT_MAX_BATCH, noise_seeds=None) -> list[Result]:
     """Run every task under `config` on the free camera; one Result per task, in the order of `tasks`.
+
+    noise_seeds: one Faults.seed per task (as if each ran with config.faults.seed replaced by it); None: every
+    task uses config.faults.seed.
 
     Results carry status, metrics (SPEC §5), sim_time_s and scale like drakevs.runner.run;
     wall_time_s is the task's share of its batch's wall time; `log` is set only with keep_logs.
     stability=False leaves the two SPEC §6 metrics None and saves about a third of the time (a pinv per step).
     """
     check_batch_config(config)
+    for point, _, _ in config.faults.occlusions:
+        for task in tasks:
+            if point >= task.n_points:  # as the diagram's FaultInjector refuses it
+                raise ValueError(f"faults: occluded point {point + 1} does not exist (the task has {task.n_points})")
+    if noise_seeds is not None:
+        noise_seeds = np.asarray(noise_seeds, dtype=np.int64)
+        if noise_seeds.shape != (len(tasks),):
+            raise ValueError(f"noise_seeds: one seed per task expected, got shape {noise_seeds.shape}")
     groups: dict[tuple, list[int]] = {}
     for i, task in enumerate(tasks):
         groups.setdefault((task.n_points, task.intrinsics), []).append(i)
@@ -63,8 +74,9 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     for indices in groups.values():
         for start in range(0, len(indices), max_batch):
             chunk = indices[start:start + max_batch]
-            for i, result in zip(chunk, _BatchLoop([tasks[i] for i in chunk], config, keep_logs,
-                                                                     stability).run()):
+            seeds = None if noise_seeds is None else noise_seeds[chunk]
+            for i, result in zip(chunk, _BatchLoop([tasks[i] for i in chunk], config, keep_logs, stability,
+                                                   seeds).run()):
                 results[i] = result
     return results
 
@@ -86,10 +98,11 @@ class _Accumulators:
     last_L: np.ndarray
     lyapunov_decreases: np.ndarray
     min_eig: np.ndarray
+    stability_steps: np.ndarray  # steps with a finite twist (the runner analyses the log's finite prefix)
 
 
 class _BatchLoop:
-    def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool):
+    def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool, seeds=None):
         self.tasks = tasks
         self.stability = stability
         self.config = config
@@ -117,20 +130,33 @@ class _BatchLoop:
         self.z0 = self.X[:, :3, 2].copy()
         self.ids = np.arange(B)  # task index of each working row
         self.gains = measurement_gains(self.n, self.intrinsics, self.intrinsics_estimate)
+        f = config.faults
+        self.faults = f
+        self.seeds = f.seed if seeds is None else np.asarray(seeds)
+        self.latency = f.latency_steps
+        # Ring buffer of the last `latency` commands: slot k % latency holds V_(k - latency), zero before the start.
+        self.V_hist = np.zeros((B, self.latency, 6)) if self.latency else None
+        self.hand_eye = twist_adjoint(pose_from_row(f.hand_eye)).T if any(f.hand_eye) else None
 
-    def _view(self):
-        """True pixels, depths and visibility of the working rows at their current poses."""
+    def _view(self, k: int):
+        """True pixels and depths of the working rows at step k, and what the fault injector reports:
+        measured pixels and visibility in [0, 1] (a point counts as seen while above 0)."""
         pixels, Z = project(points_in_camera(self.X, self.points_W), self.intrinsics)
-        return pixels, Z, in_image(pixels, Z, self.intrinsics)
+        f = self.faults
+        measured, visibility = measured_view(pixels, in_image(pixels, Z, self.intrinsics), self.intrinsics,
+                                             k * self.config.period, k, self.seeds, f.pixel_noise_px, f.occlusions,
+                                             f.nan_from_s)
+        return pixels, Z, measured, visibility
 
-    def _step_quantities(self, pixels, Z, visible):
+    def _step_quantities(self, pixels, Z, measured, visibility):
         """Everything the diagram computes at one control instant, for the working rows."""
         cfg = self.config
-        xy = normalize(pixels, self.intrinsics_estimate)
+        xy = normalize(measured, self.intrinsics_estimate)
         Z_hat = cfg.estimation.depth_scale * Z
         X_CdesC = self.X_CdesW @ self.X
-        inputs = WeightInputs(pixels=pixels, visible=visible, camera_position=X_CdesC[:, :3, 3],
-                              segment_start=self.segment_start)
+        visible = visibility > 0.0
+        inputs = WeightInputs(pixels=measured, visible=visible, camera_position=X_CdesC[:, :3, 3],
+                              segment_start=self.segment_start, visibility=visibility)
         w, lam1, lam2 = row_weights(self.method, inputs, self.intrinsics_estimate, cfg.weights,
                                     cfg.reference_point, self.scale)
         e, J = feature_stack(xy, Z_hat, self.xy_des, self.Z_des, X_CdesC, cfg.interaction)
@@ -141,13 +167,14 @@ class _BatchLoop:
         return dict(pixels=pixels, Z_hat=Z_hat, visible=visible, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
                     lambdas=lambdas, error_norm=error_norm, e=e, J=J)
 
-    def _stability(self, q):
+    def _stability(self, q, keep=slice(None)):
         """L = ½‖Λê‖² and the smallest eigenvalue of sym(Ĵ_h⁺ J_h) at this step (core.stability's maths)."""
         w = q["w"]
         active = (w != 0) & np.isfinite(w)
         w = np.where(active, w, 0.0)
         e_hat = np.where(active, q["e"], 0.0)
-        _, J_true = true_stack(self.X, self.points_W, self.X_WCdes, self.intrinsics)
+        _, J_true = true_stack(self.X[keep], self.points_W[keep], self.X_WCdes[keep],
+                                self.intrinsics)
         J_true = J_true * self.gains[:, None]
         Jh_hat = np.where(active[..., None], q["J"], 0.0) * w[..., None]
         Jh_true = np.where(active[..., None], J_true, 0.0) * w[..., None]
@@ -166,23 +193,24 @@ class _BatchLoop:
                             max_abs_vz=np.zeros(B), min_border=np.full(B, np.inf), last_unsettled=np.full(B, -1),
                             last_px_error=np.zeros(B), last_p=self.p0.copy(), last_R=self.X[:, :3, :3].copy(),
                             last_L=np.zeros(B), lyapunov_decreases=np.zeros(B, dtype=int),
-                            min_eig=np.full(B, np.nan))
+                            min_eig=np.full(B, np.nan), stability_steps=np.zeros(B, dtype=int))
         steps = np.full(B, n_steps)
         status = np.array([""] * B, dtype=object)
         message = [""] * B
         logs = [dict(t=[], p=[], R=[], pixels=[], V=[], lambdas=[], error_norm=[], features=[], depths=[],
-                     visible=[], w=[], X_CdesC=[]) for _ in range(B)] if self.keep_logs else None
+                     visible=[], w=[], X_CdesC=[], V_applied=[]) for _ in range(B)] if self.keep_logs else None
         reference = cfg.reference_point
 
         # The diagram's monitor runs at each t_k before that instant's update: it stops on too few visible
         # points at X_k (step k not logged, clock at t_k) or on a non-finite V_{k-1} (step k-1 logged, clock at
         # t_k); the last check sees X at t = n_steps·h, one period after the last logged step.
         for k in range(n_steps + 1):
-            view = self._view()
-            n_visible = np.count_nonzero(view[2], axis=-1)
+            view = self._view(k)
+            seen = view[3] > 0.0
+            n_visible = np.count_nonzero(seen, axis=-1)
             lost = n_visible < self.needed
             if self.method.points == "reference":
-                lost |= ~view[2][:, reference]
+                lost |= ~seen[:, reference]
             if np.any(lost):
                 for j in np.flatnonzero(lost):
                     i = self.ids[j]
@@ -197,27 +225,28 @@ class _BatchLoop:
             p = self.X[:, :3, 3]
             R = self.X[:, :3, :3]
             self._accumulate(acc, ids, k, p, R, q)
-            if logs is not None:
-                self._log(logs, ids, k * h, p, R, q)
             finite = np.all(np.isfinite(q["V"]), axis=-1)
+            V_applied = self._applied(q["V"], k)
+            if logs is not None:
+                self._log(logs, ids, k * h, p, R, q, V_applied)
             if not np.all(finite):
                 for j in np.flatnonzero(~finite):
                     i = ids[j]
                     steps[i], status[i] = k + 1, "diverged"
                     message[i] = f"non-finite twist at t = {(k + 1) * h:.2f} s"
                 self._compact(finite)
-                q["V"] = q["V"][finite]
-            self.X = self.X @ exp_twist(q["V"], h)
+                V_applied = V_applied[finite]
+            self.X = self.X @ exp_twist(V_applied, h)
 
         wall = time.perf_counter() - wall0
         results = []
         final_errors = (np.linalg.norm(acc.last_p - self.p_des, axis=-1), rotation_distance(acc.last_R, self.R_des))
         for i, task in enumerate(self.tasks):
             if logs is not None:
-                log = _to_run_log(logs[i], self.n)
+                log = _to_run_log(logs[i], self.n, bool(self.latency) or self.hand_eye is not None)
                 metrics = compute_run_metrics(task, cfg, log)
                 if self.stability:
-                    metrics.update(stability_metrics(stability_of(task, cfg, log)))
+                    metrics.update(stability_metrics(stability_of(task, cfg, finite_prefix(log))))
             else:
                 log = None
                 metrics = self._metrics(acc, i, steps[i], final_errors)
@@ -234,6 +263,21 @@ class _BatchLoop:
     def _compact(self, keep: np.ndarray) -> None:
         for name in ("X", "points_W", "X_WCdes", "X_CdesW", "segment_start", "scale", "xy_des", "Z_des", "ids"):
             setattr(self, name, getattr(self, name)[keep])
+        if self.V_hist is not None:
+            self.V_hist = self.V_hist[keep]
+        if np.ndim(self.seeds):
+            self.seeds = self.seeds[keep]
+
+    def _applied(self, V: np.ndarray, k: int) -> np.ndarray:
+        """The twist the camera executes over [t_k, t_k+1): the command of step k - latency (zero before the
+        start, as the delay's initial state), mapped by the hand-eye adjoint as the diagram's MatrixGain does."""
+        if self.latency:
+            slot = k % self.latency
+            V_applied = self.V_hist[:, slot].copy()
+            self.V_hist[:, slot] = V
+        else:
+            V_applied = V
+        return V_applied if self.hand_eye is None else V_applied @ self.hand_eye
 
     def _accumulate(self, acc: _Accumulators, ids, k, p, R, q):
         if k > 0:
@@ -253,11 +297,18 @@ class _BatchLoop:
         unsettled = ~(px_err < SETTLED_PIXEL_ERROR_PX)
         acc.last_unsettled[ids[unsettled]] = k
         if self.stability:
-            L, min_eig = self._stability(q)
-            if k > 0:
-                acc.lyapunov_decreases[ids] += L < acc.last_L[ids]
+            # Steps with a non-finite twist are left out, as the runner analyses the log's finite prefix.
+            finite = np.all(np.isfinite(q["V"]), axis=-1)
+            if np.all(finite):
+                L, min_eig = self._stability(q)
+            else:
+                ids = ids[finite]
+                L, min_eig = self._stability({key: q[key][finite] for key in ("w", "e", "J")}, finite)
+            later = acc.stability_steps[ids] > 0
+            acc.lyapunov_decreases[ids] += later & (L < acc.last_L[ids])
             acc.last_L[ids] = L
             acc.min_eig[ids] = np.fmin(acc.min_eig[ids], min_eig)  # fmin skips NaN, as core's summary does
+            acc.stability_steps[ids] += 1
 
     def _metrics(self, acc: _Accumulators, i: int, steps: int, final_errors) -> dict:
         """compute_metrics of drakevs.core.metrics from the accumulators (same definitions)."""
@@ -281,13 +332,13 @@ class _BatchLoop:
             "min_border_distance_px": float(acc.min_border[i]),
             "features_left_image": bool(acc.min_border[i] < 0),
             "min_joint_margin_rad": None,
-            "lyapunov_decrease_fraction": (float(acc.lyapunov_decreases[i] / (steps - 1))
-                                           if self.stability and steps > 1 else None),
+            "lyapunov_decrease_fraction": (float(acc.lyapunov_decreases[i] / (acc.stability_steps[i] - 1))
+                                           if self.stability and acc.stability_steps[i] > 1 else None),
             "min_stability_eig": (float(acc.min_eig[i]) if self.stability and np.isfinite(acc.min_eig[i])
                                   else None),
         }
 
-    def _log(self, logs, ids, t, p, R, q):
+    def _log(self, logs, ids, t, p, R, q, V_applied):
         for j, i in enumerate(ids):
             L = logs[i]
             L["t"].append(t)
@@ -303,10 +354,14 @@ class _BatchLoop:
             L["w"].append(q["w"][j])
             X = q["X_CdesC"][j]
             L["X_CdesC"].append(np.concatenate([X[:3, 3], X[:3, :3].ravel()]))
+            L["V_applied"].append(V_applied[j])
 
 
-def _to_run_log(L: dict, n: int) -> RunLog:
-    return RunLog(t=np.array(L["t"]), p_WC=np.array(L["p"]), R_WC=np.array(L["R"]),
+def _to_run_log(L: dict, n: int, applied: bool) -> RunLog:
+    # With latency or hand-eye error the diagram logs what the robot got (runner.EXTRA_SIGNALS).
+    V = np.array(L["V_applied"]).reshape(-1, 6)
+    extra = {f"{c}_applied": V[:, j] for j, c in enumerate(("vx", "vy", "vz", "wx", "wy", "wz"))} if applied else {}
+    return RunLog(extra=extra, t=np.array(L["t"]), p_WC=np.array(L["p"]), R_WC=np.array(L["R"]),
                   pixels=np.array(L["pixels"]).reshape(-1, n, 2), V_C=np.array(L["V"]),
                   lambdas=np.array(L["lambdas"]), error_norm=np.array(L["error_norm"]),
                   features=np.array(L["features"]).reshape(-1, n, 2), depth_estimates=np.array(L["depths"]),

@@ -4,6 +4,7 @@ import pytest
 
 from drakevs.batch import evaluate_batch
 from drakevs.config import Estimation, Faults, RunConfig
+from drakevs.core.faults import border_fade
 from drakevs.core.law import METHODS
 from drakevs.runner import run
 from drakevs.scenarios.benchmarks import get_task_set
@@ -83,5 +84,90 @@ def test_batch_results_do_not_depend_on_batch_composition():
 def test_batch_refuses_what_it_does_not_model():
     with pytest.raises(ValueError, match="diagram engine"):
         evaluate_batch([seed_task("seed1")], RunConfig(robot="iiwa"))
-    with pytest.raises(ValueError, match="faults"):
-        evaluate_batch([seed_task("seed1")], RunConfig(faults=Faults(pixel_noise_px=0.5)))
+    with pytest.raises(ValueError, match="occluded point 9"):
+        evaluate_batch([seed_task("seed1")], RunConfig(faults=Faults(occlusions=((8, 1.0, 2.0),))))
+    with pytest.raises(ValueError, match="noise_seeds"):
+        evaluate_batch([seed_task("seed1")], RunConfig(), noise_seeds=[1, 2])
+
+
+# Issue 8: every fault and estimation error, at levels that change the run (statuses: see the comments).
+FAULT_CASES = {
+    "noise": dict(faults=Faults(pixel_noise_px=1.0, seed=3)),
+    "latency": dict(faults=Faults(latency_steps=3)),
+    "latency-1": dict(faults=Faults(latency_steps=1)),  # zero buffered steps in the diagram's delay
+    # Three points hidden: IBVS ends features_lost at 1.5 s; 2.5d loses its reference point at 1.0 s.
+    "occlusion": dict(faults=Faults(occlusions=((0, 1.0, 2.0), (1, 1.0, 2.0), (2, 1.5, 2.5)))),
+    "hand-eye": dict(faults=Faults(hand_eye=(0.02, -0.02, 0.02, 0.05, -0.05, 0.05))),
+    "nan": dict(faults=Faults(nan_from_s=1.0)),  # diverged (except pbvs, which never reads the image)
+    "depth": dict(estimation=Estimation(depth_scale=1.5)),
+    "focal": dict(estimation=Estimation(focal_scale=0.9)),
+    "principal-point": dict(estimation=Estimation(principal_offset_px=(10.0, -10.0))),
+    "all-at-once": dict(faults=Faults(pixel_noise_px=0.5, latency_steps=2, occlusions=((3, 0.5, 1.5),),
+                                      hand_eye=(0.01, 0.0, -0.01, 0.0, 0.02, 0.0), seed=7),
+                        estimation=Estimation(depth_scale=0.8, focal_scale=1.05, principal_offset_px=(3.0, 2.0))),
+}
+
+
+def _assert_same_metrics_nan_ok(a: dict, b: dict):
+    assert a.keys() == b.keys()
+    for k in a:
+        if a[k] is None or isinstance(a[k], bool):
+            assert b[k] == a[k], k
+        else:
+            assert b[k] == pytest.approx(a[k], abs=1e-9, rel=0.0, nan_ok=True), k
+
+
+@pytest.mark.parametrize("case", list(FAULT_CASES))
+@pytest.mark.parametrize("method", ["hybrid", "ibvs", "2.5d", "kc2011", "pbvs"])
+def test_batch_applies_faults_and_estimation_errors_like_the_diagram(case, method):
+    tasks = [seed_task("seed1"), seed_task("seed2")]
+    config = RunConfig(method=method, duration=2.6, **FAULT_CASES[case])
+    logged = evaluate_batch(tasks, config, keep_logs=True)
+    streamed = evaluate_batch(tasks, config)
+    for task, b, s in zip(tasks, logged, streamed):
+        d = run(task, config)
+        _assert_same_run(d, b)
+        np.testing.assert_array_equal(b.log.visible, d.log.visible)
+        np.testing.assert_allclose(b.log.features, d.log.features, atol=1e-9, rtol=0.0)
+        assert b.log.extra.keys() == d.log.extra.keys()
+        for name in d.log.extra:
+            np.testing.assert_allclose(b.log.extra[name], d.log.extra[name], atol=1e-9, rtol=0.0, err_msg=name)
+        assert s.status == d.status and s.message == d.message
+        _assert_same_metrics_nan_ok(d.metrics, b.metrics)
+        _assert_same_metrics_nan_ok(d.metrics, s.metrics)
+
+
+def test_fault_cases_reach_the_statuses_they_are_meant_to():
+    # Guards the table above: the cases must exercise the stops, not only the nominal path.
+    tasks = [seed_task("seed1"), seed_task("seed2")]
+    status = {(case, m): [r.status for r in evaluate_batch(tasks, RunConfig(method=m, duration=2.6,
+                                                                             **FAULT_CASES[case]))]
+              for case in ("occlusion", "nan") for m in ("ibvs", "2.5d", "pbvs")}
+    assert status["occlusion", "ibvs"] == ["features_lost"] * 2
+    assert status["occlusion", "2.5d"] == ["features_lost"] * 2
+    assert status["nan", "ibvs"] == ["diverged"] * 2
+    assert status["nan", "2.5d"] == ["diverged"] * 2
+    assert status["nan", "pbvs"] == ["timeout"] * 2
+
+
+def test_batch_takes_one_noise_seed_per_task():
+    tasks = [seed_task("seed1"), seed_task("seed2"), seed_task("seed1")]
+    config = RunConfig(method="ibvs", duration=1.0, faults=Faults(pixel_noise_px=2.0, seed=0))
+    batch = evaluate_batch(tasks, config, keep_logs=True, noise_seeds=[5, 6, 7])
+    for task, seed, b in zip(tasks, (5, 6, 7), batch):
+        _assert_same_run(run(task, config.replace(faults=Faults(pixel_noise_px=2.0, seed=seed))), b)
+    assert not np.allclose(batch[0].log.V_C, batch[2].log.V_C)  # same task, other seed: other noise
+
+
+def test_batch_fades_points_near_the_border_like_the_diagram():
+    # A random task on which PBVS takes points out of the image: the 2 px fade and the exits must match.
+    # Task 29: hybrid and kc2011 dip into the 2 px band; task 23: hybrid's points fade out and leave.
+    tasks = get_task_set("random:40:0")
+    for index, method in ((29, "kc2011"), (29, "hybrid"), (23, "hybrid")):
+        task, config = tasks[index], RunConfig(method=method, duration=12.0)
+        d = run(task, config)
+        b = evaluate_batch([task], config, keep_logs=True)[0]
+        fade = border_fade(d.log.pixels, task.intrinsics)
+        assert np.any((fade > 0) & (fade < 1))  # the run does reach the band
+        _assert_same_run(d, b)
+        np.testing.assert_array_equal(b.log.visible, d.log.visible)

@@ -44,21 +44,31 @@ def occlusion_mask(n_points: int, occlusions, t: float) -> np.ndarray:
 
 
 def measured_view(pixels: np.ndarray, visibility: np.ndarray, intrinsics: Intrinsics, t: float, step: int,
-                  seed: int, sigma_px: float, occlusions=(), nan_from_s: float | None = None):
-    """What the vision front end reports: (pixels (N, 2), visibility (N,) in [0, 1]).
+                  seed, sigma_px: float, occlusions=(), nan_from_s: float | None = None):
+    """What the vision front end reports: (pixels (..., N, 2), visibility (..., N) in [0, 1]).
 
     Noise is added to every point; visibility is the camera's times the border fade of the *measured* pixel,
     0 while a point is occluded. From nan_from_s on, point 1's pixel is NaN while still reported visible: a
     corrupted measurement, which the run must stop on (status `diverged`), not silently drop.
+    A batch of cameras (leading axes) takes either one int seed (every camera gets the same draw) or an array of
+    seeds of the batch's shape (camera j gets the draw of seed[j], as a single run with that seed would).
     """
-    measured = pixels + pixel_noise(seed, step, pixels.shape, sigma_px)
+    n = pixels.shape[-2]
+    if np.ndim(seed) == 0:
+        noise = pixel_noise(seed, step, (n, 2), sigma_px)
+    elif sigma_px == 0.0:
+        noise = np.zeros((n, 2))
+    else:
+        noise = np.stack([pixel_noise(s, step, (n, 2), sigma_px) for s in np.ravel(seed)]).reshape(pixels.shape)
+    measured = pixels + noise
     vis = np.asarray(visibility, dtype=float) * border_fade(measured, intrinsics)
-    vis = np.where(occlusion_mask(pixels.shape[0], occlusions, t), 0.0, vis)
+    if occlusions:
+        vis = np.where(occlusion_mask(n, occlusions, t), 0.0, vis)
     if nan_from_s is not None and t >= nan_from_s:
         measured = measured.copy()
-        measured[0] = np.nan
+        measured[..., 0, :] = np.nan
         vis = vis.copy()
-        vis[0] = 1.0
+        vis[..., 0] = 1.0
     return measured, vis
 
 
