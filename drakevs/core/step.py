@@ -19,7 +19,20 @@ from drakevs.core.se3 import theta_u
 from drakevs.core.weights import WeightParams, distance_to_segment, kc2011_weights
 
 _EXP_CLIP = 700.0
-_DIAG6 = (np.arange(6), np.arange(6))
+
+
+def _point_row_map():
+    """(8, 12) map from the monomials (1/Z, x/Z, y/Z, xy, x², y², x, y) to [x row; y row] of SPEC §2."""
+    M = np.zeros((8, 12))
+    iz, xiz, yiz, xy, xx, yy, x, y = range(8)
+    M[iz, 0], M[xiz, 2], M[xy, 3], M[xx, 4], M[y, 5] = -1.0, 1.0, 1.0, -1.0, 1.0
+    M[iz, 7], M[yiz, 8], M[yy, 9], M[xy, 10], M[x, 11] = -1.0, 1.0, 1.0, -1.0, -1.0
+    constant = np.zeros(12)
+    constant[4], constant[9] = -1.0, 1.0  # −(1 + x²), 1 + y²
+    return M, constant
+
+
+_POINT_ROW_MAP, _POINT_ROW_CONSTANT = _point_row_map()
 _RANK_TOL = 1e-12
 
 
@@ -77,7 +90,7 @@ class StepWeights:
                 w[layout.points] = kc2011_weights(pixels, self.intrinsics, self.params).ravel() * np.repeat(fade, 2)
             else:
                 g = 1.0 if m.point_weight == "one" else lam1
-                w[layout.points] = np.repeat(fade * g, 2)
+                w[0:2 * self.n:2] = w[1:2 * self.n:2] = fade * g
         elif m.points == "reference":
             k = self.reference_point
             w[2 * k:2 * k + 2] = fade[k]
@@ -128,7 +141,7 @@ class StepLaw:
         self._e = np.zeros(len(rows))
         m = 0 if method.points == "none" else 2 * (n if method.points == "all" else 1)
         self._m = m
-        self._Jx, self._Jy = self._J[0:m:2], self._J[1:m:2]  # views: the x rows and the y rows of the points
+        self._monomials = np.empty((m // 2, 8))
         self._J_des_points = point_rows(self.xy_des[self._sel], self.Z_des[self._sel])
         self._J_des_depth = log_depth_rows(self.xy_des, self.Z_des)
         self._xy_des_flat = self.xy_des[self._sel].ravel()
@@ -141,20 +154,19 @@ class StepLaw:
         if m:
             pts, Zs = xy[self._sel], Z[self._sel]
             e[:m] = pts.ravel() - self._xy_des_flat
-            if current:  # the rows of SPEC §2, written column by column into J's views
+            if current:  # the rows of SPEC §2 as one product: monomials (N, 8) x constant map (8, 12)
                 x, y = pts[:, 0], pts[:, 1]
                 iz = 1.0 / Zs
-                Jx, Jy = self._Jx, self._Jy
-                Jx[:, 0] = -iz
-                Jx[:, 2] = x * iz
-                Jx[:, 3] = Jy[:, 4] = x * y
-                Jy[:, 4] *= -1.0
-                Jx[:, 4] = -1.0 - x * x
-                Jx[:, 5] = y
-                Jy[:, 1] = -iz
-                Jy[:, 2] = y * iz
-                Jy[:, 3] = 1.0 + y * y
-                Jy[:, 5] = -x
+                M = self._monomials
+                M[:, 0] = iz
+                np.multiply(x, iz, out=M[:, 1])
+                np.multiply(y, iz, out=M[:, 2])
+                np.multiply(x, y, out=M[:, 3])
+                np.multiply(x, x, out=M[:, 4])
+                np.multiply(y, y, out=M[:, 5])
+                M[:, 6] = x
+                M[:, 7] = y
+                J[:m] = (M @ _POINT_ROW_MAP + _POINT_ROW_CONSTANT).reshape(m, 6)
             else:
                 J[:m] = self._mix(point_rows(pts, Zs), self._J_des_points)
         i = m
@@ -193,7 +205,7 @@ class StepLaw:
         # Cholesky solve of the normal equations (LAPACK dposv: a fraction of numpy.linalg.solve's overhead); a
         # failed or near-zero pivot means ΛJ has rank < 6: the pseudo-inverse then, as the law's definition says.
         chol, V, info = _dposv(A, b)
-        if info != 0 or chol[_DIAG6].min() ** 2 <= _RANK_TOL * A[_DIAG6].max():
+        if info != 0 or min(chol.ravel()[::7].tolist()) ** 2 <= _RANK_TOL * max(A.ravel()[::7].tolist()):
             if not math.isfinite(float(A.sum() + b.sum())):
                 return np.full(6, np.nan), error_norm
             V = np.linalg.pinv(Jw) @ ew
