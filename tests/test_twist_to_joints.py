@@ -74,6 +74,36 @@ def test_no_limit_binding_realises_the_twist(plant, diffik_only):
     assert not diffik_only.exact_step_used(context)
 
 
+def test_fast_path_equals_diffik(plant, diffik_only):
+    # J+ V replaces DiffIK's QP when no limit is near: same answer, binding or not.
+    from pydrake.multibody.inverse_kinematics import (
+        DifferentialInverseKinematicsStatus,
+        DoDifferentialInverseKinematics,
+    )
+
+    rng = np.random.default_rng(5)
+    context = plant.CreateDefaultContext()
+    C = plant.GetFrameByName(CAMERA_FRAME_NAME)
+    fast = 0
+    for _ in range(300):
+        q = rng.uniform(0.95 * Q_LOWER, 0.95 * Q_UPPER)
+        V = rng.normal(size=6) * rng.choice([0.01, 0.1, 0.5])
+        qdot, scale, _ = solve(diffik_only, q, V)
+        plant.SetPositions(context, q)
+        J = plant.CalcJacobianSpatialVelocity(
+            context, JacobianWrtVariable.kV, C, np.zeros(3), plant.world_frame(), C
+        )
+        result = DoDifferentialInverseKinematics(
+            q, np.zeros(7), np.r_[V[3:], V[:3]], J, diffik_only._params
+        )
+        if result.status != DifferentialInverseKinematicsStatus.kSolutionFound:
+            assert scale == 0.0 and not qdot.any()
+            continue
+        np.testing.assert_allclose(qdot, result.joint_velocities, rtol=0, atol=1e-9 * np.abs(qdot).max())
+        fast += scale == 1.0
+    assert fast > 100
+
+
 def pose_error(X_a, X_b):
     """Largest |translation| (m) and rotation angle (rad) of X_a^-1 X_b, 4x4 arrays."""
     E = np.linalg.inv(X_a) @ X_b

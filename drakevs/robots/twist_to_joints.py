@@ -14,6 +14,7 @@ from pydrake.multibody.inverse_kinematics import (
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
+from scipy.linalg.lapack import dposv as _dposv
 
 
 class _Kinematics:
@@ -125,6 +126,8 @@ class TwistToJoints(LeafSystem):
     CORRECTION_MAX_STEPS = 4
     # DiffIK's alpha counts as "nothing binds" within this of 1 (its QP is solved to ~1e-12).
     UNSCALED_TOLERANCE = 1e-6
+    # J+ V is used without DiffIK's QP when 1/(1 - margin) times it is within every limit.
+    FAST_PATH_MARGIN = 0.01
 
     def __init__(
         self,
@@ -158,6 +161,7 @@ class TwistToJoints(LeafSystem):
         params.set_joint_velocity_limits((-v_limit, v_limit))
         self._params = params
         self._zero3 = np.zeros(3)
+        self._fast_path_factor = 1.0 / (1.0 - self.FAST_PATH_MARGIN)
 
         self._V_C = self.DeclareVectorInputPort("V_C", 6)
         self._joint_state = self.DeclareVectorInputPort("joint_state", 2 * nv)
@@ -230,37 +234,58 @@ class TwistToJoints(LeafSystem):
         kin = value.get_mutable_value()
         q = context.get_discrete_state(self._xd_index).value()[: self._nv]
         self._plant.SetPositions(kin.plant_context, q)
-        kin.J_wv[:] = self._plant.CalcJacobianSpatialVelocity(
+        J_wv = self._plant.CalcJacobianSpatialVelocity(
             kin.plant_context, JacobianWrtVariable.kV, self._frame, self._zero3,
             self._world, self._frame,
         )
-        kin.J[:3] = kin.J_wv[3:]
-        kin.J[3:] = kin.J_wv[:3]
-        X = self._frame.CalcPoseInWorld(kin.plant_context)
-        kin.R[:] = X.rotation().matrix()
-        kin.p[:] = X.translation()
+        kin.J_wv[:] = J_wv
+        kin.J[:3] = J_wv[3:]
+        kin.J[3:] = J_wv[:3]
+        X = self._frame.CalcPoseInWorld(kin.plant_context).GetAsMatrix34()
+        kin.R[:] = X[:, :3]
+        kin.p[:] = X[:, 3]
 
     def _calc_command(self, context: Context, value: AbstractValue) -> None:
         cmd = value.get_mutable_value()
         kin = self._kinematics.Eval(context)
         x = context.get_discrete_state(self._xd_index).value()
+        q = x[: self._nv]
         V = self._V_C.Eval(context)
-        cmd.V_wv[:3] = V[3:]
-        cmd.V_wv[3:] = V[:3]
+        V_wv = cmd.V_wv
+        V_wv[:3] = V[3:]
+        V_wv[3:] = V[:3]
         cmd.corrected[0] = 0.0
-        result = DoDifferentialInverseKinematics(
-            x[: self._nv], x[self._nv :], cmd.V_wv, kin.J_wv, self._params
-        )
-        if result.status != DifferentialInverseKinematicsStatus.kSolutionFound:
-            cmd.v[:] = 0.0
-            cmd.scale[0] = 0.0
-            return
-        cmd.v[:] = result.joint_velocities
-        VV = float(V @ V)
-        # Achieved fraction of the twist: J v = alpha V, so alpha = <J v, V> / |V|^2.
-        cmd.scale[0] = float((kin.J @ cmd.v) @ V) / VV if VV > 0.0 else 1.0
+        # Fast path: with J (6 x nv) of full row rank, DiffIK's answer is the minimum-norm J+ V
+        # whenever that respects every limit (alpha = 1 is feasible and the null-space cost is
+        # zero there), so its QP is only needed near a limit. Within FAST_PATH_MARGIN of one,
+        # DiffIK's solver tolerance makes it return alpha ~ 0.999 instead: leave those to it.
+        A = kin.J_wv @ kin.J_wv.T
+        _, y, info = _dposv(A, V_wv)
+        v = kin.J_wv.T @ y if info == 0 else None
+        if v is not None and self._within_limits(q, v * self._fast_path_factor, self._period):
+            cmd.v[:] = v
+            cmd.scale[0] = 1.0
+        else:
+            result = DoDifferentialInverseKinematics(q, x[self._nv :], V_wv, kin.J_wv, self._params)
+            if result.status != DifferentialInverseKinematicsStatus.kSolutionFound:
+                cmd.v[:] = 0.0
+                cmd.scale[0] = 0.0
+                return
+            cmd.v[:] = result.joint_velocities
+            VV = float(V @ V)
+            # Achieved fraction of the twist: J v = alpha V, so alpha = <J v, V> / |V|^2.
+            cmd.scale[0] = float((kin.J @ cmd.v) @ V) / VV if VV > 0.0 else 1.0
         if self._exact_step and abs(cmd.scale[0] - 1.0) <= self.UNSCALED_TOLERANCE:
             self._exact_step_command(context, kin, V, cmd)
+
+    def _within_limits(self, q, v, h) -> bool:
+        """|v| <= v_limit and q + h v within the position limits: DiffIK's constraints."""
+        q_next = q + h * v
+        return bool(
+            (np.abs(v) <= self._v_limit).all()
+            and (q_next >= self._q_lower).all()
+            and (q_next <= self._q_upper).all()
+        )
 
     def _exact_step_command(self, context: Context, kin: _Kinematics, V, cmd: _Command) -> None:
         h = self._period
@@ -270,29 +295,29 @@ class TwistToJoints(LeafSystem):
         R_T = kin.R @ R_step
         p_T = kin.p + kin.R @ p_step
         q = q_d + h * cmd.v
-        plant, ctx, err = self._plant, kin.plant_context, cmd.err_wv
+        plant, ctx, err, frame = self._plant, kin.plant_context, cmd.err_wv, self._frame
+        tolerance = self.CORRECTION_TOLERANCE
         for _ in range(self.CORRECTION_MAX_STEPS):
             plant.SetPositions(ctx, q)
-            X = self._frame.CalcPoseInWorld(ctx)
-            R = X.rotation().matrix()
+            X = frame.CalcPoseInWorld(ctx).GetAsMatrix34()
+            R_t = X[:, :3].T
             # Pose error in C, in Drake's [w; v] order to match its Jacobian's rows.
-            _log_so3_small(R.T @ R_T, err[:3])
-            err[3:] = R.T @ (p_T - X.translation())
-            if np.abs(err).max() < self.CORRECTION_TOLERANCE:
+            _log_so3_small(R_t @ R_T, err[:3])
+            err[3:] = R_t @ (p_T - X[:, 3])
+            if np.abs(err).max() < tolerance:
                 break
             J = plant.CalcJacobianSpatialVelocity(
-                ctx, JacobianWrtVariable.kV, self._frame, self._zero3, self._world, self._frame
+                ctx, JacobianWrtVariable.kV, frame, self._zero3, self._world, frame
             )
             # Minimum-norm Gauss-Newton step: keeps DiffIK's null-space choice.
-            q += J.T @ np.linalg.solve(J @ J.T, err)
+            _, y, info = _dposv(J @ J.T, err)
+            if info != 0:
+                return  # singular: keep DiffIK's q_dot
+            q += J.T @ y
         else:
             return  # not converged (far from the DiffIK start): keep DiffIK's q_dot
         v = (q - q_d) * (1.0 / h)
-        if (
-            (np.abs(v) <= self._v_limit).all()
-            and (q >= self._q_lower).all()
-            and (q <= self._q_upper).all()
-        ):
+        if self._within_limits(q_d, v, h):
             cmd.v[:] = v
             cmd.corrected[0] = 1.0
 
