@@ -24,14 +24,13 @@ import numpy as np
 from drakevs.config import RunConfig
 from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
 from drakevs.core.faults import measured_view, twist_adjoint
-from drakevs.core.features import feature_stack
+from drakevs.core.features import RowLayout, feature_stack
 from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
 from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
                                   pixel_errors)
 from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance
 from drakevs.core.stability import RANK_RCOND, measurement_gains, true_stack
 from drakevs.core.weights import distance_to_segment
-from drakevs.loop import desired_features
 from drakevs.runner import (Result, RunLog, compute_run_metrics, finite_prefix, min_visible_points,
                             stability_metrics, stability_of)
 from drakevs.scenarios.tasks import Task
@@ -120,16 +119,17 @@ class _BatchLoop:
         self.X_WCdes = X_WCdes
         self.X_CdesW = inverse(X_WCdes)
         self.p_des, self.R_des = X_WCdes[:, :3, 3], X_WCdes[:, :3, :3]
-        self.segment_start = np.stack([t.X_CdesC_initial[:3, 3] for t in tasks])
+        self.segment_start = (self.X_CdesW @ self.X)[:, :3, 3]  # each task's X_CdesC_initial, batched
         self.scale = np.array([t.scale for t in tasks], dtype=float)
-        des = [desired_features(t, config) for t in tasks]
-        self.xy_des = np.stack([d[0] for d in des])
-        self.Z_des = np.stack([d[1] for d in des])
-        self.pixels_des = np.stack([t.view(t.X_WC_desired)[0] for t in tasks])
+        # loop.desired_features of ideal vision for the whole batch: the desired view through the estimated model.
+        self.pixels_des, depths_des = project(points_in_camera(X_WCdes, self.points_W), self.intrinsics)
+        self.xy_des = normalize(self.pixels_des, self.intrinsics_estimate)
+        self.Z_des = est.depth_scale * depths_des
         self.p0 = self.X[:, :3, 3].copy()
         self.z0 = self.X[:, :3, 2].copy()
         self.ids = np.arange(B)  # task index of each working row
         self.gains = measurement_gains(self.n, self.intrinsics, self.intrinsics_estimate)
+        self.rows = _method_rows(self.method, self.n, config.reference_point)
         f = config.faults
         self.faults = f
         self.seeds = f.seed if seeds is None else np.asarray(seeds)
@@ -160,7 +160,8 @@ class _BatchLoop:
         w, lam1, lam2 = row_weights(self.method, inputs, self.intrinsics_estimate, cfg.weights,
                                     cfg.reference_point, self.scale)
         e, J = feature_stack(xy, Z_hat, self.xy_des, self.Z_des, X_CdesC, cfg.interaction)
-        V = _law(e, J, w, cfg.gain)
+        rows = self.rows  # the others have weight 0 by construction: the law need not see them
+        V = _law(e[:, rows], J[:, rows], w[:, rows], cfg.gain)
         used = w != 0
         error_norm = np.sqrt(np.sum(np.where(used, e * e, 0.0), axis=-1))
         lambdas = np.stack([np.broadcast_to(lam1, w.shape[:1]), np.broadcast_to(lam2, w.shape[:1])], -1)
@@ -386,3 +387,23 @@ def _law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np.ndarray
     for j in np.flatnonzero(few):
         V[j] = weighted_law(e[j], J[j], w[j], gain)
     return V
+
+
+def _method_rows(method, n: int, reference_point: int):
+    """Rows of the 3N+6 stack that `method` can weight (as core.step.StepLaw selects them): a slice when they are
+    contiguous (a view, no copy), else an index array."""
+    layout = RowLayout(n)
+    rows = []
+    if method.points == "all":
+        rows += list(range(layout.points.start, layout.points.stop))
+    elif method.points == "reference":
+        rows += [2 * reference_point, 2 * reference_point + 1]
+    if method.log_depth:
+        rows.append(layout.log_depth.start + reference_point)
+    if method.translation:
+        rows += list(range(layout.translation.start, layout.translation.stop))
+    if method.rotation:
+        rows += list(range(layout.rotation.start, layout.rotation.stop))
+    if rows == list(range(rows[0], rows[-1] + 1)):
+        return slice(rows[0], rows[-1] + 1)
+    return np.array(rows)

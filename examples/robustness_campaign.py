@@ -2,10 +2,12 @@
 
     PYTHONPATH=. python3 examples/robustness_campaign.py --tasks seed --out examples/measurements/robustness-seed.csv
     PYTHONPATH=. python3 examples/robustness_campaign.py --tasks random --n-random 200 --out examples/measurements/robustness-random.csv
+    PYTHONPATH=. python3 examples/robustness_campaign.py --tasks random --n-random 200 --engine batch --out examples/measurements/robustness-random-batch.csv
 
 Every run is one row of the CSV (task, method, fault, level, status, convergence time, final pixel error, min
 border distance, largest pixel-error jump); the summary table (success = status `converged`) is printed.
-Runs go to a process pool (--jobs, default 2).
+Runs go to a process pool (--jobs, default 2). `--engine batch` steps all tasks of one (method, fault, level)
+together through drakevs.batch instead (same runs: each task keeps its own noise seed, the task index).
 """
 from __future__ import annotations
 
@@ -13,12 +15,14 @@ import argparse
 import csv
 import sys
 import time
+from collections import Counter
 from dataclasses import replace
 from multiprocessing import Pool
 from pathlib import Path
 
 import numpy as np
 
+from drakevs.batch import evaluate_batch
 from drakevs.config import Estimation, Faults, RunConfig
 from drakevs.runner import run
 from drakevs.scenarios.benchmarks import random_tasks
@@ -66,7 +70,17 @@ def _one(job):
     task_kind, task_index, n_random, random_seed, method, fault, level = job
     task = seed_task(SEED_TASKS[task_index]) if task_kind == "seed" else _RANDOM[task_index]
     config = RunConfig(method=method).replace(**fault_config(fault, level, seed=task_index))
-    result = run(task, config)
+    return _row(task, method, fault, level, run(task, config))
+
+
+def _batch_rows(tasks, method, fault, level):
+    """One (method, fault, level) for every task at once; noise seed = task index, as _one uses."""
+    config = RunConfig(method=method).replace(**fault_config(fault, level, seed=0))
+    results = evaluate_batch(tasks, config, keep_logs=True, stability=False, noise_seeds=range(len(tasks)))
+    return [_row(task, method, fault, level, r) for task, r in zip(tasks, results)]
+
+
+def _row(task, method, fault, level, result):
     log, m = result.log, result.metrics
     err = np.nanmean(np.linalg.norm(log.pixels - task.view(task.X_WC_desired)[0], axis=-1), axis=1)
     jump = float(np.nanmax(np.abs(np.diff(err)))) if err.size > 1 else 0.0
@@ -93,6 +107,8 @@ def main(argv=None) -> int:
     p.add_argument("--faults", default=",".join(FAULTS))
     p.add_argument("--methods", default=",".join(METHODS))
     p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--engine", choices=("diagram", "batch"), default="diagram",
+                   help="diagram: drakevs.runner.run per run; batch: drakevs.batch, all tasks of a cell together")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args(argv)
     levels = [int(x) for x in args.levels.split(",")]
@@ -104,11 +120,19 @@ def main(argv=None) -> int:
             for i in range(n_tasks)]
     t0 = time.perf_counter()
     rows = []
-    with Pool(args.jobs, initializer=_init, initargs=(n_random, args.random_seed)) as pool:
-        for k, row in enumerate(pool.imap_unordered(_one, jobs, chunksize=4)):
-            rows.append(row)
-            if (k + 1) % 50 == 0:
-                print(f"{k + 1}/{len(jobs)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    if args.engine == "batch":
+        tasks = ([seed_task(name) for name in SEED_TASKS] if args.tasks == "seed"
+                 else random_tasks(args.n_random, args.random_seed))
+        for f, lv in grid:
+            for m in methods:
+                rows += _batch_rows(tasks, m, f, lv)
+            print(f"{len(rows)}/{len(jobs)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    else:
+        with Pool(args.jobs, initializer=_init, initargs=(n_random, args.random_seed)) as pool:
+            for k, row in enumerate(pool.imap_unordered(_one, jobs, chunksize=4)):
+                rows.append(row)
+                if (k + 1) % 50 == 0:
+                    print(f"{k + 1}/{len(jobs)} runs, {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -120,14 +144,23 @@ def main(argv=None) -> int:
 
 
 def summary(rows, methods, grid) -> str:
-    """Markdown table: success rate (converged / runs) per fault level and method."""
+    """Markdown table: success rate (converged / runs, as a percentage past 10 runs) per fault level and
+    method, with the most frequent other status and its count."""
     lines = ["| fault | level | " + " | ".join(methods) + " |", "|---|---|" + "---|" * len(methods)]
     for fault, level in grid:
         cells = []
         for m in methods:
             sel = [r for r in rows if r["fault"] == fault and r["level"] == level and r["method"] == m]
             ok = sum(r["status"] == "converged" for r in sel)
-            cells.append(f"{ok}/{len(sel)}" if sel else "")
+            if not sel:
+                cells.append("")
+                continue
+            cell = f"{100.0 * ok / len(sel):.1f} %" if len(sel) > 10 else f"{ok}/{len(sel)}"
+            failures = Counter(r["status"] for r in sel if r["status"] != "converged")
+            if failures:
+                status, count = failures.most_common(1)[0]
+                cell += f" ({status} {count})"
+            cells.append(cell)
         text = "—" if fault == "nominal" else LEVEL_TEXT[fault][level - 1]
         lines.append(f"| {fault} | {text} | " + " | ".join(cells) + " |")
     return "\n".join(lines)

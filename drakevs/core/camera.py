@@ -71,7 +71,8 @@ def border_distance(pixels: np.ndarray, intrinsics: Intrinsics, margin_u: float 
     margin = np.array([margin_u, margin_v])
     low = pixels - margin
     high = intrinsics.size - margin - pixels
-    d = np.minimum(low, high).min(axis=-1)
+    # Elementwise minima of the u and v columns: a min-reduction over a length-2 axis is ~100x slower in numpy.
+    d = np.minimum(np.minimum(low[..., 0], high[..., 0]), np.minimum(low[..., 1], high[..., 1]))
     return np.where(np.isnan(d), -np.inf, d)
 
 

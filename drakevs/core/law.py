@@ -141,9 +141,11 @@ def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np
     full column rank, which equals the pseudo-inverse; falls back to the pseudo-inverse otherwise.
     """
     active = w != 0
-    Jw = np.where(active[..., None], J, 0.0)  # zero-weight rows drop out, NaN or not
-    Jw *= w[..., None]
-    ew = np.where(active, e, 0.0) * w
+    # Zero-weight rows drop out, NaN or not: the products are written only where the weight is non-zero.
+    Jw = np.zeros(J.shape)
+    np.multiply(J, w[..., None], out=Jw, where=active[..., None])
+    ew = np.zeros(e.shape)
+    np.multiply(e, w, out=ew, where=active)
     JwT = np.swapaxes(Jw, -1, -2)
     A = JwT @ Jw
     b = JwT @ ew[..., None]
@@ -160,8 +162,9 @@ def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np
     except np.linalg.LinAlgError:
         V = np.zeros(b.shape[:-1])
         full_rank = np.zeros(b.shape[:-2], dtype=bool)
-    if not np.all(full_rank):
-        V = np.where(full_rank[..., None], V, (np.linalg.pinv(Jw) @ ew[..., None])[..., 0])
+    if not np.all(full_rank):  # pseudo-inverse of the rank-deficient ones only (an SVD each)
+        low = ~full_rank
+        V[low] = (np.linalg.pinv(Jw[low]) @ ew[low][..., None])[..., 0]
     return np.where(finite[..., None], -gain * V, np.nan)
 
 
@@ -174,4 +177,10 @@ def _surely_full_rank(w: np.ndarray, A: np.ndarray) -> np.ndarray:
         return pose_block
     diag = np.einsum("...ii->...i", A)
     scale = np.prod(np.where(diag > 0, diag, 1.0), axis=-1)
-    return pose_block | ((np.min(diag, axis=-1) > 0) & (np.linalg.det(A) > 1e-12 * scale))
+    positive = np.min(diag, axis=-1) > 0
+    if np.ndim(pose_block) == 0:
+        return pose_block | (positive & (np.linalg.det(A) > 1e-12 * scale))
+    test = ~pose_block & positive  # the determinant only where it decides
+    full = pose_block.copy()
+    full[test] = np.linalg.det(A[test]) > 1e-12 * scale[test]
+    return full
