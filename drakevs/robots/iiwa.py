@@ -32,15 +32,16 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable, ModelInstanceIndex
 from pydrake.solvers import Solve
 from pydrake.systems.analysis import ResetIntegratorFromFlags
-from pydrake.systems.controllers import InverseDynamicsController
+from pydrake.systems.controllers import InverseDynamics, InverseDynamicsController
 from pydrake.systems.framework import (
     Context,
+    Diagram,
     DiagramBuilder,
     InputPort,
     LeafSystem,
     OutputPort,
 )
-from pydrake.systems.primitives import Integrator, Multiplexer, PassThrough
+from pydrake.systems.primitives import Integrator, MatrixGain, Multiplexer, PassThrough
 
 IIWA_URDF = Path(__file__).resolve().parent / "models" / "iiwa14.urdf"
 
@@ -68,6 +69,12 @@ Q_HOME = np.array([0.0, 0.6, 0.0, -1.75, 0.0, -0.8, 0.0])
 # DEFAULT_OMEGA. A step of dv in the commanded velocity (a new control period) gives a peak
 # lag of dv / (e * omega): 200 rad/s keeps a 0.5 rad/s step below 1e-3 rad.
 DEFAULT_OMEGA = 200.0
+
+# Plant time step used when add_iiwa_station gets time_step=None (what drakevs.loop builds): 0 is
+# the continuous plant (error-controlled RK3, the fastest closed loop); 1e-3 the 1 ms discrete
+# plant. Set it (e.g. ``drakevs.robots.iiwa.DEFAULT_TIME_STEP = 1e-3``, or the closed-loop
+# benchmark's ``--time-step``) to run every iiwa loop on the other plant.
+DEFAULT_TIME_STEP = 0.0
 
 
 def load_iiwa(plant: MultibodyPlant, model_name: str = "iiwa") -> ModelInstanceIndex:
@@ -111,6 +118,46 @@ class CameraPoseSelector(LeafSystem):
         output.set_value(X_RB if self._X_BC_is_identity else X_RB @ self._X_BC)
 
 
+class ComputedTorqueController(Diagram):
+    """tau = ID(q, v, a_d) with a_d = kp (q_d - q) + kd (v_d - v): InverseDynamicsController without
+    the integral term, built from stateless C++ blocks.
+
+    InverseDynamicsController keeps a PID integral state even for ki = 0: seven continuous states
+    the error-controlled integrator has to carry and check. Same ports as its accessors use.
+    """
+
+    def __init__(self, control_plant: MultibodyPlant, kp: np.ndarray, kd: np.ndarray):
+        super().__init__()
+        n = control_plant.num_velocities()
+        builder = DiagramBuilder()
+        stack = builder.AddNamedSystem("states", Multiplexer([2 * n, 2 * n]))
+        # a_d = [kp, kd, -kp, -kd] [q_d; v_d; q; v]
+        K = np.hstack([np.diag(kp), np.diag(kd), -np.diag(kp), -np.diag(kd)])
+        gains = builder.AddNamedSystem("pd_acceleration", MatrixGain(K))
+        inverse_dynamics = builder.AddNamedSystem(
+            "inverse_dynamics",
+            InverseDynamics(control_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics),
+        )
+        builder.Connect(stack.get_output_port(), gains.get_input_port())
+        builder.Connect(gains.get_output_port(), inverse_dynamics.get_input_port_desired_acceleration())
+        builder.ExportInput(inverse_dynamics.get_input_port_estimated_state(), "estimated_state")
+        builder.ConnectInput("estimated_state", stack.get_input_port(1))
+        builder.ExportInput(stack.get_input_port(0), "desired_state")
+        builder.ExportOutput(inverse_dynamics.get_output_port_generalized_force(), "actuation")
+        builder.BuildInto(self)
+        self._estimated = self.GetInputPort("estimated_state")
+        self._desired = self.GetInputPort("desired_state")
+
+    def get_input_port_estimated_state(self) -> InputPort:
+        return self._estimated
+
+    def get_input_port_desired_state(self) -> InputPort:
+        return self._desired
+
+    def get_output_port_control(self) -> OutputPort:
+        return self.get_output_port(0)
+
+
 @dataclass
 class IiwaStation:
     """Handles to the iiwa and its joint loop inside a caller's DiagramBuilder.
@@ -128,7 +175,7 @@ class IiwaStation:
     camera_frame: Frame
     control_plant: MultibodyPlant
     integrator: Integrator
-    controller: InverseDynamicsController
+    controller: Diagram  # ComputedTorqueController, or InverseDynamicsController if ki != 0
     joint_velocity_command: InputPort
     joint_state: OutputPort
     X_RC: OutputPort
@@ -137,7 +184,7 @@ class IiwaStation:
 
 def add_iiwa_station(
     builder: DiagramBuilder,
-    time_step: float = 0.0,
+    time_step: Optional[float] = None,
     *,
     scene: Optional[Callable[[MultibodyPlant], None]] = None,
     omega: float = DEFAULT_OMEGA,
@@ -147,13 +194,18 @@ def add_iiwa_station(
 ) -> IiwaStation:
     """Adds plant + SceneGraph, the iiwa and its velocity-command joint loop to ``builder``.
 
-    ``time_step`` 0 gives a continuous plant (fastest: ~5x the 1 ms discrete one, see the
-    benchmark); use an error-controlled integrator then (``configure_simulator``).
+    ``time_step`` 0 gives a continuous plant (the fastest, see the benchmarks), > 0 a discrete
+    one stepped at that period; None takes ``DEFAULT_TIME_STEP``. Configure the simulator with
+    ``configure_simulator`` either way. A discrete plant's output ports report the current state
+    (not sampled at the last step): cheaper, and the camera pose matches the joint state.
     ``scene(plant)`` is called before Finalize to add the rest of the world (targets, etc.);
     it must not add degrees of freedom, because the joint loop controls the iiwa's only.
     Gains default to kp = omega^2, kd = 2 omega, ki = 0 (computed torque, exact model).
     """
+    time_step = DEFAULT_TIME_STEP if time_step is None else float(time_step)
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    if time_step > 0.0:
+        plant.SetUseSampledOutputPorts(False)
     model = load_iiwa(plant)
     if scene is not None:
         scene(plant)
@@ -171,10 +223,13 @@ def add_iiwa_station(
     kp = np.full(NUM_JOINTS, omega**2) if kp is None else np.asarray(kp, float)
     kd = np.full(NUM_JOINTS, 2.0 * omega) if kd is None else np.asarray(kd, float)
     ki = np.zeros(NUM_JOINTS) if ki is None else np.asarray(ki, float)
-    controller = builder.AddNamedSystem(
-        "iiwa_controller",
-        InverseDynamicsController(control_plant, kp, ki, kd, has_reference_acceleration=False),
-    )
+    if np.any(ki != 0.0):
+        controller = InverseDynamicsController(
+            control_plant, kp, ki, kd, has_reference_acceleration=False
+        )
+    else:  # the same law without the (then unused) integral states
+        controller = ComputedTorqueController(control_plant, kp, kd)
+    controller = builder.AddNamedSystem("iiwa_controller", controller)
     # One input feeding both the integrator (q_d) and the desired velocity (v_d).
     command = builder.AddNamedSystem("iiwa_joint_velocity_command", PassThrough(NUM_JOINTS))
     integrator = builder.AddNamedSystem("iiwa_q_desired", Integrator(NUM_JOINTS))
@@ -223,15 +278,37 @@ def set_initial_state(station: IiwaStation, root_context: Context, q0) -> None:
     station.integrator.set_integral_value(integrator_context, q0)
 
 
-def configure_simulator(simulator, accuracy: float = 1e-3, max_step: float = 0.01) -> None:
-    """Error-controlled RK3, max step 10 ms: the fast settings for the continuous plant.
+def configure_simulator(
+    simulator, accuracy: float = 1e-3, max_step: float = 0.01, discrete: Optional[bool] = None
+) -> None:
+    """Integrator settings for a diagram holding an iiwa station.
 
-    Tracking |q - q_d| is the same to 3 digits at accuracy 1e-3 and 1e-6 (the error dynamics
-    are linear and exactly modelled), while 1e-6 runs ~5x slower. Harmless for a discrete plant.
+    Continuous plant: error-controlled RK3, max step 10 ms. Tracking |q - q_d| is the same to 3
+    digits at accuracy 1e-3 and 1e-6 (the error dynamics are linear and exactly modelled), while
+    1e-6 runs ~5x slower; fixed-step RK3 at 10 ms is unstable (the joint loop's poles at -omega).
+    Discrete plant (``discrete`` None: any MultibodyPlant in the diagram with a time step): the
+    only continuous state left is q_d, the integral of a command held between events, which
+    explicit Euler integrates exactly in one derivative evaluation per plant step.
     """
+    if discrete is None:
+        discrete = any(
+            isinstance(system, MultibodyPlant) and system.time_step() > 0.0
+            for system in _leaf_systems(simulator.get_system())
+        )
+    if discrete:
+        ResetIntegratorFromFlags(simulator, "explicit_euler", max_step)
+        return
     ResetIntegratorFromFlags(simulator, "runge_kutta3", max_step)
     integrator = simulator.get_mutable_integrator()
     integrator.set_target_accuracy(accuracy)
+
+
+def _leaf_systems(system):
+    if isinstance(system, Diagram):
+        for child in system.GetSystems():
+            yield from _leaf_systems(child)
+    else:
+        yield system
 
 
 @functools.lru_cache(maxsize=1)

@@ -58,10 +58,11 @@ class _Command:
 
 
 def _exp_se3(V: np.ndarray, h: float):
-    """(R, p) = exp(h V^) for one twist V = [v; w]; scalar code, ~10x faster than the batched se3 one."""
-    v = h * V[:3]
-    w = h * V[3:]
-    x, y, z = w
+    """(R, p) = exp(h V^) for one twist V = [v; w]: R = I + a W + b W^2, p = (I + b W + c W^2) h v.
+
+    Scalar code (W^2 u = w (w.u) - |w|^2 u), a fraction of the cost of small numpy products.
+    """
+    vx, vy, vz, x, y, z = (h * V).tolist()
     theta2 = x * x + y * y + z * z
     if theta2 < 1e-12:
         a, b, c = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0
@@ -69,25 +70,33 @@ def _exp_se3(V: np.ndarray, h: float):
         theta = math.sqrt(theta2)
         s, co = math.sin(theta), math.cos(theta)
         a, b, c = s / theta, (1.0 - co) / theta2, (theta - s) / (theta2 * theta)
-    W = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    W2 = W @ W
-    R = a * W + b * W2
-    R[0, 0] += 1.0
-    R[1, 1] += 1.0
-    R[2, 2] += 1.0
-    p = v + (b * W + c * W2) @ v
+    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
+    ax, ay, az = a * x, a * y, a * z
+    R = np.array([
+        [1.0 + b * (x * x - theta2), bxy - az, bxz + ay],
+        [bxy + az, 1.0 + b * (y * y - theta2), byz - ax],
+        [bxz - ay, byz + ax, 1.0 + b * (z * z - theta2)],
+    ])
+    wv = x * vx + y * vy + z * vz
+    d = 1.0 - c * theta2
+    p = np.array([
+        d * vx + b * (y * vz - z * vy) + c * wv * x,
+        d * vy + b * (z * vx - x * vz) + c * wv * y,
+        d * vz + b * (x * vy - y * vx) + c * wv * z,
+    ])
     return R, p
 
 
 def _log_so3_small(R: np.ndarray, out: np.ndarray) -> None:
     """theta*u of a rotation well below pi (the correction's residuals are ~1e-4 rad)."""
-    out[0] = R[2, 1] - R[1, 2]
-    out[1] = R[0, 2] - R[2, 0]
-    out[2] = R[1, 0] - R[0, 1]
-    s = 0.5 * math.sqrt(float(out @ out))  # sin(theta)
-    c = 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0)
-    theta = math.atan2(s, c)
-    out *= 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.ravel().tolist()
+    x, y, z = r21 - r12, r02 - r20, r10 - r01
+    s = 0.5 * math.sqrt(x * x + y * y + z * z)  # sin(theta)
+    theta = math.atan2(s, 0.5 * (r00 + r11 + r22 - 1.0))
+    k = 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
+    out[0] = k * x
+    out[1] = k * y
+    out[2] = k * z
 
 
 class TwistToJoints(LeafSystem):

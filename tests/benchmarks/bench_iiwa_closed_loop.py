@@ -1,11 +1,14 @@
 """Real-time factor of the full iiwa closed loop (vision chain, controller, TwistToJoints, joint loop).
 
-    python3 tests/benchmarks/bench_iiwa_closed_loop.py [--task seed2] [--methods pbvs ibvs] [--repeats 3]
-        [--omega 200]
+    OPENBLAS_NUM_THREADS=1 python3 tests/benchmarks/bench_iiwa_closed_loop.py [--task seed2]
+        [--methods pbvs ibvs] [--repeats 5] [--time-step 0 1e-3] [--omega 200]
 
-Each run is ``drakevs.runner.run(seed_task(task), RunConfig(method=M, robot='iiwa'))``; the RTF is
-sim_time / wall_time of the whole run (build and IK included). Other processes share the CPU, so
-each method is repeated and the best is reported.
+Each run is ``drakevs.runner.run(seed_task(task), RunConfig(method=M, robot='iiwa'))`` (50 Hz
+vision, analytic camera, 20 s simulated); the RTF is sim_time over the whole run's wall time and
+over its CPU time (``time.process_time``; build and IK included). ``--time-step`` picks the plant
+(0: continuous, error-controlled RK3; 1e-3: the 1 ms discrete plant) through
+``iiwa.DEFAULT_TIME_STEP``. Other processes share the CPU, so each configuration is repeated and
+the best of each measure is reported.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from __future__ import annotations
 import argparse
 import functools
 import sys
+import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
@@ -27,22 +31,29 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--task", default="seed2")
     parser.add_argument("--methods", nargs="+", default=["pbvs", "ibvs", "hybrid"])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--time-step", nargs="+", type=float, default=[0.0],
+                        help="plant time steps to compare (0: continuous)")
     parser.add_argument("--omega", type=float, default=None, help="joint-loop natural frequency (rad/s)")
     args = parser.parse_args()
     if args.omega is not None:
         iiwa.add_iiwa_station = functools.partial(iiwa.add_iiwa_station, omega=args.omega)
     omega = args.omega if args.omega is not None else iiwa.DEFAULT_OMEGA
     print(f"task {args.task}, joint loop omega {omega:g} rad/s, best of {args.repeats}")
-    for method in args.methods:
-        best = None
-        for _ in range(args.repeats):
-            result = run(seed_task(args.task), RunConfig(method=method, robot="iiwa"))
-            if best is None or result.wall_time_s < best.wall_time_s:
-                best = result
-        rtf = best.sim_time_s / best.wall_time_s
-        print(f"{method:12s} {best.status:10s} sim {best.sim_time_s:6.2f} s  wall {best.wall_time_s:6.2f} s"
-              f"  RTF {rtf:6.2f}", flush=True)
+    for time_step in args.time_step:
+        iiwa.DEFAULT_TIME_STEP = time_step
+        plant = "continuous" if time_step == 0 else f"discrete {time_step * 1e3:g} ms"
+        for method in args.methods:
+            walls, cpus = [], []
+            for _ in range(args.repeats):
+                wall, cpu = time.perf_counter(), time.process_time()
+                result = run(seed_task(args.task), RunConfig(method=method, robot="iiwa"))
+                walls.append(time.perf_counter() - wall)
+                cpus.append(time.process_time() - cpu)
+            sim = result.sim_time_s
+            print(f"{plant:16s} {method:12s} {result.status:10s} sim {sim:6.2f} s  "
+                  f"wall {min(walls):5.2f} s  RTF {sim / min(walls):6.2f}  "
+                  f"cpu {min(cpus):5.2f} s  RTF(cpu) {sim / min(cpus):6.2f}", flush=True)
 
 
 if __name__ == "__main__":
