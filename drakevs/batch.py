@@ -24,11 +24,11 @@ import numpy as np
 from drakevs.config import RunConfig
 from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
 from drakevs.core.faults import measured_view, twist_adjoint
-from drakevs.core.features import RowLayout, feature_stack
+from drakevs.core.features import INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows, theta_u_interaction
 from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
 from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
                                   pixel_errors)
-from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance
+from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance, theta_u
 from drakevs.core.stability import RANK_RCOND, measurement_gains, true_stack
 from drakevs.core.weights import distance_to_segment
 from drakevs.runner import (Result, RunLog, compute_run_metrics, finite_prefix, min_visible_points,
@@ -130,6 +130,10 @@ class _BatchLoop:
         self.ids = np.arange(B)  # task index of each working row
         self.gains = measurement_gains(self.n, self.intrinsics, self.intrinsics_estimate)
         self.rows = _method_rows(self.method, self.n, config.reference_point)
+        self.n_rows = len(np.arange(RowLayout(self.n).size)[self.rows])
+        if config.interaction not in INTERACTION_CHOICES:
+            raise ValueError(f"unknown interaction matrix choice {config.interaction!r}; "
+                             f"expected one of {INTERACTION_CHOICES}")
         f = config.faults
         self.faults = f
         self.seeds = f.seed if seeds is None else np.asarray(seeds)
@@ -159,24 +163,60 @@ class _BatchLoop:
                               segment_start=self.segment_start, visibility=visibility)
         w, lam1, lam2 = row_weights(self.method, inputs, self.intrinsics_estimate, cfg.weights,
                                     cfg.reference_point, self.scale)
-        e, J = feature_stack(xy, Z_hat, self.xy_des, self.Z_des, X_CdesC, cfg.interaction)
         rows = self.rows  # the others have weight 0 by construction: the law need not see them
-        V = _law(e[:, rows], J[:, rows], w[:, rows], cfg.gain)
-        used = w != 0
-        error_norm = np.sqrt(np.sum(np.where(used, e * e, 0.0), axis=-1))
-        lambdas = np.stack([np.broadcast_to(lam1, w.shape[:1]), np.broadcast_to(lam2, w.shape[:1])], -1)
+        w_rows = w[:, rows]
+        e, J = self._method_stack(xy, Z_hat, X_CdesC)
+        V = _law(e, J, w_rows, cfg.gain)
+        error_norm = np.sqrt(np.sum(np.where(w_rows != 0, e * e, 0.0), axis=-1))
+        lambdas = np.empty(w.shape[:1] + (2,))
+        lambdas[:, 0], lambdas[:, 1] = lam1, lam2
         return dict(pixels=pixels, Z_hat=Z_hat, visible=visible, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
-                    lambdas=lambdas, error_norm=error_norm, e=e, J=J)
+                    lambdas=lambdas, error_norm=error_norm, e=e, J=J, w_rows=w_rows)
+
+    def _method_stack(self, xy, Z, X_CdesC):
+        """feature_stack's e and J restricted to the rows `self.rows` (same row functions, same order): building
+        all 3N+6 rows and dropping the unused ones cost a third of a step."""
+        interaction = self.config.interaction
+        m = self.method
+        B = xy.shape[0]
+        e = np.empty((B, self.n_rows))
+        J = np.zeros((B, self.n_rows, 6))
+        k = self.config.reference_point
+        i = 0
+        if m.points != "none":
+            sel = slice(None) if m.points == "all" else slice(k, k + 1)
+            pts, Zs, pts_des, Zs_des = xy[:, sel], Z[:, sel], self.xy_des[:, sel], self.Z_des[:, sel]
+            i = 2 * pts.shape[1]
+            np.subtract(pts, pts_des, out=e[:, :i].reshape(pts.shape))
+            _mixed_rows(point_rows, interaction, pts, Zs, pts_des, Zs_des, J[:, :i])
+        if m.log_depth:
+            ratio = Z[:, k] / self.Z_des[:, k]
+            e[:, i] = np.log(np.where(ratio > 0, ratio, np.nan))  # NaN, not a warning, behind the camera
+            _mixed_rows(log_depth_rows, interaction, xy[:, k:k + 1], Z[:, k:k + 1], self.xy_des[:, k:k + 1],
+                        self.Z_des[:, k:k + 1], J[:, i:i + 1])
+            i += 1
+        R = X_CdesC[:, :3, :3]
+        if m.translation:
+            e[:, i:i + 3] = X_CdesC[:, :3, 3]
+            J[:, i:i + 3, 0:3] = (R if interaction == "current" else _EYE3 if interaction == "desired"
+                                  else 0.5 * (R + _EYE3))
+            i += 3
+        if m.rotation:
+            tu = theta_u(R)
+            e[:, i:i + 3] = tu
+            J[:, i:i + 3, 3:6] = (theta_u_interaction(tu) if interaction == "current" else _EYE3
+                                  if interaction == "desired" else 0.5 * (theta_u_interaction(tu) + _EYE3))
+        return e, J
 
     def _stability(self, q, keep=slice(None)):
         """L = ½‖Λê‖² and the smallest eigenvalue of sym(Ĵ_h⁺ J_h) at this step (core.stability's maths)."""
-        w = q["w"]
+        w = q["w_rows"]  # the method's rows: the others have weight 0 and drop out
         active = (w != 0) & np.isfinite(w)
         w = np.where(active, w, 0.0)
         e_hat = np.where(active, q["e"], 0.0)
         _, J_true = true_stack(self.X[keep], self.points_W[keep], self.X_WCdes[keep],
                                 self.intrinsics)
-        J_true = J_true * self.gains[:, None]
+        J_true = J_true[:, self.rows] * self.gains[self.rows, None]
         Jh_hat = np.where(active[..., None], q["J"], 0.0) * w[..., None]
         Jh_true = np.where(active[..., None], J_true, 0.0) * w[..., None]
         P6 = np.linalg.pinv(Jh_hat, rcond=RANK_RCOND) @ Jh_true
@@ -304,7 +344,7 @@ class _BatchLoop:
                 L, min_eig = self._stability(q)
             else:
                 ids = ids[finite]
-                L, min_eig = self._stability({key: q[key][finite] for key in ("w", "e", "J")}, finite)
+                L, min_eig = self._stability({key: q[key][finite] for key in ("w_rows", "e", "J")}, finite)
             later = acc.stability_steps[ids] > 0
             acc.lyapunov_decreases[ids] += later & (L < acc.last_L[ids])
             acc.last_L[ids] = L
@@ -387,6 +427,19 @@ def _law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np.ndarray
     for j in np.flatnonzero(few):
         V[j] = weighted_law(e[j], J[j], w[j], gain)
     return V
+
+
+_EYE3 = np.eye(3)
+
+
+def _mixed_rows(rows_of, interaction, xy, Z, xy_des, Z_des, out):
+    """Interaction rows at the current, the desired, or the mean of both (as feature_stack evaluates them)."""
+    if interaction == "current":
+        rows_of(xy, Z, out=out)
+    elif interaction == "desired":
+        rows_of(xy_des, Z_des, out=out)
+    else:
+        out[...] = 0.5 * (rows_of(xy, Z) + rows_of(xy_des, Z_des))
 
 
 def _method_rows(method, n: int, reference_point: int):

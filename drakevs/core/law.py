@@ -140,39 +140,100 @@ def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np
     Rows with weight 0 drop out (their e and J may be NaN). Solved through the 6x6 normal equations when ΛJ has
     full column rank, which equals the pseudo-inverse; falls back to the pseudo-inverse otherwise.
     """
-    active = w != 0
-    # Zero-weight rows drop out, NaN or not: the products are written only where the weight is non-zero.
-    Jw = np.zeros(J.shape)
-    np.multiply(J, w[..., None], out=Jw, where=active[..., None])
-    ew = np.zeros(e.shape)
-    np.multiply(e, w, out=ew, where=active)
+    Jw = J * w[..., None]
+    ew = e * w
     JwT = np.swapaxes(Jw, -1, -2)
     A = JwT @ Jw
-    b = JwT @ ew[..., None]
+    b = (JwT @ ew[..., None])[..., 0]
     # A non-finite row in use makes A or b non-finite: NaN twist (the run stops as diverged), not an SVD error.
-    finite = np.isfinite(A).all(axis=(-2, -1)) & np.isfinite(b).all(axis=(-2, -1))
+    finite = np.isfinite(np.sum(A, axis=(-2, -1)) + np.sum(b, axis=-1))
     if not np.all(finite):
+        # Zero-weight rows drop out, NaN or not (0·NaN is NaN): redo the products with them masked.
+        bad = ~finite
+        active = w[bad] != 0
+        Jw[bad] = np.where(active[..., None], Jw[bad], 0.0)
+        ew[bad] = np.where(active, ew[bad], 0.0)
+        JwT = np.swapaxes(Jw, -1, -2)
+        A[bad] = JwT[bad] @ Jw[bad]
+        b[bad] = (JwT[bad] @ ew[bad][..., None])[..., 0]
+        finite = np.isfinite(A).all(axis=(-2, -1)) & np.isfinite(b).all(axis=-1)
         A = np.where(finite[..., None, None], A, np.eye(6))
-        b = np.where(finite[..., None, None], b, 0.0)
+        b = np.where(finite[..., None], b, 0.0)
         Jw = np.where(finite[..., None, None], Jw, 0.0)
         ew = np.where(finite[..., None], ew, 0.0)
     full_rank = _surely_full_rank(w, A)
-    try:
-        V = np.linalg.solve(A, b)[..., 0]
-    except np.linalg.LinAlgError:
-        V = np.zeros(b.shape[:-1])
-        full_rank = np.zeros(b.shape[:-2], dtype=bool)
+    if A.ndim == 3:
+        V = _cholesky_solve(A, b)
+        bad = full_rank & ~np.isfinite(np.sum(V, axis=-1))  # a non-positive pivot: leave it to LAPACK
+        if np.any(bad):
+            V_bad = _lu_solve(A[bad], b[bad])
+            if V_bad is None:
+                full_rank = full_rank & ~bad
+            else:
+                V[bad] = V_bad
+    else:
+        V = _lu_solve(A, b)
+    if V is None:
+        V = np.zeros(b.shape)
+        full_rank = np.zeros(b.shape[:-1], dtype=bool)
     if not np.all(full_rank):  # pseudo-inverse of the rank-deficient ones only (an SVD each)
         low = ~full_rank
         V[low] = (np.linalg.pinv(Jw[low]) @ ew[low][..., None])[..., 0]
     return np.where(finite[..., None], -gain * V, np.nan)
 
 
+def _lu_solve(A, b):
+    try:
+        return np.linalg.solve(A, b[..., None])[..., 0]
+    except np.linalg.LinAlgError:  # exactly singular: the caller falls back to the pseudo-inverse
+        return None
+
+
+def _cholesky_solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """x = A⁻¹b for symmetric positive definite A (B, n, n), b (B, n): Cholesky across the batch, one entry of
+    every matrix at a time (the diagram's dposv does the same factorisation; numpy's solve is an LU per matrix,
+    ~2x slower for 6x6). NaN where a pivot is not positive."""
+    n = A.shape[-1]
+    a = np.ascontiguousarray(np.moveaxis(A, 0, -1))  # (n, n, B): each entry a contiguous vector over the batch
+    L = np.zeros(a.shape)
+    y = np.empty((n, A.shape[0]))
+    # Sums in a fixed order (not einsum, whose order depends on the batch size): a task's twist must not
+    # depend on which tasks share its batch.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for j in range(n):
+            s = a[j:, j].copy()
+            for k in range(j):
+                s -= L[j:, k] * L[j, k]
+            d = np.sqrt(s[0])
+            L[j, j] = d
+            L[j + 1:, j] = s[1:] / d
+        for i in range(n):
+            r = b[:, i].copy()
+            for k in range(i):
+                r -= L[i, k] * y[k]
+            y[i] = r / L[i, i]
+        x = np.empty_like(y)
+        for i in range(n - 1, -1, -1):
+            r = y[i]
+            for k in range(i + 1, n):
+                r = r - L[k, i] * x[k]
+            x[i] = r / L[i, i]
+    return x.T
+
+
 def _surely_full_rank(w: np.ndarray, A: np.ndarray) -> np.ndarray:
     """Whether ΛJ has rank 6. A stack whose whole pose block (t, θu) has weight has: [R 0; 0 L_θu] is invertible.
     Otherwise test A = (ΛJ)ᵀΛJ: its determinant against the product of its diagonal (scale-free)."""
     pose = w[..., -6:]
-    pose_block = np.min(pose, axis=-1) >= 1e-6 * np.max(np.abs(w), axis=-1)
+    # Elementwise over columns: numpy's reductions over a short last axis are ~10x slower.
+    pose_min = pose[..., 0]
+    for c in range(1, 6):
+        pose_min = np.minimum(pose_min, pose[..., c])
+    w_abs = np.abs(w)
+    w_max = w_abs[..., 0]
+    for c in range(1, w.shape[-1]):
+        w_max = np.maximum(w_max, w_abs[..., c])
+    pose_block = pose_min >= 1e-6 * w_max
     if np.all(pose_block):
         return pose_block
     diag = np.einsum("...ii->...i", A)
