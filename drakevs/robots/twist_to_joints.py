@@ -11,14 +11,20 @@ from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsStatus,
     DoDifferentialInverseKinematics,
 )
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 from scipy.linalg.lapack import dposv as _dposv
 
 
+# Row orders: this project's twists are [v; w], Drake's Jacobians [w; v].
+_WV = np.array([3, 4, 5, 0, 1, 2])
+_VW = _WV
+
+
 class _Kinematics:
-    """Per-context scratch: a plant context and the camera Jacobian at the sampled q.
+    """Per-context scratch: a plant context, the camera Jacobian and pose at the sampled q.
 
     Lives in a cache entry value, so every system Context owns its own copy.
     """
@@ -26,16 +32,16 @@ class _Kinematics:
     def __init__(self, plant_context: Context, nv: int):
         self.plant_context = plant_context
         self.J_wv = np.zeros((6, nv))  # rows [w; v]: Drake's order, for DiffIK
-        self.J = np.zeros((6, nv))  # rows [v; w]: this project's twist order
-        self.R = np.eye(3)  # measured camera pose X_WC(q_k)
-        self.p = np.zeros(3)
+        self.X = RigidTransform()  # measured camera pose X_WC(q_k)
+        # Sampled q and q_d at least one period's full speed inside the position limits: then
+        # any |q_dot| <= v_limit keeps q + h q_dot (and q_d + h q_dot) within them.
+        self.inner = False
 
     def __deepcopy__(self, memo):
-        clone = _Kinematics(self.plant_context.Clone(), self.J.shape[1])
+        clone = _Kinematics(self.plant_context.Clone(), self.J_wv.shape[1])
         clone.J_wv[:] = self.J_wv
-        clone.J[:] = self.J
-        clone.R[:] = self.R
-        clone.p[:] = self.p
+        clone.X = RigidTransform(self.X)
+        clone.inner = self.inner
         return clone
 
 
@@ -46,8 +52,6 @@ class _Command:
         self.v = np.zeros(nv)
         self.scale = np.zeros(1)
         self.corrected = np.zeros(1)  # 1 if the exact step replaced DiffIK's q_dot
-        self.V_wv = np.zeros(6)  # scratch: the twist reordered to Drake's [w; v]
-        self.err_wv = np.zeros(6)  # scratch: the exact step's pose error, [w; v]
 
     def __deepcopy__(self, memo):
         clone = _Command(self.v.size)
@@ -57,8 +61,8 @@ class _Command:
         return clone
 
 
-def _exp_se3(V: np.ndarray, h: float):
-    """(R, p) = exp(h V^) for one twist V = [v; w]: R = I + a W + b W^2, p = (I + b W + c W^2) h v.
+def _exp_se3(V: np.ndarray, h: float) -> RigidTransform:
+    """exp(h V^) for one twist V = [v; w]: R = I + a W + b W^2, p = (I + b W + c W^2) h v.
 
     Scalar code (W^2 u = w (w.u) - |w|^2 u), a fraction of the cost of small numpy products.
     """
@@ -72,31 +76,30 @@ def _exp_se3(V: np.ndarray, h: float):
         a, b, c = s / theta, (1.0 - co) / theta2, (theta - s) / (theta2 * theta)
     bxy, bxz, byz = b * x * y, b * x * z, b * y * z
     ax, ay, az = a * x, a * y, a * z
-    R = np.array([
+    R = RotationMatrix(np.array([
         [1.0 + b * (x * x - theta2), bxy - az, bxz + ay],
         [bxy + az, 1.0 + b * (y * y - theta2), byz - ax],
         [bxz - ay, byz + ax, 1.0 + b * (z * z - theta2)],
-    ])
+    ]))
     wv = x * vx + y * vy + z * vz
     d = 1.0 - c * theta2
-    p = np.array([
+    p = [
         d * vx + b * (y * vz - z * vy) + c * wv * x,
         d * vy + b * (z * vx - x * vz) + c * wv * y,
         d * vz + b * (x * vy - y * vx) + c * wv * z,
-    ])
-    return R, p
+    ]
+    return RigidTransform(R, p)
 
 
-def _log_so3_small(R: np.ndarray, out: np.ndarray) -> None:
-    """theta*u of a rotation well below pi (the correction's residuals are ~1e-4 rad)."""
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.ravel().tolist()
+def _pose_error(E) -> list:
+    """[theta*u; p] of a 3x4 pose E (rotation well below pi: the residuals here are ~1e-4 rad),
+    in Drake's [w; v] order."""
+    r00, r01, r02, p0, r10, r11, r12, p1, r20, r21, r22, p2 = E.ravel().tolist()
     x, y, z = r21 - r12, r02 - r20, r10 - r01
     s = 0.5 * math.sqrt(x * x + y * y + z * z)  # sin(theta)
     theta = math.atan2(s, 0.5 * (r00 + r11 + r22 - 1.0))
     k = 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
-    out[0] = k * x
-    out[1] = k * y
-    out[2] = k * z
+    return [k * x, k * y, k * z, p0, p1, p2]
 
 
 class TwistToJoints(LeafSystem):
@@ -171,6 +174,8 @@ class TwistToJoints(LeafSystem):
         self._params = params
         self._zero3 = np.zeros(3)
         self._fast_path_factor = 1.0 / (1.0 - self.FAST_PATH_MARGIN)
+        self._inner_lower = q_lower + self._period * v_limit
+        self._inner_upper = q_upper - self._period * v_limit
 
         self._V_C = self.DeclareVectorInputPort("V_C", 6)
         self._joint_state = self.DeclareVectorInputPort("joint_state", 2 * nv)
@@ -180,7 +185,10 @@ class TwistToJoints(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(self._period, 0.0, self._sample)
         self.DeclareInitializationDiscreteUpdateEvent(self._sample)
 
-        xd_ticket = {self.discrete_state_ticket(self._xd_index)}
+        sample_tickets = {
+            self.discrete_state_ticket(self._xd_index),
+            self.discrete_state_ticket(self._qd_index),
+        }
         self._kinematics = self.DeclareCacheEntry(
             "camera_jacobian",
             ValueProducer(
@@ -189,7 +197,7 @@ class TwistToJoints(LeafSystem):
                 ),
                 calc=self._calc_kinematics,
             ),
-            xd_ticket,
+            sample_tickets,
         )
         self._command = self.DeclareCacheEntry(
             "diff_ik",
@@ -225,7 +233,7 @@ class TwistToJoints(LeafSystem):
 
     def camera_jacobian(self, context: Context) -> np.ndarray:
         """The 6 x nv Jacobian of V_C = [v; w] (in C) at the sampled q."""
-        return self._kinematics.Eval(context).J
+        return self._kinematics.Eval(context).J_wv[_VW]
 
     def exact_step_used(self, context: Context) -> bool:
         """Whether the command is the exact step (else DiffIK's own q_dot, or zero)."""
@@ -242,17 +250,17 @@ class TwistToJoints(LeafSystem):
     def _calc_kinematics(self, context: Context, value: AbstractValue) -> None:
         kin = value.get_mutable_value()
         q = context.get_discrete_state(self._xd_index).value()[: self._nv]
-        self._plant.SetPositions(kin.plant_context, q)
-        J_wv = self._plant.CalcJacobianSpatialVelocity(
-            kin.plant_context, JacobianWrtVariable.kV, self._frame, self._zero3,
-            self._world, self._frame,
+        q_d = context.get_discrete_state(self._qd_index).value()
+        ctx = kin.plant_context
+        self._plant.SetPositions(ctx, q)
+        kin.J_wv[:] = self._plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, self._frame, self._zero3, self._world, self._frame
         )
-        kin.J_wv[:] = J_wv
-        kin.J[:3] = J_wv[3:]
-        kin.J[3:] = J_wv[:3]
-        X = self._frame.CalcPoseInWorld(kin.plant_context).GetAsMatrix34()
-        kin.R[:] = X[:, :3]
-        kin.p[:] = X[:, 3]
+        kin.X = self._frame.CalcPoseInWorld(ctx)
+        lo, hi = self._inner_lower, self._inner_upper
+        kin.inner = bool(
+            (q >= lo).all() and (q <= hi).all() and (q_d >= lo).all() and (q_d <= hi).all()
+        )
 
     def _calc_command(self, context: Context, value: AbstractValue) -> None:
         cmd = value.get_mutable_value()
@@ -260,22 +268,24 @@ class TwistToJoints(LeafSystem):
         x = context.get_discrete_state(self._xd_index).value()
         q = x[: self._nv]
         V = self._V_C.Eval(context)
-        V_wv = cmd.V_wv
-        V_wv[:3] = V[3:]
-        V_wv[3:] = V[:3]
+        V_wv = V[_WV]
+        J = kin.J_wv
         cmd.corrected[0] = 0.0
         # Fast path: with J (6 x nv) of full row rank, DiffIK's answer is the minimum-norm J+ V
         # whenever that respects every limit (alpha = 1 is feasible and the null-space cost is
         # zero there), so its QP is only needed near a limit. Within FAST_PATH_MARGIN of one,
         # DiffIK's solver tolerance makes it return alpha ~ 0.999 instead: leave those to it.
-        A = kin.J_wv @ kin.J_wv.T
-        _, y, info = _dposv(A, V_wv)
-        v = kin.J_wv.T @ y if info == 0 else None
-        if v is not None and self._within_limits(q, v * self._fast_path_factor, self._period):
+        _, y, info = _dposv(J @ J.T, V_wv)
+        if info == 0:
+            v = J.T @ y
+            fast = self._within_limits(kin, q, v * self._fast_path_factor)
+        else:
+            fast = False
+        if fast:
             cmd.v[:] = v
             cmd.scale[0] = 1.0
         else:
-            result = DoDifferentialInverseKinematics(q, x[self._nv :], V_wv, kin.J_wv, self._params)
+            result = DoDifferentialInverseKinematics(q, x[self._nv :], V_wv, J, self._params)
             if result.status != DifferentialInverseKinematicsStatus.kSolutionFound:
                 cmd.v[:] = 0.0
                 cmd.scale[0] = 0.0
@@ -283,41 +293,34 @@ class TwistToJoints(LeafSystem):
             cmd.v[:] = result.joint_velocities
             VV = float(V @ V)
             # Achieved fraction of the twist: J v = alpha V, so alpha = <J v, V> / |V|^2.
-            cmd.scale[0] = float((kin.J @ cmd.v) @ V) / VV if VV > 0.0 else 1.0
+            cmd.scale[0] = float((J @ cmd.v) @ V_wv) / VV if VV > 0.0 else 1.0
         if self._exact_step and abs(cmd.scale[0] - 1.0) <= self.UNSCALED_TOLERANCE:
             self._exact_step_command(context, kin, V, cmd)
 
-    def _within_limits(self, q, v, h) -> bool:
+    def _within_limits(self, kin: _Kinematics, q, v) -> bool:
         """|v| <= v_limit and q + h v within the position limits: DiffIK's constraints."""
-        q_next = q + h * v
-        return bool(
-            (np.abs(v) <= self._v_limit).all()
-            and (q_next >= self._q_lower).all()
-            and (q_next <= self._q_upper).all()
-        )
+        if not (np.abs(v) <= self._v_limit).all():
+            return False
+        if kin.inner:  # q at least h v_limit inside the position limits
+            return True
+        q_next = q + self._period * v
+        return bool((q_next >= self._q_lower).all() and (q_next <= self._q_upper).all())
 
     def _exact_step_command(self, context: Context, kin: _Kinematics, V, cmd: _Command) -> None:
         h = self._period
         q_d = context.get_discrete_state(self._qd_index).value()
         # Target: the measured pose moved by exp(h V), as the free camera moves.
-        R_step, p_step = _exp_se3(V, h)
-        R_T = kin.R @ R_step
-        p_T = kin.p + kin.R @ p_step
+        X_T = kin.X @ _exp_se3(V, h)
         q = q_d + h * cmd.v
-        plant, ctx, err, frame = self._plant, kin.plant_context, cmd.err_wv, self._frame
+        plant, ctx, frame, world, zero3 = self._plant, kin.plant_context, self._frame, self._world, self._zero3
         tolerance = self.CORRECTION_TOLERANCE
         for _ in range(self.CORRECTION_MAX_STEPS):
             plant.SetPositions(ctx, q)
-            X = frame.CalcPoseInWorld(ctx).GetAsMatrix34()
-            R_t = X[:, :3].T
-            # Pose error in C, in Drake's [w; v] order to match its Jacobian's rows.
-            _log_so3_small(R_t @ R_T, err[:3])
-            err[3:] = R_t @ (p_T - X[:, 3])
-            if np.abs(err).max() < tolerance:
+            # Pose error X_C(q)^-1 X_T, in C, in Drake's [w; v] order to match its Jacobian's rows.
+            err = _pose_error(frame.CalcPoseInWorld(ctx).InvertAndCompose(X_T).GetAsMatrix34())
+            if max(map(abs, err)) < tolerance:
                 break
-            J = plant.CalcJacobianSpatialVelocity(
-                ctx, JacobianWrtVariable.kV, frame, self._zero3, self._world, frame
-            )
+            J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, zero3, world, frame)
             # Minimum-norm Gauss-Newton step: keeps DiffIK's null-space choice.
             _, y, info = _dposv(J @ J.T, err)
             if info != 0:
@@ -326,7 +329,9 @@ class TwistToJoints(LeafSystem):
         else:
             return  # not converged (far from the DiffIK start): keep DiffIK's q_dot
         v = (q - q_d) * (1.0 / h)
-        if self._within_limits(q_d, v, h):
+        if (np.abs(v) <= self._v_limit).all() and (
+            kin.inner or ((q >= self._q_lower).all() and (q <= self._q_upper).all())
+        ):
             cmd.v[:] = v
             cmd.corrected[0] = 1.0
 
