@@ -196,12 +196,13 @@ class _BatchLoop:
                         self.Z_des[:, k:k + 1], J[:, i:i + 1])
             i += 1
         R = X_CdesC[:, :3, :3]
-        if m.translation:
+        pose = m.pose_weight != "joint_margin"  # as _method_rows
+        if m.translation and pose:
             e[:, i:i + 3] = X_CdesC[:, :3, 3]
             J[:, i:i + 3, 0:3] = (R if interaction == "current" else _EYE3 if interaction == "desired"
                                   else 0.5 * (R + _EYE3))
             i += 3
-        if m.rotation:
+        if m.rotation and pose:
             tu = theta_u(R)
             e[:, i:i + 3] = tu
             J[:, i:i + 3, 3:6] = (theta_u_interaction(tu) if interaction == "current" else _EYE3
@@ -453,9 +454,10 @@ def _method_rows(method, n: int, reference_point: int):
         rows += [2 * reference_point, 2 * reference_point + 1]
     if method.log_depth:
         rows.append(layout.log_depth.start + reference_point)
-    if method.translation:
+    pose = method.pose_weight != "joint_margin"  # λ2 = 0 on the free camera: hybrid-ibvs's pose rows drop out
+    if method.translation and pose:
         rows += list(range(layout.translation.start, layout.translation.stop))
-    if method.rotation:
+    if method.rotation and pose:
         rows += list(range(layout.rotation.start, layout.rotation.stop))
     if rows == list(range(rows[0], rows[-1] + 1)):
         return slice(rows[0], rows[-1] + 1)

@@ -49,15 +49,22 @@ def point_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> 
     x, y = xy[..., 0], xy[..., 1]
     inv_z = 1.0 / Z
     xy_prod = x * y
-    zero = np.zeros_like(x)
-    # Columns of the x row and the y row, stacked as (..., N, 2, 6) and read as (..., 2N, 6).
-    L = np.stack([-inv_z, zero, x * inv_z, xy_prod, -1.0 - x * x, y,
-                  zero, -inv_z, y * inv_z, 1.0 + y * y, -xy_prod, -x], axis=-1)
-    L = L.reshape(xy.shape[:-2] + (2 * xy.shape[-2], 6))
-    if out is None:
-        return L
-    out[...] = L
-    return out
+    L = np.empty(xy.shape[:-2] + (2 * xy.shape[-2], 6)) if out is None else out
+    # Column by column into the x rows (even) and y rows (odd): no (..., N, 12) temporary to stack and copy.
+    Lx, Ly = L[..., 0::2, :], L[..., 1::2, :]
+    np.negative(inv_z, out=Lx[..., 0])
+    Lx[..., 1] = 0.0
+    np.multiply(x, inv_z, out=Lx[..., 2])
+    Lx[..., 3] = xy_prod
+    np.subtract(-1.0, x * x, out=Lx[..., 4])
+    Lx[..., 5] = y
+    Ly[..., 0] = 0.0
+    np.negative(inv_z, out=Ly[..., 1])
+    np.multiply(y, inv_z, out=Ly[..., 2])
+    np.add(1.0, y * y, out=Ly[..., 3])
+    np.negative(xy_prod, out=Ly[..., 4])
+    np.negative(x, out=Ly[..., 5])
+    return L
 
 
 def log_depth_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

@@ -110,11 +110,16 @@ def kc2011_weights(pixels: np.ndarray, intrinsics: Intrinsics, params: WeightPar
     hi = np.array([float(intrinsics.width), float(intrinsics.height)])
     span = hi - lo
     act_lo, act_hi = lo + params.rho * span, hi - params.rho * span
-    s = pixels
+    s = np.asarray(pixels, dtype=float)
+    h = np.zeros(s.shape)
+    # Only the coordinates past an activation bound are computed (usually few); NaN compares False: h = 0.
     with np.errstate(divide="ignore", invalid="ignore"):
-        above = (s - act_hi) / (hi - s)
-        below = (act_lo - s) / (s - lo)
-    h = np.where(s > act_hi, np.where(s < hi, above, np.inf), 0.0)
-    h = np.where(s < act_lo, np.where(s > lo, below, np.inf), h)
-    h = np.where(np.isnan(s), 0.0, h)
+        past = s > act_hi
+        if np.any(past):
+            sp, a, b = s[past], np.broadcast_to(act_hi, s.shape)[past], np.broadcast_to(hi, s.shape)[past]
+            h[past] = np.where(sp < b, (sp - a) / (b - sp), np.inf)
+        past = s < act_lo
+        if np.any(past):
+            sp, a, b = s[past], np.broadcast_to(act_lo, s.shape)[past], np.broadcast_to(lo, s.shape)[past]
+            h[past] = np.where(sp > b, (a - sp) / (sp - b), np.inf)
     return np.minimum(h, params.kc_h_max)
