@@ -69,11 +69,11 @@ def border_distance(pixels: np.ndarray, intrinsics: Intrinsics, margin_u: float 
     Negative outside; NaN pixels (behind the camera) give -inf.
     """
     margin = np.array([margin_u, margin_v])
-    low = pixels - margin
-    high = intrinsics.size - margin - pixels
-    # Elementwise minima of the u and v columns: a min-reduction over a length-2 axis is ~100x slower in numpy.
-    d = np.minimum(np.minimum(low[..., 0], high[..., 0]), np.minimum(low[..., 1], high[..., 1]))
-    return np.where(np.isnan(d), -np.inf, d)
+    m = np.minimum(pixels - margin, (intrinsics.size - margin) - pixels)
+    # Elementwise minimum of the u and v columns: a min-reduction over a length-2 axis is ~100x slower in numpy.
+    d = np.minimum(m[..., 0], m[..., 1])
+    behind = np.isnan(d)
+    return np.where(behind, -np.inf, d) if np.any(behind) else d
 
 
 def in_image(pixels: np.ndarray, depths: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:

@@ -49,22 +49,33 @@ def point_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> 
     x, y = xy[..., 0], xy[..., 1]
     inv_z = 1.0 / Z
     xy_prod = x * y
-    L = np.empty(xy.shape[:-2] + (2 * xy.shape[-2], 6)) if out is None else out
-    # Column by column into the x rows (even) and y rows (odd): no (..., N, 12) temporary to stack and copy.
-    Lx, Ly = L[..., 0::2, :], L[..., 1::2, :]
-    np.negative(inv_z, out=Lx[..., 0])
-    Lx[..., 1] = 0.0
-    np.multiply(x, inv_z, out=Lx[..., 2])
-    Lx[..., 3] = xy_prod
-    np.subtract(-1.0, x * x, out=Lx[..., 4])
-    Lx[..., 5] = y
-    Ly[..., 0] = 0.0
-    np.negative(inv_z, out=Ly[..., 1])
-    np.multiply(y, inv_z, out=Ly[..., 2])
-    np.add(1.0, y * y, out=Ly[..., 3])
-    np.negative(xy_prod, out=Ly[..., 4])
-    np.negative(x, out=Ly[..., 5])
-    return L
+    # The 12 columns of the x row and the y row, each one contiguous (12, ..., N), then one transposing copy
+    # into (..., N, 2, 6) read as (..., 2N, 6): a column at a time into the strided output is 3x slower.
+    T = np.empty((12,) + Z.shape)
+    np.negative(inv_z, out=T[0])
+    T[1] = 0.0
+    np.multiply(x, inv_z, out=T[2])
+    T[3] = xy_prod
+    np.multiply(x, x, out=T[4])
+    np.subtract(-1.0, T[4], out=T[4])
+    T[5] = y
+    T[6] = 0.0
+    T[7] = T[0]
+    np.multiply(y, inv_z, out=T[8])
+    np.multiply(y, y, out=T[9])
+    T[9] += 1.0
+    np.negative(xy_prod, out=T[10])
+    np.negative(x, out=T[11])
+    L = np.moveaxis(T, 0, -1)
+    shape = xy.shape[:-2] + (2 * xy.shape[-2], 6)
+    if out is None:
+        return L.reshape(shape)
+    view = out.reshape(Z.shape + (12,))
+    if np.may_share_memory(view, out):
+        view[...] = L
+    else:  # out's strides do not allow the (..., N, 12) view
+        out[...] = L.reshape(shape)
+    return out
 
 
 def log_depth_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
