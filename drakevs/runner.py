@@ -10,7 +10,6 @@ from pathlib import Path
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import EventStatus
 
 from drakevs.config import RunConfig
 from drakevs.core.law import get_method
@@ -146,31 +145,31 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     stop = {"status": None, "message": ""}
     V_port, visible_port = loop.monitored["V_C"], loop.monitored["visible"]
 
-    def monitor(root_context):
-        # Only at control instants: between them (integrator steps on the iiwa) nothing the check reads changes,
-        # and evaluating the camera chain there would recompute it at every plant step.
-        t = root_context.get_time()
-        if abs(t / period - round(t / period)) > 1e-6:
-            return EventStatus.Succeeded()
+    def stopped(root_context) -> bool:
+        """The check at a control instant: records why the run stops, if it does."""
         V = V_port.Eval(_port_context(loop, V_port, root_context))
         if not np.all(np.isfinite(V)):
             stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
-            return EventStatus.ReachedTermination(loop.diagram, stop["message"])
+            return True
         visible = visible_port.Eval(_port_context(loop, visible_port, root_context)) > 0.0  # fading: still seen
         lost = int(np.count_nonzero(visible)) < needed or (method.points == "reference" and not visible[reference])
         if lost:
             stop.update(status="features_lost",
                         message=f"{int(np.count_nonzero(visible))} points visible at t = "
                                 f"{root_context.get_time():.2f} s")
-            return EventStatus.ReachedTermination(loop.diagram, stop["message"])
-        return EventStatus.Succeeded()
+            return True
+        return False
 
-    simulator.set_monitor(monitor)
     simulator.Initialize()
     status, message = None, ""
     try:
+        # One control period per AdvanceTo, checked at each instant t_k (after its publishes, before its updates,
+        # as a monitor would be): a Simulator monitor would call Python at every integrator or plant step.
         # One sample more than the steps: the held twist of the last step is logged at the next instant.
-        simulator.AdvanceTo(n_steps * period)
+        k = 0
+        while not stopped(context) and k < n_steps:
+            k += 1
+            simulator.AdvanceTo(k * period)
     except RuntimeError as err:
         status, message = "error", str(err).splitlines()[0]
     log = collect_log(loop, context)
