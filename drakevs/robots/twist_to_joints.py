@@ -136,6 +136,11 @@ class TwistToJoints(LeafSystem):
     # step usually reaches it and the second evaluation confirms.
     CORRECTION_TOLERANCE = 1e-10
     CORRECTION_MAX_STEPS = 4
+    # ... or after a Gauss-Newton step dq below this (rad, each joint), without evaluating the
+    # pose again: the residual left is second order in dq, at most ~0.5 * 7^2 * 1.4 m * |dq|^2
+    # (seven joints, second derivatives of the camera pose bounded by the arm's 1.4 m reach),
+    # i.e. < 4e-11. In the slow phase of a run (~70 % of the steps) this saves one of two poses.
+    CORRECTION_STEP_TOLERANCE = 1e-6
     # DiffIK's alpha counts as "nothing binds" within this of 1 (its QP is solved to ~1e-12).
     UNSCALED_TOLERANCE = 1e-6
     # J+ V is used without DiffIK's QP when 1/(1 - margin) times it is within every limit.
@@ -313,7 +318,7 @@ class TwistToJoints(LeafSystem):
         X_T = kin.X @ _exp_se3(V, h)
         q = q_d + h * cmd.v
         plant, ctx, frame, world, zero3 = self._plant, kin.plant_context, self._frame, self._world, self._zero3
-        tolerance = self.CORRECTION_TOLERANCE
+        tolerance, step_tolerance = self.CORRECTION_TOLERANCE, self.CORRECTION_STEP_TOLERANCE
         for _ in range(self.CORRECTION_MAX_STEPS):
             plant.SetPositions(ctx, q)
             # Pose error X_C(q)^-1 X_T, in C, in Drake's [w; v] order to match its Jacobian's rows.
@@ -325,7 +330,10 @@ class TwistToJoints(LeafSystem):
             _, y, info = _dposv(J @ J.T, err)
             if info != 0:
                 return  # singular: keep DiffIK's q_dot
-            q += J.T @ y
+            dq = J.T @ y
+            q += dq
+            if np.abs(dq).max() < step_tolerance:
+                break  # the residual is second order in the step: below the tolerance
         else:
             return  # not converged (far from the DiffIK start): keep DiffIK's q_dot
         v = (q - q_d) * (1.0 / h)
