@@ -110,7 +110,7 @@ def main():
     parser.add_argument("--twist", choices=["sine", "constant"], default="sine")
     args = parser.parse_args()
     print(f"{args.duration:g} s simulated, {args.twist} twist, control period {PERIOD} s")
-    for label, time_step in [("continuous (RK3, acc 1e-3)", 0.0), ("discrete 1 ms", 1e-3)]:
+    for label, time_step in [("continuous (RK3, acc 3e-3)", 0.0), ("discrete 1 ms (Euler q_d)", 1e-3)]:
         timing = run(time_step, args.twist, args.duration, log_tracking=False)
         tracking = run(time_step, args.twist, args.duration, log_tracking=True)
         print(
