@@ -111,7 +111,7 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
 
 def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:
     # The same formula in scalar maths, once per control step; [θu]x² = θu·θuᵀ − θ²·I.
-    ux, uy, uz = float(tu[0]), float(tu[1]), float(tu[2])
+    ux, uy, uz = tu.tolist()
     t2 = ux * ux + uy * uy + uz * uz
     if t2 < 1e-4:
         c = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0

@@ -140,8 +140,9 @@ def theta_u(R: np.ndarray) -> np.ndarray:
 
 def _theta_u_single(R: np.ndarray) -> np.ndarray:
     # Same formulas as the batch path in scalar maths (once per control step).
-    cos_t = min(1.0, max(-1.0, (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0))
-    vx, vy, vz = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.ravel().tolist()  # Python floats: cheap to index
+    cos_t = min(1.0, max(-1.0, (r00 + r11 + r22 - 1.0) / 2.0))
+    vx, vy, vz = r21 - r12, r02 - r20, r10 - r01
     theta = math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz) / 2.0, cos_t)
     if cos_t < -0.99:
         return _theta_u_near_pi(R, np.asarray(theta), np.array([vx, vy, vz]))

@@ -16,23 +16,10 @@ from drakevs.core.camera import Intrinsics
 from drakevs.core.features import INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows, theta_u_interaction
 from drakevs.core.law import Method
 from drakevs.core.se3 import theta_u
-from drakevs.core.weights import WeightParams, distance_to_segment, kc2011_weights
+from drakevs.core.weights import WeightParams, _distance_to_segment_single, kc2011_weights
 
 _EXP_CLIP = 700.0
 
-
-def _point_row_map():
-    """(8, 12) map from the monomials (1/Z, x/Z, y/Z, xy, x², y², x, y) to [x row; y row] of SPEC §2."""
-    M = np.zeros((8, 12))
-    iz, xiz, yiz, xy, xx, yy, x, y = range(8)
-    M[iz, 0], M[xiz, 2], M[xy, 3], M[xx, 4], M[y, 5] = -1.0, 1.0, 1.0, -1.0, 1.0
-    M[iz, 7], M[yiz, 8], M[yy, 9], M[xy, 10], M[x, 11] = -1.0, 1.0, 1.0, -1.0, -1.0
-    constant = np.zeros(12)
-    constant[4], constant[9] = -1.0, 1.0  # −(1 + x²), 1 + y²
-    return M, constant
-
-
-_POINT_ROW_MAP, _POINT_ROW_CONSTANT = _point_row_map()
 _RANK_TOL = 1e-12
 
 
@@ -65,14 +52,17 @@ class StepWeights:
         w = self._template.copy()
         lam1 = lam2 = None
         if self._needs_lambdas:
-            d = np.minimum(pixels - self._margin, self._upper - pixels).min(axis=1)
-            # Clamped at 0 (fmax also maps NaN to 0); a lost point counts as on the border.
-            d_min = min(np.where(visibility > 0, np.fmax(d, 0.0), 0.0).tolist())
+            # SPEC §4's d_i in scalar maths (N is small): clamped at 0, a lost or NaN point counts as on the border.
+            (m0, n0), (u1, v1) = self._margin.tolist(), self._upper.tolist()
+            d_min = math.inf
+            for (u, v), seen in zip(pixels.tolist(), visibility.tolist()):
+                d = min(u - m0, v - n0, u1 - u, v1 - v) if seen > 0 and u == u and v == v else 0.0  # u == u: not NaN
+                d_min = min(d_min, d if d > 0 else 0.0)
             log_w2d = -d_min * d_min / (2.0 * self.params.sigma_d ** 2)
             if m.point_weight == "visibility":
                 lam1 = math.exp(log_w2d)
             else:
-                r = distance_to_segment(camera_position, self.a, self._origin)
+                r = _distance_to_segment_single(camera_position, self.a, self._origin)
                 log_w3d = -r * r / (2.0 * self.sigma_r ** 2)
                 lam1 = 1.0 / (1.0 + math.exp(min(_EXP_CLIP, max(-_EXP_CLIP, log_w3d - log_w2d))))
                 lam2 = 1.0 - lam1
@@ -141,7 +131,8 @@ class StepLaw:
         self._e = np.zeros(len(rows))
         m = 0 if method.points == "none" else 2 * (n if method.points == "all" else 1)
         self._m = m
-        self._monomials = np.empty((m // 2, 8))
+        self._Jx, self._Jy = self._J[0:m:2], self._J[1:m:2]  # views: the x rows and the y rows of the points
+        self._iz = np.empty(m // 2)
         self._J_des_points = point_rows(self.xy_des[self._sel], self.Z_des[self._sel])
         self._J_des_depth = log_depth_rows(self.xy_des, self.Z_des)
         self._xy_des_flat = self.xy_des[self._sel].ravel()
@@ -154,19 +145,23 @@ class StepLaw:
         if m:
             pts, Zs = xy[self._sel], Z[self._sel]
             e[:m] = pts.ravel() - self._xy_des_flat
-            if current:  # the rows of SPEC §2 as one product: monomials (N, 8) x constant map (8, 12)
+            if current:  # the rows of SPEC §2, written in place into the x rows and the y rows of J
                 x, y = pts[:, 0], pts[:, 1]
-                iz = 1.0 / Zs
-                M = self._monomials
-                M[:, 0] = iz
-                np.multiply(x, iz, out=M[:, 1])
-                np.multiply(y, iz, out=M[:, 2])
-                np.multiply(x, y, out=M[:, 3])
-                np.multiply(x, x, out=M[:, 4])
-                np.multiply(y, y, out=M[:, 5])
-                M[:, 6] = x
-                M[:, 7] = y
-                J[:m] = (M @ _POINT_ROW_MAP + _POINT_ROW_CONSTANT).reshape(m, 6)
+                Jx, Jy = self._Jx, self._Jy
+                iz = np.divide(1.0, Zs, out=self._iz)
+                np.negative(iz, out=Jx[:, 0])
+                Jy[:, 1] = Jx[:, 0]
+                np.multiply(x, iz, out=Jx[:, 2])
+                np.multiply(y, iz, out=Jy[:, 2])
+                np.multiply(x, y, out=Jx[:, 3])
+                np.negative(Jx[:, 3], out=Jy[:, 4])
+                np.multiply(x, x, out=Jx[:, 4])
+                Jx[:, 4] += 1.0
+                np.negative(Jx[:, 4], out=Jx[:, 4])
+                Jx[:, 5] = y
+                np.multiply(y, y, out=Jy[:, 3])
+                Jy[:, 3] += 1.0
+                np.negative(x, out=Jy[:, 5])
             else:
                 J[:m] = self._mix(point_rows(pts, Zs), self._J_des_points)
         i = m
@@ -205,7 +200,8 @@ class StepLaw:
         # Cholesky solve of the normal equations (LAPACK dposv: a fraction of numpy.linalg.solve's overhead); a
         # failed or near-zero pivot means ΛJ has rank < 6: the pseudo-inverse then, as the law's definition says.
         chol, V, info = _dposv(A, b)
-        if info != 0 or min(chol.ravel()[::7].tolist()) ** 2 <= _RANK_TOL * max(A.ravel()[::7].tolist()):
+        pivots = chol.ravel()[::7].tolist()
+        if info != 0 or min(pivots) ** 2 <= _RANK_TOL * max(pivots) ** 2:
             if not math.isfinite(float(A.sum() + b.sum())):
                 return np.full(6, np.nan), error_norm
             V = np.linalg.pinv(Jw) @ ew

@@ -75,9 +75,9 @@ def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
 
 def _distance_to_segment_single(p, a, b) -> float:
     # The same projection in scalar maths, once per control step.
-    px, py, pz = float(p[0]), float(p[1]), float(p[2])
-    ax, ay, az = float(a[0]), float(a[1]), float(a[2])
-    bx, by, bz = float(b[0]) - ax, float(b[1]) - ay, float(b[2]) - az
+    px, py, pz = np.asarray(p, dtype=float).tolist()
+    ax, ay, az = np.asarray(a, dtype=float).tolist()
+    bx, by, bz = (np.asarray(b, dtype=float) - (ax, ay, az)).tolist()
     denom = bx * bx + by * by + bz * bz
     s = min(1.0, max(0.0, ((px - ax) * bx + (py - ay) * by + (pz - az) * bz) / denom)) if denom > 0 else 0.0
     dx, dy, dz = px - ax - s * bx, py - ay - s * by, pz - az - s * bz
