@@ -46,6 +46,12 @@ class StepWeights:
         if method.rotation and pose_one:
             self._template[layout.rotation] = 1.0
         self._needs_lambdas = method.point_weight in ("lambda1", "visibility") or method.pose_weight == "lambda2"
+        # Scalars for the per-step maths, precomputed once.
+        self._bounds = (params.margin_u, params.margin_v, *self._upper.tolist())
+        self._inv_2sd2 = 1.0 / (2.0 * params.sigma_d ** 2)
+        self._inv_2sr2 = 1.0 / (2.0 * self.sigma_r ** 2)
+        self._pose_rows = slice(layout.translation.start if method.translation else layout.rotation.start,
+                                layout.rotation.stop if method.rotation else layout.translation.stop)
 
     def __call__(self, pixels: np.ndarray, visibility: np.ndarray, camera_position, joint_positions=None):
         m, layout = self.method, self.layout
@@ -53,17 +59,17 @@ class StepWeights:
         lam1 = lam2 = None
         if self._needs_lambdas:
             # SPEC §4's d_i in scalar maths (N is small): clamped at 0, a lost or NaN point counts as on the border.
-            (m0, n0), (u1, v1) = self._margin.tolist(), self._upper.tolist()
+            m0, n0, u1, v1 = self._bounds
             d_min = math.inf
             for (u, v), seen in zip(pixels.tolist(), visibility.tolist()):
                 d = min(u - m0, v - n0, u1 - u, v1 - v) if seen > 0 and u == u and v == v else 0.0  # u == u: not NaN
                 d_min = min(d_min, d if d > 0 else 0.0)
-            log_w2d = -d_min * d_min / (2.0 * self.params.sigma_d ** 2)
+            log_w2d = -d_min * d_min * self._inv_2sd2
             if m.point_weight == "visibility":
                 lam1 = math.exp(log_w2d)
             else:
                 r = _distance_to_segment_single(camera_position, self.a, self._origin)
-                log_w3d = -r * r / (2.0 * self.sigma_r ** 2)
+                log_w3d = -r * r * self._inv_2sr2
                 lam1 = 1.0 / (1.0 + math.exp(min(_EXP_CLIP, max(-_EXP_CLIP, log_w3d - log_w2d))))
                 lam2 = 1.0 - lam1
         if m.pose_weight == "joint_margin":
@@ -86,11 +92,8 @@ class StepWeights:
             w[2 * k:2 * k + 2] = fade[k]
             if m.log_depth:
                 w[layout.log_depth.start + k] = fade[k]
-        if m.pose_weight != "one":
-            if m.translation:
-                w[layout.translation] = lam2
-            if m.rotation:
-                w[layout.rotation] = lam2
+        if m.pose_weight != "one" and (m.translation or m.rotation):
+            w[self._pose_rows] = lam2  # translation and θu rows are contiguous
         if lam1 is None:
             lam1 = _mean_nonzero(w[layout.points]) if m.points != "none" else 0.0
         if lam2 is None:
@@ -186,17 +189,18 @@ class StepLaw:
                 J[i:i + 3, 3:6] = 0.5 * (theta_u_interaction(tu) + self._eye) if self.interaction == "mean" \
                     else self._eye
         wr = w[self.rows]
-        Jw = J * wr[:, None]
-        ew = e * wr
         if np.count_nonzero(wr) == wr.shape[0]:
             error_norm = math.sqrt(float(e @ e))
+            JtW2 = J.T * (wr * wr)
+            A = JtW2 @ J
+            b = JtW2 @ e
         else:  # unused rows may hold NaN (a lost point): they drop out
             used = wr != 0
             error_norm = math.sqrt(float(np.dot(e[used], e[used])))
-            Jw[~used] = 0.0
-            ew[~used] = 0.0
-        A = Jw.T @ Jw
-        b = Jw.T @ ew
+            J, e, wr = J[used], e[used], wr[used]
+            JtW2 = J.T * (wr * wr)
+            A = JtW2 @ J
+            b = JtW2 @ e
         # Cholesky solve of the normal equations (LAPACK dposv: a fraction of numpy.linalg.solve's overhead); a
         # failed or near-zero pivot means ΛJ has rank < 6: the pseudo-inverse then, as the law's definition says.
         chol, V, info = _dposv(A, b)
@@ -204,7 +208,7 @@ class StepLaw:
         if info != 0 or min(pivots) ** 2 <= _RANK_TOL * max(pivots) ** 2:
             if not math.isfinite(float(A.sum() + b.sum())):
                 return np.full(6, np.nan), error_norm
-            V = np.linalg.pinv(Jw) @ ew
+            V = np.linalg.pinv(J * wr[:, None]) @ (e * wr)
         V = -self.gain * V
         if not all(map(math.isfinite, V.tolist())):  # a non-finite row in use: the run stops as diverged
             return np.full(6, np.nan), error_norm
