@@ -25,7 +25,7 @@ from drakevs.config import RunConfig
 from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
 from drakevs.core.faults import measured_view, twist_adjoint
 from drakevs.core.features import INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows, theta_u_interaction
-from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
+from drakevs.core.law import WeightInputs, get_method, method_rows, row_weights, weighted_law
 from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
                                   pixel_errors)
 from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance, theta_u
@@ -444,21 +444,9 @@ def _mixed_rows(rows_of, interaction, xy, Z, xy_des, Z_des, out):
 
 
 def _method_rows(method, n: int, reference_point: int):
-    """Rows of the 3N+6 stack that `method` can weight (as core.step.StepLaw selects them): a slice when they are
-    contiguous (a view, no copy), else an index array."""
-    layout = RowLayout(n)
-    rows = []
-    if method.points == "all":
-        rows += list(range(layout.points.start, layout.points.stop))
-    elif method.points == "reference":
-        rows += [2 * reference_point, 2 * reference_point + 1]
-    if method.log_depth:
-        rows.append(layout.log_depth.start + reference_point)
-    pose = method.pose_weight != "joint_margin"  # λ2 = 0 on the free camera: hybrid-ibvs's pose rows drop out
-    if method.translation and pose:
-        rows += list(range(layout.translation.start, layout.translation.stop))
-    if method.rotation and pose:
-        rows += list(range(layout.rotation.start, layout.rotation.stop))
+    """core.law.method_rows (as core.step.StepLaw selects them) as a slice when contiguous (a view, no copy), else
+    an index array; λ2 = 0 on the free camera, so hybrid-ibvs's pose rows drop out."""
+    rows = method_rows(method, n, reference_point, pose=method.pose_weight != "joint_margin")
     if rows == list(range(rows[0], rows[-1] + 1)):
         return slice(rows[0], rows[-1] + 1)
     return np.array(rows)

@@ -52,6 +52,24 @@ def get_method(name: str) -> Method:
         raise ValueError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}") from None
 
 
+def method_rows(method: Method, n_points: int, reference_point: int = 0, pose: bool = True) -> list:
+    """Indices of the 3N+6 rows (RowLayout) that `method` can give a non-zero weight; `pose=False` leaves out the
+    translation and θu rows (hybrid-ibvs on the free camera, where λ2 = 0)."""
+    layout = RowLayout(n_points)
+    rows = []
+    if method.points == "all":
+        rows += list(range(layout.points.start, layout.points.stop))
+    elif method.points == "reference":
+        rows += [2 * reference_point, 2 * reference_point + 1]
+    if method.log_depth:
+        rows.append(layout.log_depth.start + reference_point)
+    if method.translation and pose:
+        rows += list(range(layout.translation.start, layout.translation.stop))
+    if method.rotation and pose:
+        rows += list(range(layout.rotation.start, layout.rotation.stop))
+    return rows
+
+
 @dataclass(frozen=True)
 class WeightInputs:
     """What the weights depend on besides the method: measured pixels and the straight segment.

@@ -14,7 +14,7 @@ from scipy.linalg.lapack import dposv as _dposv
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.features import INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows, theta_u_interaction
-from drakevs.core.law import Method
+from drakevs.core.law import Method, method_rows
 from drakevs.core.se3 import theta_u
 from drakevs.core.weights import WeightParams, _distance_to_segment_single, kc2011_weights
 
@@ -113,18 +113,7 @@ class StepLaw:
         self.Z_des = np.asarray(depths_desired, dtype=float)
         self.gain, self.interaction, self.s = float(gain), interaction, float(length_scale)
         n = self.xy_des.shape[0]
-        layout = RowLayout(n)
-        rows = []
-        if method.points == "all":
-            rows += list(range(layout.points.start, layout.points.stop))
-        elif method.points == "reference":
-            rows += [2 * reference_point, 2 * reference_point + 1]
-        if method.log_depth:
-            rows.append(layout.log_depth.start + reference_point)
-        if method.translation:
-            rows += list(range(layout.translation.start, layout.translation.stop))
-        if method.rotation:
-            rows += list(range(layout.rotation.start, layout.rotation.stop))
+        rows = method_rows(method, n, reference_point)
         self.rows = np.array(rows)
         self.points = method.points
         self.log_depth, self.translation, self.rotation = method.log_depth, method.translation, method.rotation
