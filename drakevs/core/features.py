@@ -97,16 +97,24 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
     """
     if tu.ndim == 1:
         return _theta_u_interaction_single(tu)
-    theta = np.sqrt(np.sum(tu * tu, axis=-1))
+    ux, uy, uz = tu[..., 0], tu[..., 1], tu[..., 2]
+    t2 = ux * ux + uy * uy + uz * uz
+    theta = np.sqrt(t2)
     small = theta < 1e-2
     x = np.where(small, 1.0, theta / 2.0)
-    t2 = theta * theta
     c = np.where(small, 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0, (1.0 - x / np.tan(x)) / (4.0 * x * x))
-    S = np.zeros(tu.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -tu[..., 2], tu[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = tu[..., 2], -tu[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -tu[..., 1], tu[..., 0]
-    return _EYE3 + 0.5 * S + c[..., None, None] * (S @ S)
+    # Entry by entry, [θu]x² = θu·θuᵀ − θ²·I (a stacked 3x3 matmul and its temporaries cost several times more).
+    L = np.empty(tu.shape[:-1] + (3, 3))
+    cx, cy = c * ux, c * uy
+    cxy, cxz, cyz = cx * uy, cx * uz, cy * uz
+    hx, hy, hz = 0.5 * ux, 0.5 * uy, 0.5 * uz
+    L[..., 0, 0] = 1.0 - c * (uy * uy + uz * uz)
+    L[..., 1, 1] = 1.0 - c * (ux * ux + uz * uz)
+    L[..., 2, 2] = 1.0 - c * (ux * ux + uy * uy)
+    L[..., 0, 1], L[..., 1, 0] = cxy - hz, cxy + hz
+    L[..., 0, 2], L[..., 2, 0] = cxz + hy, cxz - hy
+    L[..., 1, 2], L[..., 2, 1] = cyz - hx, cyz + hx
+    return L
 
 
 def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:

@@ -126,9 +126,12 @@ def theta_u(R: np.ndarray) -> np.ndarray:
         return _theta_u_single(R)
     tr = R[..., 0, 0] + R[..., 1, 1] + R[..., 2, 2]
     cos_t = np.clip((tr - 1.0) / 2.0, -1.0, 1.0)
-    vee = np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], -1)
+    vee = np.empty(R.shape[:-2] + (3,))
+    vx = np.subtract(R[..., 2, 1], R[..., 1, 2], out=vee[..., 0])
+    vy = np.subtract(R[..., 0, 2], R[..., 2, 0], out=vee[..., 1])
+    vz = np.subtract(R[..., 1, 0], R[..., 0, 1], out=vee[..., 2])
     # atan2 keeps θ accurate near 0 and π, where arccos alone loses half the digits.
-    theta = np.arctan2(np.linalg.norm(vee, axis=-1) / 2.0, cos_t)
+    theta = np.arctan2(np.sqrt(vx * vx + vy * vy + vz * vz) / 2.0, cos_t)
     sin_t = np.sin(theta)
     near_pi = cos_t < -0.99
     scale = np.where(theta < _SMALL_ANGLE, 0.5 + theta**2 / 12.0, theta / (2.0 * np.where(sin_t == 0, 1.0, sin_t)))

@@ -66,11 +66,23 @@ def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     """Distance of points p (..., 3) to the segment [a, b]; a point segment when a == b."""
     if np.ndim(p) == 1 and np.ndim(a) == 1 and np.ndim(b) == 1:
         return _distance_to_segment_single(p, a, b)
+    p, a, b = np.asarray(p, dtype=float), np.asarray(a, dtype=float), np.asarray(b, dtype=float)
     ab = b - a
-    denom = np.einsum("...i,...i->...", ab, ab)
-    s = np.einsum("...i,...i->...", p - a, ab) / np.where(denom > 0, denom, 1.0)
+    pa = p - a
+    # Column by column: einsum and norm over a length-3 axis are several times slower than elementwise maths.
+    n = ab.shape[-1]
+    denom = ab[..., 0] * ab[..., 0]
+    dot = pa[..., 0] * ab[..., 0]
+    for i in range(1, n):
+        denom = denom + ab[..., i] * ab[..., i]
+        dot = dot + pa[..., i] * ab[..., i]
+    s = dot / np.where(denom > 0, denom, 1.0)
     s = np.clip(np.where(denom > 0, s, 0.0), 0.0, 1.0)
-    return np.linalg.norm(p - (a + s[..., None] * ab), axis=-1)
+    r = pa - s[..., None] * ab
+    d2 = r[..., 0] * r[..., 0]
+    for i in range(1, n):
+        d2 = d2 + r[..., i] * r[..., i]
+    return np.sqrt(d2)
 
 
 def _distance_to_segment_single(p, a, b) -> float:
@@ -86,7 +98,12 @@ def _distance_to_segment_single(p, a, b) -> float:
 
 def log_visibility_weight(d: np.ndarray, params: WeightParams) -> np.ndarray:
     """log ω2D = max_i log G(d_i; σ_d) (paper Eqs. 38–39)."""
-    return log_gaussian(np.min(d, axis=-1), params.sigma_d)
+    if d.ndim < 2 or d.shape[-1] == 0:
+        return log_gaussian(np.min(d, axis=-1), params.sigma_d)
+    d_min = d[..., 0]  # elementwise over the points: a min-reduction over a short last axis is slow in numpy
+    for i in range(1, d.shape[-1]):
+        d_min = np.minimum(d_min, d[..., i])
+    return log_gaussian(d_min, params.sigma_d)
 
 
 def hybrid_weights(log_w2d: np.ndarray, log_w3d: np.ndarray):
@@ -111,15 +128,10 @@ def kc2011_weights(pixels: np.ndarray, intrinsics: Intrinsics, params: WeightPar
     span = hi - lo
     act_lo, act_hi = lo + params.rho * span, hi - params.rho * span
     s = np.asarray(pixels, dtype=float)
-    h = np.zeros(s.shape)
-    # Only the coordinates past an activation bound are computed (usually few); NaN compares False: h = 0.
+    # Elementwise over the whole array (boolean-mask gathers cost more than the arithmetic); NaN compares False:
+    # h = 0. The two activation bands are disjoint (rho < 0.5).
     with np.errstate(divide="ignore", invalid="ignore"):
-        past = s > act_hi
-        if np.any(past):
-            sp, a, b = s[past], np.broadcast_to(act_hi, s.shape)[past], np.broadcast_to(hi, s.shape)[past]
-            h[past] = np.where(sp < b, (sp - a) / (b - sp), np.inf)
-        past = s < act_lo
-        if np.any(past):
-            sp, a, b = s[past], np.broadcast_to(act_lo, s.shape)[past], np.broadcast_to(lo, s.shape)[past]
-            h[past] = np.where(sp > b, (a - sp) / (sp - b), np.inf)
+        upper = np.where(s < hi, (s - act_hi) / (hi - s), np.inf)
+        lower = np.where(s > lo, (act_lo - s) / (s - lo), np.inf)
+        h = np.where(s > act_hi, upper, np.where(s < act_lo, lower, 0.0))
     return np.minimum(h, params.kc_h_max)
