@@ -118,17 +118,17 @@ def row_weights(method: Method, inputs: WeightInputs, intrinsics: Intrinsics, pa
 
     # Point rows.
     fade = visible.astype(float) if inputs.visibility is None else np.where(visible, inputs.visibility, 0.0)
-    vis2 = np.repeat(fade, 2, axis=-1)
+    # The point rows as (..., N, 2) with each point's fade broadcast over its x and y rows (no np.repeat).
+    w_points = w[..., layout.points].reshape(batch + (n, 2))  # a view: the rows are contiguous in w
     if method.points == "all":
         if method.point_weight == "kc2011":
-            h = kc2011_weights(inputs.pixels, intrinsics, params).reshape(batch + (2 * n,))
-            w[..., layout.points] = h * vis2
+            np.multiply(kc2011_weights(inputs.pixels, intrinsics, params), fade[..., None], out=w_points)
         else:
             g = ones if method.point_weight == "one" else lam1
-            w[..., layout.points] = np.asarray(g)[..., None] * vis2
+            np.multiply(np.asarray(g)[..., None, None], fade[..., None], out=w_points)
     elif method.points == "reference":
         k = reference_point
-        w[..., 2 * k:2 * k + 2] = vis2[..., 2 * k:2 * k + 2]
+        w_points[..., k, :] = fade[..., k, None]
         if method.log_depth:
             w[..., layout.log_depth.start + k] = fade[..., k]
 
@@ -148,8 +148,16 @@ def row_weights(method: Method, inputs: WeightInputs, intrinsics: Intrinsics, pa
 def _mean_nonzero(block: np.ndarray, used: bool) -> np.ndarray:
     if not used:
         return np.zeros(block.shape[:-1])
-    counts = np.count_nonzero(block, axis=-1)
-    return np.where(counts > 0, block.sum(axis=-1) / np.maximum(counts, 1), 0.0)
+    if block.ndim < 2:
+        counts = np.count_nonzero(block, axis=-1)
+        return np.where(counts > 0, block.sum(axis=-1) / np.maximum(counts, 1), 0.0)
+    # Column by column over the batch: numpy's reductions over a short last axis are ~10x slower.
+    total = block[..., 0].copy()
+    counts = (block[..., 0] != 0).astype(float)
+    for c in range(1, block.shape[-1]):
+        total += block[..., c]
+        counts += block[..., c] != 0
+    return np.where(counts > 0, total / np.maximum(counts, 1.0), 0.0)
 
 
 def weighted_law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np.ndarray:
