@@ -128,10 +128,14 @@ def kc2011_weights(pixels: np.ndarray, intrinsics: Intrinsics, params: WeightPar
     span = hi - lo
     act_lo, act_hi = lo + params.rho * span, hi - params.rho * span
     s = np.asarray(pixels, dtype=float)
-    # Elementwise over the whole array (boolean-mask gathers cost more than the arithmetic); NaN compares False:
-    # h = 0. The two activation bands are disjoint (rho < 0.5).
+    # Elementwise, one coordinate at a time against scalar bounds (boolean-mask gathers, or broadcasting over the
+    # length-2 axis, cost several times the arithmetic); NaN compares False: h = 0. The two activation bands are
+    # disjoint (rho < 0.5).
+    h = np.empty(s.shape)
     with np.errstate(divide="ignore", invalid="ignore"):
-        upper = np.where(s < hi, (s - act_hi) / (hi - s), np.inf)
-        lower = np.where(s > lo, (act_lo - s) / (s - lo), np.inf)
-        h = np.where(s > act_hi, upper, np.where(s < act_lo, lower, 0.0))
+        for c in range(2):
+            sc, l, u, al, au = s[..., c], float(lo[c]), float(hi[c]), float(act_lo[c]), float(act_hi[c])
+            upper = np.where(sc < u, (sc - au) / (u - sc), np.inf)
+            lower = np.where(sc > l, (al - sc) / (sc - l), np.inf)
+            h[..., c] = np.where(sc > au, upper, np.where(sc < al, lower, 0.0))
     return np.minimum(h, params.kc_h_max)
