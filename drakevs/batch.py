@@ -180,7 +180,7 @@ class _BatchLoop:
         m = self.method
         B = xy.shape[0]
         e = np.empty((B, self.n_rows))
-        J = np.zeros((B, self.n_rows, 6))
+        J = np.empty((B, self.n_rows, 6))  # every point and log-depth row is written whole; pose rows zeroed below
         k = self.config.reference_point
         i = 0
         if m.points != "none":
@@ -197,6 +197,7 @@ class _BatchLoop:
             i += 1
         R = X_CdesC[:, :3, :3]
         pose = m.pose_weight != "joint_margin"  # as _method_rows
+        J[:, i:] = 0.0
         if m.translation and pose:
             e[:, i:i + 3] = X_CdesC[:, :3, 3]
             J[:, i:i + 3, 0:3] = (R if interaction == "current" else _EYE3 if interaction == "desired"

@@ -265,11 +265,25 @@ def _surely_full_rank(w: np.ndarray, A: np.ndarray) -> np.ndarray:
     if np.all(pose_block):
         return pose_block
     diag = np.einsum("...ii->...i", A)
-    scale = np.prod(np.where(diag > 0, diag, 1.0), axis=-1)
-    positive = np.min(diag, axis=-1) > 0
     if np.ndim(pose_block) == 0:
+        scale = np.prod(np.where(diag > 0, diag, 1.0), axis=-1)
+        positive = np.min(diag, axis=-1) > 0
         return pose_block | (positive & (np.linalg.det(A) > 1e-12 * scale))
-    test = ~pose_block & positive  # the determinant only where it decides
+    # Only the tasks whose pose block does not decide; their product and minimum of the diagonal by columns (the
+    # same sequential product as np.prod over a short axis).
+    undecided = ~pose_block
+    d = diag[undecided]
+    scale = np.where(d[:, 0] > 0, d[:, 0], 1.0)
+    d_min = d[:, 0]
+    for c in range(1, d.shape[-1]):
+        scale *= np.where(d[:, c] > 0, d[:, c], 1.0)
+        d_min = np.minimum(d_min, d[:, c])
+    positive = np.zeros(pose_block.shape, dtype=bool)
+    positive[undecided] = d_min > 0
+    scale_all = np.ones(pose_block.shape)
+    scale_all[undecided] = scale
+    scale = scale_all
+    test = undecided & positive  # the determinant only where it decides
     full = pose_block.copy()
     full[test] = np.linalg.det(A[test]) > 1e-12 * scale[test]
     return full
