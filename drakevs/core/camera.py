@@ -68,10 +68,14 @@ def border_distance(pixels: np.ndarray, intrinsics: Intrinsics, margin_u: float 
 
     Negative outside; NaN pixels (behind the camera) give -inf.
     """
-    margin = np.array([margin_u, margin_v])
-    m = np.minimum(pixels - margin, (intrinsics.size - margin) - pixels)
-    # Elementwise minimum of the u and v columns: a min-reduction over a length-2 axis is ~100x slower in numpy.
-    d = np.minimum(m[..., 0], m[..., 1])
+    # One coordinate at a time against scalar bounds: broadcasting over, or a min-reduction of, the length-2 axis
+    # is several times slower in numpy (same operations, same values).
+    pixels = np.asarray(pixels, dtype=float)
+    u, v = pixels[..., 0], pixels[..., 1]
+    size = intrinsics.size
+    margin_u, margin_v = float(margin_u), float(margin_v)
+    d = np.minimum(np.minimum(u - margin_u, (float(size[0]) - margin_u) - u),
+                   np.minimum(v - margin_v, (float(size[1]) - margin_v) - v))
     behind = np.isnan(d)
     return np.where(behind, -np.inf, d) if np.any(behind) else d
 
