@@ -128,9 +128,21 @@ def kc2011_weights(pixels: np.ndarray, intrinsics: Intrinsics, params: WeightPar
     span = hi - lo
     act_lo, act_hi = lo + params.rho * span, hi - params.rho * span
     s = np.asarray(pixels, dtype=float)
-    # Elementwise, one coordinate at a time against scalar bounds (boolean-mask gathers, or broadcasting over the
-    # length-2 axis, cost several times the arithmetic); NaN compares False: h = 0. The two activation bands are
-    # disjoint (rho < 0.5).
+    if s.ndim <= 2:  # one camera: only the coordinates past an activation bound (usually none) are computed
+        h = np.zeros(s.shape)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            past = s > act_hi
+            if np.any(past):
+                sp, a, b = s[past], np.broadcast_to(act_hi, s.shape)[past], np.broadcast_to(hi, s.shape)[past]
+                h[past] = np.where(sp < b, (sp - a) / (b - sp), np.inf)
+            past = s < act_lo
+            if np.any(past):
+                sp, a, b = s[past], np.broadcast_to(act_lo, s.shape)[past], np.broadcast_to(lo, s.shape)[past]
+                h[past] = np.where(sp > b, (a - sp) / (sp - b), np.inf)
+        return np.minimum(h, params.kc_h_max)
+    # A batch: elementwise, one coordinate at a time against scalar bounds (boolean-mask gathers, or broadcasting
+    # over the length-2 axis, cost several times the arithmetic); NaN compares False: h = 0. The two activation
+    # bands are disjoint (rho < 0.5).
     h = np.empty(s.shape)
     with np.errstate(divide="ignore", invalid="ignore"):
         for c in range(2):
