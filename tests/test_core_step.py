@@ -80,3 +80,47 @@ def test_step_law_gives_nan_when_a_used_row_is_not_finite():
     w[: 2 * task.n_points] = 1.0
     V, _ = law(xy, Z, inverse(task.X_WC_desired) @ task.X_WC_initial, w)
     assert np.all(np.isnan(V))
+
+
+@pytest.mark.parametrize("method_name", ["pbvs", "2.5d", "hybrid"])
+@pytest.mark.parametrize("angle", [3.0, 3.13, np.pi])
+def test_step_law_near_a_half_turn(method_name, angle):
+    """θu's branch near π (axis from the symmetric part of R) is the one se3.theta_u takes."""
+    task = seed_task("seed2")
+    method, intr = METHODS[method_name], task.intrinsics
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    xy_d = normalize(pix_d, intr)
+    axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
+    X_CdesC = exp_twist(np.concatenate([[0.05, -0.02, 0.1], angle * axis]))
+    # The law does not need the points to agree with the pose: features near the goal keep ΛJ well conditioned.
+    xy, Z = xy_d + 0.01 * np.cos(np.arange(xy_d.size)).reshape(xy_d.shape), Z_d * 1.1
+    w = np.ones(3 * task.n_points + 6)
+    e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC)
+    used = np.zeros_like(w, dtype=bool)
+    used[StepLaw(method, xy_d, Z_d, 0.5).rows] = True
+    law = StepLaw(method, xy_d, Z_d, 0.5)
+    V, error_norm = law(xy, Z, X_CdesC, np.where(used, w, 0.0))
+    np.testing.assert_allclose(V, weighted_law(e, J, np.where(used, w, 0.0), 0.5), rtol=1e-10, atol=1e-12)
+    assert error_norm == pytest.approx(float(np.linalg.norm(e[used])), rel=1e-12)
+
+
+@pytest.mark.parametrize("interaction", INTERACTION_CHOICES)
+def test_step_law_takes_the_pseudo_inverse_when_rank_is_short(interaction):
+    """Two points seen (4 rows, rank 4 < 6): the normal equations are singular, the law is (ΛJ)⁺ Λe."""
+    task = seed_task("seed1")
+    method, intr = METHODS["ibvs"], task.intrinsics
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    xy_d = normalize(pix_d, intr)
+    pixels, Z = task.view(task.X_WC_initial)
+    xy = normalize(pixels, intr)
+    X_CdesC = inverse(task.X_WC_desired) @ task.X_WC_initial
+    w = np.zeros(3 * task.n_points + 6)
+    w[:4] = [1.0, 1.0, 0.5, 0.5]
+    xy[3:] = np.nan  # the unseen points may be NaN
+    e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC, interaction)
+    V, error_norm = StepLaw(method, xy_d, Z_d, 0.5, interaction)(xy, Z, X_CdesC, w)
+    rows = w != 0
+    V_ref = -0.5 * np.linalg.pinv(J[rows] * w[rows, None]) @ (e[rows] * w[rows])
+    np.testing.assert_allclose(V, V_ref, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(V, weighted_law(e, J, w, 0.5), rtol=1e-10, atol=1e-12)
+    assert error_norm == pytest.approx(float(np.linalg.norm(e[rows])), rel=1e-12)

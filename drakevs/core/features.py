@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from drakevs.core.jit import njit
 from drakevs.core.se3 import theta_u
 
 INTERACTION_CHOICES = ("current", "desired", "mean")
@@ -118,8 +119,16 @@ def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
 
 
 def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:
-    # The same formula in scalar maths, once per control step; [θu]x² = θu·θuᵀ − θ²·I.
-    ux, uy, uz = tu.tolist()
+    L = np.empty((3, 3))
+    theta_u_interaction_into(tu, L)
+    return L
+
+
+@njit
+def theta_u_interaction_into(tu, L):
+    """L_θu of one θu into L (3, 3): theta_u_interaction's formula in scalar maths, compiled (once per control
+    step in the diagram); [θu]x² = θu·θuᵀ − θ²·I."""
+    ux, uy, uz = tu[0], tu[1], tu[2]
     t2 = ux * ux + uy * uy + uz * uz
     if t2 < 1e-4:
         c = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
@@ -128,9 +137,9 @@ def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:
         c = (1.0 - x / math.tan(x)) / (4.0 * x * x)
     d = 1.0 - c * t2
     cxy, cxz, cyz = c * ux * uy, c * ux * uz, c * uy * uz
-    return np.array([[d + c * ux * ux, cxy - 0.5 * uz, cxz + 0.5 * uy],
-                     [cxy + 0.5 * uz, d + c * uy * uy, cyz - 0.5 * ux],
-                     [cxz - 0.5 * uy, cyz + 0.5 * ux, d + c * uz * uz]])
+    L[0, 0], L[0, 1], L[0, 2] = d + c * ux * ux, cxy - 0.5 * uz, cxz + 0.5 * uy
+    L[1, 0], L[1, 1], L[1, 2] = cxy + 0.5 * uz, d + c * uy * uy, cyz - 0.5 * ux
+    L[2, 0], L[2, 1], L[2, 2] = cxz - 0.5 * uy, cyz + 0.5 * ux, d + c * uz * uz
 
 
 def pose_errors(X_CdesC: np.ndarray):

@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 
+from drakevs.core.jit import njit
+
 _SMALL_ANGLE = 1e-6
 _SERIES_ANGLE = 1e-3
 
@@ -142,15 +144,37 @@ def theta_u(R: np.ndarray) -> np.ndarray:
 
 
 def _theta_u_single(R: np.ndarray) -> np.ndarray:
-    # Same formulas as the batch path in scalar maths (once per control step).
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R.ravel().tolist()  # Python floats: cheap to index
+    tu = np.empty(3)
+    theta_u_into(R, tu)
+    return tu
+
+
+@njit
+def theta_u_into(R, tu):
+    """θu of one rotation R (the top-left 3x3 of R: a 4x4 pose will do) into tu (3,): theta_u's formulas in
+    scalar maths, compiled (once per control step in the diagram)."""
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
+                                                   R[2, 0], R[2, 1], R[2, 2])
     cos_t = min(1.0, max(-1.0, (r00 + r11 + r22 - 1.0) / 2.0))
     vx, vy, vz = r21 - r12, r02 - r20, r10 - r01
     theta = math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz) / 2.0, cos_t)
-    if cos_t < -0.99:
-        return _theta_u_near_pi(R, np.asarray(theta), np.array([vx, vy, vz]))
+    if cos_t < -0.99:  # as _theta_u_near_pi: the largest column of B = (sym(R) − cosθ·I) / (1 − cosθ) = uuᵀ
+        c = math.cos(theta)
+        col, best = 0, -math.inf
+        for j in range(3):
+            b_jj = (R[j, j] - c) / (1.0 - c)
+            if b_jj > best:
+                col, best = j, b_jj
+        root = math.sqrt(max(best, 1e-300))
+        u = np.empty(3)
+        for i in range(3):
+            u[i] = ((R[i, col] + R[col, i]) / 2.0 - (c if i == col else 0.0)) / (1.0 - c) / root
+        sign = -1.0 if u[0] * vx + u[1] * vy + u[2] * vz < 0 else 1.0
+        for i in range(3):
+            tu[i] = u[i] * (sign * theta)
+        return
     scale = 0.5 + theta * theta / 12.0 if theta < _SMALL_ANGLE else theta / (2.0 * math.sin(theta))
-    return np.array([vx * scale, vy * scale, vz * scale])
+    tu[0], tu[1], tu[2] = vx * scale, vy * scale, vz * scale
 
 
 def _theta_u_near_pi(R, theta, vee):

@@ -7,6 +7,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from drakevs.core.camera import Intrinsics, border_distance
+from drakevs.core.jit import njit
 
 
 @dataclass(frozen=True)
@@ -86,13 +87,18 @@ def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
 
 
 def _distance_to_segment_single(p, a, b) -> float:
-    # The same projection in scalar maths, once per control step.
-    px, py, pz = np.asarray(p, dtype=float).tolist()
-    ax, ay, az = np.asarray(a, dtype=float).tolist()
-    bx, by, bz = (np.asarray(b, dtype=float) - (ax, ay, az)).tolist()
+    return segment_distance(np.asarray(p, dtype=float), np.asarray(a, dtype=float), np.asarray(b, dtype=float))
+
+
+@njit
+def segment_distance(p, a, b):
+    """distance_to_segment for one point in scalar maths, compiled (once per control step in the diagram)."""
+    bx, by, bz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     denom = bx * bx + by * by + bz * bz
-    s = min(1.0, max(0.0, ((px - ax) * bx + (py - ay) * by + (pz - az) * bz) / denom)) if denom > 0 else 0.0
-    dx, dy, dz = px - ax - s * bx, py - ay - s * by, pz - az - s * bz
+    s = 0.0
+    if denom > 0:
+        s = min(1.0, max(0.0, ((p[0] - a[0]) * bx + (p[1] - a[1]) * by + (p[2] - a[2]) * bz) / denom))
+    dx, dy, dz = p[0] - a[0] - s * bx, p[1] - a[1] - s * by, p[2] - a[2] - s * bz
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
