@@ -104,21 +104,35 @@ def exp_twist(V: np.ndarray, h: float = 1.0) -> np.ndarray:
 
 
 def _exp_twist_single(V: np.ndarray) -> np.ndarray:
-    # The control loop calls this once per step: scalar maths avoids numpy's per-call overhead.
-    wx, wy, wz = float(V[3]), float(V[4]), float(V[5])
+    X = np.empty((4, 4))
+    _exp_twist_into(V, X)
+    return X
+
+
+@njit
+def _exp_twist_into(V, X):
+    # exp_twist of one twist in scalar maths, compiled: the free camera calls it once per step.
+    vx, vy, vz, wx, wy, wz = V[0], V[1], V[2], V[3], V[4], V[5]
     theta = math.sqrt(wx * wx + wy * wy + wz * wz)
+    t2 = theta * theta
     if theta < _SERIES_ANGLE:
-        t2 = theta * theta
         a, b, c = 1.0 - t2 / 6.0 + t2 * t2 / 120.0, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0
     else:
         s = math.sin(theta)
-        a, b, c = s / theta, 2.0 * math.sin(theta / 2.0) ** 2 / (theta * theta), (theta - s) / theta ** 3
-    W = np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
-    W2 = W @ W
-    X = np.eye(4)
-    X[:3, :3] += a * W + b * W2
-    X[:3, 3] = V[:3] + (b * W + c * W2) @ V[:3]
-    return X
+        a, b, c = s / theta, 2.0 * math.sin(theta / 2.0) ** 2 / t2, (theta - s) / (t2 * theta)
+    # W = [w]x, W2 = W·W = w·wᵀ − θ²·I; R = I + a·W + b·W2, p = v + (b·W + c·W2)·v
+    W = ((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0))
+    w = (wx, wy, wz)
+    v = (vx, vy, vz)
+    for i in range(3):
+        p_i = v[i]
+        for j in range(3):
+            W2_ij = w[i] * w[j] - (t2 if i == j else 0.0)
+            X[i, j] = (1.0 if i == j else 0.0) + a * W[i][j] + b * W2_ij
+            p_i += (b * W[i][j] + c * W2_ij) * v[j]
+        X[i, 3] = p_i
+        X[3, i] = 0.0
+    X[3, 3] = 1.0
 
 
 def theta_u(R: np.ndarray) -> np.ndarray:
