@@ -27,7 +27,8 @@ from drakevs.scenarios import seed_task
 
 
 def law_evaluation_us(repeats: int = 7, number: int = 2000):
-    """(median µs of the diagram's per-step path, median µs of the batched reference functions)."""
+    """µs of the diagram's per-step path (median of single calls, median of the means of repeats of `number`
+    calls) and of the batched reference functions (median of the means)."""
     task = seed_task("seed2")
     intr = task.intrinsics
     pixels, Z = task.view(task.X_WC_initial)
@@ -48,8 +49,15 @@ def law_evaluation_us(repeats: int = 7, number: int = 2000):
         e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC)
         return weighted_law(e, J, w, 0.5)
 
-    return tuple(statistics.median(timeit.repeat(f, number=number, repeat=repeats)) / number * 1e6
-                 for f in (per_step, batched))
+    per_step()  # the first call loads the compiled kernels
+    per_call = []
+    for _ in range(20000):  # each call timed alone: the median of single evaluations, timer overhead included
+        t0 = time.perf_counter_ns()
+        per_step()
+        per_call.append(time.perf_counter_ns() - t0)
+    return (statistics.median(per_call) / 1e3,
+            *(statistics.median(timeit.repeat(f, number=number, repeat=repeats)) / number * 1e6
+              for f in (per_step, batched)))
 
 
 def run_wall_s(method: str = "hybrid", repeats: int = 5):
@@ -70,8 +78,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    step_us, batched_us = law_evaluation_us()
-    print(f"hybrid law, 6 points, weights included: median {step_us:.1f} us per evaluation "
+    single_us, step_us, batched_us = law_evaluation_us()
+    print(f"hybrid law, 6 points, weights included: median {single_us:.1f} us per evaluation timed alone, "
+          f"{step_us:.1f} us per evaluation in runs of 2000 "
           f"(the batched reference functions on one camera: {batched_us:.1f} us)")
     for method in ("hybrid", "ibvs"):
         med, best, whole_med, whole_best = run_wall_s(method, args.repeats)
