@@ -124,3 +124,33 @@ def test_step_law_takes_the_pseudo_inverse_when_rank_is_short(interaction):
     np.testing.assert_allclose(V, V_ref, rtol=1e-10, atol=1e-12)
     np.testing.assert_allclose(V, weighted_law(e, J, w, 0.5), rtol=1e-10, atol=1e-12)
     assert error_norm == pytest.approx(float(np.linalg.norm(e[rows])), rel=1e-12)
+
+
+def test_kernels_give_the_same_numbers_as_plain_python(monkeypatch):
+    """numba compiles the same source that runs without it (core.jit): both give the same numbers."""
+    import drakevs.core.step as step
+    task = seed_task("seed2").scaled(0.2)
+    intr, params = task.intrinsics, WeightParams()
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    xy_d = normalize(pix_d, intr)
+    start = task.X_CdesC_initial[:3, 3]
+    results = {}
+    for compiled in (True, False):
+        if not compiled:
+            for name in ("_weights_kernel", "_law_kernel"):
+                kernel = getattr(step, name)
+                monkeypatch.setattr(step, name, getattr(kernel, "py_func", kernel))
+        out = []
+        for method_name in METHODS:
+            method = METHODS[method_name]
+            weights = step.StepWeights(method, task.n_points, intr, params, start, path_scale=0.2,
+                                       joint_limits=(Q_LO, Q_HI))
+            law = step.StepLaw(method, xy_d, Z_d, 0.5, "mean", length_scale=0.2)
+            for X, pixels, Z, visibility, q in states(task, count=4, seed=2):
+                X_CdesC = inverse(task.X_WC_desired) @ X
+                w, lam1, lam2 = weights(pixels, visibility, X_CdesC[:3, 3], q)
+                out.append((w, lam1, lam2, *law(normalize(pixels, intr), Z, X_CdesC, w)))
+        results[compiled] = out
+    for a, b in zip(results[True], results[False]):
+        for x, y in zip(a, b):
+            np.testing.assert_allclose(x, y, rtol=1e-14, atol=1e-300)
