@@ -8,6 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from drakevs.core.camera import Intrinsics, border_distance
+from drakevs.core.jit import njit
 from drakevs.core.se3 import skew
 
 # Width (px) of the band inside the image border over which a leaving point's visibility falls from 1 to 0. Two
@@ -21,9 +22,23 @@ def border_fade(pixels: np.ndarray, intrinsics: Intrinsics, band_px: float = FAD
 
     Smoothstep of the distance, so the weight and its slope are continuous; NaN pixels (behind) give 0.
     """
+    if np.ndim(pixels) == 2:  # one camera, every control step
+        fade = np.empty(len(pixels))
+        _border_fade_into(pixels, float(intrinsics.width), float(intrinsics.height), float(band_px), fade)
+        return fade
     d = border_distance(pixels, intrinsics)
     s = np.clip(np.where(np.isfinite(d), d, -1.0) / band_px, 0.0, 1.0)
     return s * s * (3.0 - 2.0 * s)
+
+
+@njit
+def _border_fade_into(pixels, width, height, band_px, fade):
+    # border_fade of one camera's points in scalar maths, compiled; NaN fails every comparison: s = 0.
+    for i in range(pixels.shape[0]):
+        u, v = pixels[i, 0], pixels[i, 1]
+        d = min(min(u, width - u), min(v, height - v))
+        s = min(max(d / band_px, 0.0), 1.0) if d == d else 0.0
+        fade[i] = s * s * (3.0 - 2.0 * s)
 
 
 def pixel_noise(seed: int, step: int, shape, sigma_px: float) -> np.ndarray:
