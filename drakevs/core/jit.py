@@ -15,3 +15,13 @@ def njit(function):
     if _numba_njit is None:  # pragma: no cover
         return function
     return _numba_njit(cache=True, nogil=True)(function)
+
+
+@njit
+def _first_compiled_call(x):
+    return x + 1.0
+
+
+# numba sets up its compiler (~0.8 s, scipy.linalg included) on the first call of any compiled function. Paying it
+# here, at import, keeps it out of the first control step, so a run's wall time is the run's.
+_first_compiled_call(0.0)
