@@ -39,6 +39,15 @@ class ClosedLoop:
     # Logged signals that are held states in this loop, beyond runner.HELD_SIGNALS (rendered vision: all that
     # derive from the image, which is searched in an update at t_k, after the sinks' t_k publish).
     held_signals: tuple = ()
+    # On the iiwa with build_closed_loop(..., tracking_log_period=dt): a sink logging q - q_d every dt.
+    tracking_log: object = None
+
+    def max_tracking_error(self, root_context) -> float | None:
+        """Largest |q - q_d| (rad, any joint) over the logged samples; None without a tracking log."""
+        if self.tracking_log is None:
+            return None
+        data = self.tracking_log.FindLog(root_context).data()
+        return float(np.max(np.abs(data))) if data.size else 0.0
 
     def set_initial_conditions(self, root_context) -> None:
         if self.station is not None:
@@ -64,11 +73,14 @@ def desired_features(task: Task, config: RunConfig):
     return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
 
 
-def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
+def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: float | None = None) -> ClosedLoop:
     """camera_model → feature_extractor → pose_estimator → weight_computer → hybrid_controller → robot.
 
     On the iiwa, `task` must already be placed (drakevs.scenarios.placement.place_for_iiwa): its X_RW puts the
     scene in the robot's world, and the initial joint configuration is the IK of the initial camera pose.
+    `tracking_log_period` (iiwa only; e.g. the plant step): also log the joint loop's q - q_d that often
+    (ClosedLoop.max_tracking_error). Off by default: a publish at every plant step costs time, and on the
+    continuous plant it cuts the integrator's steps.
     """
     method = get_method(config.method)
     n = task.n_points
@@ -90,13 +102,14 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         # Seed the start's IK from the goal's so both sit on the same branch of the arm's redundancy.
         q_desired = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_desired), Q_HOME)
         q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired)
-        station = add_iiwa_station(builder)
+        station = add_iiwa_station(builder, control_period=period)
         scene_pose = builder.AddNamedSystem("camera_pose_in_scene", ScenePose(inverse(task.X_RW)))
         builder.Connect(station.X_RC, scene_pose.GetInputPort("X_RC"))
         X_WC_port = scene_pose.GetOutputPort("X_WC")
-        twist = builder.AddNamedSystem("twist_to_joints", TwistToJoints(station.plant, station.camera_frame, period))
+        twist = builder.AddNamedSystem("twist_to_joints", TwistToJoints(
+            station.plant, station.camera_frame, period, command_gain=station.command_gain))
         builder.Connect(station.joint_state, twist.GetInputPort("joint_state"))
-        builder.Connect(station.q_desired, twist.GetInputPort("q_desired"))
+        builder.Connect(station.q_desired_free, twist.GetInputPort("q_desired"))
         builder.Connect(twist.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
         twist_input = twist.GetInputPort("V_C")
         joint_split = builder.AddNamedSystem("joint_positions", Demultiplexer([7, 7]))
@@ -148,10 +161,14 @@ def build_closed_loop(task: Task, config: RunConfig) -> ClosedLoop:
         signals["joint_positions"] = joint_split.get_output_port(0)
         signals["twist_scale"] = twist.GetOutputPort("twist_scale")
     loggers = _add_loggers(builder, signals, period)
+    tracking_log = None
+    if station is not None and tracking_log_period is not None:
+        tracking_log = builder.AddNamedSystem("log_tracking_error", VectorLogSink(7, float(tracking_log_period)))
+        builder.Connect(station.tracking_error, tracking_log.get_input_port())
     return ClosedLoop(builder.Build(), task, config, loggers, monitored={
         "V_C": controller.GetOutputPort("V_C"), "visible": extractor.GetOutputPort("visible")},
         station=station, q_initial=q_initial,
-        held_signals=RENDERED_HELD_SIGNALS if config.vision == "rendered" else ())
+        held_signals=RENDERED_HELD_SIGNALS if config.vision == "rendered" else (), tracking_log=tracking_log)
 
 
 RENDERED_HELD_SIGNALS = ("features", "depth_estimates", "visible", "row_weights", "lambdas", "X_CdesC_estimate")

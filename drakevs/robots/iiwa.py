@@ -10,10 +10,11 @@ above the base and looks straight up, with C's x, y parallel to the world's.
 
 Joint loop (see ``add_iiwa_station``)::
 
-    joint_velocity_command --+--> Integrator --> q_d --+
-                             |                         Multiplexer -> [q_d; v_d]
-                             +-------------------------+      |
-                                                    InverseDynamicsController -> plant actuation
+    joint_velocity_command --+
+                             Multiplexer --> joint reference (LinearSystem) --> Demultiplexer
+    plant [q; v] ------------+               q_d, v_d = integral of the       |  a_cmd --> InverseDynamics
+                                             ramped command, a_ff, and the    |  q_d, q_d free end
+                                             PD law a_cmd                      |        --> plant actuation
 """
 
 from __future__ import annotations
@@ -28,7 +29,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.parsing import Parser
-from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, MultibodyPlant
+from pydrake.multibody.plant import (
+    AddMultibodyPlantSceneGraph,
+    DiscreteContactApproximation,
+    MultibodyPlant,
+)
 from pydrake.multibody.tree import Frame, JacobianWrtVariable, ModelInstanceIndex
 from pydrake.solvers import Solve
 from pydrake.systems.analysis import ResetIntegratorFromFlags
@@ -41,7 +46,8 @@ from pydrake.systems.framework import (
     LeafSystem,
     OutputPort,
 )
-from pydrake.systems.primitives import Integrator, MatrixGain, Multiplexer, PassThrough
+from pydrake.systems.primitives import Demultiplexer, LinearSystem, Multiplexer
+from scipy.linalg import expm
 
 IIWA_URDF = Path(__file__).resolve().parent / "models" / "iiwa14.urdf"
 
@@ -66,15 +72,23 @@ EFFORT_LIMIT = np.array([320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0])
 Q_HOME = np.array([0.0, 0.6, 0.0, -1.75, 0.0, -0.8, 0.0])
 
 # Computed-torque gains: error dynamics e'' + kd e' + kp e = 0 with natural frequency
-# DEFAULT_OMEGA. A step of dv in the commanded velocity (a new control period) gives a peak
-# lag of dv / (e * omega): 200 rad/s keeps a 0.5 rad/s step below 1e-3 rad.
+# DEFAULT_OMEGA. The joint reference's acceleration is fed forward (see joint_reference), so the
+# error stays ~0 while the torques stay within EFFORT_LIMIT; the gains only reject what the
+# feedforward misses (effort clipping, the discrete plant's implicit joint damping).
 DEFAULT_OMEGA = 200.0
 
+# The joint reference ramps each new velocity command in over this time (s), with the matching
+# acceleration fed forward, instead of stepping to it: a step needs an impulse of torque, and the
+# plant clips torques to EFFORT_LIMIT (seed2's first command, 0.6 rad/s on joint 1 from rest, then
+# lags 1.5e-3 rad whatever the gains: 4.2e-3 rad at omega = 400). Over 6 ms the largest first
+# steps of the seed tasks need <= ~230 N m on joint 1 (limit 320). 0: no ramp (a step).
+DEFAULT_RAMP_TIME = 6e-3
+
 # Plant time step used when add_iiwa_station gets time_step=None (what drakevs.loop builds): 0 is
-# the continuous plant (error-controlled RK3, the fastest closed loop); 1e-3 the 1 ms discrete
-# plant. Set it (e.g. ``drakevs.robots.iiwa.DEFAULT_TIME_STEP = 1e-3``, or the closed-loop
-# benchmark's ``--time-step``) to run every iiwa loop on the other plant.
-DEFAULT_TIME_STEP = 0.0
+# the continuous plant (error-controlled RK3), 1e-3 the 1 ms discrete plant. Set it (e.g.
+# ``drakevs.robots.iiwa.DEFAULT_TIME_STEP = 0.0``, or the closed-loop benchmark's
+# ``--time-step``) to run every iiwa loop on the other plant.
+DEFAULT_TIME_STEP = 1e-3
 
 
 def load_iiwa(plant: MultibodyPlant, model_name: str = "iiwa") -> ModelInstanceIndex:
@@ -118,44 +132,104 @@ class CameraPoseSelector(LeafSystem):
         output.set_value(X_RB if self._X_BC_is_identity else X_RB @ self._X_BC)
 
 
-class ComputedTorqueController(Diagram):
-    """tau = ID(q, v, a_d) with a_d = kp (q_d - q) + kd (v_d - v): InverseDynamicsController without
-    the integral term, built from stateless C++ blocks.
+@dataclass(frozen=True)
+class JointReference:
+    """The joint loop's reference generator as matrices of one LinearSystem (see ``joint_reference``).
 
-    InverseDynamicsController keeps a PID integral state even for ki = 0: seven continuous states
-    the error-controlled integrator has to carry and check. Same ports as its accessors use.
+    State s, input u (the commanded joint velocity, n). Per joint (identical for all joints):
+    q_d = Cq s, v_d = Cv s + Dv u, a_ff = Ca s + Da u, s' = A s + B u (discrete: s[k+1]; continuous:
+    ds/dt). ``free_C``/``free_D``: q_d one control period ahead if the command from now on were
+    zero, ``free_C s + free_D u`` (the discrete reference still takes the command it holds in the
+    current step); ``command_gain`` (s): what a constant command v over that period adds to it,
+    q_d(t + period) = free end + command_gain * v.
     """
 
-    def __init__(self, control_plant: MultibodyPlant, kp: np.ndarray, kd: np.ndarray):
-        super().__init__()
-        n = control_plant.num_velocities()
-        builder = DiagramBuilder()
-        stack = builder.AddNamedSystem("states", Multiplexer([2 * n, 2 * n]))
-        # a_d = [kp, kd, -kp, -kd] [q_d; v_d; q; v]
-        K = np.hstack([np.diag(kp), np.diag(kd), -np.diag(kp), -np.diag(kd)])
-        gains = builder.AddNamedSystem("pd_acceleration", MatrixGain(K))
-        inverse_dynamics = builder.AddNamedSystem(
-            "inverse_dynamics",
-            InverseDynamics(control_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics),
-        )
-        builder.Connect(stack.get_output_port(), gains.get_input_port())
-        builder.Connect(gains.get_output_port(), inverse_dynamics.get_input_port_desired_acceleration())
-        builder.ExportInput(inverse_dynamics.get_input_port_estimated_state(), "estimated_state")
-        builder.ConnectInput("estimated_state", stack.get_input_port(1))
-        builder.ExportInput(stack.get_input_port(0), "desired_state")
-        builder.ExportOutput(inverse_dynamics.get_output_port_generalized_force(), "actuation")
-        builder.BuildInto(self)
-        self._estimated = self.GetInputPort("estimated_state")
-        self._desired = self.GetInputPort("desired_state")
+    time_step: float  # 0: continuous
+    A: np.ndarray
+    B: np.ndarray
+    Cq: np.ndarray
+    Cv: np.ndarray
+    Dv: np.ndarray
+    Ca: np.ndarray
+    Da: np.ndarray
+    free_C: np.ndarray
+    free_D: np.ndarray
+    command_gain: float
 
-    def get_input_port_estimated_state(self) -> InputPort:
-        return self._estimated
+    @property
+    def num_states(self) -> int:
+        return self.A.shape[0]
 
-    def get_input_port_desired_state(self) -> InputPort:
-        return self._desired
+    def rest_state(self, q) -> np.ndarray:
+        """Per joint state at rest at q (1 joint); the velocity memories are zero."""
+        s = np.zeros(self.num_states)
+        s[0] = q
+        return s
 
-    def get_output_port_control(self) -> OutputPort:
-        return self.get_output_port(0)
+
+def joint_reference(time_step: float, control_period: float, ramp_time: float = DEFAULT_RAMP_TIME) -> JointReference:
+    """The reference the joint loop tracks, for one joint: q_d is exactly the integral of v_d, and
+    v_d is the commanded velocity ramped in over ``ramp_time``.
+
+    Discrete (time_step h > 0, the plant's step): v_d[k] is the mean of the last M = ramp_time / h
+    commands (a linear ramp of M steps after each change; M >= 1, M = 1 holds the previous step's
+    command), a_ff[k] = (v_d[k+1] - v_d[k]) / h and q_d[k+1] = q_d[k] + h v_d[k+1]: the same
+    update as the plant's (semi-implicit Euler), so a plant that applies a_ff exactly tracks q_d
+    exactly. State [q_d, u[k-1], ..., u[k-M]].
+    Continuous: v_d = lam^2 / (s + lam)^2 applied to the command, lam = e / ramp_time (the same
+    peak acceleration, dv / ramp_time, as the discrete ramp for a step dv), a_ff = dv_d/dt,
+    q_d = integral of v_d. State [q_d, v_d, a_ff]. ramp_time 0: q_d = integral of the command,
+    v_d = the command, a_ff = 0 (a step). The prediction over ``control_period`` is exact when
+    it is a multiple of the discrete plant's step (see the comment below otherwise).
+    """
+    h, T = float(time_step), float(ramp_time)
+    if h > 0.0:
+        # The prediction (free_C, free_D, command_gain) counts whole plant steps per control
+        # period. A period that is not a multiple of the step (e.g. a 30 Hz camera on the 1 ms
+        # plant) gets the nearest count: then the reference ends a period up to one plant step's
+        # motion away from the prediction, which the next period's sample takes out.
+        N = max(2, int(round(control_period / h)))
+        M = max(1, int(round(T / h)))
+        if M >= N:
+            raise ValueError(f"ramp of {M} plant steps must be shorter than the control period ({N} steps)")
+        n = M + 1
+        A = np.zeros((n, n))
+        B = np.zeros((n, 1))
+        A[0, 0] = 1.0
+        A[0, 1:M] = h / M  # q_d += h v_d[k+1], v_d[k+1] = (u[k] + u[k-1] + ... + u[k-M+1]) / M
+        B[0, 0] = h / M
+        B[1, 0] = 1.0  # newest memory: u[k]
+        for j in range(2, n):
+            A[j, j - 1] = 1.0  # shift
+        Cq = np.zeros((1, n)); Cq[0, 0] = 1.0
+        Cv = np.zeros((1, n)); Cv[0, 1:] = 1.0 / M
+        Dv = np.zeros((1, 1))
+        Ca = np.zeros((1, n)); Ca[0, M] = -1.0 / (M * h)
+        Da = np.full((1, 1), 1.0 / (M * h))
+        # The command changes after the events at t_k, so the reference takes the held one (u)
+        # in the step at t_k and the new one in the N - 1 steps after it.
+        AN1 = np.linalg.matrix_power(A, N - 1)
+        free_C = Cq @ AN1 @ A
+        free_D = Cq @ AN1 @ B
+        gain = float(sum((Cq @ np.linalg.matrix_power(A, j) @ B)[0, 0] for j in range(N - 1)))
+        return JointReference(h, A, B, Cq, Cv, Dv, Ca, Da, free_C, free_D, gain)
+    if T <= 0.0:
+        one, zero = np.ones((1, 1)), np.zeros((1, 1))
+        return JointReference(0.0, zero, one, one, zero, one, zero, zero, one, zero, float(control_period))
+    lam = np.e / T
+    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -lam * lam, -2.0 * lam]])
+    B = np.array([[0.0], [0.0], [lam * lam]])
+    Cq = np.array([[1.0, 0.0, 0.0]])
+    Cv = np.array([[0.0, 1.0, 0.0]])
+    Ca = np.array([[0.0, 0.0, 1.0]])
+    zero = np.zeros((1, 1))
+    # [[A, B], [0, 0]] exponentiated over the period: e^{Ah} and the integral of e^{At} B.
+    aug = np.zeros((4, 4))
+    aug[:3, :3], aug[:3, 3:] = A, B
+    E = expm(aug * control_period)
+    free_C = Cq @ E[:3, :3]
+    gain = float((Cq @ E[:3, 3:])[0, 0])
+    return JointReference(0.0, A, B, Cq, Cv, zero, Ca, zero, free_C, zero, gain)
 
 
 @dataclass
@@ -166,7 +240,10 @@ class IiwaStation:
       joint_velocity_command  input,  7: commanded joint velocities (rad/s)
       joint_state             output, 14: measured [q; v]
       X_RC                    output, AbstractValue[RigidTransform]: camera pose in the robot world
-      q_desired               output, 7: integral of the commanded joint velocity
+      q_desired               output, 7: q_d, the position reference the joint loop tracks
+      q_desired_free          output, 7: q_d one control period ahead if the command from now on
+                              were zero; a command v held over the period adds command_gain * v
+      tracking_error          output, 7: q - q_d
     """
 
     plant: MultibodyPlant
@@ -174,12 +251,20 @@ class IiwaStation:
     model_instance: ModelInstanceIndex
     camera_frame: Frame
     control_plant: MultibodyPlant
-    integrator: Integrator
-    controller: Diagram  # ComputedTorqueController, or InverseDynamicsController if ki != 0
+    reference: LinearSystem  # state: per-joint blocks of JointReference's state
+    joint_reference: JointReference
+    controller: LeafSystem  # InverseDynamics, or InverseDynamicsController if ki != 0
     joint_velocity_command: InputPort
     joint_state: OutputPort
     X_RC: OutputPort
     q_desired: OutputPort
+    q_desired_free: OutputPort
+    tracking_error: OutputPort
+    control_period: float
+
+    @property
+    def command_gain(self) -> float:
+        return self.joint_reference.command_gain
 
 
 def add_iiwa_station(
@@ -191,20 +276,31 @@ def add_iiwa_station(
     kp: Optional[np.ndarray] = None,
     kd: Optional[np.ndarray] = None,
     ki: Optional[np.ndarray] = None,
+    control_period: float = 0.02,
+    ramp_time: float = DEFAULT_RAMP_TIME,
 ) -> IiwaStation:
     """Adds plant + SceneGraph, the iiwa and its velocity-command joint loop to ``builder``.
 
-    ``time_step`` 0 gives a continuous plant (the fastest, see the benchmarks), > 0 a discrete
-    one stepped at that period; None takes ``DEFAULT_TIME_STEP``. Configure the simulator with
-    ``configure_simulator`` either way. A discrete plant's output ports report the current state
-    (not sampled at the last step): cheaper, and the camera pose matches the joint state.
+    ``time_step`` 0 gives a continuous plant, > 0 a discrete one stepped at that period (TAMSI:
+    the scene has no contact, and SAP's problem setup doubled the step's cost); None takes
+    ``DEFAULT_TIME_STEP``. Configure the simulator with ``configure_simulator`` either way. A
+    discrete plant's output ports report the current state (not sampled at the last step):
+    cheaper, and the camera pose matches the joint state.
     ``scene(plant)`` is called before Finalize to add the rest of the world (targets, etc.);
     it must not add degrees of freedom, because the joint loop controls the iiwa's only.
-    Gains default to kp = omega^2, kd = 2 omega, ki = 0 (computed torque, exact model).
+
+    The joint loop: a LinearSystem holds the reference (``joint_reference``: q_d the exact
+    integral of v_d, v_d the command ramped in over ``ramp_time``, its acceleration a_ff; discrete
+    on the discrete plant, so that the simulator has no continuous state to integrate) and outputs
+    a_cmd = a_ff + kp (q_d - q) + kd (v_d - v); InverseDynamics on a robot-only plant turns it into
+    torques (computed torque). ``control_period`` is the period of the velocity commands, for
+    ``q_desired_free``. Gains default to kp = omega^2, kd = 2 omega, ki = 0; ki != 0 uses
+    InverseDynamicsController (PID) on [q_d; v_d] with a_ff as its reference acceleration.
     """
     time_step = DEFAULT_TIME_STEP if time_step is None else float(time_step)
     plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
     if time_step > 0.0:
+        plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
         plant.SetUseSampledOutputPorts(False)
     model = load_iiwa(plant)
     if scene is not None:
@@ -218,33 +314,63 @@ def add_iiwa_station(
     camera_frame = plant.GetFrameByName(CAMERA_FRAME_NAME, model)
     plant.SetDefaultPositions(model, Q_HOME)
 
-    # The controller gets its own robot-only plant: the scene's plant may hold more bodies.
-    control_plant = make_iiwa_plant()
-    kp = np.full(NUM_JOINTS, omega**2) if kp is None else np.asarray(kp, float)
-    kd = np.full(NUM_JOINTS, 2.0 * omega) if kd is None else np.asarray(kd, float)
-    ki = np.zeros(NUM_JOINTS) if ki is None else np.asarray(ki, float)
-    if np.any(ki != 0.0):
-        controller = InverseDynamicsController(
-            control_plant, kp, ki, kd, has_reference_acceleration=False
-        )
-    else:  # the same law without the (then unused) integral states
-        controller = ComputedTorqueController(control_plant, kp, kd)
-    controller = builder.AddNamedSystem("iiwa_controller", controller)
-    # One input feeding both the integrator (q_d) and the desired velocity (v_d).
-    command = builder.AddNamedSystem("iiwa_joint_velocity_command", PassThrough(NUM_JOINTS))
-    integrator = builder.AddNamedSystem("iiwa_q_desired", Integrator(NUM_JOINTS))
-    integrator.set_default_integral_value(Q_HOME)
-    mux = builder.AddNamedSystem("iiwa_desired_state", Multiplexer([NUM_JOINTS, NUM_JOINTS]))
-    builder.Connect(command.get_output_port(), integrator.get_input_port())
-    builder.Connect(integrator.get_output_port(), mux.get_input_port(0))
-    builder.Connect(command.get_output_port(), mux.get_input_port(1))
-    builder.Connect(mux.get_output_port(), controller.get_input_port_desired_state())
-    builder.Connect(
-        plant.get_state_output_port(model), controller.get_input_port_estimated_state()
-    )
-    builder.Connect(
-        controller.get_output_port_control(), plant.get_actuation_input_port(model)
-    )
+    n = NUM_JOINTS
+    kp = np.full(n, omega**2) if kp is None else np.asarray(kp, float)
+    kd = np.full(n, 2.0 * omega) if kd is None else np.asarray(kd, float)
+    ki = np.zeros(n) if ki is None else np.asarray(ki, float)
+    pid = bool(np.any(ki != 0.0))
+    ref = joint_reference(time_step, control_period, ramp_time)
+
+    # One LinearSystem: input [u; q; v], state per-joint reference blocks (kron with I_n),
+    # output [a_cmd; q_d; q_d free end; q - q_d] (PD), or [q_d; v_d; a_ff; q_d; free end; q - q_d]
+    # (PID).
+    I = np.eye(n)
+    Z = np.zeros((n, n))
+    A = np.kron(ref.A, I)
+    B = np.hstack([np.kron(ref.B, I), np.zeros((A.shape[0], 2 * n))])
+    Cq, Cv, Ca = np.kron(ref.Cq, I), np.kron(ref.Cv, I), np.kron(ref.Ca, I)
+    Dv, Da = np.kron(ref.Dv, I), np.kron(ref.Da, I)
+    free_C, free_D = np.kron(ref.free_C, I), np.kron(ref.free_D, I)
+    zx = np.zeros((n, 2 * n))
+    error_D = np.hstack([Z, I, Z])  # q - q_d
+    if pid:
+        C = np.vstack([Cq, Cv, Ca, Cq, free_C, -Cq])
+        D = np.vstack([np.hstack([Z, zx]), np.hstack([Dv, zx]), np.hstack([Da, zx]),
+                       np.hstack([Z, zx]), np.hstack([free_D, zx]), error_D])
+        sizes = [2 * n, n, n, n, n]
+    else:
+        K, Kd = np.diag(kp), np.diag(kd)
+        C = np.vstack([Ca + K @ Cq + Kd @ Cv, Cq, free_C, -Cq])
+        D = np.vstack([np.hstack([Da + Kd @ Dv, -K, -Kd]), np.hstack([Z, zx]), np.hstack([free_D, zx]),
+                       error_D])
+        sizes = [n, n, n, n]
+    reference = builder.AddNamedSystem("iiwa_q_desired", LinearSystem(A, B, C, D, ref.time_step))
+    rest = np.kron(ref.rest_state(1.0)[:, None], Q_HOME[:, None]).ravel()
+    reference.configure_default_state(rest)
+    inputs = builder.AddNamedSystem("iiwa_reference_inputs", Multiplexer([n, 2 * n]))
+    split = builder.AddNamedSystem("iiwa_reference", Demultiplexer(sizes))
+    builder.Connect(inputs.get_output_port(), reference.get_input_port())
+    builder.Connect(reference.get_output_port(), split.get_input_port())
+    builder.Connect(plant.get_state_output_port(model), inputs.get_input_port(1))
+
+    # The controller gets a robot-only plant (the scene's plant may hold more bodies): the module's
+    # shared one, which outlives every controller that points at it (InverseDynamics does not own it).
+    control_plant = _ik_plant()
+    if pid:
+        controller = builder.AddNamedSystem("iiwa_controller", InverseDynamicsController(
+            control_plant, kp, ki, kd, has_reference_acceleration=True))
+        builder.Connect(split.get_output_port(0), controller.get_input_port_desired_state())
+        builder.Connect(split.get_output_port(1), controller.get_input_port_desired_acceleration())
+        builder.Connect(plant.get_state_output_port(model), controller.get_input_port_estimated_state())
+        builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(model))
+        q_desired, q_free, error = (split.get_output_port(i) for i in (2, 3, 4))
+    else:
+        controller = builder.AddNamedSystem("iiwa_controller", InverseDynamics(
+            control_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
+        builder.Connect(split.get_output_port(0), controller.get_input_port_desired_acceleration())
+        builder.Connect(plant.get_state_output_port(model), controller.get_input_port_estimated_state())
+        builder.Connect(controller.get_output_port_generalized_force(), plant.get_actuation_input_port(model))
+        q_desired, q_free, error = (split.get_output_port(i) for i in (1, 2, 3))
 
     selector = builder.AddNamedSystem("iiwa_camera_pose", CameraPoseSelector(plant, camera_frame))
     builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())
@@ -255,17 +381,21 @@ def add_iiwa_station(
         model_instance=model,
         camera_frame=camera_frame,
         control_plant=control_plant,
-        integrator=integrator,
+        reference=reference,
+        joint_reference=ref,
         controller=controller,
-        joint_velocity_command=command.get_input_port(),
+        joint_velocity_command=inputs.get_input_port(0),
         joint_state=plant.get_state_output_port(model),
         X_RC=selector.get_output_port(),
-        q_desired=integrator.get_output_port(),
+        q_desired=q_desired,
+        q_desired_free=q_free,
+        tracking_error=error,
+        control_period=float(control_period),
     )
 
 
 def set_initial_state(station: IiwaStation, root_context: Context, q0) -> None:
-    """Puts the arm at rest at ``q0``: plant positions, zero velocities and q_d = q0.
+    """Puts the arm at rest at ``q0``: plant positions, zero velocities, q_d = q0, v_d = 0.
 
     ``root_context`` is the Diagram's (e.g. ``simulator.get_mutable_context()``). Call it before
     ``simulator.Initialize()`` so that systems sampling the state at initialization see q0.
@@ -274,8 +404,12 @@ def set_initial_state(station: IiwaStation, root_context: Context, q0) -> None:
     plant_context = station.plant.GetMyMutableContextFromRoot(root_context)
     station.plant.SetPositions(plant_context, station.model_instance, q0)
     station.plant.SetVelocities(plant_context, station.model_instance, np.zeros(NUM_JOINTS))
-    integrator_context = station.integrator.GetMyMutableContextFromRoot(root_context)
-    station.integrator.set_integral_value(integrator_context, q0)
+    rest = np.kron(station.joint_reference.rest_state(1.0)[:, None], q0[:, None]).ravel()
+    reference_context = station.reference.GetMyMutableContextFromRoot(root_context)
+    if station.joint_reference.time_step > 0.0:
+        reference_context.SetDiscreteState(rest)
+    else:
+        reference_context.SetContinuousState(rest)
 
 
 def configure_simulator(
@@ -283,14 +417,11 @@ def configure_simulator(
 ) -> None:
     """Integrator settings for a diagram holding an iiwa station.
 
-    Continuous plant: error-controlled RK3, max step 10 ms. On the seed2 closed loop (pbvs) the
-    peak |q - q_d| is 1.46e-3 rad at accuracy 1e-7, 1e-3 and 3e-3 alike (the first period's
-    command step from rest, set by omega), the image trajectory is within 0.008 px (1e-3) and
-    0.023 px (3e-3) of the 1e-7 one, and 3e-3 takes ~15 % fewer steps (2900 against 3400 for
-    20 s; 1e-7: 39 000). Fixed-step RK3 at 10 ms is unstable (the joint loop's poles at -omega).
-    Discrete plant (``discrete`` None: any MultibodyPlant in the diagram with a time step): the
-    only continuous state left is q_d, the integral of a command held between events, which
-    explicit Euler integrates exactly in one derivative evaluation per plant step.
+    Continuous plant: error-controlled RK3, max step 10 ms (fixed-step RK3 at 10 ms is unstable:
+    the joint loop's poles sit at -omega). Discrete plant (``discrete`` None: any MultibodyPlant
+    in the diagram with a time step): the station has no continuous state, so the simulator only
+    jumps from one discrete step to the next (explicit Euler is set for any continuous state a
+    caller adds).
     """
     if discrete is None:
         discrete = any(

@@ -11,11 +11,12 @@ from pydrake.multibody.inverse_kinematics import (
     DifferentialInverseKinematicsStatus,
     DoDifferentialInverseKinematics,
 )
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
-from scipy.linalg.lapack import dposv as _dposv
+
+from drakevs.core.jit import njit
 
 
 # Row orders: this project's twists are [v; w], Drake's Jacobians [w; v].
@@ -33,14 +34,23 @@ class _Kinematics:
         self.plant_context = plant_context
         self.J_wv = np.zeros((6, nv))  # rows [w; v]: Drake's order, for DiffIK
         self.X = RigidTransform()  # measured camera pose X_WC(q_k)
-        # Sampled q and q_d at least one period's full speed inside the position limits: then
-        # any |q_dot| <= v_limit keeps q + h q_dot (and q_d + h q_dot) within them.
+        self.q = np.zeros(nv)  # the sampled q and q_free (copies of the discrete state)
+        self.q_free = np.zeros(nv)
+        # Sampled q and q_free at least one period's full speed inside the position limits: then
+        # any |q_dot| <= v_limit keeps q + h q_dot (and q_free + G q_dot, G <= h) within them.
         self.inner = False
+        # Scratch for the kernels (no state: rewritten by every solve).
+        self.L = np.zeros((6, 6))
+        self.E = np.zeros((3, 4))
+        self.err = np.zeros(6)
+        self.dq = np.zeros(nv)
 
     def __deepcopy__(self, memo):
         clone = _Kinematics(self.plant_context.Clone(), self.J_wv.shape[1])
         clone.J_wv[:] = self.J_wv
         clone.X = RigidTransform(self.X)
+        clone.q[:] = self.q
+        clone.q_free[:] = self.q_free
         clone.inner = self.inner
         return clone
 
@@ -61,12 +71,12 @@ class _Command:
         return clone
 
 
-def _exp_se3(V: np.ndarray, h: float) -> RigidTransform:
-    """exp(h V^) for one twist V = [v; w]: R = I + a W + b W^2, p = (I + b W + c W^2) h v.
-
-    Scalar code (W^2 u = w (w.u) - |w|^2 u), a fraction of the cost of small numpy products.
-    """
-    vx, vy, vz, x, y, z = (h * V).tolist()
+@njit
+def _exp_se3(V, h, E):
+    """E = exp(h V^) for one twist V = [v; w], as a 3x4 [R | p]: R = I + a W + b W^2,
+    p = (I + b W + c W^2) h v (W^2 u = w (w.u) - |w|^2 u)."""
+    vx, vy, vz = h * V[0], h * V[1], h * V[2]
+    x, y, z = h * V[3], h * V[4], h * V[5]
     theta2 = x * x + y * y + z * z
     if theta2 < 1e-12:
         a, b, c = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0
@@ -76,37 +86,129 @@ def _exp_se3(V: np.ndarray, h: float) -> RigidTransform:
         a, b, c = s / theta, (1.0 - co) / theta2, (theta - s) / (theta2 * theta)
     bxy, bxz, byz = b * x * y, b * x * z, b * y * z
     ax, ay, az = a * x, a * y, a * z
-    R = RotationMatrix(np.array([
-        [1.0 + b * (x * x - theta2), bxy - az, bxz + ay],
-        [bxy + az, 1.0 + b * (y * y - theta2), byz - ax],
-        [bxz - ay, byz + ax, 1.0 + b * (z * z - theta2)],
-    ]))
     wv = x * vx + y * vy + z * vz
     d = 1.0 - c * theta2
-    p = [
-        d * vx + b * (y * vz - z * vy) + c * wv * x,
-        d * vy + b * (z * vx - x * vz) + c * wv * y,
-        d * vz + b * (x * vy - y * vx) + c * wv * z,
-    ]
-    return RigidTransform(R, p)
+    E[0, 0], E[0, 1], E[0, 2] = 1.0 + b * (x * x - theta2), bxy - az, bxz + ay
+    E[1, 0], E[1, 1], E[1, 2] = bxy + az, 1.0 + b * (y * y - theta2), byz - ax
+    E[2, 0], E[2, 1], E[2, 2] = bxz - ay, byz + ax, 1.0 + b * (z * z - theta2)
+    E[0, 3] = d * vx + b * (y * vz - z * vy) + c * wv * x
+    E[1, 3] = d * vy + b * (z * vx - x * vz) + c * wv * y
+    E[2, 3] = d * vz + b * (x * vy - y * vx) + c * wv * z
 
 
-def _pose_error(E) -> list:
-    """[theta*u; p] of a 3x4 pose E (rotation well below pi: the residuals here are ~1e-4 rad),
-    in Drake's [w; v] order."""
-    r00, r01, r02, p0, r10, r11, r12, p1, r20, r21, r22, p2 = E.ravel().tolist()
-    x, y, z = r21 - r12, r02 - r20, r10 - r01
+@njit
+def _pose_residual(D, E, err):
+    """err = [theta u; p] of the 3x4 pose D E (rotation well below pi: the residuals here are
+    ~1e-4 rad), in Drake's [w; v] order; returns max |err|."""
+    R = np.empty((3, 3))
+    p = np.empty(3)
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = D[i, 0] * E[0, j] + D[i, 1] * E[1, j] + D[i, 2] * E[2, j]
+        p[i] = D[i, 0] * E[0, 3] + D[i, 1] * E[1, 3] + D[i, 2] * E[2, 3] + D[i, 3]
+    x, y, z = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
     s = 0.5 * math.sqrt(x * x + y * y + z * z)  # sin(theta)
-    theta = math.atan2(s, 0.5 * (r00 + r11 + r22 - 1.0))
+    theta = math.atan2(s, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
     k = 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
-    return [k * x, k * y, k * z, p0, p1, p2]
+    err[0], err[1], err[2], err[3], err[4], err[5] = k * x, k * y, k * z, p[0], p[1], p[2]
+    worst = 0.0
+    for i in range(6):
+        worst = max(worst, abs(err[i]))
+    return worst
+
+
+@njit
+def _cholesky_jjt(J, L):
+    """L L^T = J J^T (6 x 6, lower); False if J J^T is not positive definite."""
+    m, n = J.shape
+    for i in range(m):
+        for j in range(i + 1):
+            acc = 0.0
+            for k in range(n):
+                acc += J[i, k] * J[j, k]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            if i == j:
+                if acc <= 0.0:
+                    return False
+                L[i, i] = math.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    return True
+
+
+@njit
+def _min_norm_solve(J, L, rhs, out):
+    """out = J^T (J J^T)^-1 rhs, with L from _cholesky_jjt; returns max |out|."""
+    m, n = J.shape
+    y = np.empty(m)
+    for i in range(m):  # L z = rhs
+        acc = rhs[i]
+        for k in range(i):
+            acc -= L[i, k] * y[k]
+        y[i] = acc / L[i, i]
+    for i in range(m - 1, -1, -1):  # L^T y = z
+        acc = y[i]
+        for k in range(i + 1, m):
+            acc -= L[k, i] * y[k]
+        y[i] = acc / L[i, i]
+    worst = 0.0
+    for j in range(n):
+        acc = 0.0
+        for i in range(m):
+            acc += J[i, j] * y[i]
+        out[j] = acc
+        worst = max(worst, abs(acc))
+    return worst
+
+
+@njit
+def _within_limits(q, v, scale, period, v_limit, q_lower, q_upper, inner):
+    """|scale v| <= v_limit and, unless ``inner``, q + period scale v within [q_lower, q_upper]."""
+    for j in range(q.shape[0]):
+        vj = scale * v[j]
+        if abs(vj) > v_limit[j]:
+            return False
+        if not inner:
+            qj = q[j] + period * vj
+            if qj < q_lower[j] or qj > q_upper[j]:
+                return False
+    return True
+
+
+@njit
+def _between(q, lower, upper):
+    """lower <= q <= upper, every entry."""
+    for j in range(q.shape[0]):
+        if q[j] < lower[j] or q[j] > upper[j]:
+            return False
+    return True
+
+
+def _warm_up_kernels():
+    """Compiles (or loads from numba's cache) every kernel at import, not in a run's first step."""
+    J = np.eye(6, 7)
+    L = np.zeros((6, 6))
+    E = np.zeros((3, 4))
+    err = np.zeros(6)
+    out = np.zeros(7)
+    _exp_se3(np.zeros(6), 0.02, E)
+    _pose_residual(E, E, err)
+    _cholesky_jjt(J, L)
+    _min_norm_solve(J, L, err, out)
+    _within_limits(out, out, 1.0, 0.02, np.ones(7), -np.ones(7), np.ones(7), False)
+    _between(out, -np.ones(7), np.ones(7))
+
+
+_warm_up_kernels()
 
 
 class TwistToJoints(LeafSystem):
     """Maps the camera twist V_C = [v; w] (expressed in the camera frame C) to joint velocities.
 
-    Inputs:  ``V_C`` (6), ``joint_state`` (2 nv: [q; v]), ``q_desired`` (nv, optional: the joint
-    loop's integrated position command q_d).
+    Inputs:  ``V_C`` (6), ``joint_state`` (2 nv: [q; v]), ``q_desired`` (nv, optional: where the
+    joint loop's position reference q_d will be one period from now if the command from now on were
+    zero; for a joint loop that integrates the held command, q_d itself; see ``command_gain``).
     Outputs: ``joint_velocity_command`` (nv), ``twist_scale`` (1).
 
     Timing: a periodic discrete update samples [q; v] and q_d every ``period`` s (and once at
@@ -122,11 +224,15 @@ class TwistToJoints(LeafSystem):
 
     Exact step (when nothing binds): DiffIK's q_dot is first order, so holding it over the period
     misses the ideal camera's X_C(q_k) exp(h V_C) by O(h^2). The command is instead
-    (q_target - q_d,k) / h, with q_target from Gauss-Newton on the camera pose starting at
-    q_d,k + h q_dot_DiffIK: the integrated q_d then ends the period exactly at a configuration
-    whose camera pose is the target (based on the *measured* pose, as the free camera's step is
-    based on its current pose), and any tracking lag q_k - q_d,k is taken out too. Without a
-    connected ``q_desired`` the sampled q stands for q_d,k. If the corrected command would break a
+    (q_target - q_free,k) / G, with q_target from Gauss-Newton on the camera pose starting at
+    q_free,k + G q_dot_DiffIK, where q_free,k is the sampled ``q_desired`` and G = ``command_gain``
+    (s): the joint loop's reference then ends the period, q_d(t_k + h) = q_free,k + G v, exactly
+    at a configuration whose camera pose is the target (based on the *measured* pose, as the free
+    camera's step is based on its current pose), and any tracking lag is taken out too. For a
+    reference that integrates the held command, q_free,k = q_d,k and G = h (the default); a
+    reference that ramps commands in (``iiwa.joint_reference``) still carries the previous command
+    into the period (in q_free,k) and reaches less than h v (G < h). Without a connected
+    ``q_desired`` the sampled q stands for q_free,k. If the corrected command would break a
     velocity or position limit, DiffIK's own q_dot is kept.
 
     ``plant`` must have the robot's joints as its only degrees of freedom (nq == nv).
@@ -156,6 +262,7 @@ class TwistToJoints(LeafSystem):
         q_upper=None,
         v_limit=None,
         exact_step: bool = True,
+        command_gain: float | None = None,
     ):
         super().__init__()
         nq, nv = plant.num_positions(), plant.num_velocities()
@@ -167,6 +274,9 @@ class TwistToJoints(LeafSystem):
         self._nv = nv
         self._period = float(period)
         self._exact_step = bool(exact_step)
+        self._command_gain = self._period if command_gain is None else float(command_gain)
+        if not 0.0 < self._command_gain <= self._period * (1.0 + 1e-12):
+            raise ValueError(f"command_gain {command_gain} must be in (0, period]")
 
         q_lower = plant.GetPositionLowerLimits() if q_lower is None else np.asarray(q_lower, float)
         q_upper = plant.GetPositionUpperLimits() if q_upper is None else np.asarray(q_upper, float)
@@ -227,6 +337,10 @@ class TwistToJoints(LeafSystem):
     def period(self) -> float:
         return self._period
 
+    @property
+    def command_gain(self) -> float:
+        return self._command_gain
+
     def set_sampled_state(self, context: Context, q, v=None, q_desired=None) -> None:
         """Overwrites the sampled [q; v] and q_d (default q) (only needed outside a Simulator)."""
         value = np.zeros(2 * self._nv)
@@ -254,8 +368,9 @@ class TwistToJoints(LeafSystem):
 
     def _calc_kinematics(self, context: Context, value: AbstractValue) -> None:
         kin = value.get_mutable_value()
-        q = context.get_discrete_state(self._xd_index).value()[: self._nv]
-        q_d = context.get_discrete_state(self._qd_index).value()
+        q, q_free = kin.q, kin.q_free
+        q[:] = context.get_discrete_state(self._xd_index).value()[: self._nv]
+        q_free[:] = context.get_discrete_state(self._qd_index).value()
         ctx = kin.plant_context
         self._plant.SetPositions(ctx, q)
         kin.J_wv[:] = self._plant.CalcJacobianSpatialVelocity(
@@ -263,15 +378,12 @@ class TwistToJoints(LeafSystem):
         )
         kin.X = self._frame.CalcPoseInWorld(ctx)
         lo, hi = self._inner_lower, self._inner_upper
-        kin.inner = bool(
-            (q >= lo).all() and (q <= hi).all() and (q_d >= lo).all() and (q_d <= hi).all()
-        )
+        kin.inner = _between(q, lo, hi) and _between(q_free, lo, hi)
 
     def _calc_command(self, context: Context, value: AbstractValue) -> None:
         cmd = value.get_mutable_value()
         kin = self._kinematics.Eval(context)
-        x = context.get_discrete_state(self._xd_index).value()
-        q = x[: self._nv]
+        q = kin.q
         V = self._V_C.Eval(context)
         V_wv = V[_WV]
         J = kin.J_wv
@@ -280,16 +392,16 @@ class TwistToJoints(LeafSystem):
         # whenever that respects every limit (alpha = 1 is feasible and the null-space cost is
         # zero there), so its QP is only needed near a limit. Within FAST_PATH_MARGIN of one,
         # DiffIK's solver tolerance makes it return alpha ~ 0.999 instead: leave those to it.
-        _, y, info = _dposv(J @ J.T, V_wv)
-        if info == 0:
-            v = J.T @ y
-            fast = self._within_limits(kin, q, v * self._fast_path_factor)
-        else:
-            fast = False
+        v = cmd.v
+        fast = _cholesky_jjt(J, kin.L)
         if fast:
-            cmd.v[:] = v
+            _min_norm_solve(J, kin.L, V_wv, v)
+            fast = _within_limits(q, v, self._fast_path_factor, self._period, self._v_limit,
+                                  self._q_lower, self._q_upper, kin.inner)
+        if fast:
             cmd.scale[0] = 1.0
         else:
+            x = context.get_discrete_state(self._xd_index).value()
             result = DoDifferentialInverseKinematics(q, x[self._nv :], V_wv, J, self._params)
             if result.status != DifferentialInverseKinematicsStatus.kSolutionFound:
                 cmd.v[:] = 0.0
@@ -300,46 +412,44 @@ class TwistToJoints(LeafSystem):
             # Achieved fraction of the twist: J v = alpha V, so alpha = <J v, V> / |V|^2.
             cmd.scale[0] = float((J @ cmd.v) @ V_wv) / VV if VV > 0.0 else 1.0
         if self._exact_step and abs(cmd.scale[0] - 1.0) <= self.UNSCALED_TOLERANCE:
-            self._exact_step_command(context, kin, V, cmd)
+            self._exact_step_command(kin, V, cmd)
 
-    def _within_limits(self, kin: _Kinematics, q, v) -> bool:
-        """|v| <= v_limit and q + h v within the position limits: DiffIK's constraints."""
-        if not (np.abs(v) <= self._v_limit).all():
-            return False
-        if kin.inner:  # q at least h v_limit inside the position limits
-            return True
-        q_next = q + self._period * v
-        return bool((q_next >= self._q_lower).all() and (q_next <= self._q_upper).all())
-
-    def _exact_step_command(self, context: Context, kin: _Kinematics, V, cmd: _Command) -> None:
-        h = self._period
-        q_d = context.get_discrete_state(self._qd_index).value()
-        # Target: the measured pose moved by exp(h V), as the free camera moves.
-        X_T = kin.X @ _exp_se3(V, h)
-        q = q_d + h * cmd.v
+    def _exact_step_command(self, kin: _Kinematics, V, cmd: _Command) -> None:
+        h, G = self._period, self._command_gain
+        q_free = kin.q_free
+        # Target: the measured pose moved by E = exp(h V), as the free camera moves. The pose
+        # error at q is that of X_C(q)^-1 X_C(q_k) E: D = X_C(q)^-1 X_C(q_k) from Drake, times E.
+        E, err, dq, L = kin.E, kin.err, kin.dq, kin.L
+        _exp_se3(V, h, E)
+        X_k = kin.X
+        q = q_free + G * cmd.v
         plant, ctx, frame, world, zero3 = self._plant, kin.plant_context, self._frame, self._world, self._zero3
         tolerance, step_tolerance = self.CORRECTION_TOLERANCE, self.CORRECTION_STEP_TOLERANCE
+        J = None
         for _ in range(self.CORRECTION_MAX_STEPS):
             plant.SetPositions(ctx, q)
-            # Pose error X_C(q)^-1 X_T, in C, in Drake's [w; v] order to match its Jacobian's rows.
-            err = _pose_error(frame.CalcPoseInWorld(ctx).InvertAndCompose(X_T).GetAsMatrix34())
-            if max(map(abs, err)) < tolerance:
+            D = frame.CalcPoseInWorld(ctx).InvertAndCompose(X_k).GetAsMatrix34()
+            # In C, in Drake's [w; v] order to match its Jacobian's rows.
+            if _pose_residual(D, E, err) < tolerance:
                 break
-            J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, zero3, world, frame)
+            if J is None:
+                # One Jacobian, at the first iterate (a chord method): a later step's extra
+                # error, |J(q_i) - J(q_1)| |dq_i|, is ~1e-4 of a residual that is itself second
+                # order in the first step.
+                J = plant.CalcJacobianSpatialVelocity(ctx, JacobianWrtVariable.kV, frame, zero3, world, frame)
+                if not _cholesky_jjt(J, L):
+                    return  # singular: keep DiffIK's q_dot
             # Minimum-norm Gauss-Newton step: keeps DiffIK's null-space choice.
-            _, y, info = _dposv(J @ J.T, err)
-            if info != 0:
-                return  # singular: keep DiffIK's q_dot
-            dq = J.T @ y
+            step = _min_norm_solve(J, L, err, dq)
             q += dq
-            if np.abs(dq).max() < step_tolerance:
+            if step < step_tolerance:
                 break  # the residual is second order in the step: below the tolerance
         else:
             return  # not converged (far from the DiffIK start): keep DiffIK's q_dot
-        v = (q - q_d) * (1.0 / h)
-        if (np.abs(v) <= self._v_limit).all() and (
-            kin.inner or ((q >= self._q_lower).all() and (q <= self._q_upper).all())
-        ):
+        v = (q - q_free) * (1.0 / G)
+        # q = q_free + G v must stay within the position limits (0 * v: only |v| is checked
+        # when ``inner``; otherwise q itself is checked, with a zero step).
+        if _within_limits(q, v, 1.0, 0.0, self._v_limit, self._q_lower, self._q_upper, kin.inner):
             cmd.v[:] = v
             cmd.corrected[0] = 1.0
 
