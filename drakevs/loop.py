@@ -18,7 +18,6 @@ from drakevs.systems.feature_extractor import FeatureExtractor
 from drakevs.systems.hybrid_controller import HybridController
 from drakevs.systems.pose_estimator import GroundTruthPoseEstimator
 from drakevs.systems.pose_vector import PoseVector
-from drakevs.systems.scene_pose import ScenePose
 from drakevs.systems.weight_computer import WeightComputer
 
 # Names of the blocks as the diagram shows them (ARCHITECTURE.md).
@@ -98,22 +97,20 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         from drakevs.robots.iiwa import Q_HOME, Q_LOWER, Q_UPPER, add_iiwa_station, solve_camera_ik
         from drakevs.robots.twist_to_joints import TwistToJoints
         from pydrake.math import RigidTransform
-        from pydrake.systems.primitives import Demultiplexer
         # Seed the start's IK from the goal's so both sit on the same branch of the arm's redundancy.
         q_desired = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_desired), Q_HOME)
         q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired)
-        station = add_iiwa_station(builder, control_period=period)
-        scene_pose = builder.AddNamedSystem("camera_pose_in_scene", ScenePose(inverse(task.X_RW)))
-        builder.Connect(station.X_RC, scene_pose.GetInputPort("X_RC"))
-        X_WC_port = scene_pose.GetOutputPort("X_WC")
+        # The camera pose comes out in the scene frame straight from the station; its SceneGraph only when
+        # something renders (each system in the diagram costs time at every 1 ms plant step).
+        station = add_iiwa_station(builder, control_period=period, X_WR=RigidTransform(inverse(task.X_RW)),
+                                   scene_graph=config.vision == "rendered")
+        X_WC_port = station.X_WC
         twist = builder.AddNamedSystem("twist_to_joints", TwistToJoints(
             station.plant, station.camera_frame, period, command_gain=station.command_gain))
         builder.Connect(station.joint_state, twist.GetInputPort("joint_state"))
         builder.Connect(station.q_desired_free, twist.GetInputPort("q_desired"))
         builder.Connect(twist.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
         twist_input = twist.GetInputPort("V_C")
-        joint_split = builder.AddNamedSystem("joint_positions", Demultiplexer([7, 7]))
-        builder.Connect(station.joint_state, joint_split.get_input_port())
         joint_limits = (Q_LOWER, Q_UPPER)
 
     # The camera model stays in every mode: the log's true pixels and the true depths come from it.
@@ -138,7 +135,7 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     V_applied = _add_twist_faults(builder, controller.GetOutputPort("V_C"), config)
     builder.Connect(V_applied, twist_input)
     if station is not None:
-        builder.Connect(joint_split.get_output_port(0), weights.GetInputPort("joint_positions"))
+        builder.Connect(station.joint_positions, weights.GetInputPort("joint_positions"))
 
     signals = {
         "pose": _as_vector(builder, "camera_pose_vector", X_WC_port),
@@ -158,7 +155,7 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     if config.pose == "pnp":
         signals["pose_fallbacks"] = estimator.GetOutputPort("pose_fallbacks")
     if station is not None:
-        signals["joint_positions"] = joint_split.get_output_port(0)
+        signals["joint_positions"] = station.joint_positions
         signals["twist_scale"] = twist.GetOutputPort("twist_scale")
     loggers = _add_loggers(builder, signals, period)
     tracking_log = None

@@ -113,9 +113,10 @@ def make_iiwa_plant(time_step: float = 0.0) -> MultibodyPlant:
 
 
 class CameraPoseSelector(LeafSystem):
-    """Picks the camera body's pose out of the plant's ``body_poses`` output."""
+    """Picks the camera body's pose out of the plant's ``body_poses`` output: ``X_RC``, and with
+    ``X_WR`` (the robot world R's pose in a scene frame W) also ``X_WC = X_WR X_RC``."""
 
-    def __init__(self, plant: MultibodyPlant, camera_frame: Frame):
+    def __init__(self, plant: MultibodyPlant, camera_frame: Frame, X_WR: Optional[RigidTransform] = None):
         super().__init__()
         self._index = int(camera_frame.body().index())
         self._X_BC = camera_frame.GetFixedPoseInBodyFrame()
@@ -123,13 +124,25 @@ class CameraPoseSelector(LeafSystem):
         self._poses = self.DeclareAbstractInputPort(
             "body_poses", plant.get_body_poses_output_port().Allocate()
         )
+        prerequisites = {self._poses.ticket()}
         self.DeclareAbstractOutputPort(
-            "X_RC", lambda: AbstractValue.Make(RigidTransform()), self._calc
+            "X_RC", lambda: AbstractValue.Make(RigidTransform()), self._calc, prerequisites
         )
+        if X_WR is not None:
+            self._X_WR = RigidTransform(X_WR)
+            self.DeclareAbstractOutputPort(
+                "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_scene, prerequisites
+            )
+
+    def _X_RC(self, context: Context) -> RigidTransform:
+        X_RB = self._poses.Eval(context)[self._index]
+        return X_RB if self._X_BC_is_identity else X_RB @ self._X_BC
 
     def _calc(self, context: Context, output: AbstractValue) -> None:
-        X_RB = self._poses.Eval(context)[self._index]
-        output.set_value(X_RB if self._X_BC_is_identity else X_RB @ self._X_BC)
+        output.set_value(self._X_RC(context))
+
+    def _calc_scene(self, context: Context, output: AbstractValue) -> None:
+        output.set_value(self._X_WR @ self._X_RC(context))
 
 
 @dataclass(frozen=True)
@@ -240,6 +253,9 @@ class IiwaStation:
       joint_velocity_command  input,  7: commanded joint velocities (rad/s)
       joint_state             output, 14: measured [q; v]
       X_RC                    output, AbstractValue[RigidTransform]: camera pose in the robot world
+      X_WC                    output (with add_iiwa_station's X_WR, else None): camera pose in the
+                              scene frame W
+      joint_positions         output, 7: measured q
       q_desired               output, 7: q_d, the position reference the joint loop tracks
       q_desired_free          output, 7: q_d one control period ahead if the command from now on
                               were zero; a command v held over the period adds command_gain * v
@@ -247,7 +263,7 @@ class IiwaStation:
     """
 
     plant: MultibodyPlant
-    scene_graph: object
+    scene_graph: object  # None when add_iiwa_station(scene_graph=False)
     model_instance: ModelInstanceIndex
     camera_frame: Frame
     control_plant: MultibodyPlant
@@ -260,6 +276,8 @@ class IiwaStation:
     q_desired: OutputPort
     q_desired_free: OutputPort
     tracking_error: OutputPort
+    joint_positions: OutputPort
+    X_WC: Optional[OutputPort]
     control_period: float
 
     @property
@@ -278,6 +296,8 @@ def add_iiwa_station(
     ki: Optional[np.ndarray] = None,
     control_period: float = 0.02,
     ramp_time: float = DEFAULT_RAMP_TIME,
+    X_WR: Optional[RigidTransform] = None,
+    scene_graph: bool = True,
 ) -> IiwaStation:
     """Adds plant + SceneGraph, the iiwa and its velocity-command joint loop to ``builder``.
 
@@ -288,6 +308,8 @@ def add_iiwa_station(
     cheaper, and the camera pose matches the joint state.
     ``scene(plant)`` is called before Finalize to add the rest of the world (targets, etc.);
     it must not add degrees of freedom, because the joint loop controls the iiwa's only.
+    ``scene_graph=False`` leaves the SceneGraph out (no geometry: nothing to render or draw),
+    one system less to step. ``X_WR``: also output the camera pose in that scene frame.
 
     The joint loop: a LinearSystem holds the reference (``joint_reference``: q_d the exact
     integral of v_d, v_d the command ramped in over ``ramp_time``, its acceleration a_ff; discrete
@@ -298,7 +320,10 @@ def add_iiwa_station(
     InverseDynamicsController (PID) on [q_d; v_d] with a_ff as its reference acceleration.
     """
     time_step = DEFAULT_TIME_STEP if time_step is None else float(time_step)
-    plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    if scene_graph:
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step)
+    else:
+        plant, scene_graph = builder.AddNamedSystem("plant", MultibodyPlant(time_step)), None
     if time_step > 0.0:
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
         plant.SetUseSampledOutputPorts(False)
@@ -322,8 +347,8 @@ def add_iiwa_station(
     ref = joint_reference(time_step, control_period, ramp_time)
 
     # One LinearSystem: input [u; q; v], state per-joint reference blocks (kron with I_n),
-    # output [a_cmd; q_d; q_d free end; q - q_d] (PD), or [q_d; v_d; a_ff; q_d; free end; q - q_d]
-    # (PID).
+    # output [a_cmd; q_d; q_d free end; q - q_d; q] (PD), or [q_d; v_d; a_ff; q_d; free end;
+    # q - q_d; q] (PID): the plant's q too, so that no other system splits the plant state.
     I = np.eye(n)
     Z = np.zeros((n, n))
     A = np.kron(ref.A, I)
@@ -332,18 +357,19 @@ def add_iiwa_station(
     Dv, Da = np.kron(ref.Dv, I), np.kron(ref.Da, I)
     free_C, free_D = np.kron(ref.free_C, I), np.kron(ref.free_D, I)
     zx = np.zeros((n, 2 * n))
-    error_D = np.hstack([Z, I, Z])  # q - q_d
+    zs = np.zeros_like(Cq)
+    select_q = np.hstack([Z, I, Z])  # q out of [u; q; v]
     if pid:
-        C = np.vstack([Cq, Cv, Ca, Cq, free_C, -Cq])
+        C = np.vstack([Cq, Cv, Ca, Cq, free_C, -Cq, zs])
         D = np.vstack([np.hstack([Z, zx]), np.hstack([Dv, zx]), np.hstack([Da, zx]),
-                       np.hstack([Z, zx]), np.hstack([free_D, zx]), error_D])
-        sizes = [2 * n, n, n, n, n]
+                       np.hstack([Z, zx]), np.hstack([free_D, zx]), select_q, select_q])
+        sizes = [2 * n, n, n, n, n, n]
     else:
         K, Kd = np.diag(kp), np.diag(kd)
-        C = np.vstack([Ca + K @ Cq + Kd @ Cv, Cq, free_C, -Cq])
+        C = np.vstack([Ca + K @ Cq + Kd @ Cv, Cq, free_C, -Cq, zs])
         D = np.vstack([np.hstack([Da + Kd @ Dv, -K, -Kd]), np.hstack([Z, zx]), np.hstack([free_D, zx]),
-                       error_D])
-        sizes = [n, n, n, n]
+                       select_q, select_q])
+        sizes = [n, n, n, n, n]
     reference = builder.AddNamedSystem("iiwa_q_desired", LinearSystem(A, B, C, D, ref.time_step))
     rest = np.kron(ref.rest_state(1.0)[:, None], Q_HOME[:, None]).ravel()
     reference.configure_default_state(rest)
@@ -363,16 +389,16 @@ def add_iiwa_station(
         builder.Connect(split.get_output_port(1), controller.get_input_port_desired_acceleration())
         builder.Connect(plant.get_state_output_port(model), controller.get_input_port_estimated_state())
         builder.Connect(controller.get_output_port_control(), plant.get_actuation_input_port(model))
-        q_desired, q_free, error = (split.get_output_port(i) for i in (2, 3, 4))
+        q_desired, q_free, error, q_measured = (split.get_output_port(i) for i in (2, 3, 4, 5))
     else:
         controller = builder.AddNamedSystem("iiwa_controller", InverseDynamics(
             control_plant, InverseDynamics.InverseDynamicsMode.kInverseDynamics))
         builder.Connect(split.get_output_port(0), controller.get_input_port_desired_acceleration())
         builder.Connect(plant.get_state_output_port(model), controller.get_input_port_estimated_state())
         builder.Connect(controller.get_output_port_generalized_force(), plant.get_actuation_input_port(model))
-        q_desired, q_free, error = (split.get_output_port(i) for i in (1, 2, 3))
+        q_desired, q_free, error, q_measured = (split.get_output_port(i) for i in (1, 2, 3, 4))
 
-    selector = builder.AddNamedSystem("iiwa_camera_pose", CameraPoseSelector(plant, camera_frame))
+    selector = builder.AddNamedSystem("iiwa_camera_pose", CameraPoseSelector(plant, camera_frame, X_WR))
     builder.Connect(plant.get_body_poses_output_port(), selector.get_input_port())
 
     return IiwaStation(
@@ -386,7 +412,9 @@ def add_iiwa_station(
         controller=controller,
         joint_velocity_command=inputs.get_input_port(0),
         joint_state=plant.get_state_output_port(model),
-        X_RC=selector.get_output_port(),
+        X_RC=selector.GetOutputPort("X_RC"),
+        X_WC=selector.GetOutputPort("X_WC") if X_WR is not None else None,
+        joint_positions=q_measured,
         q_desired=q_desired,
         q_desired_free=q_free,
         tracking_error=error,
