@@ -138,7 +138,7 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         builder.Connect(station.joint_positions, weights.GetInputPort("joint_positions"))
 
     signals = {
-        "pose": _as_vector(builder, "camera_pose_vector", X_WC_port),
+        "pose": station.X_WC_vector if station is not None else _as_vector(builder, "camera_pose_vector", X_WC_port),
         "pixels": camera.GetOutputPort("pixels"),
         "V_C": controller.GetOutputPort("V_C"),
         "lambdas": weights.GetOutputPort("lambdas"),

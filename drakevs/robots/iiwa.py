@@ -114,7 +114,9 @@ def make_iiwa_plant(time_step: float = 0.0) -> MultibodyPlant:
 
 class CameraPoseSelector(LeafSystem):
     """Picks the camera body's pose out of the plant's ``body_poses`` output: ``X_RC``, and with
-    ``X_WR`` (the robot world R's pose in a scene frame W) also ``X_WC = X_WR X_RC``."""
+    ``X_WR`` (the robot world R's pose in a scene frame W) also ``X_WC = X_WR X_RC`` and
+    ``X_WC_vector``, the 12-vector [p; R row-major] of X_WC (drakevs.systems.pose_vector's layout,
+    for vector log sinks)."""
 
     def __init__(self, plant: MultibodyPlant, camera_frame: Frame, X_WR: Optional[RigidTransform] = None):
         super().__init__()
@@ -133,6 +135,7 @@ class CameraPoseSelector(LeafSystem):
             self.DeclareAbstractOutputPort(
                 "X_WC", lambda: AbstractValue.Make(RigidTransform()), self._calc_scene, prerequisites
             )
+            self.DeclareVectorOutputPort("X_WC_vector", 12, self._calc_scene_vector, prerequisites)
 
     def _X_RC(self, context: Context) -> RigidTransform:
         X_RB = self._poses.Eval(context)[self._index]
@@ -143,6 +146,12 @@ class CameraPoseSelector(LeafSystem):
 
     def _calc_scene(self, context: Context, output: AbstractValue) -> None:
         output.set_value(self._X_WR @ self._X_RC(context))
+
+    def _calc_scene_vector(self, context: Context, output) -> None:
+        X = (self._X_WR @ self._X_RC(context)).GetAsMatrix34()
+        value = output.get_mutable_value()
+        value[:3] = X[:, 3]
+        value[3:] = X[:, :3].ravel()
 
 
 @dataclass(frozen=True)
@@ -255,6 +264,7 @@ class IiwaStation:
       X_RC                    output, AbstractValue[RigidTransform]: camera pose in the robot world
       X_WC                    output (with add_iiwa_station's X_WR, else None): camera pose in the
                               scene frame W
+      X_WC_vector             output (with X_WR, else None), 12: X_WC as [p; R row-major]
       joint_positions         output, 7: measured q
       q_desired               output, 7: q_d, the position reference the joint loop tracks
       q_desired_free          output, 7: q_d one control period ahead if the command from now on
@@ -278,6 +288,7 @@ class IiwaStation:
     tracking_error: OutputPort
     joint_positions: OutputPort
     X_WC: Optional[OutputPort]
+    X_WC_vector: Optional[OutputPort]
     control_period: float
 
     @property
@@ -414,6 +425,7 @@ def add_iiwa_station(
         joint_state=plant.get_state_output_port(model),
         X_RC=selector.GetOutputPort("X_RC"),
         X_WC=selector.GetOutputPort("X_WC") if X_WR is not None else None,
+        X_WC_vector=selector.GetOutputPort("X_WC_vector") if X_WR is not None else None,
         joint_positions=q_measured,
         q_desired=q_desired,
         q_desired_free=q_free,
