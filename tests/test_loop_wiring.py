@@ -62,3 +62,41 @@ def test_free_loop_closes_through_the_free_camera():
     assert reaches(edges, "free_camera", "camera_model")
     for a, b in zip(VISION_CHAIN, VISION_CHAIN[1:]):
         assert reaches(edges, a, b, avoid=set(VISION_CHAIN) - {a, b}), f"{a} does not feed {b}"
+
+
+@pytest.mark.parametrize("method", ["pbvs", "hybrid"])
+def test_no_python_runs_between_control_instants_on_the_1ms_plant(method):
+    # Issue 3: at the 1 ms plant steps between two control instants only C++ systems work (plant,
+    # joint reference, inverse dynamics); every Python system acts at the control instants only.
+    import sys
+
+    from pydrake.systems.analysis import Simulator
+
+    from drakevs.robots import iiwa
+
+    saved = iiwa.DEFAULT_TIME_STEP
+    iiwa.DEFAULT_TIME_STEP = 1e-3
+    try:
+        loop = build_closed_loop(place_for_iiwa(seed_task("seed2")), RunConfig(method=method, robot="iiwa"))
+    finally:
+        iiwa.DEFAULT_TIME_STEP = saved
+    simulator = Simulator(loop.diagram)
+    loop.configure(simulator)
+    loop.set_initial_conditions(simulator.get_mutable_context())
+    simulator.Initialize()
+    assert simulator.get_context().num_continuous_states() == 0
+    simulator.AdvanceTo(0.025)  # past the events at 0.02
+    calls = []
+
+    def profile(frame, event, arg):
+        if event == "call" and "drakevs" in frame.f_code.co_filename:
+            calls.append(frame.f_code.co_name)
+
+    steps = simulator.get_num_steps_taken()
+    sys.setprofile(profile)
+    try:
+        simulator.AdvanceTo(0.039)  # plant steps only
+    finally:
+        sys.setprofile(None)
+    assert simulator.get_num_steps_taken() - steps == 14
+    assert calls == []

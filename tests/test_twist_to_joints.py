@@ -130,6 +130,23 @@ def test_exact_step_lands_on_the_free_camera_pose(plant, t2j, diffik_only, lag):
     np.testing.assert_allclose(qdot, qdot_diffik + (Q_TEST - q_desired) / h, atol=2e-2)
 
 
+def test_exact_step_with_a_command_gain_lands_on_the_target(plant):
+    # A joint reference that ramps commands in: q_d(t_k + h) = q_free + G q_dot with G < h, q_free
+    # carrying the previous command's remainder. The command lands q_d on the target all the same.
+    h, G = 0.02, 0.0165
+    t2j = TwistToJoints(plant, plant.GetFrameByName(CAMERA_FRAME_NAME), h, command_gain=G)
+    assert t2j.command_gain == G
+    V = 4.0 * V_SMALL
+    q_free = Q_TEST + 3e-3 * np.linspace(-1.0, 1.0, 7)
+    X_target = camera_pose(Q_TEST).GetAsMatrix4() @ exp_twist(V, h)
+    qdot, scale, context = solve(t2j, Q_TEST, V, q_desired=q_free)
+    assert t2j.exact_step_used(context) and scale == pytest.approx(1.0, abs=1e-9)
+    dp, dr = pose_error(camera_pose(q_free + G * qdot).GetAsMatrix4(), X_target)
+    assert dp < 2e-10 and dr < 2e-10
+    with pytest.raises(ValueError, match="command_gain"):
+        TwistToJoints(plant, plant.GetFrameByName(CAMERA_FRAME_NAME), h, command_gain=0.03)
+
+
 def test_limit_binding_keeps_diffiks_scaled_command(t2j, diffik_only):
     V = 25.0 * V_SMALL
     qdot, scale, context = solve(t2j, Q_TEST, V, q_desired=Q_TEST + 1e-4)
@@ -252,17 +269,19 @@ def test_context_clone_is_independent(t2j):
     assert not np.allclose(t2j.GetOutputPort("joint_velocity_command").Eval(clone), qdot)
 
 
-def test_closed_loop_tracks_a_servo_like_command():
+@pytest.mark.parametrize("time_step", [0.0, 1e-3])
+def test_closed_loop_tracks_a_servo_like_command(time_step):
     builder = DiagramBuilder()
-    station = add_iiwa_station(builder, time_step=0.0)
+    station = add_iiwa_station(builder, time_step=time_step)
     amplitude = np.array([0.08, 0.06, 0.10, 0.25, 0.20, 0.30])
     sine = builder.AddSystem(Sine(amplitude, 2 * np.pi * np.full(6, 0.5), np.zeros(6)))
     hold = builder.AddSystem(ZeroOrderHold(0.02, 6))
-    t2j = builder.AddSystem(TwistToJoints(station.plant, station.camera_frame, 0.02))
+    t2j = builder.AddSystem(TwistToJoints(station.plant, station.camera_frame, 0.02,
+                                          command_gain=station.command_gain))
     builder.Connect(sine.get_output_port(0), hold.get_input_port())
     builder.Connect(hold.get_output_port(), t2j.GetInputPort("V_C"))
     builder.Connect(station.joint_state, t2j.GetInputPort("joint_state"))
-    builder.Connect(station.q_desired, t2j.GetInputPort("q_desired"))
+    builder.Connect(station.q_desired_free, t2j.GetInputPort("q_desired"))
     builder.Connect(t2j.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
     q_log = builder.AddSystem(VectorLogSink(14, 0.005))
     qd_log = builder.AddSystem(VectorLogSink(7, 0.005))

@@ -198,10 +198,13 @@ def joint_reference(time_step: float, control_period: float, ramp_time: float = 
     command), a_ff[k] = (v_d[k+1] - v_d[k]) / h and q_d[k+1] = q_d[k] + h v_d[k+1]: the same
     update as the plant's (semi-implicit Euler), so a plant that applies a_ff exactly tracks q_d
     exactly. State [q_d, u[k-1], ..., u[k-M]].
-    Continuous: v_d = lam^2 / (s + lam)^2 applied to the command, lam = e / ramp_time (the same
-    peak acceleration, dv / ramp_time, as the discrete ramp for a step dv), a_ff = dv_d/dt,
-    q_d = integral of v_d. State [q_d, v_d, a_ff]. ramp_time 0: q_d = integral of the command,
-    v_d = the command, a_ff = 0 (a step). The prediction over ``control_period`` is exact when
+    Continuous: v_d = lam / (s + lam) applied to the command, lam = 1 / ramp_time (the same peak
+    acceleration, dv / ramp_time, as the discrete ramp for a step dv), a_ff = dv_d/dt =
+    lam (u - v_d), q_d = integral of v_d. State [q_d, v_d]. A single pole at -lam (-167 rad/s at
+    6 ms) keeps the error-controlled integrator's steps long (seed2, 20 s: ~2500 steps, against
+    ~2900 for a step command and ~13600 with a critically damped second-order filter at the same
+    peak acceleration). ramp_time 0: q_d = integral of the command, v_d = the command, a_ff = 0
+    (a step). The prediction over ``control_period`` is exact when
     it is a multiple of the discrete plant's step (see the comment below otherwise).
     """
     h, T = float(time_step), float(ramp_time)
@@ -238,20 +241,22 @@ def joint_reference(time_step: float, control_period: float, ramp_time: float = 
     if T <= 0.0:
         one, zero = np.ones((1, 1)), np.zeros((1, 1))
         return JointReference(0.0, zero, one, one, zero, one, zero, zero, one, zero, float(control_period))
-    lam = np.e / T
-    A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [0.0, -lam * lam, -2.0 * lam]])
-    B = np.array([[0.0], [0.0], [lam * lam]])
-    Cq = np.array([[1.0, 0.0, 0.0]])
-    Cv = np.array([[0.0, 1.0, 0.0]])
-    Ca = np.array([[0.0, 0.0, 1.0]])
+    lam = 1.0 / T
+    A = np.array([[0.0, 1.0], [0.0, -lam]])
+    B = np.array([[0.0], [lam]])
+    Cq = np.array([[1.0, 0.0]])
+    Cv = np.array([[0.0, 1.0]])
+    Ca = np.array([[0.0, -lam]])
+    Da = np.full((1, 1), lam)
     zero = np.zeros((1, 1))
+    m = A.shape[0]
     # [[A, B], [0, 0]] exponentiated over the period: e^{Ah} and the integral of e^{At} B.
-    aug = np.zeros((4, 4))
-    aug[:3, :3], aug[:3, 3:] = A, B
+    aug = np.zeros((m + 1, m + 1))
+    aug[:m, :m], aug[:m, m:] = A, B
     E = expm(aug * control_period)
-    free_C = Cq @ E[:3, :3]
-    gain = float((Cq @ E[:3, 3:])[0, 0])
-    return JointReference(0.0, A, B, Cq, Cv, zero, Ca, zero, free_C, zero, gain)
+    free_C = Cq @ E[:m, :m]
+    gain = float((Cq @ E[:m, m:])[0, 0])
+    return JointReference(0.0, A, B, Cq, Cv, zero, Ca, Da, free_C, zero, gain)
 
 
 @dataclass

@@ -5,10 +5,11 @@
 
 Each run is ``drakevs.runner.run(seed_task(task), RunConfig(method=M, robot='iiwa'))`` (50 Hz
 vision, analytic camera, 20 s simulated); the RTF is sim_time over the whole run's wall time and
-over its CPU time (``time.process_time``; build and IK included). ``--time-step`` picks the plant
-(0: continuous, error-controlled RK3; 1e-3: the 1 ms discrete plant) through
-``iiwa.DEFAULT_TIME_STEP``. Other processes share the CPU, so each configuration is repeated and
-the best of each measure is reported.
+over its CPU time (``time.process_time``; build, IK and the run's metrics included).
+``--time-step`` picks the plant (0: continuous, error-controlled RK3; 1e-3: the 1 ms discrete
+plant, the default) through ``iiwa.DEFAULT_TIME_STEP``. Other processes share the CPU, so each
+configuration is repeated and the best of each measure is reported, with the range of the wall
+times.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ def main() -> None:
     parser.add_argument("--task", default="seed2")
     parser.add_argument("--methods", nargs="+", default=["pbvs", "ibvs", "hybrid"])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--time-step", nargs="+", type=float, default=[0.0],
+    parser.add_argument("--time-step", nargs="+", type=float, default=[iiwa.DEFAULT_TIME_STEP],
                         help="plant time steps to compare (0: continuous)")
     parser.add_argument("--omega", type=float, default=None, help="joint-loop natural frequency (rad/s)")
     args = parser.parse_args()
@@ -52,7 +53,8 @@ def main() -> None:
                 cpus.append(time.process_time() - cpu)
             sim = result.sim_time_s
             print(f"{plant:16s} {method:12s} {result.status:10s} sim {sim:6.2f} s  "
-                  f"wall {min(walls):5.2f} s  RTF {sim / min(walls):6.2f}  "
+                  f"wall {min(walls):5.2f} s  RTF {sim / min(walls):6.2f} "
+                  f"(range {sim / max(walls):.2f}-{sim / min(walls):.2f})  "
                   f"cpu {min(cpus):5.2f} s  RTF(cpu) {sim / min(cpus):6.2f}", flush=True)
 
 

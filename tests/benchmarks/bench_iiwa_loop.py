@@ -3,7 +3,7 @@
     python3 tests/benchmarks/bench_iiwa_loop.py [--duration 10] [--twist sine|constant]
 
 Diagram: twist source -> ZeroOrderHold(0.02) (a servo controller's 50 Hz output) -> TwistToJoints
--> add_iiwa_station joint loop. Each plant (continuous, 1 ms discrete) is run twice: once bare for
+-> add_iiwa_station joint loop (TwistToJoints reads the reference's free end and command gain). Each plant (continuous, 1 ms discrete) is run twice: once bare for
 the real-time factor, once with a 1 ms logger of q - q_d for the tracking error (the logger's
 publish events shorten the continuous integrator's steps, so it would distort the timing).
 """
@@ -22,9 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 from pydrake.systems.analysis import Simulator  # noqa: E402
 from pydrake.systems.framework import DiagramBuilder  # noqa: E402
 from pydrake.systems.primitives import (  # noqa: E402
-    Adder,
     ConstantVectorSource,
-    Gain,
     Sine,
     VectorLogSink,
     ZeroOrderHold,
@@ -51,34 +49,23 @@ def build(time_step: float, twist: str, log_tracking: bool):
         source = builder.AddSystem(ConstantVectorSource(CONSTANT_TWIST))
         twist_port = source.get_output_port()
     hold = builder.AddSystem(ZeroOrderHold(PERIOD, 6))
-    t2j = builder.AddSystem(TwistToJoints(station.plant, station.camera_frame, PERIOD))
+    t2j = builder.AddSystem(TwistToJoints(station.plant, station.camera_frame, PERIOD,
+                                          command_gain=station.command_gain))
     builder.Connect(twist_port, hold.get_input_port())
     builder.Connect(hold.get_output_port(), t2j.GetInputPort("V_C"))
     builder.Connect(station.joint_state, t2j.GetInputPort("joint_state"))
+    builder.Connect(station.q_desired_free, t2j.GetInputPort("q_desired"))
     builder.Connect(t2j.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
     logs = {}
     if log_tracking:
-        error = builder.AddSystem(Adder(2, 7))
-        neg = builder.AddSystem(Gain(-1.0, 7))
-        q_only = builder.AddSystem(_q_selector())
-        builder.Connect(station.joint_state, q_only.get_input_port())
-        builder.Connect(q_only.get_output_port(), error.get_input_port(0))
-        builder.Connect(station.q_desired, neg.get_input_port())
-        builder.Connect(neg.get_output_port(), error.get_input_port(1))
         logs["error"] = builder.AddSystem(VectorLogSink(7, 1e-3))
         logs["v"] = builder.AddSystem(VectorLogSink(7, PERIOD))
         logs["scale"] = builder.AddSystem(VectorLogSink(1, PERIOD))
-        builder.Connect(error.get_output_port(), logs["error"].get_input_port())
+        builder.Connect(station.tracking_error, logs["error"].get_input_port())
         builder.Connect(t2j.GetOutputPort("joint_velocity_command"), logs["v"].get_input_port())
         builder.Connect(t2j.GetOutputPort("twist_scale"), logs["scale"].get_input_port())
     diagram = builder.Build()
     return diagram, station, t2j, logs
-
-
-def _q_selector():
-    from pydrake.systems.primitives import MatrixGain
-
-    return MatrixGain(np.hstack([np.eye(7), np.zeros((7, 7))]))
 
 
 def run(time_step: float, twist: str, duration: float, log_tracking: bool):
@@ -110,7 +97,7 @@ def main():
     parser.add_argument("--twist", choices=["sine", "constant"], default="sine")
     args = parser.parse_args()
     print(f"{args.duration:g} s simulated, {args.twist} twist, control period {PERIOD} s")
-    for label, time_step in [("continuous (RK3, acc 3e-3)", 0.0), ("discrete 1 ms (Euler q_d)", 1e-3)]:
+    for label, time_step in [("continuous (RK3, acc 3e-3)", 0.0), ("discrete 1 ms (TAMSI)", 1e-3)]:
         timing = run(time_step, args.twist, args.duration, log_tracking=False)
         tracking = run(time_step, args.twist, args.duration, log_tracking=True)
         print(
