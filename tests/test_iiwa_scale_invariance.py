@@ -7,9 +7,11 @@ the runs legitimately part, so only the steps up to the first binding one are co
 
 Two comparisons: the iiwa against the free camera on the same placed (scaled) scene isolates the
 robot (TwistToJoints' exact step, the joint loop); against the free camera on the full-size scene it
-is the issue's claim, which also needs the control law itself to be scale invariant. The laws that
-stack image rows (dimensionless) with metric translation rows at fixed weights (kc2011, hybrid,
-hybrid-pbvs) are not: the free camera alone differs by 3-38 px between the two scales.
+is the issue's claim, which also needs the control law itself to be scale invariant (the laws take
+the task's length scale). Measured (``python3 tests/test_iiwa_scale_invariance.py``): below 4e-6 px
+for every method and task on the 1 ms plant (it tracks its reference to rounding error and the
+reference ends each period on the exact step's target), below 0.04 px on the continuous plant
+(the error-controlled integrator's error).
 
     python3 tests/test_iiwa_scale_invariance.py   # prints the largest difference per method and task
 """

@@ -10,11 +10,14 @@ above the base and looks straight up, with C's x, y parallel to the world's.
 
 Joint loop (see ``add_iiwa_station``)::
 
-    joint_velocity_command --+
-                             Multiplexer --> joint reference (LinearSystem) --> Demultiplexer
-    plant [q; v] ------------+               q_d, v_d = integral of the       |  a_cmd --> InverseDynamics
-                                             ramped command, a_ff, and the    |  q_d, q_d free end
-                                             PD law a_cmd                      |        --> plant actuation
+    joint_velocity_command --> Multiplexer --> iiwa_q_desired (LinearSystem) --> Demultiplexer
+    plant [q; v] ----------->                  the reference: v_d = the          a_cmd --> InverseDynamics
+                                               command ramped in, q_d its        q_d, q_d's free end,    |
+                                               exact integral, a_ff; a_cmd =     q - q_d, q              v
+                                               a_ff + kp (q_d - q) + kd (v_d - v)              plant actuation
+
+On the 1 ms discrete plant (TAMSI) the reference is discrete too: the diagram has no continuous
+state, and between two control instants only these C++ systems run.
 """
 
 from __future__ import annotations
