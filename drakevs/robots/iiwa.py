@@ -321,7 +321,8 @@ def add_iiwa_station(
     """Adds plant + SceneGraph, the iiwa and its velocity-command joint loop to ``builder``.
 
     ``time_step`` 0 gives a continuous plant, > 0 a discrete one stepped at that period (TAMSI:
-    the scene has no contact, and SAP's problem setup doubled the step's cost); None takes
+    the scene has no contact, and with SAP, Drake 1.51's default, the station's 1 ms step took
+    ~1.6x the instructions, most of them setting up an empty constraint problem); None takes
     ``DEFAULT_TIME_STEP``. Configure the simulator with ``configure_simulator`` either way. A
     discrete plant's output ports report the current state (not sampled at the last step):
     cheaper, and the camera pose matches the joint state.
