@@ -38,7 +38,7 @@ class ClosedLoop:
     # Logged signals that are held states in this loop, beyond runner.HELD_SIGNALS (rendered vision: all that
     # derive from the image, which is searched in an update at t_k, after the sinks' t_k publish).
     held_signals: tuple = ()
-    # On the iiwa with build_closed_loop(..., tracking_log_period=dt): a sink logging q - q_d every dt.
+    # On the iiwa (see build_closed_loop's tracking_log_period): a sink logging the joint loop's q - q_d.
     tracking_log: object = None
 
     def max_tracking_error(self, root_context) -> float | None:
@@ -72,14 +72,16 @@ def desired_features(task: Task, config: RunConfig):
     return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
 
 
-def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: float | None = None) -> ClosedLoop:
+def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: float | str | None = "plant_step"
+                      ) -> ClosedLoop:
     """camera_model → feature_extractor → pose_estimator → weight_computer → hybrid_controller → robot.
 
     On the iiwa, `task` must already be placed (drakevs.scenarios.placement.place_for_iiwa): its X_RW puts the
     scene in the robot's world, and the initial joint configuration is the IK of the initial camera pose.
-    `tracking_log_period` (iiwa only; e.g. the plant step): also log the joint loop's q - q_d that often
-    (ClosedLoop.max_tracking_error). Off by default: a publish at every plant step costs time, and on the
-    continuous plant it cuts the integrator's steps.
+    `tracking_log_period` (iiwa only): also log the joint loop's q - q_d that often (s), for
+    ClosedLoop.max_tracking_error. The default, "plant_step", logs at every step of a discrete plant (free:
+    RTF 21.7 against 21.6 without, seed2 pbvs) and not on the continuous plant, where a 1 ms log would stop
+    the error-controlled integrator every 1 ms (RTF 34 -> 10); None: no log.
     """
     method = get_method(config.method)
     n = task.n_points
@@ -159,6 +161,8 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         signals["twist_scale"] = twist.GetOutputPort("twist_scale")
     loggers = _add_loggers(builder, signals, period)
     tracking_log = None
+    if station is not None and tracking_log_period == "plant_step":
+        tracking_log_period = station.plant.time_step() or None
     if station is not None and tracking_log_period is not None:
         tracking_log = builder.AddNamedSystem("log_tracking_error", VectorLogSink(7, float(tracking_log_period)))
         builder.Connect(station.tracking_error, tracking_log.get_input_port())
