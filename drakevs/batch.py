@@ -375,6 +375,7 @@ class _BatchLoop:
             "min_border_distance_px": float(acc.min_border[i]),
             "features_left_image": bool(acc.min_border[i] < 0),
             "min_joint_margin_rad": None,
+            "max_tracking_error_rad": None,
             "lyapunov_decrease_fraction": (float(acc.lyapunov_decreases[i] / (acc.stability_steps[i] - 1))
                                            if self.stability and acc.stability_steps[i] > 1 else None),
             "min_stability_eig": (float(acc.min_eig[i]) if self.stability and np.isfinite(acc.min_eig[i])

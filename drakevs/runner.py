@@ -178,6 +178,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
         status, message = stop["status"], stop["message"]
     metrics = compute_run_metrics(task, config, log)
     metrics.update(stability_metrics(stability_of(task, config, finite_prefix(log))))  # SPEC §5/§6, issue 4
+    metrics["max_tracking_error_rad"] = loop.max_tracking_error(context)  # iiwa, discrete plant: every 1 ms step
     if "pose_fallbacks" in log.extra:  # PnP steps that reused the previous estimate (issue 8)
         metrics["pose_fallbacks"] = int(log.extra["pose_fallbacks"][-1]) if log.n_steps else 0
     if status is None:

@@ -13,7 +13,7 @@ METRIC_NAMES = (
     "converged", "convergence_time_s", "final_position_error_m", "final_rotation_error_rad",
     "final_pixel_error_px", "path_length_m", "straight_line_distance_m", "max_path_deviation_m",
     "camera_retreat_m", "max_abs_vz", "min_border_distance_px", "features_left_image", "min_joint_margin_rad",
-    "lyapunov_decrease_fraction", "min_stability_eig",
+    "max_tracking_error_rad", "lyapunov_decrease_fraction", "min_stability_eig",
 )
 
 # SPEC §5 convergence thresholds.
@@ -78,6 +78,7 @@ def compute_metrics(traj: Trajectory, p_WCdes: np.ndarray, R_WCdes: np.ndarray, 
         "min_border_distance_px": float(np.min(border)),
         "features_left_image": bool(np.any(border < 0)),
         "min_joint_margin_rad": None,
+        "max_tracking_error_rad": None,  # the robot's joint loop, max |q − q_d| (filled by the runner)
         "lyapunov_decrease_fraction": None,
         "min_stability_eig": None,
     }
