@@ -84,6 +84,7 @@ class Result:
     log: RunLog | None = None
     loop: ClosedLoop | None = None
     notes: list = field(default_factory=list)
+    simulation_wall_s: float | None = None  # wall time in the Simulator alone (wall_time_s adds build and analyses)
 
     def to_json(self) -> dict:
         """The one JSON object of SPEC §7 (non-finite numbers become null)."""
@@ -144,22 +145,23 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     reference = config.reference_point
     stop = {"status": None, "message": ""}
     V_port, visible_port = loop.monitored["V_C"], loop.monitored["visible"]
+    V_context = _port_context(loop, V_port, context)
+    visible_context = _port_context(loop, visible_port, context)
 
     def stopped(root_context) -> bool:
-        """The check at a control instant: records why the run stops, if it does."""
-        V = V_port.Eval(_port_context(loop, V_port, root_context))
-        if not np.all(np.isfinite(V)):
+        """The check at a control instant: records why the run stops, if it does (scalar maths: every step)."""
+        if not all(map(math.isfinite, V_port.Eval(V_context).tolist())):
             stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
             return True
-        visible = visible_port.Eval(_port_context(loop, visible_port, root_context)) > 0.0  # fading: still seen
-        lost = int(np.count_nonzero(visible)) < needed or (method.points == "reference" and not visible[reference])
-        if lost:
+        visible = [v > 0.0 for v in visible_port.Eval(visible_context).tolist()]  # fading: still seen
+        seen = sum(visible)
+        if seen < needed or (method.points == "reference" and not visible[reference]):
             stop.update(status="features_lost",
-                        message=f"{int(np.count_nonzero(visible))} points visible at t = "
-                                f"{root_context.get_time():.2f} s")
+                        message=f"{seen} points visible at t = {root_context.get_time():.2f} s")
             return True
         return False
 
+    simulation0 = time.perf_counter()
     simulator.Initialize()
     status, message = None, ""
     try:
@@ -172,6 +174,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
             simulator.AdvanceTo(k * period)
     except RuntimeError as err:
         status, message = "error", str(err).splitlines()[0]
+    simulation_wall = time.perf_counter() - simulation0
     log = collect_log(loop, context)
     sim_time = float(context.get_time())
     if stop["status"] is not None:
@@ -185,7 +188,8 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
         status = "converged" if metrics["converged"] else _unconverged_status(metrics)
     result = Result(task=task.name, method=config.method, robot=config.robot, status=status, metrics=metrics,
                     wall_time_s=time.perf_counter() - wall0, sim_time_s=min(sim_time, config.duration),
-                    scale=task.scale, message=message, log=log, loop=loop if keep_loop else None)
+                    scale=task.scale, message=message, log=log, loop=loop if keep_loop else None,
+                    simulation_wall_s=simulation_wall)
     if config.method == "hybrid-ibvs" and config.robot == "free":
         result.notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 (pure IBVS)")
     return result

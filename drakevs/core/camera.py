@@ -1,10 +1,12 @@
 """Pinhole camera: intrinsics, projection, normalised coordinates and distances to the image border."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from drakevs.core.jit import njit
 from drakevs.core.se3 import transform_points_inverse
 
 
@@ -55,6 +57,29 @@ def project(p_CP: np.ndarray, intrinsics: Intrinsics):
     Z = p_CP[..., 2]
     Z_front = np.where(Z > 0, Z, np.nan)  # NaN propagates quietly, no warning
     return p_CP[..., :2] / Z_front[..., None] * intrinsics.focal + intrinsics.center, Z
+
+
+def view(X_WC: np.ndarray, p_WP: np.ndarray, intrinsics: Intrinsics):
+    """project(points_in_camera(X_WC, p_WP)): pixels (..., N, 2) and depths (..., N) of points given in W."""
+    if X_WC.ndim == 2 and p_WP.ndim == 2:  # one camera, every control step
+        pixels, Z = np.empty((len(p_WP), 2)), np.empty(len(p_WP))
+        _view_into(X_WC, p_WP, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, pixels, Z)
+        return pixels, Z
+    return project(points_in_camera(X_WC, p_WP), intrinsics)
+
+
+@njit
+def _view_into(X, p_W, fx, fy, cx, cy, pixels, Z):
+    # The same maths for one camera in scalar loops, compiled: p_C = Rᵀ (p_W − t), then the pinhole.
+    for i in range(p_W.shape[0]):
+        d0, d1, d2 = p_W[i, 0] - X[0, 3], p_W[i, 1] - X[1, 3], p_W[i, 2] - X[2, 3]
+        x = d0 * X[0, 0] + d1 * X[1, 0] + d2 * X[2, 0]
+        y = d0 * X[0, 1] + d1 * X[1, 1] + d2 * X[2, 1]
+        z = d0 * X[0, 2] + d1 * X[1, 2] + d2 * X[2, 2]
+        Z[i] = z
+        z_front = z if z > 0 else math.nan
+        pixels[i, 0] = x / z_front * fx + cx
+        pixels[i, 1] = y / z_front * fy + cy
 
 
 def normalize(pixels: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:

@@ -5,7 +5,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from drakevs.core.camera import Intrinsics, in_image, points_in_camera, project
+from drakevs.core.camera import Intrinsics, in_image, view
 from drakevs.core.se3 import inverse, pose_from_row, transform_points
 
 # SPEC §1: the seed scene (paper Tables 1 and 2).
@@ -56,7 +56,7 @@ class Task:
 
     def view(self, X_WC: np.ndarray):
         """(pixels (N, 2), depths (N,)) of the object seen from camera pose X_WC."""
-        return project(points_in_camera(X_WC, self.points_W), self.intrinsics)
+        return view(X_WC, self.points_W, self.intrinsics)
 
     @property
     def X_CdesC_initial(self) -> np.ndarray:

@@ -5,7 +5,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drakevs.core.camera import Intrinsics, in_image, points_in_camera, project
+from drakevs.core.camera import Intrinsics, in_image, view
 from drakevs.systems.ports import pose_value, to_matrix
 
 
@@ -29,7 +29,7 @@ class CameraModel(LeafSystem):
 
     def _calc_view(self, context, value):
         X_WC = to_matrix(self._X_WC.Eval(context))
-        value.set_value(project(points_in_camera(X_WC, self._points_W), self._intrinsics))
+        value.set_value(view(X_WC, self._points_W, self._intrinsics))
 
     def _calc_pixels(self, context, output):
         output.SetFromVector(self._view.Eval(context)[0].ravel())

@@ -5,7 +5,8 @@
 
 Each run is ``drakevs.runner.run(seed_task(task), RunConfig(method=M, robot='iiwa'))`` (50 Hz
 vision, analytic camera, 20 s simulated); the RTF is sim_time over the whole run's wall time and
-over its CPU time (``time.process_time``; build, IK and the run's metrics included).
+over its CPU time (``time.process_time``; build, IK and the run's metrics included), and over
+the wall time spent in the Simulator alone (``Result.simulation_wall_s``: the closed loop itself).
 ``--time-step`` picks the plant (0: continuous, error-controlled RK3; 1e-3: the 1 ms discrete
 plant, the default) through ``iiwa.DEFAULT_TIME_STEP``. Other processes share the CPU, so each
 configuration is repeated and the best of each measure is reported, with the range of the wall
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -45,17 +47,20 @@ def main() -> None:
         iiwa.DEFAULT_TIME_STEP = time_step
         plant = "continuous" if time_step == 0 else f"discrete {time_step * 1e3:g} ms"
         for method in args.methods:
-            walls, cpus = [], []
+            walls, cpus, loops = [], [], []
             for _ in range(args.repeats):
                 wall, cpu = time.perf_counter(), time.process_time()
                 result = run(seed_task(args.task), RunConfig(method=method, robot="iiwa"))
                 walls.append(time.perf_counter() - wall)
                 cpus.append(time.process_time() - cpu)
+                loops.append(result.simulation_wall_s)
             sim = result.sim_time_s
             print(f"{plant:16s} {method:12s} {result.status:10s} sim {sim:6.2f} s  "
                   f"wall {min(walls):5.2f} s  RTF {sim / min(walls):6.2f} "
-                  f"(range {sim / max(walls):.2f}-{sim / min(walls):.2f})  "
-                  f"cpu {min(cpus):5.2f} s  RTF(cpu) {sim / min(cpus):6.2f}", flush=True)
+                  f"(range {sim / max(walls):.2f}-{sim / min(walls):.2f}, median {sim / statistics.median(walls):.2f})  "
+                  f"cpu {min(cpus):5.2f} s  RTF(cpu) {sim / min(cpus):6.2f}  "
+                  f"simulator alone: RTF {sim / min(loops):6.2f} (median {sim / statistics.median(loops):.2f})",
+                  flush=True)
 
 
 if __name__ == "__main__":
