@@ -107,5 +107,16 @@ def border_distance(pixels: np.ndarray, intrinsics: Intrinsics, margin_u: float 
 
 def in_image(pixels: np.ndarray, depths: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     """True where a point is in front of the camera and inside the image rectangle."""
+    if np.ndim(depths) == 1:  # one camera, every control step
+        seen = np.empty(len(depths), dtype=bool)
+        _in_image_into(pixels, depths, float(intrinsics.width), float(intrinsics.height), seen)
+        return seen
     inside = (pixels >= 0.0) & (pixels <= intrinsics.size)  # NaN compares False
     return (depths > 0) & inside[..., 0] & inside[..., 1]
+
+
+@njit
+def _in_image_into(pixels, depths, width, height, seen):
+    for i in range(depths.shape[0]):
+        u, v = pixels[i, 0], pixels[i, 1]
+        seen[i] = depths[i] > 0 and 0.0 <= u <= width and 0.0 <= v <= height  # NaN compares False
