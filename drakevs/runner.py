@@ -128,16 +128,22 @@ def min_visible_points(config: RunConfig) -> int:
     return needed
 
 
+def make_simulator(loop: ClosedLoop) -> Simulator:
+    """A Simulator for a built loop: its integrator configured and the initial conditions set (not initialized)."""
+    simulator = Simulator(loop.diagram)
+    loop.configure(simulator)
+    loop.set_initial_conditions(simulator.get_mutable_context())
+    return simulator
+
+
 def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     """Build, simulate for config.duration and report. A run that fails mid-way returns its status."""
     wall0 = time.perf_counter()
     if config.robot == "iiwa":
         task = place_for_iiwa(task)
     loop = build_closed_loop(task, config)
-    simulator = Simulator(loop.diagram)
-    loop.configure(simulator)
+    simulator = make_simulator(loop)
     context = simulator.get_mutable_context()
-    loop.set_initial_conditions(context)
     period = config.period
     n_steps = int(round(config.duration / period)) + 1
     needed = min_visible_points(config)

@@ -27,6 +27,7 @@ from drakevs.config import RunConfig  # noqa: E402
 from drakevs.core.law import METHODS  # noqa: E402
 from drakevs.loop import build_closed_loop  # noqa: E402
 from drakevs.robots import iiwa  # noqa: E402
+from drakevs.runner import make_simulator  # noqa: E402
 from drakevs.scenarios import seed_task  # noqa: E402
 from drakevs.scenarios.placement import place_for_iiwa  # noqa: E402
 
@@ -40,15 +41,9 @@ def peak_tracking_error(task: str, method: str, time_step: float, duration: floa
     config = RunConfig(method=method, robot="iiwa")
     if duration is not None:
         config = replace(config, duration=duration)
-    saved = iiwa.DEFAULT_TIME_STEP
-    iiwa.DEFAULT_TIME_STEP = time_step
-    try:
+    with iiwa.default_time_step(time_step):
         loop = build_closed_loop(place_for_iiwa(seed_task(task)), config, tracking_log_period=1e-3)
-    finally:
-        iiwa.DEFAULT_TIME_STEP = saved
-    simulator = Simulator(loop.diagram)
-    loop.configure(simulator)
-    loop.set_initial_conditions(simulator.get_mutable_context())
+    simulator = make_simulator(loop)
     simulator.Initialize()
     for k in range(1, int(round(config.duration / config.period)) + 1):
         simulator.AdvanceTo(k * config.period)

@@ -70,19 +70,12 @@ def test_no_python_runs_between_control_instants_on_the_1ms_plant(method):
     # joint reference, inverse dynamics); every Python system acts at the control instants only.
     import sys
 
-    from pydrake.systems.analysis import Simulator
-
     from drakevs.robots import iiwa
+    from drakevs.runner import make_simulator
 
-    saved = iiwa.DEFAULT_TIME_STEP
-    iiwa.DEFAULT_TIME_STEP = 1e-3
-    try:
+    with iiwa.default_time_step(1e-3):
         loop = build_closed_loop(place_for_iiwa(seed_task("seed2")), RunConfig(method=method, robot="iiwa"))
-    finally:
-        iiwa.DEFAULT_TIME_STEP = saved
-    simulator = Simulator(loop.diagram)
-    loop.configure(simulator)
-    loop.set_initial_conditions(simulator.get_mutable_context())
+    simulator = make_simulator(loop)
     simulator.Initialize()
     assert simulator.get_context().num_continuous_states() == 0
     simulator.AdvanceTo(0.025)  # past the events at 0.02

@@ -10,7 +10,7 @@ from drakevs.config import Faults, RunConfig
 from drakevs.core.camera import points_in_camera, project
 from drakevs.core.law import METHODS
 from drakevs.loop import build_closed_loop
-from drakevs.runner import collect_log, run
+from drakevs.runner import collect_log, make_simulator, run
 from drakevs.scenarios.placement import place_for_iiwa
 from drakevs.scenarios.tasks import seed_task
 from drakevs.systems.image_feature_extractor import ImageFeatureExtractor
@@ -28,10 +28,8 @@ def _rms(a, b):
 def _initial_view(task, config):
     """(extracted pixels, analytic pixels, visible) at t = 0 through the built diagram."""
     loop = build_closed_loop(task, config)
-    simulator = Simulator(loop.diagram)
-    loop.configure(simulator)
+    simulator = make_simulator(loop)
     context = simulator.get_mutable_context()
-    loop.set_initial_conditions(context)
     simulator.Initialize()
     sub = lambda name: loop.diagram.GetSubsystemByName(name)  # noqa: E731
     extractor, camera = sub("feature_extractor"), sub("camera_model")

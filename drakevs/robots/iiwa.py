@@ -22,6 +22,7 @@ state, and between two control instants only these C++ systems run.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 from dataclasses import dataclass
 from pathlib import Path
@@ -92,6 +93,17 @@ DEFAULT_RAMP_TIME = 6e-3
 # ``drakevs.robots.iiwa.DEFAULT_TIME_STEP = 0.0``, or the closed-loop benchmark's
 # ``--time-step``) to run every iiwa loop on the other plant.
 DEFAULT_TIME_STEP = 1e-3
+
+
+@contextlib.contextmanager
+def default_time_step(time_step: float):
+    """Within the block, iiwa loops are built on a plant with this time step (DEFAULT_TIME_STEP restored after)."""
+    global DEFAULT_TIME_STEP
+    saved, DEFAULT_TIME_STEP = DEFAULT_TIME_STEP, float(time_step)
+    try:
+        yield
+    finally:
+        DEFAULT_TIME_STEP = saved
 
 
 def load_iiwa(plant: MultibodyPlant, model_name: str = "iiwa") -> ModelInstanceIndex:

@@ -18,10 +18,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from pydrake.systems.analysis import Simulator  # noqa: E402
 
 from drakevs.config import RunConfig  # noqa: E402
 from drakevs.loop import build_closed_loop  # noqa: E402
+from drakevs.runner import make_simulator  # noqa: E402
 from drakevs.scenarios.placement import place_for_iiwa  # noqa: E402
 from drakevs.scenarios.tasks import seed_task  # noqa: E402
 
@@ -30,10 +30,8 @@ PERIOD = 1.0 / 30.0
 
 def once(task, config, duration):
     loop = build_closed_loop(task, config)
-    simulator = Simulator(loop.diagram)
-    loop.configure(simulator)
+    simulator = make_simulator(loop)
     context = simulator.get_mutable_context()
-    loop.set_initial_conditions(context)
     simulator.Initialize()  # renders the first frame: VTK set-up, not timed
     w0, c0 = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(duration)
