@@ -105,13 +105,14 @@ def exp_twist(V: np.ndarray, h: float = 1.0) -> np.ndarray:
 
 def _exp_twist_single(V: np.ndarray) -> np.ndarray:
     X = np.empty((4, 4))
-    _exp_twist_into(V, X)
+    exp_twist_into(V, X)
     return X
 
 
 @njit
-def _exp_twist_into(V, X):
-    # exp_twist of one twist in scalar maths, compiled: the free camera calls it once per step.
+def exp_twist_into(V, X):
+    """exp(V^) of one twist V = [v; w] into X (a 4x4, or the 3x4 [R | p] rows of one): exp_twist's formulas in
+    scalar maths, compiled (the free camera and TwistToJoints call it every control step)."""
     vx, vy, vz, wx, wy, wz = V[0], V[1], V[2], V[3], V[4], V[5]
     theta = math.sqrt(wx * wx + wy * wy + wz * wz)
     t2 = theta * theta

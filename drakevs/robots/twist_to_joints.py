@@ -17,6 +17,7 @@ from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from drakevs.core.jit import njit
+from drakevs.core.se3 import exp_twist_into, theta_u_into
 
 
 # Row orders: this project's twists are [v; w], Drake's Jacobians [w; v].
@@ -41,7 +42,7 @@ class _Kinematics:
         self.inner = False
         # Scratch for the kernels (no state: rewritten by every solve).
         self.L = np.zeros((6, 6))
-        self.E = np.zeros((3, 4))
+        self.E = np.zeros((4, 4))
         self.err = np.zeros(6)
         self.dq = np.zeros(nv)
 
@@ -72,45 +73,17 @@ class _Command:
 
 
 @njit
-def _exp_se3(V, h, E):
-    """E = exp(h V^) for one twist V = [v; w], as a 3x4 [R | p]: R = I + a W + b W^2,
-    p = (I + b W + c W^2) h v (W^2 u = w (w.u) - |w|^2 u)."""
-    vx, vy, vz = h * V[0], h * V[1], h * V[2]
-    x, y, z = h * V[3], h * V[4], h * V[5]
-    theta2 = x * x + y * y + z * z
-    if theta2 < 1e-12:
-        a, b, c = 1.0 - theta2 / 6.0, 0.5 - theta2 / 24.0, 1.0 / 6.0 - theta2 / 120.0
-    else:
-        theta = math.sqrt(theta2)
-        s, co = math.sin(theta), math.cos(theta)
-        a, b, c = s / theta, (1.0 - co) / theta2, (theta - s) / (theta2 * theta)
-    bxy, bxz, byz = b * x * y, b * x * z, b * y * z
-    ax, ay, az = a * x, a * y, a * z
-    wv = x * vx + y * vy + z * vz
-    d = 1.0 - c * theta2
-    E[0, 0], E[0, 1], E[0, 2] = 1.0 + b * (x * x - theta2), bxy - az, bxz + ay
-    E[1, 0], E[1, 1], E[1, 2] = bxy + az, 1.0 + b * (y * y - theta2), byz - ax
-    E[2, 0], E[2, 1], E[2, 2] = bxz - ay, byz + ax, 1.0 + b * (z * z - theta2)
-    E[0, 3] = d * vx + b * (y * vz - z * vy) + c * wv * x
-    E[1, 3] = d * vy + b * (z * vx - x * vz) + c * wv * y
-    E[2, 3] = d * vz + b * (x * vy - y * vx) + c * wv * z
-
-
-@njit
 def _pose_residual(D, E, err):
-    """err = [theta u; p] of the 3x4 pose D E (rotation well below pi: the residuals here are
-    ~1e-4 rad), in Drake's [w; v] order; returns max |err|."""
+    """err = [theta u; p] of the pose D E (D 3x4, E 4x4 or 3x4; se3.theta_u_into), in Drake's [w; v]
+    order; returns max |err|."""
     R = np.empty((3, 3))
     p = np.empty(3)
     for i in range(3):
         for j in range(3):
             R[i, j] = D[i, 0] * E[0, j] + D[i, 1] * E[1, j] + D[i, 2] * E[2, j]
         p[i] = D[i, 0] * E[0, 3] + D[i, 1] * E[1, 3] + D[i, 2] * E[2, 3] + D[i, 3]
-    x, y, z = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
-    s = 0.5 * math.sqrt(x * x + y * y + z * z)  # sin(theta)
-    theta = math.atan2(s, 0.5 * (R[0, 0] + R[1, 1] + R[2, 2] - 1.0))
-    k = 0.5 + theta * theta / 12.0 if s < 1e-6 else theta / (2.0 * s)
-    err[0], err[1], err[2], err[3], err[4], err[5] = k * x, k * y, k * z, p[0], p[1], p[2]
+    theta_u_into(R, err[0:3])
+    err[3], err[4], err[5] = p[0], p[1], p[2]
     worst = 0.0
     for i in range(6):
         worst = max(worst, abs(err[i]))
@@ -189,10 +162,10 @@ def _warm_up_kernels():
     """Compiles (or loads from numba's cache) every kernel at import, not in a run's first step."""
     J = np.eye(6, 7)
     L = np.zeros((6, 6))
-    E = np.zeros((3, 4))
+    E = np.zeros((4, 4))
     err = np.zeros(6)
     out = np.zeros(7)
-    _exp_se3(np.zeros(6), 0.02, E)
+    exp_twist_into(np.zeros(6), E)
     _pose_residual(E, E, err)
     _cholesky_jjt(J, L)
     _min_norm_solve(J, L, err, out)
@@ -420,7 +393,7 @@ class TwistToJoints(LeafSystem):
         # Target: the measured pose moved by E = exp(h V), as the free camera moves. The pose
         # error at q is that of X_C(q)^-1 X_C(q_k) E: D = X_C(q)^-1 X_C(q_k) from Drake, times E.
         E, err, dq, L = kin.E, kin.err, kin.dq, kin.L
-        _exp_se3(V, h, E)
+        exp_twist_into(h * V, E)
         X_k = kin.X
         q = q_free + G * cmd.v
         plant, ctx, frame, world, zero3 = self._plant, kin.plant_context, self._frame, self._world, self._zero3
