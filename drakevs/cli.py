@@ -10,7 +10,7 @@ import json
 import sys
 from pathlib import Path
 
-from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, Estimation, Faults, RunConfig
+from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 

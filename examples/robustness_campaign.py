@@ -16,7 +16,6 @@ import csv
 import sys
 import time
 from collections import Counter
-from dataclasses import replace
 from multiprocessing import Pool
 from pathlib import Path
 

@@ -4,7 +4,7 @@ import pytest
 
 from drakevs.core.camera import Intrinsics, normalize, points_in_camera, project
 from drakevs.core.features import RowLayout, feature_stack, theta_u_interaction
-from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_from_theta_u, theta_u
+from drakevs.core.se3 import exp_twist, inverse, rotation_from_theta_u, theta_u
 from drakevs.scenarios import seed_task
 
 INTR = Intrinsics()

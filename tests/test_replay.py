@@ -7,7 +7,7 @@ import pytest
 
 from drakevs.cli import main
 from drakevs.config import RunConfig
-from drakevs.replay import CAMERA, ROBOT_PREFIX, SCENE, record_replay, write_replay_html
+from drakevs.replay import CAMERA, ROBOT_PREFIX, SCENE, record_replay
 from drakevs.runner import run
 from drakevs.scenarios.tasks import seed_task
 

@@ -4,7 +4,7 @@ import pytest
 
 from drakevs.core.camera import Intrinsics, points_in_camera
 from drakevs.core.features import RowLayout, feature_stack, theta_u_interaction
-from drakevs.core.se3 import exp_twist, make_pose, rot_z
+from drakevs.core.se3 import exp_twist, rot_z
 from drakevs.core.stability import (analyse_stacks, analyse_trajectory, closed_loop_matrices, measurement_gains,
                                     true_stack)
 from drakevs.scenarios import seed_task

@@ -1,6 +1,4 @@
 """Sweeps: the same rows whatever the executor, resumable runs.csv, and the success table."""
-import csv
-
 import pytest
 
 from drakevs.config import RunConfig

@@ -106,8 +106,6 @@ def _law_kernel(xy, Z, X, w, rows, xy_des, Z_des, J_des_points, J_des_depth, icf
     equations; returns (status, ‖e‖ over the rows with a non-zero weight). status 1: ΛJ has rank < 6 (the caller
     takes the pseudo-inverse of the e and J written here), 2: a row in use is not finite."""
     points, k, log_depth, translation, rotation, interaction = icfg[0], icfg[1], icfg[2], icfg[3], icfg[4], icfg[5]
-    cur = 1.0 if interaction == 0 else 0.0 if interaction == 1 else 0.5  # weight of the current matrix
-    des = 1.0 - cur
     r = 0
     if points != 0:
         first, last = (0, xy.shape[0]) if points == 1 else (k, k + 1)

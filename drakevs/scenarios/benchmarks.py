@@ -87,7 +87,6 @@ def random_task(index: int, seed: int = DEFAULT_RANDOM_SEED, max_offset=(0.4, 0.
     task draws from its own generator (seed, index), so random:N is a prefix of random:M for N < M.
     """
     rng = np.random.default_rng([int(seed), int(index)])
-    X_WCdes = pose_from_row(CANONICAL_DESIRED_ROW)
     c = _object_centre_in_desired()
     offset = np.asarray(max_offset, dtype=float)
     last = None

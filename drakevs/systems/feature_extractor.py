@@ -1,7 +1,6 @@
 """feature_extractor: measured pixels → normalised features with the *estimated* intrinsics, and depth estimates."""
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.camera import Intrinsics, normalize

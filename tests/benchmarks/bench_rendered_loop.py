@@ -31,7 +31,6 @@ PERIOD = 1.0 / 30.0
 def once(task, config, duration):
     loop = build_closed_loop(task, config)
     simulator = make_simulator(loop)
-    context = simulator.get_mutable_context()
     simulator.Initialize()  # renders the first frame: VTK set-up, not timed
     w0, c0 = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(duration)
