@@ -111,8 +111,8 @@ def _exp_twist_single(V: np.ndarray) -> np.ndarray:
 
 @njit
 def exp_twist_into(V, X):
-    """exp(V^) of one twist V = [v; w] into X (a 4x4, or the 3x4 [R | p] rows of one): exp_twist's formulas in
-    scalar maths, compiled (the free camera and TwistToJoints call it every control step)."""
+    """exp(V^) of one twist V = [v; w] into the 4x4 X: exp_twist's formulas in scalar maths, compiled (the free
+    camera and TwistToJoints call it every control step)."""
     vx, vy, vz, wx, wy, wz = V[0], V[1], V[2], V[3], V[4], V[5]
     theta = math.sqrt(wx * wx + wy * wy + wz * wz)
     t2 = theta * theta
