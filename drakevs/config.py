@@ -12,6 +12,9 @@ from drakevs.core.weights import WeightParams
 ROBOTS = ("free", "iiwa")
 VISION_MODES = ("ideal", "rendered")
 POSE_MODES = ("ground-truth", "pnp")
+# The robot plant's time step (s) unless a run asks for another: the 1 ms discrete MultibodyPlant. 0 selects
+# the continuous plant (error-controlled RK3).
+DEFAULT_PLANT_TIME_STEP = 1e-3
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,7 @@ class RunConfig:
     reference_point: int = 0
     vision: str = "ideal"
     pose: str = "ground-truth"
+    plant_time_step: float = DEFAULT_PLANT_TIME_STEP  # s, robot runs: 0 continuous, > 0 the discrete step
     weights: WeightParams = field(default_factory=WeightParams)
     estimation: Estimation = field(default_factory=Estimation)
     faults: Faults = field(default_factory=Faults)
@@ -104,6 +108,9 @@ class RunConfig:
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive finite number, got {value}")
+        step = self.plant_time_step
+        if isinstance(step, bool) or not (np.isfinite(step) and 0.0 <= step <= self.period / 2):
+            raise ValueError(f"plant_time_step must be 0 (continuous) or a step in (0, period/2] s, got {step}")
         if self.robot not in ROBOTS:
             raise ValueError(f"unknown robot {self.robot!r}; expected one of {', '.join(ROBOTS)}")
         if self.interaction not in INTERACTION_CHOICES:

@@ -62,7 +62,7 @@ class ClosedLoop:
 def desired_features(task: Task, config: RunConfig):
     """What the controller stores as its goal: the desired view through its own (estimated) camera model."""
     if config.vision == "rendered" or config.pose == "pnp":  # issue 5: as the front end measures it
-        from drakevs.vision.chain import desired_view
+        from drakevs.systems.rendered_vision import desired_view
         view = desired_view(task, config)
         pixels, depths = view.pixels, view.depths
     else:
@@ -104,7 +104,8 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired)
         # The camera pose comes out in the scene frame straight from the station; its SceneGraph only when
         # something renders (each system in the diagram costs time at every 1 ms plant step).
-        station = add_iiwa_station(builder, control_period=period, X_WR=RigidTransform(inverse(task.X_RW)),
+        station = add_iiwa_station(builder, config.plant_time_step, control_period=period,
+                                   X_WR=RigidTransform(inverse(task.X_RW)),
                                    scene_graph=config.vision == "rendered")
         X_WC_port = station.X_WC
         twist = builder.AddNamedSystem("twist_to_joints", TwistToJoints(
@@ -184,7 +185,7 @@ def _add_vision(builder, task: Task, config: RunConfig, camera, X_WC_port, stati
     """
     n = task.n_points
     if config.vision == "rendered":
-        from drakevs.vision.chain import add_rendered_vision
+        from drakevs.systems.rendered_vision import add_rendered_vision
         extractor = add_rendered_vision(builder, task, config, X_WC_port, station)  # faults applied inside
     else:
         extractor = builder.AddNamedSystem("feature_extractor", FeatureExtractor(
@@ -195,7 +196,7 @@ def _add_vision(builder, task: Task, config: RunConfig, camera, X_WC_port, stati
         builder.Connect(measured[0], extractor.GetInputPort("pixels"))
         builder.Connect(measured[1], extractor.GetInputPort("visible"))
     if config.pose == "pnp":
-        from drakevs.vision.chain import add_pnp_estimator
+        from drakevs.systems.rendered_vision import add_pnp_estimator
         estimator = add_pnp_estimator(builder, task, config)
         builder.Connect(extractor.GetOutputPort("pixels"), estimator.GetInputPort("pixels"))
         depths = estimator.GetOutputPort("depths")

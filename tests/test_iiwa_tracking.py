@@ -38,11 +38,10 @@ TASKS = ("seed1", "seed2")
 
 def peak_tracking_error(task: str, method: str, time_step: float, duration: float | None = None):
     """(largest |q - q_d| over every 1 ms sample of the run, the ClosedLoop), stepping as runner.run does."""
-    config = RunConfig(method=method, robot="iiwa")
+    config = RunConfig(method=method, robot="iiwa", plant_time_step=time_step)
     if duration is not None:
         config = replace(config, duration=duration)
-    with iiwa.default_time_step(time_step):
-        loop = build_closed_loop(place_for_iiwa(seed_task(task)), config, tracking_log_period=1e-3)
+    loop = build_closed_loop(place_for_iiwa(seed_task(task)), config, tracking_log_period=1e-3)
     simulator = make_simulator(loop)
     simulator.Initialize()
     for k in range(1, int(round(config.duration / config.period)) + 1):

@@ -70,11 +70,10 @@ def test_no_python_runs_between_control_instants_on_the_1ms_plant(method):
     # joint reference, inverse dynamics); every Python system acts at the control instants only.
     import sys
 
-    from drakevs.robots import iiwa
     from drakevs.runner import make_simulator
 
-    with iiwa.default_time_step(1e-3):
-        loop = build_closed_loop(place_for_iiwa(seed_task("seed2")), RunConfig(method=method, robot="iiwa"))
+    loop = build_closed_loop(place_for_iiwa(seed_task("seed2")),
+                             RunConfig(method=method, robot="iiwa", plant_time_step=1e-3))
     simulator = make_simulator(loop)
     simulator.Initialize()
     assert simulator.get_context().num_continuous_states() == 0

@@ -10,7 +10,7 @@ from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
 from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from drakevs.vision import render
+from drakevs.systems import rendering as render
 from drakevs.vision.markers import MARKER_COLORS, MarkerColor, default_colors, detect_markers, marker_color_from_rgb
 from drakevs.vision.pnp import estimate_pose
 

@@ -88,6 +88,7 @@ class RunFile:
     reference_point: Optional[int] = None
     vision: Optional[str] = None
     pose: Optional[str] = None
+    plant_time_step: Optional[float] = None
     weights: Optional[WeightsFile] = None
     estimation: Optional[EstimationFile] = None
     faults: Optional[FaultsFile] = None

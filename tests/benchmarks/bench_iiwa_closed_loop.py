@@ -8,7 +8,7 @@ vision, analytic camera, 20 s simulated); the RTF is sim_time over the whole run
 over its CPU time (``time.process_time``; build, IK and the run's metrics included), and over
 the wall time spent in the Simulator alone (``Result.simulation_wall_s``: the closed loop itself).
 ``--time-step`` picks the plant (0: continuous, error-controlled RK3; 1e-3: the 1 ms discrete
-plant, the default) through ``iiwa.DEFAULT_TIME_STEP``. Other processes share the CPU, so each
+plant, the default) through ``RunConfig.plant_time_step``. Other processes share the CPU, so each
 configuration is repeated and the best of each measure is reported, with the range of the wall
 times.
 """
@@ -24,7 +24,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from drakevs.config import RunConfig  # noqa: E402
+from drakevs.config import DEFAULT_PLANT_TIME_STEP, RunConfig  # noqa: E402
 from drakevs.robots import iiwa  # noqa: E402
 from drakevs.runner import run  # noqa: E402
 from drakevs.scenarios import seed_task  # noqa: E402
@@ -35,7 +35,7 @@ def main() -> None:
     parser.add_argument("--task", default="seed2")
     parser.add_argument("--methods", nargs="+", default=["pbvs", "ibvs", "hybrid"])
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--time-step", nargs="+", type=float, default=[iiwa.DEFAULT_TIME_STEP],
+    parser.add_argument("--time-step", nargs="+", type=float, default=[DEFAULT_PLANT_TIME_STEP],
                         help="plant time steps to compare (0: continuous)")
     parser.add_argument("--omega", type=float, default=None, help="joint-loop natural frequency (rad/s)")
     args = parser.parse_args()
@@ -44,13 +44,12 @@ def main() -> None:
     omega = args.omega if args.omega is not None else iiwa.DEFAULT_OMEGA
     print(f"task {args.task}, joint loop omega {omega:g} rad/s, best of {args.repeats}")
     for time_step in args.time_step:
-        iiwa.DEFAULT_TIME_STEP = time_step
         plant = "continuous" if time_step == 0 else f"discrete {time_step * 1e3:g} ms"
         for method in args.methods:
             walls, cpus, loops = [], [], []
             for _ in range(args.repeats):
                 wall, cpu = time.perf_counter(), time.process_time()
-                result = run(seed_task(args.task), RunConfig(method=method, robot="iiwa"))
+                result = run(seed_task(args.task), RunConfig(method=method, robot="iiwa", plant_time_step=time_step))
                 walls.append(time.perf_counter() - wall)
                 cpus.append(time.process_time() - cpu)
                 loops.append(result.simulation_wall_s)

@@ -15,7 +15,7 @@ from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from drakevs.vision import render
+from drakevs.systems import rendering as render
 from drakevs.vision.markers import default_colors, detect_markers
 from drakevs.vision.pnp import estimate_pose
 

@@ -1,4 +1,4 @@
-"""Wiring of the rendered vision chain and of the PnP pose estimate into a closed loop (issue 5).
+"""Wiring of the rendered vision chain and of the PnP pose estimate into a closed loop.
 
     rendered: marker object in SceneGraph → RgbdSensor on the camera frame → image_feature_extractor
     pnp:      measured pixels → pose_estimator (PnP, seeded with its last estimate) → X̂_CO, X̂_C*C, depths
@@ -16,7 +16,7 @@ import numpy as np
 from drakevs.core.camera import Intrinsics
 from drakevs.core.se3 import inverse
 from drakevs.vision.markers import default_colors
-from drakevs.vision.render import DEFAULT_MARKER_RADIUS
+from drakevs.systems.rendering import DEFAULT_MARKER_RADIUS
 from drakevs.vision.tracking import depths_under, track_pose
 
 # Desired views already rendered in this process: rendering needs a VTK pipeline (~1 s to build), and the runner
@@ -48,7 +48,7 @@ def render_view(task, X_WC: np.ndarray):
         from pydrake.systems.framework import DiagramBuilder
 
         from drakevs.vision.markers import detect_markers
-        from drakevs.vision.render import add_marker_object, add_rendered_camera
+        from drakevs.systems.rendering import add_marker_object, add_rendered_camera
 
         builder = DiagramBuilder()
         scene_graph = builder.AddSystem(SceneGraph())
@@ -106,7 +106,7 @@ def add_rendered_vision(builder, task, config, X_WC_port=None, station=None):
     The extractor's `depths` input is left for the caller (true depths, or the PnP estimator's).
     """
     from drakevs.systems.image_feature_extractor import ImageFeatureExtractor
-    from drakevs.vision.render import add_marker_object, add_plant_camera, add_rendered_camera
+    from drakevs.systems.rendering import add_marker_object, add_plant_camera, add_rendered_camera
 
     intrinsics = intrinsics_tuple(task.intrinsics)
     if station is None:

@@ -1,0 +1,38 @@
+"""The robot plant's time step is a run parameter: RunConfig field, task-file field, what the station builds."""
+import pytest
+
+from drakevs.config import DEFAULT_PLANT_TIME_STEP, RunConfig
+from drakevs.loop import build_closed_loop
+from drakevs.scenarios import seed_task
+from drakevs.scenarios.files import load_run_file
+from drakevs.scenarios.placement import place_for_iiwa
+
+MINIMAL = """\
+initial_camera: [0.0, -1.7, 0.0, 0.0, 0.0, -1.57]
+desired_camera: [0.0, -1.5, 0.0, 0.0, 0.0, -1.57]
+"""
+
+
+def test_default_is_the_1ms_plant():
+    assert RunConfig().plant_time_step == DEFAULT_PLANT_TIME_STEP == 1e-3
+
+
+@pytest.mark.parametrize("step", [-1e-3, float("nan"), float("inf"), 0.011])
+def test_bad_time_step_is_refused_naming_the_field(step):
+    with pytest.raises(ValueError, match="plant_time_step"):
+        RunConfig(plant_time_step=step)  # 0.011 > period / 2 = 0.01
+
+
+def test_task_file_sets_the_time_step(tmp_path):
+    path = tmp_path / "t.yaml"
+    path.write_text(MINIMAL + "run: {plant_time_step: 0.002}\n")
+    _, overrides = load_run_file(path)
+    assert RunConfig().replace(**overrides).plant_time_step == 0.002
+
+
+@pytest.mark.parametrize("step", [0.0, 2e-3])
+def test_the_loop_builds_the_plant_the_config_asks_for(step):
+    loop = build_closed_loop(place_for_iiwa(seed_task("seed1")), RunConfig(robot="iiwa", plant_time_step=step),
+                             tracking_log_period=None)
+    assert loop.station.plant.time_step() == step
+    assert loop.station.joint_reference.time_step == step
