@@ -60,6 +60,8 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
         check_batch_config(base)
     if workers < 1:
         raise ValueError(f"workers must be at least 1, got {workers}")
+    if scheduler is not None:
+        _require_dask()
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
         raise ValueError("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
@@ -149,6 +151,14 @@ def _execute(units, workers: int, scheduler):
                 for f in futures:
                     f.cancel()
                 raise
+
+
+def _require_dask() -> None:
+    """Dask is the optional extra `drakevs[dask]`: say how to get it before any work starts."""
+    try:
+        import distributed  # noqa: F401
+    except ImportError:
+        raise ValueError("--scheduler needs Dask, which is not installed: pip install 'drakevs[dask]'") from None
 
 
 def _execute_dask(units, scheduler):
