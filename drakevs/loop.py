@@ -1,4 +1,4 @@
-"""One function wires the closed loop for a task and a run configuration; `run` simulates it (SPEC §5, §7)."""
+"""One function wires the closed loop for a task and a run configuration (drakevs.runner.run simulates it)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -7,21 +7,12 @@ import numpy as np
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Multiplexer, VectorLogSink
 
+from drakevs.builders import VISION_CHAIN, add_visual_servo, desired_features  # noqa: F401 (re-exported)
 from drakevs.config import RunConfig
-from drakevs.core.camera import normalize
-from drakevs.core.law import get_method
 from drakevs.core.se3 import inverse
 from drakevs.robots.free_camera import FreeFlyingCamera
 from drakevs.scenarios.tasks import Task
-from drakevs.systems.camera_model import CameraModel
-from drakevs.systems.feature_extractor import FeatureExtractor
-from drakevs.systems.hybrid_controller import HybridController
-from drakevs.systems.pose_estimator import GroundTruthPoseEstimator
 from drakevs.systems.pose_vector import PoseVector
-from drakevs.systems.weight_computer import WeightComputer
-
-# Names of the blocks as the diagram shows them (ARCHITECTURE.md).
-VISION_CHAIN = ("camera_model", "feature_extractor", "pose_estimator", "weight_computer", "hybrid_controller")
 
 
 @dataclass
@@ -59,22 +50,9 @@ class ClosedLoop:
             configure_simulator(simulator)
 
 
-def desired_features(task: Task, config: RunConfig):
-    """What the controller stores as its goal: the desired view through its own (estimated) camera model."""
-    if config.vision == "rendered" or config.pose == "pnp":  # issue 5: as the front end measures it
-        from drakevs.systems.rendered_vision import desired_view
-        view = desired_view(task, config)
-        pixels, depths = view.pixels, view.depths
-    else:
-        pixels, depths = task.view(task.X_WC_desired)
-    intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
-                                                      config.estimation.principal_offset_px)
-    return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
-
-
 def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: float | str | None = "plant_step"
                       ) -> ClosedLoop:
-    """camera_model → feature_extractor → pose_estimator → weight_computer → hybrid_controller → robot.
+    """robot → add_visual_servo (camera_model → ... → hybrid_controller) → robot, with the run's log sinks.
 
     On the iiwa, `task` must already be placed (drakevs.scenarios.placement.place_for_iiwa): its X_RW puts the
     scene in the robot's world, and the initial joint configuration is the IK of the initial camera pose.
@@ -82,12 +60,12 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     ClosedLoop.max_tracking_error. The default, "plant_step", logs at every step of a discrete plant (free:
     RTF 21.7 against 21.6 without, seed2 pbvs) and not on the continuous plant, where a 1 ms log would stop
     the error-controlled integrator every 1 ms (RTF 34 -> 10); None: no log.
+
+    The built diagram exports the servo's ports: inputs `X_WO` (the object pose; unconnected, the task's) and
+    outputs `X_WC` (the camera pose, RigidTransform), `V_C` (6, the commanded twist), `pixels` (2N),
+    `lambdas` (2) and `error_norm` (1).
     """
-    method = get_method(config.method)
-    n = task.n_points
     period = config.period
-    intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
-                                                      config.estimation.principal_offset_px)
     builder = DiagramBuilder()
     station = q_initial = None
     joint_limits = None
@@ -116,47 +94,29 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         twist_input = twist.GetInputPort("V_C")
         joint_limits = (Q_LOWER, Q_UPPER)
 
-    # The camera model stays in every mode: the log's true pixels and the true depths come from it.
-    camera = builder.AddNamedSystem("camera_model", CameraModel(task.points_W, task.intrinsics))
-    extractor, estimator = _add_vision(builder, task, config, camera, X_WC_port, station)
-    weights = builder.AddNamedSystem("weight_computer", WeightComputer(
-        method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
-        reference_point=config.reference_point, joint_limits=joint_limits))
-    xy_des, Z_des = desired_features(task, config)
-    controller = builder.AddNamedSystem("hybrid_controller", HybridController(
-        method, xy_des, Z_des, config.gain, period, config.interaction, length_scale=task.scale,
-        reference_point=config.reference_point))
-
-    builder.Connect(X_WC_port, camera.GetInputPort("X_WC"))
-    builder.Connect(extractor.GetOutputPort("pixels"), weights.GetInputPort("pixels"))
-    builder.Connect(extractor.GetOutputPort("visible"), weights.GetInputPort("visible"))
-    builder.Connect(estimator.GetOutputPort("X_CdesC"), weights.GetInputPort("X_CdesC"))
-    builder.Connect(extractor.GetOutputPort("features"), controller.GetInputPort("features"))
-    builder.Connect(extractor.GetOutputPort("depth_estimates"), controller.GetInputPort("depth_estimates"))
-    builder.Connect(estimator.GetOutputPort("X_CdesC"), controller.GetInputPort("X_CdesC"))
-    builder.Connect(weights.GetOutputPort("row_weights"), controller.GetInputPort("row_weights"))
-    V_applied = _add_twist_faults(builder, controller.GetOutputPort("V_C"), config)
-    builder.Connect(V_applied, twist_input)
-    if station is not None:
-        builder.Connect(station.joint_positions, weights.GetInputPort("joint_positions"))
+    servo = add_visual_servo(builder, task, config, joint_limits=joint_limits, station=station)
+    builder.Connect(X_WC_port, servo.X_WC)
+    builder.Connect(servo.V_C, twist_input)
+    if servo.joint_positions is not None:
+        builder.Connect(station.joint_positions, servo.joint_positions)
 
     signals = {
         "pose": station.X_WC_vector if station is not None else _as_vector(builder, "camera_pose_vector", X_WC_port),
-        "pixels": camera.GetOutputPort("pixels"),
-        "V_C": controller.GetOutputPort("V_C"),
-        "lambdas": weights.GetOutputPort("lambdas"),
-        "error_norm": controller.GetOutputPort("error_norm"),
-        # What the controller used, for the stability module (SPEC §6).
-        "features": extractor.GetOutputPort("features"),
-        "depth_estimates": extractor.GetOutputPort("depth_estimates"),
-        "visible": extractor.GetOutputPort("visible"),
-        "row_weights": weights.GetOutputPort("row_weights"),
-        "X_CdesC_estimate": _as_vector(builder, "X_CdesC_vector", estimator.GetOutputPort("X_CdesC")),
+        "pixels": servo.pixels,
+        "V_C": servo.V_C_commanded,
+        "lambdas": servo.lambdas,
+        "error_norm": servo.error_norm,
+        # What the controller used, for the stability module (docs: stability).
+        "features": servo.features,
+        "depth_estimates": servo.depth_estimates,
+        "visible": servo.visible,
+        "row_weights": servo.row_weights,
+        "X_CdesC_estimate": _as_vector(builder, "X_CdesC_vector", servo.X_CdesC),
     }
-    if V_applied is not controller.GetOutputPort("V_C"):  # latency or hand-eye error: log what the robot got
-        signals["V_applied"] = V_applied
-    if config.pose == "pnp":
-        signals["pose_fallbacks"] = estimator.GetOutputPort("pose_fallbacks")
+    if servo.V_C is not servo.V_C_commanded:  # latency or hand-eye error: log what the robot got
+        signals["V_applied"] = servo.V_C
+    if servo.pose_fallbacks is not None:
+        signals["pose_fallbacks"] = servo.pose_fallbacks
     if station is not None:
         signals["joint_positions"] = station.joint_positions
         signals["twist_scale"] = twist.GetOutputPort("twist_scale")
@@ -167,61 +127,17 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     if station is not None and tracking_log_period is not None:
         tracking_log = builder.AddNamedSystem("log_tracking_error", VectorLogSink(7, float(tracking_log_period)))
         builder.Connect(station.tracking_error, tracking_log.get_input_port())
+    builder.ExportInput(servo.X_WO, "X_WO")
+    builder.ExportOutput(X_WC_port, "X_WC")
+    for name in ("V_C", "pixels", "lambdas", "error_norm"):
+        builder.ExportOutput(servo.V_C_commanded if name == "V_C" else getattr(servo, name), name)
     return ClosedLoop(builder.Build(), task, config, loggers, monitored={
-        "V_C": controller.GetOutputPort("V_C"), "visible": extractor.GetOutputPort("visible")},
+        "V_C": servo.V_C_commanded, "visible": servo.visible},
         station=station, q_initial=q_initial,
         held_signals=RENDERED_HELD_SIGNALS if config.vision == "rendered" else (), tracking_log=tracking_log)
 
 
 RENDERED_HELD_SIGNALS = ("features", "depth_estimates", "visible", "row_weights", "lambdas", "X_CdesC_estimate")
-
-
-def _add_vision(builder, task: Task, config: RunConfig, camera, X_WC_port, station):
-    """Issue 5: feature extractor (ideal: camera model → fault injector; rendered: RgbdSensor image) and pose
-    estimator (ground truth, or PnP on the measured pixels), wired to each other; returns both.
-
-    Depths: the true ones (camera model) with the ground-truth pose, those of the model points under the PnP
-    estimate with pnp, so an estimated pose means nothing the controller reads comes from the truth.
-    """
-    n = task.n_points
-    if config.vision == "rendered":
-        from drakevs.systems.rendered_vision import add_rendered_vision
-        extractor = add_rendered_vision(builder, task, config, X_WC_port, station)  # faults applied inside
-    else:
-        extractor = builder.AddNamedSystem("feature_extractor", FeatureExtractor(
-            n, task.intrinsics.with_errors(config.estimation.focal_scale, config.estimation.principal_offset_px),
-            config.estimation.depth_scale))
-        measured = _add_faults(builder, camera.GetOutputPort("pixels"), camera.GetOutputPort("visible"), task,
-                               config)
-        builder.Connect(measured[0], extractor.GetInputPort("pixels"))
-        builder.Connect(measured[1], extractor.GetInputPort("visible"))
-    if config.pose == "pnp":
-        from drakevs.systems.rendered_vision import add_pnp_estimator
-        estimator = add_pnp_estimator(builder, task, config)
-        builder.Connect(extractor.GetOutputPort("pixels"), estimator.GetInputPort("pixels"))
-        depths = estimator.GetOutputPort("depths")
-    else:
-        estimator = builder.AddNamedSystem("pose_estimator",
-                                           GroundTruthPoseEstimator(n, task.X_WO, task.X_WC_desired))
-        builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
-        builder.Connect(X_WC_port, estimator.GetInputPort("X_WC"))
-        depths = camera.GetOutputPort("depths")
-    builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
-    builder.Connect(depths, extractor.GetInputPort("depths"))
-    return extractor, estimator
-
-
-def _add_faults(builder, pixels_port, visible_port, task: Task, config: RunConfig):
-    """Issue 8: the fault injector between the vision source and the extractor; the ports to read instead."""
-    from drakevs.systems.fault_injector import add_faults
-    return add_faults(builder, pixels_port, visible_port, task.n_points, task.intrinsics, config.faults,
-                      config.period)
-
-
-def _add_twist_faults(builder, twist_port, config: RunConfig):
-    """Issue 8: latency and hand-eye error on the command path; the port the robot should read."""
-    from drakevs.systems.fault_injector import add_twist_faults
-    return add_twist_faults(builder, twist_port, config.faults, config.period)
 
 
 def _as_vector(builder, name, pose_port):

@@ -9,8 +9,31 @@ from drakevs.core.camera import Intrinsics, normalize
 class FeatureExtractor(LeafSystem):
     """Ideal-vision extractor: the camera model's pixels are the measurements.
 
-    Outputs `features` (2N, normalised x, y with the controller's intrinsics), `depth_estimates` (N, the true depths
-    times `depth_scale`), and passes through the measured `pixels` and `visible` for the blocks downstream.
+    .. pydrake_system::
+
+        name: feature_extractor
+        input_ports:
+        - pixels
+        - depths
+        - visible
+        output_ports:
+        - features
+        - depth_estimates
+        - pixels
+        - visible
+
+    Inputs:
+      pixels           2N: measured (u, v) of each point (px); NaN where a point is lost.
+      depths           N: the depth source (m): true depths, or those of a pose estimate.
+      visible          N: each point's visibility in [0, 1] (1 seen, 0 lost, in between: fading at the border).
+    Outputs:
+      features         2N: normalised (x, y) = ((u − cx)/fx, (v − cy)/fy) with the *controller's* intrinsics.
+      depth_estimates  N: depths × depth_scale (m).
+      pixels, visible  the inputs passed through, for the blocks downstream (px; [0, 1]).
+
+    Args:
+      n_points: N. intrinsics_estimate: the intrinsics the controller believes (Intrinsics).
+      depth_scale: the depth estimate's error factor (1: exact).
     """
 
     def __init__(self, n_points: int, intrinsics_estimate: Intrinsics, depth_scale: float = 1.0):

@@ -6,20 +6,46 @@ from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.law import Method
 from drakevs.core.step import StepLaw
-from drakevs.systems.ports import pose_value, to_matrix
+from drakevs.systems.ports import as_method, pose_value, to_matrix
 
 
 class HybridController(LeafSystem):
-    """Every method of SPEC §3 is this one block with other row weights.
+    """V_C = −μ (ΛJ)⁺ Λe over the method's rows (docs: the law); every method is this block with other weights.
 
-    Discrete state: `V_C` (the twist computed at the last control instant, held until the next: zero-order hold)
-    and `error_norm` (‖e‖ of the rows in use, weights not applied). The desired features are parameters; the
-    method says which rows it can use (core.step.StepLaw).
+    .. pydrake_system::
+
+        name: hybrid_controller
+        input_ports:
+        - features
+        - depth_estimates
+        - X_CdesC
+        - row_weights
+        output_ports:
+        - V_C
+        - error_norm
+
+    Inputs:
+      features         2N: normalised (x, y) of each point (feature_extractor's).
+      depth_estimates  N: estimated depth Z of each point in the camera frame (m).
+      X_CdesC          AbstractValue[RigidTransform]: the camera C in the desired camera frame C* (m).
+      row_weights      3N+6: Λ, one weight per row (weight_computer's layout).
+    Outputs (discrete state, updated every `period` s and held in between: zero-order hold):
+      V_C              6: the commanded camera twist [v; ω] in C (m/s, rad/s).
+      error_norm       1: ‖e‖ over the rows with a non-zero weight, weights not applied (normalised image units
+                       and metres / length_scale, radians).
+
+    Args:
+      method: a method name or a drakevs.core.law.Method. features_desired (N, 2) and depths_desired (N,): the
+        goal as the controller's own camera model sees it. gain: μ (1/s). period: control period (s).
+      interaction: "current", "desired" or "mean" interaction matrix. length_scale: the task's scale s (the
+        translation rows are t/s). reference_point: the point of 2.5d (0-based).
     """
 
-    def __init__(self, method: Method, features_desired: np.ndarray, depths_desired: np.ndarray, gain: float,
-                 period: float, interaction: str = "current", length_scale: float = 1.0, reference_point: int = 0):
+    def __init__(self, method: Method | str, features_desired: np.ndarray, depths_desired: np.ndarray,
+                 gain: float, period: float, interaction: str = "current", length_scale: float = 1.0,
+                 reference_point: int = 0):
         super().__init__()
+        method = as_method(method)
         self._law = StepLaw(method, features_desired, depths_desired, gain, interaction, length_scale,
                             reference_point)
         n = self._law.xy_des.shape[0]

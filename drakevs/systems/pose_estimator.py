@@ -5,30 +5,52 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.se3 import inverse
-from drakevs.systems.ports import pose_value, to_matrix, to_rigid_transform
+from drakevs.systems.ports import as_pose_matrix, pose_value, to_matrix, to_rigid_transform
+from drakevs.vision.tracking import camera_in_desired
 
 
 class GroundTruthPoseEstimator(LeafSystem):
-    """The ideal estimator: reads the true camera pose.
+    """The ideal estimator: the true object pose in the camera, X̂_CO = X_CO, and X̂_C*C = X_C*O · X_CO⁻¹.
 
-    It has the ports of an image-based estimator (`features`, `visible` in; `X_CO`, `X_CdesC` out) plus the
-    ground-truth `X_WC` input, so a PnP estimator takes its place without rewiring the controller.
+    .. pydrake_system::
+
+        name: pose_estimator
+        input_ports:
+        - features (unused)
+        - visible (unused)
+        - X_CO_true
+        output_ports:
+        - X_CO
+        - X_CdesC
+
+    Inputs:
+      features   2N, unused: the port of an image-based estimator, so a PnP estimator takes this one's place.
+      visible    N, unused (as above).
+      X_CO_true  AbstractValue[RigidTransform]: the true pose of the object frame O in the camera frame C (m),
+                 camera_model's `X_CO`. It follows the object when the object moves.
+    Outputs:
+      X_CO       AbstractValue[RigidTransform]: the estimate of O in C (m).
+      X_CdesC    AbstractValue[RigidTransform]: the estimate of the camera C in the desired camera frame C* (m).
+                 C* is fixed to the object (X_C*O constant): a moving object carries the goal with it.
+
+    Args:
+      n_points: N.
+      X_WO, X_WC_desired: the object's pose and the desired camera pose in the scene frame W (RigidTransform or
+        4x4); only X_C*O = X_WC_desired⁻¹ · X_WO is kept.
     """
 
-    def __init__(self, n_points: int, X_WO: np.ndarray, X_WC_desired: np.ndarray):
+    def __init__(self, n_points: int, X_WO, X_WC_desired):
         super().__init__()
-        self._X_WO = np.asarray(X_WO, dtype=float)
-        self._X_CdesW = inverse(np.asarray(X_WC_desired, dtype=float))
+        self._X_CdesO = inverse(as_pose_matrix(X_WC_desired, "X_WC_desired")) @ as_pose_matrix(X_WO, "X_WO")
         self.DeclareVectorInputPort("features", 2 * n_points)
         self.DeclareVectorInputPort("visible", n_points)
-        self._X_WC = self.DeclareAbstractInputPort("X_WC", pose_value())
-        self.DeclareAbstractOutputPort("X_CO", pose_value, self._calc_X_CO, {self._X_WC.ticket()})
-        self.DeclareAbstractOutputPort("X_CdesC", pose_value, self._calc_X_CdesC, {self._X_WC.ticket()})
+        self._X_CO = self.DeclareAbstractInputPort("X_CO_true", pose_value())
+        self.DeclareAbstractOutputPort("X_CO", pose_value, self._calc_X_CO, {self._X_CO.ticket()})
+        self.DeclareAbstractOutputPort("X_CdesC", pose_value, self._calc_X_CdesC, {self._X_CO.ticket()})
 
     def _calc_X_CO(self, context, value):
-        X_WC = to_matrix(self._X_WC.Eval(context))
-        value.set_value(to_rigid_transform(inverse(X_WC) @ self._X_WO))
+        value.set_value(self._X_CO.Eval(context))
 
     def _calc_X_CdesC(self, context, value):
-        X_WC = to_matrix(self._X_WC.Eval(context))
-        value.set_value(to_rigid_transform(self._X_CdesW @ X_WC))
+        X_CO = to_matrix(self._X_CO.Eval(context))
+        value.set_value(to_rigid_transform(camera_in_desired(self._X_CdesO, X_CO)))

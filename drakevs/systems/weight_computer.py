@@ -4,26 +4,56 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem, ValueProducer
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.features import RowLayout
 from drakevs.core.law import Method
 from drakevs.core.step import StepWeights
 from drakevs.core.weights import WeightParams
-from drakevs.systems.ports import pose_value, to_matrix
+from drakevs.systems.ports import as_method, pose_value, to_matrix
 
 
 class WeightComputer(LeafSystem):
-    """Outputs `row_weights` (3N+6, SPEC §3 layout) and `lambdas` ([λ1, λ2] as the log records them).
+    """The method's row weights Λ (docs: the weights), from the image, the straight path and the joints.
 
-    `segment_start` is the camera origin at the start, in the desired camera frame; the segment ends at the
-    desired origin. `joint_limits` = (lower, upper) adds a `joint_positions` input (robot runs).
+    .. pydrake_system::
+
+        name: weight_computer
+        input_ports:
+        - pixels
+        - visible
+        - X_CdesC
+        - joint_positions (with joint_limits only)
+        output_ports:
+        - row_weights
+        - lambdas
+
+    Inputs:
+      pixels           2N: measured (u, v) of each point (px).
+      visible          N: visibility in [0, 1] (a fading point still counts, at its weight).
+      X_CdesC          AbstractValue[RigidTransform]: the camera C in the desired camera frame C* (m); its origin
+                       is the camera's position on the straight segment's frame.
+      joint_positions  n_joints: the arm's q (rad); declared only when `joint_limits` is given.
+    Outputs:
+      row_weights      3N+6: one weight per row of the stack [x1, y1, ..., xN, yN, log Z1..N, t (3), θu (3)].
+      lambdas          2: [λ1, λ2] as the log records them (for per-row methods: the mean over the point rows
+                       and over the pose rows).
+
+    Args:
+      method: a method name ("hybrid", "pbvs", ...) or a drakevs.core.law.Method.
+      segment_start: the camera origin at the start, in the desired camera frame (3, m); the segment ends at the
+        desired origin. A RigidTransform X_C*C (the start pose) is accepted too.
+      joint_limits: (lower, upper) in rad adds the `joint_positions` input (robot runs).
     """
 
-    def __init__(self, method: Method, n_points: int, intrinsics_estimate: Intrinsics, params: WeightParams,
+    def __init__(self, method: Method | str, n_points: int, intrinsics_estimate: Intrinsics, params: WeightParams,
                  segment_start: np.ndarray, path_scale: float = 1.0, reference_point: int = 0,
                  joint_limits: tuple | None = None):
         super().__init__()
+        method = as_method(method)
+        if isinstance(segment_start, RigidTransform):
+            segment_start = segment_start.translation()
         self._weights_of = StepWeights(method, n_points, intrinsics_estimate, params, segment_start,
                                        reference_point=reference_point, path_scale=path_scale,
                                        joint_limits=joint_limits)

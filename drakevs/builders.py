@@ -1,0 +1,184 @@
+"""`add_visual_servo`: the vision chain of drakevs added to a caller's DiagramBuilder, wired, ports returned.
+
+    X_WC ─► camera_model ─► (fault_injector) ─► feature_extractor ─► pose_estimator ─► weight_computer ─►
+    X_WO ─┘                                                                            hybrid_controller ─► V_C
+
+The caller brings the rest: a plant that moves the camera with the twist `V_C` and reports its pose `X_WC`, and
+whatever loggers and visualisers it likes. `drakevs.loop.build_closed_loop` is one such caller.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pydrake.systems.framework import InputPort, OutputPort
+
+from drakevs.config import RunConfig
+from drakevs.core.camera import normalize
+from drakevs.systems.camera_model import CameraModel
+from drakevs.systems.feature_extractor import FeatureExtractor
+from drakevs.systems.hybrid_controller import HybridController
+from drakevs.systems.pose_estimator import GroundTruthPoseEstimator
+from drakevs.systems.weight_computer import WeightComputer
+
+# Names of the blocks as the diagram shows them.
+VISION_CHAIN = ("camera_model", "feature_extractor", "pose_estimator", "weight_computer", "hybrid_controller")
+
+
+@dataclass
+class VisualServoPorts:
+    """The ports of the vision chain that `add_visual_servo` added to a builder.
+
+    Inputs (connect them):
+      X_WC             AbstractValue[RigidTransform]: the true camera pose in the task's scene frame W (m).
+      X_WO             AbstractValue[RigidTransform]: the object's pose in W (m). Optional: unconnected, the object
+                       stands at the task's `X_WO`; connected, it may move (the goal moves with it).
+      joint_positions  n_joints (rad): the arm's q, for the joint-limit weights; None unless `joint_limits` given.
+    Outputs:
+      V_C              6: the twist to apply to the camera, [v; ω] in C (m/s, rad/s), held over each control
+                       period; after the command faults (latency, hand-eye error) when a run configures them.
+      V_C_commanded    6: the controller's twist before those faults (the same port when there are none).
+      pixels           2N: true (u, v) of every object point (px).
+      lambdas          2: [λ1, λ2], the method's 2D and 3D weights.
+      error_norm       1: ‖e‖ of the stacked error over the rows in use.
+      features, depth_estimates, visible, row_weights, X_CdesC: what the controller used (2N, N, N, 3N+6,
+                       RigidTransform), for analyses.
+      pose_fallbacks   1 with the PnP estimator (steps that reused the previous estimate), else None.
+    `systems` maps each block's name to the system added.
+    """
+
+    X_WC: InputPort
+    X_WO: InputPort
+    V_C: OutputPort
+    V_C_commanded: OutputPort
+    pixels: OutputPort
+    lambdas: OutputPort
+    error_norm: OutputPort
+    features: OutputPort
+    depth_estimates: OutputPort
+    visible: OutputPort
+    row_weights: OutputPort
+    X_CdesC: OutputPort
+    joint_positions: InputPort | None = None
+    pose_fallbacks: OutputPort | None = None
+    systems: dict = field(default_factory=dict)
+
+
+def desired_features(task, config: RunConfig):
+    """The controller's goal: the desired view through its own (estimated) camera model, as (xy (N, 2), Z (N,))."""
+    if config.vision == "rendered" or config.pose == "pnp":
+        from drakevs.systems.rendered_vision import desired_view
+        view = desired_view(task, config)
+        pixels, depths = view.pixels, view.depths
+    else:
+        pixels, depths = task.view(task.X_WC_desired)
+    intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
+                                                      config.estimation.principal_offset_px)
+    return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
+
+
+def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_limits=None, station=None,
+                     **run_parameters) -> VisualServoPorts:
+    """Adds the five blocks of the vision chain to `builder`, wires them, and returns their ports.
+
+    Args:
+      builder: the caller's pydrake DiagramBuilder (not yet built).
+      task: a drakevs Task, or a task name ("seed1", "seed2", "file.yaml"): object points and pose, camera
+        intrinsics, the desired camera pose (it fixes the goal features and X_C*O) and the initial camera pose
+        (it fixes the straight segment of the path weight).
+      config: a drakevs.config.RunConfig (default: its defaults): method, gain, period, weights, interaction,
+        estimation errors, faults, vision and pose modes.
+      joint_limits: (lower, upper) joint limits (rad) of the arm carrying the camera: adds the weight computer's
+        `joint_positions` input (the joint-limit weight of hybrid-ibvs).
+      station: rendered vision on a robot only: the object holding the robot's `scene_graph`, `plant` and
+        `camera_frame` (drakevs.robots.iiwa.IiwaStation), which renders the image.
+      run_parameters: RunConfig fields that override `config`'s (method="pbvs", gain=0.8, ...).
+
+    Returns: VisualServoPorts. The block names are VISION_CHAIN (plus fault_injector, and the rendering blocks in
+    rendered mode), so a builder holds one vision chain.
+    """
+    from drakevs.scenarios.tasks import Task, get_task
+    if not isinstance(task, Task):
+        task = get_task(task)
+    config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
+    n = task.n_points
+    intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
+                                                      config.estimation.principal_offset_px)
+    systems = {}
+    # The camera model stays in every mode: the log's true pixels and the true depths come from it.
+    camera = systems["camera_model"] = builder.AddNamedSystem(
+        "camera_model", CameraModel(task.points_O, task.intrinsics, task.X_WO))
+    X_WC_input = camera.GetInputPort("X_WC")
+    X_WC_source = None
+    if config.vision == "rendered" and station is None:
+        # The rendered camera follows the same pose as the camera model: one input, two readers.
+        from pydrake.common.value import AbstractValue
+        from pydrake.math import RigidTransform
+        from pydrake.systems.primitives import PassThrough
+        fan_out = builder.AddNamedSystem("camera_pose", PassThrough(AbstractValue.Make(RigidTransform())))
+        builder.Connect(fan_out.get_output_port(), X_WC_input)
+        X_WC_input, X_WC_source = fan_out.get_input_port(), fan_out.get_output_port()
+    extractor, estimator = _add_vision(builder, task, config, camera, X_WC_source, station)
+    systems["feature_extractor"], systems["pose_estimator"] = extractor, estimator
+    weights = systems["weight_computer"] = builder.AddNamedSystem("weight_computer", WeightComputer(
+        config.method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
+        reference_point=config.reference_point, joint_limits=joint_limits))
+    xy_des, Z_des = desired_features(task, config)
+    controller = systems["hybrid_controller"] = builder.AddNamedSystem("hybrid_controller", HybridController(
+        config.method, xy_des, Z_des, config.gain, config.period, config.interaction, length_scale=task.scale,
+        reference_point=config.reference_point))
+
+    builder.Connect(extractor.GetOutputPort("pixels"), weights.GetInputPort("pixels"))
+    builder.Connect(extractor.GetOutputPort("visible"), weights.GetInputPort("visible"))
+    builder.Connect(estimator.GetOutputPort("X_CdesC"), weights.GetInputPort("X_CdesC"))
+    builder.Connect(extractor.GetOutputPort("features"), controller.GetInputPort("features"))
+    builder.Connect(extractor.GetOutputPort("depth_estimates"), controller.GetInputPort("depth_estimates"))
+    builder.Connect(estimator.GetOutputPort("X_CdesC"), controller.GetInputPort("X_CdesC"))
+    builder.Connect(weights.GetOutputPort("row_weights"), controller.GetInputPort("row_weights"))
+    V_commanded = controller.GetOutputPort("V_C")
+    from drakevs.systems.fault_injector import add_twist_faults
+    V_applied = add_twist_faults(builder, V_commanded, config.faults, config.period)
+    return VisualServoPorts(
+        X_WC=X_WC_input, X_WO=camera.GetInputPort("X_WO"), V_C=V_applied, V_C_commanded=V_commanded,
+        pixels=camera.GetOutputPort("pixels"), lambdas=weights.GetOutputPort("lambdas"),
+        error_norm=controller.GetOutputPort("error_norm"), features=extractor.GetOutputPort("features"),
+        depth_estimates=extractor.GetOutputPort("depth_estimates"), visible=extractor.GetOutputPort("visible"),
+        row_weights=weights.GetOutputPort("row_weights"), X_CdesC=estimator.GetOutputPort("X_CdesC"),
+        joint_positions=weights.GetInputPort("joint_positions") if joint_limits is not None else None,
+        pose_fallbacks=estimator.GetOutputPort("pose_fallbacks") if config.pose == "pnp" else None,
+        systems=systems)
+
+
+def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
+    """Feature extractor (ideal: camera model → fault injector; rendered: the RgbdSensor image) and pose estimator
+    (ground truth: the camera model's true X_CO; or PnP on the measured pixels), wired to each other.
+
+    Depths: the true ones (camera model) with the ground-truth pose, those of the model points under the PnP
+    estimate with pnp, so an estimated pose means nothing the controller reads comes from the truth.
+    """
+    n = task.n_points
+    if config.vision == "rendered":
+        from drakevs.systems.rendered_vision import add_rendered_vision
+        extractor = add_rendered_vision(builder, task, config, X_WC_source, station)  # faults applied inside
+    else:
+        extractor = builder.AddNamedSystem("feature_extractor", FeatureExtractor(
+            n, task.intrinsics.with_errors(config.estimation.focal_scale, config.estimation.principal_offset_px),
+            config.estimation.depth_scale))
+        from drakevs.systems.fault_injector import add_faults
+        measured = add_faults(builder, camera.GetOutputPort("pixels"), camera.GetOutputPort("visible"), n,
+                              task.intrinsics, config.faults, config.period)
+        builder.Connect(measured[0], extractor.GetInputPort("pixels"))
+        builder.Connect(measured[1], extractor.GetInputPort("visible"))
+    if config.pose == "pnp":
+        from drakevs.systems.rendered_vision import add_pnp_estimator
+        estimator = add_pnp_estimator(builder, task, config)
+        builder.Connect(extractor.GetOutputPort("pixels"), estimator.GetInputPort("pixels"))
+        depths = estimator.GetOutputPort("depths")
+    else:
+        estimator = builder.AddNamedSystem("pose_estimator",
+                                           GroundTruthPoseEstimator(n, task.X_WO, task.X_WC_desired))
+        builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
+        builder.Connect(camera.GetOutputPort("X_CO"), estimator.GetInputPort("X_CO_true"))
+        depths = camera.GetOutputPort("depths")
+    builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
+    builder.Connect(depths, extractor.GetInputPort("depths"))
+    return extractor, estimator
