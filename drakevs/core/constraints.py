@@ -1,0 +1,188 @@
+"""The constrained laws `qp` and `hybrid-qp` (docs/qp.md): the method's weighted objective ‖Λ(J V + μ e)‖² over
+the camera twist V, under visibility, twist and joint constraints, solved by `core.qp` at every control instant.
+
+Constraint rows, in this order (a fixed layout, so the active set of one instant warm-starts the next):
+
+- visibility, 4 per point i (u ≥ u_lo, u ≤ u_hi, v ≥ v_lo, v ≤ v_hi): the pixel predicted one period ahead by
+  the point's interaction row, u + h·fx·L_x V, stays on the safe side of the bound, relaxed toward it at the
+  rate γ (`visibility_rate`): with d = u − u_lo, the row is −h·fx·L_x V ≤ γ·d. γ = 1 is the one-step
+  prediction (u_next ≥ u_lo); γ < 1 is a discrete barrier (d_next ≥ (1 − γ) d: the point slows down as it
+  nears the bound, and a point already inside the margin band is brought back at that rate instead of at once).
+  Bounds: `margin_px` from each image border, or the goal's own distance to that border when smaller, so the
+  goal always satisfies them (`visibility_bounds`). Points not seen get no row.
+- twist bounds, 12: |v_c| ≤ max_linear_speed, |ω_c| ≤ max_angular_speed (infinite: no row).
+- joints, 4 per joint j (robot runs), with q̇ = P V (P: the joint velocities that realise a camera twist):
+  position q_j + h·P_j V within [q_lo + margin, q_hi − margin] at the rate `joint_rate` (as visibility),
+  velocity |P_j V| ≤ q̇_max_j.
+
+Visibility and joint-position rows are soft (core.qp relaxes them by a shared slack when the constraints cannot
+all hold: 1 unit of slack is 1 px or `JOINT_SLACK_RAD` rad); twist and joint-velocity rows are hard (V = 0 meets
+them). With no row active the twist is the unconstrained least-squares one, −μ(ΛJ)⁺Λe: the weighted law.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drakevs.core.camera import Intrinsics
+from drakevs.core.jit import njit
+from drakevs.core.qp import QP_FAILED, QP_RELAXED, solve_least_squares_qp
+
+JOINT_SLACK_RAD = 0.01  # a joint-position row relaxed by 1 unit of slack moves its bound by this much
+ROWS_PER_POINT = 4
+TWIST_ROWS = 12
+ROWS_PER_JOINT = 4
+
+
+@dataclass(frozen=True)
+class ConstraintParams:
+    """Parameters of the constraints of `qp` and `hybrid-qp`, with the reason for each default.
+
+    margin_px: px. Every point stays this far inside each image border (or as far as its goal is, if less).
+    visibility_rate: γ in (0, 1] per control period (see the module docstring). 1: the one-step prediction.
+    max_linear_speed, max_angular_speed: m/s, rad/s bounds on each twist component; inf: none.
+    joint_margin_rad: rad. Joint positions stay this far inside their limits (robot runs).
+    joint_rate: γ of the joint-position rows.
+    slack_penalty: ρ of the relaxation ½ρt² (core.qp), used only when the constraints are infeasible.
+    """
+
+    margin_px: float = 20.0
+    visibility_rate: float = 0.2
+    max_linear_speed: float = math.inf
+    max_angular_speed: float = math.inf
+    joint_margin_rad: float = 0.2
+    joint_rate: float = 0.2
+    slack_penalty: float = 1e6
+
+    def __post_init__(self):
+        for name in ("margin_px", "joint_margin_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"constraints: {name} must be a non-negative finite number, got {value}")
+        for name in ("visibility_rate", "joint_rate"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0 < value <= 1):
+                raise ValueError(f"constraints: {name} must be in (0, 1], got {value}")
+        for name in ("max_linear_speed", "max_angular_speed", "slack_penalty"):
+            value = getattr(self, name)
+            if math.isnan(value) or not value > 0:
+                raise ValueError(f"constraints: {name} must be positive, got {value}")
+
+    def twist_limits(self) -> np.ndarray:
+        return np.array([self.max_linear_speed] * 3 + [self.max_angular_speed] * 3, dtype=float)
+
+
+def visibility_bounds(pixels_desired: np.ndarray, intrinsics: Intrinsics, margin_px: float) -> np.ndarray:
+    """(..., N, 4) bounds [u_lo, u_hi, v_lo, v_hi] in px: `margin_px` inside each border, or the goal's own
+    distance to that border where it is smaller (the goal then lies on its bound: every goal is feasible)."""
+    u, v = pixels_desired[..., 0], pixels_desired[..., 1]
+    W, H = float(intrinsics.width), float(intrinsics.height)
+    out = np.empty(pixels_desired.shape[:-1] + (4,))
+    out[..., 0] = np.minimum(margin_px, u)
+    out[..., 1] = W - np.minimum(margin_px, W - u)
+    out[..., 2] = np.minimum(margin_px, v)
+    out[..., 3] = H - np.minimum(margin_px, H - v)
+    return out
+
+
+def n_constraint_rows(n_points: int, n_joints: int = 0) -> int:
+    return ROWS_PER_POINT * n_points + TWIST_ROWS + ROWS_PER_JOINT * n_joints
+
+
+@njit
+def constraint_rows(pixels, seen, xy, Z, focal, bounds, period, rate, twist_max, P, q, q_lo, q_hi, qd_max,
+                    joint_rate, G, h, soft):
+    """Fills G (k, 6), h (k,), soft (k,) with the rows of the module docstring (h = inf: no row).
+
+    pixels (N, 2) measured, seen (N,) > 0 where measured, xy (N, 2) and Z (N,) the estimates the law uses,
+    focal (2,) = (fx, fy) of the estimated intrinsics, bounds (N, 4) from `visibility_bounds`; P (nq, 6) maps
+    V to q̇; q_lo, q_hi the limits with the margin already applied; nq = 0 on the free camera.
+    """
+    n = pixels.shape[0]
+    for r in range(G.shape[0]):
+        for c in range(6):
+            G[r, c] = 0.0
+        h[r] = math.inf
+        soft[r] = 0.0
+    fx, fy = focal[0], focal[1]
+    for i in range(n):
+        r = ROWS_PER_POINT * i
+        x, y, z = xy[i, 0], xy[i, 1], Z[i]
+        u, v = pixels[i, 0], pixels[i, 1]
+        if not (seen[i] > 0 and z > 0 and math.isfinite(x) and math.isfinite(y) and math.isfinite(u)
+                and math.isfinite(v) and math.isfinite(z)):
+            continue
+        iz = 1.0 / z
+        # h·du/dt = h·fx·[−1/Z, 0, x/Z, xy, −(1+x²), y] V; h·dv/dt = h·fy·[0, −1/Z, y/Z, 1+y², −xy, −x] V
+        su, sv = period * fx, period * fy
+        Lu = (-iz * su, 0.0, x * iz * su, x * y * su, -(1.0 + x * x) * su, y * su)
+        Lv = (0.0, -iz * sv, y * iz * sv, (1.0 + y * y) * sv, -(x * y) * sv, -x * sv)
+        for c in range(6):
+            G[r, c] = -Lu[c]
+            G[r + 1, c] = Lu[c]
+            G[r + 2, c] = -Lv[c]
+            G[r + 3, c] = Lv[c]
+        h[r] = rate * (u - bounds[i, 0])
+        h[r + 1] = rate * (bounds[i, 1] - u)
+        h[r + 2] = rate * (v - bounds[i, 2])
+        h[r + 3] = rate * (bounds[i, 3] - v)
+        for k in range(4):
+            soft[r + k] = 1.0
+    r0 = ROWS_PER_POINT * n
+    for c in range(6):
+        if math.isfinite(twist_max[c]):
+            G[r0 + 2 * c, c] = 1.0
+            G[r0 + 2 * c + 1, c] = -1.0
+            h[r0 + 2 * c] = twist_max[c]
+            h[r0 + 2 * c + 1] = twist_max[c]
+    r0 += TWIST_ROWS
+    for j in range(q.shape[0]):
+        r = r0 + ROWS_PER_JOINT * j
+        for c in range(6):
+            G[r, c] = period * P[j, c]
+            G[r + 1, c] = -period * P[j, c]
+            G[r + 2, c] = P[j, c]
+            G[r + 3, c] = -P[j, c]
+        h[r] = joint_rate * (q_hi[j] - q[j])
+        h[r + 1] = joint_rate * (q[j] - q_lo[j])
+        soft[r] = soft[r + 1] = 1.0 / JOINT_SLACK_RAD
+        if math.isfinite(qd_max[j]):
+            h[r + 2] = h[r + 3] = qd_max[j]
+
+
+@njit
+def objective_rows(e, J, w, gain, A, b):
+    """A = ΛJ and b = μΛe over the rows with a non-zero weight (the others may hold NaN); returns their count.
+    min ‖A V + b‖² is the weighted law's objective ‖Λ(J V + μ e)‖²."""
+    m = 0
+    for i in range(e.shape[0]):
+        wi = w[i]
+        if wi == 0:
+            continue
+        for c in range(6):
+            A[m, c] = wi * J[i, c]
+        b[m] = gain * wi * e[i]
+        m += 1
+    return m
+
+
+@njit
+def constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b):
+    """V = argmin ‖Λ(J V + μ e)‖² s.t. G V ≤ h (rows from `constraint_rows`); returns (status, relaxation,
+    active rows). status: core.qp's bits; V is NaN when it failed. A (m, 6), b (m,) are scratch."""
+    m = objective_rows(e, J, w, gain, A, b)
+    if m == 0:
+        for c in range(6):
+            V[c] = math.nan
+        return QP_FAILED, 0.0, 0
+    status, relaxation, _ = solve_least_squares_qp(A[:m], b[:m], G, h, soft, penalty, warm, V, lam)
+    active = 0
+    for j in range(warm.shape[0]):
+        active += warm[j]
+    return status, relaxation, active
+
+
+def is_relaxed(status: int) -> bool:
+    return bool(status & QP_RELAXED)

@@ -1,0 +1,441 @@
+"""A small dense QP solver for the constrained laws: min ½‖A V + b‖² subject to G V ≤ h, for a handful of
+variables (6: a camera twist), compiled by numba so that it runs inside the compiled control step.
+
+Method (docs/qp.md has the derivation):
+
+1. Householder QR of A (m x n, rank n): A = Q R. With y = R V the objective is ½‖y − y₀‖² + const,
+   y₀ = −(Qᵀb)[:n], and the constraints are C y ≤ h with C = G R⁻¹: a least-distance problem. Without
+   constraints V = R⁻¹y₀ is the least-squares solution itself (no normal equations).
+2. The least-distance problem by the dual active-set method of Goldfarb & Idnani (1983) with H = I: start from
+   the unconstrained minimum (or from the active set of the last solve, the warm start), add the most violated
+   constraint, step in the primal and the dual, drop an active constraint whose multiplier reaches 0, until no
+   constraint is violated. Each iterate is the optimum of the problem restricted to its active set, so the
+   method stops at the exact optimum after finitely many steps, or proves the constraints infeasible.
+3. Infeasibility: the rows the caller marks soft (`soft[j] > 0`) may be relaxed by one slack t ≥ 0 shared by
+   all of them, G_j V ≤ h_j + soft_j · t, at the cost ½ρ t² added to the objective (ρ = `penalty`). This second
+   problem is solved only when the first is infeasible, so a feasible problem is solved exactly; it is always
+   feasible when the hard rows (soft_j = 0) admit V = 0 (twist and joint-velocity bounds do). The status says
+   which of the two was solved, and the returned relaxation is t in the soft rows' units.
+
+If A has rank < n (a weight of 0 on too many rows), a ridge ε‖V‖², ε = 1e-9 · max|R_ii|², makes it positive
+definite; the status says so (QP_RIDGE bit).
+
+The functions work on preallocated arrays (no allocation per call beyond a few small work arrays) and return
+integer status codes so that compiled callers can use them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from drakevs.core.jit import njit
+
+QP_OPTIMAL = 0  # every constraint holds: the exact optimum
+QP_RELAXED = 1  # infeasible: the soft rows were relaxed by the slack (see `relaxation`)
+QP_FAILED = 2  # not finite input, hard rows infeasible, or the iteration cap: V is NaN
+QP_RIDGE = 4  # bit: A had rank < n and the ridge was added
+
+DEFAULT_PENALTY = 1e6
+_MAX_N = 8
+_DEPENDENT = 1e-11  # |z| below this times |c|: the new normal lies in the span of the active ones
+_FEAS_TOL = 1e-10  # relative violation counted as satisfied
+_RIDGE = 1e-9
+
+
+@njit
+def _qr_r(A, b, R, c):
+    """Householder QR of A (m, n), m ≥ n, without forming Q: R (n, n) upper triangular and c = (Qᵀb)[:n].
+    A and b are overwritten."""
+    m, n = A.shape
+    for k in range(n):
+        norm = 0.0
+        for i in range(k, m):
+            norm += A[i, k] * A[i, k]
+        norm = math.sqrt(norm)
+        if norm == 0.0:
+            continue
+        alpha = -norm if A[k, k] >= 0 else norm
+        # v = a_k − α e_k stored in A[k:, k]; H = I − 2vvᵀ/vᵀv
+        A[k, k] -= alpha
+        vv = 0.0
+        for i in range(k, m):
+            vv += A[i, k] * A[i, k]
+        if vv == 0.0:
+            A[k, k] = alpha
+            continue
+        for j in range(k + 1, n):
+            s = 0.0
+            for i in range(k, m):
+                s += A[i, k] * A[i, j]
+            s *= 2.0 / vv
+            for i in range(k, m):
+                A[i, j] -= s * A[i, k]
+        s = 0.0
+        for i in range(k, m):
+            s += A[i, k] * b[i]
+        s *= 2.0 / vv
+        for i in range(k, m):
+            b[i] -= s * A[i, k]
+        A[k, k] = alpha
+    for i in range(n):
+        c[i] = b[i]
+        for j in range(n):
+            R[i, j] = A[i, j] if j >= i else 0.0
+
+
+@njit
+def _orthonormalise(C, active, q, n, Q, Rr):
+    """Q (n, q) orthonormal and Rr (q, q) upper triangular with [c_a1ᵀ … c_aqᵀ] = Q Rr (Gram–Schmidt, twice).
+    Returns False if a column is dependent."""
+    for k in range(q):
+        j = active[k]
+        for i in range(n):
+            Q[i, k] = C[j, i]
+        for c in range(k):
+            Rr[c, k] = 0.0
+        for _ in range(2):
+            for c in range(k):
+                s = 0.0
+                for i in range(n):
+                    s += Q[i, c] * Q[i, k]
+                Rr[c, k] += s
+                for i in range(n):
+                    Q[i, k] -= s * Q[i, c]
+        norm = 0.0
+        cn = 0.0
+        for i in range(n):
+            norm += Q[i, k] * Q[i, k]
+            cn += C[j, i] * C[j, i]
+        norm = math.sqrt(norm)
+        if not norm > _DEPENDENT * math.sqrt(cn):
+            return False
+        Rr[k, k] = norm
+        for i in range(n):
+            Q[i, k] /= norm
+    return True
+
+
+@njit
+def _project(C, p, Q, Rr, q, n, z, r):
+    """z = (I − Q Qᵀ) c_pᵀ and r = Rr⁻¹ Qᵀ c_pᵀ (the coefficients of c_p on the active normals); returns ‖z‖²."""
+    for i in range(n):
+        z[i] = C[p, i]
+    s = np.zeros(_MAX_N)
+    for _ in range(2):
+        for k in range(q):
+            acc = 0.0
+            for i in range(n):
+                acc += Q[i, k] * z[i]
+            s[k] += acc
+            for i in range(n):
+                z[i] -= acc * Q[i, k]
+    for k in range(q - 1, -1, -1):
+        acc = s[k]
+        for c in range(k + 1, q):
+            acc -= Rr[k, c] * r[c]
+        r[k] = acc / Rr[k, k]
+    zz = 0.0
+    for i in range(n):
+        zz += z[i] * z[i]
+    return zz
+
+
+@njit
+def _violation(C, d, j, y, n):
+    v = -d[j]
+    scale = 1.0 + abs(d[j])
+    for i in range(n):
+        v += C[j, i] * y[i]
+        scale += abs(C[j, i] * y[i])
+    return v, scale
+
+
+@njit
+def least_distance(y0, C, d, n, warm, y, lam, max_iter):
+    """min ½‖y − y₀‖² s.t. C[:, :n] y ≤ d, by the dual active-set method (Goldfarb & Idnani with H = I).
+
+    warm (m,) int: 1 where a row was active at the last solve (the warm start), overwritten with this solve's
+    active set. y (n,) receives the solution, lam (m,) the multipliers (0 off the active set).
+    Returns (status, iterations): status 0 optimal, 1 infeasible, 2 iteration cap.
+    """
+    m = C.shape[0]
+    Q = np.zeros((_MAX_N, _MAX_N))
+    Rr = np.zeros((_MAX_N, _MAX_N))
+    z = np.zeros(_MAX_N)
+    r = np.zeros(_MAX_N)
+    active = np.zeros(_MAX_N, dtype=np.int64)
+    lam_a = np.zeros(_MAX_N)
+    for i in range(n):
+        y[i] = y0[i]
+    for j in range(m):
+        lam[j] = 0.0
+    # Warm start: the last active set's independent rows, as equalities; drop the most negative multiplier
+    # until all are ≥ 0. Then y is the optimum of the problem restricted to them (a dual-feasible start).
+    q = 0
+    for j in range(m):
+        if warm[j] and q < n:
+            active[q] = j
+            if _orthonormalise(C, active, q + 1, n, Q, Rr):
+                q += 1
+        warm[j] = 0
+    while q > 0:
+        _orthonormalise(C, active, q, n, Q, Rr)
+        # λ = (C_A C_Aᵀ)⁻¹ (C_A y₀ − d_A) = Rr⁻¹ Rr⁻ᵀ (…)
+        for k in range(q):
+            acc = -d[active[k]]
+            for i in range(n):
+                acc += C[active[k], i] * y0[i]
+            for c in range(k):
+                acc -= Rr[c, k] * z[c]
+            z[k] = acc / Rr[k, k]
+        for k in range(q - 1, -1, -1):
+            acc = z[k]
+            for c in range(k + 1, q):
+                acc -= Rr[k, c] * lam_a[c]
+            lam_a[k] = acc / Rr[k, k]
+        worst, k_worst = 0.0, -1
+        for k in range(q):
+            if lam_a[k] < worst:
+                worst, k_worst = lam_a[k], k
+        if k_worst < 0:
+            break
+        for k in range(k_worst, q - 1):
+            active[k] = active[k + 1]
+        q -= 1
+    if q > 0:
+        for i in range(n):
+            acc = y0[i]
+            for k in range(q):
+                acc -= C[active[k], i] * lam_a[k]
+            y[i] = acc
+
+    iterations = 0
+    status = 0
+    while True:
+        # The most violated constraint, by its distance.
+        p, worst = -1, 0.0
+        for j in range(m):
+            is_active = False
+            for k in range(q):
+                if active[k] == j:
+                    is_active = True
+            if is_active:
+                continue
+            v, scale = _violation(C, d, j, y, n)
+            if v > _FEAS_TOL * scale:
+                cn = 0.0
+                for i in range(n):
+                    cn += C[j, i] * C[j, i]
+                dist = v / math.sqrt(cn) if cn > 0 else math.inf
+                if dist > worst:
+                    p, worst = j, dist
+        if p < 0:
+            break
+        lam_p = 0.0
+        added = False
+        while not added:
+            iterations += 1
+            if iterations > max_iter:
+                status = 2
+                break
+            zz = _project(C, p, Q, Rr, q, n, z, r)
+            t1, k_block = math.inf, -1
+            for k in range(q):
+                if r[k] > 0:
+                    ratio = lam_a[k] / r[k]
+                    if ratio < t1:
+                        t1, k_block = ratio, k
+            cn = 0.0
+            for i in range(n):
+                cn += C[p, i] * C[p, i]
+            if not zz > (_DEPENDENT * _DEPENDENT) * cn:  # c_p in the span of the active normals
+                if k_block < 0:
+                    status = 1
+                    break
+                t = t1
+            else:
+                v, _ = _violation(C, d, p, y, n)
+                t2 = v / zz
+                t = min(t1, t2)
+                for i in range(n):
+                    y[i] -= t * z[i]
+                if t2 <= t1:
+                    for k in range(q):
+                        lam_a[k] -= t * r[k]
+                    active[q] = p
+                    lam_a[q] = lam_p + t
+                    q += 1
+                    _orthonormalise(C, active, q, n, Q, Rr)
+                    added = True
+                    continue
+            # Partial step: the blocking constraint's multiplier reaches 0 and it leaves the active set.
+            for k in range(q):
+                lam_a[k] -= t * r[k]
+            lam_p += t
+            for k in range(k_block, q - 1):
+                active[k] = active[k + 1]
+                lam_a[k] = lam_a[k + 1]
+            q -= 1
+            _orthonormalise(C, active, q, n, Q, Rr)
+        if status != 0:
+            break
+    for k in range(q):
+        warm[active[k]] = 1
+        lam[active[k]] = lam_a[k]
+    return status, iterations
+
+
+@njit
+def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam):
+    """min ½‖A V + b‖² s.t. G V ≤ h, relaxing the soft rows by one slack if that is infeasible (module doc).
+
+    A (m, n) with n ≤ 7, b (m,), G (k, n), h (k,), soft (k,) ≥ 0: row j may be relaxed by soft[j]·t.
+    warm (k,) int: the last active set in, this one out. V (n,) and lam (k,) (multipliers of ½‖AV+b‖²) out.
+    Returns (status, relaxation t, iterations). Rows with a non-finite h (e.g. inf: no bound) are skipped.
+    """
+    m, n = A.shape
+    k = G.shape[0]
+    status = QP_OPTIMAL
+    finite = True
+    for i in range(m):
+        finite = finite and math.isfinite(b[i])
+        for c in range(n):
+            finite = finite and math.isfinite(A[i, c])
+    for j in range(k):
+        for c in range(n):
+            finite = finite and math.isfinite(G[j, c])
+        finite = finite and not math.isnan(h[j])
+    if not finite or n > _MAX_N - 1 or m < 1:
+        for c in range(n):
+            V[c] = math.nan
+        for j in range(k):
+            lam[j] = 0.0
+            warm[j] = 0
+        return QP_FAILED, 0.0, 0
+    # QR of A (with a ridge row block if A has rank < n).
+    Aw = np.empty((m + n, n))
+    bw = np.zeros(m + n)
+    for i in range(m):
+        bw[i] = b[i]
+        for c in range(n):
+            Aw[i, c] = A[i, c]
+    for i in range(m, m + n):
+        for c in range(n):
+            Aw[i, c] = 0.0
+    R = np.zeros((n, n))
+    cvec = np.zeros(n)
+    _qr_r(Aw[:m], bw[:m], R, cvec)
+    lo, hi = math.inf, 0.0
+    for i in range(n):
+        lo, hi = min(lo, abs(R[i, i])), max(hi, abs(R[i, i]))
+    if not lo > 1e-7 * hi or m < n:
+        status |= QP_RIDGE
+        eps = math.sqrt(_RIDGE) * (hi if hi > 0 else 1.0)
+        for i in range(m):
+            bw[i] = b[i]
+            for c in range(n):
+                Aw[i, c] = A[i, c]
+        for i in range(n):
+            Aw[m + i, i] = eps
+        _qr_r(Aw, bw, R, cvec)
+    # C = G R⁻¹ (rows c_j with c_j R = g_j), for the rows with a finite bound; d = h.
+    rows = np.empty(k, dtype=np.int64)
+    kk = 0
+    for j in range(k):
+        if math.isfinite(h[j]):
+            rows[kk] = j
+            kk += 1
+    C = np.zeros((kk, n + 1))
+    d = np.empty(kk)
+    warm_rows = np.zeros(kk, dtype=np.int64)
+    for a in range(kk):
+        j = rows[a]
+        d[a] = h[j]
+        warm_rows[a] = warm[j]
+        for c in range(n):
+            acc = G[j, c]
+            for i in range(c):
+                acc -= C[a, i] * R[i, c]
+            C[a, c] = acc / R[c, c]
+    y0 = np.zeros(n + 1)
+    for i in range(n):
+        y0[i] = -cvec[i]
+    y = np.zeros(n + 1)
+    lam_rows = np.zeros(kk)
+    max_iter = 10 * (kk + n) + 20
+    st, iterations = least_distance(y0, C, d, n, warm_rows, y, lam_rows, max_iter)
+    relaxation = 0.0
+    if st == 1:
+        # The soft rows relaxed by the slack τ/√ρ: variables (y, τ), rows c_j y − (soft_j/√ρ) τ ≤ d_j.
+        inv_sqrt_rho = 1.0 / math.sqrt(penalty)
+        for a in range(kk):
+            C[a, n] = -soft[rows[a]] * inv_sqrt_rho
+            warm_rows[a] = 0
+        st, more = least_distance(y0, C, d, n + 1, warm_rows, y, lam_rows, max_iter)
+        iterations += more
+        relaxation = max(y[n] * inv_sqrt_rho, 0.0)
+        status |= QP_RELAXED
+        if st == 0 and relaxation == 0.0:  # infeasible only within the tolerances
+            status &= ~QP_RELAXED
+    if st != 0:
+        for c in range(n):
+            V[c] = math.nan
+        for j in range(k):
+            lam[j] = 0.0
+            warm[j] = 0
+        return (status & QP_RIDGE) | QP_FAILED, relaxation, iterations
+    for c in range(n - 1, -1, -1):  # V = R⁻¹ y
+        acc = y[c]
+        for i in range(c + 1, n):
+            acc -= R[c, i] * V[i]
+        V[c] = acc / R[c, c]
+    for j in range(k):
+        lam[j] = 0.0
+        warm[j] = 0
+    for a in range(kk):
+        lam[rows[a]] = lam_rows[a]
+        warm[rows[a]] = warm_rows[a]
+    return status, relaxation, iterations
+
+
+@dataclass
+class QPResult:
+    """The answer of `solve_qp`: V (n,), multipliers of ½‖AV+b‖² (k,), the status bits, the slack t (0 unless
+    relaxed), the active rows (k,) bool, and the active-set iterations."""
+
+    V: np.ndarray
+    multipliers: np.ndarray
+    status: int
+    relaxation: float
+    active: np.ndarray
+    iterations: int
+
+    @property
+    def relaxed(self) -> bool:
+        return bool(self.status & QP_RELAXED)
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.status & QP_FAILED)
+
+
+def solve_qp(A, b, G=None, h=None, soft=None, penalty: float = DEFAULT_PENALTY, warm=None) -> QPResult:
+    """min ½‖A V + b‖² s.t. G V ≤ h (numpy front end of `solve_least_squares_qp`).
+
+    soft: per-row slack weights (default: every row soft, weight 1); warm: the `active` of an earlier result.
+    """
+    A = np.ascontiguousarray(A, dtype=float)
+    n = A.shape[1]
+    G = np.zeros((0, n)) if G is None else np.ascontiguousarray(G, dtype=float).reshape(-1, n)
+    h = np.zeros(0) if h is None else np.ascontiguousarray(h, dtype=float).ravel()
+    k = G.shape[0]
+    soft = np.ones(k) if soft is None else np.ascontiguousarray(soft, dtype=float)
+    w = np.zeros(k, dtype=np.int64) if warm is None else np.asarray(warm, dtype=np.int64).copy()
+    V = np.empty(n)
+    lam = np.empty(k)
+    status, relaxation, iterations = solve_least_squares_qp(A, np.ascontiguousarray(b, dtype=float), G, h, soft,
+                                                            float(penalty), w, V, lam)
+    return QPResult(V=V, multipliers=lam, status=int(status), relaxation=float(relaxation),
+                    active=w.astype(bool), iterations=int(iterations))
