@@ -40,15 +40,17 @@ ROWS_PER_JOINT = 4
 class ConstraintParams:
     """Parameters of the constraints of `qp` and `hybrid-qp`, with the reason for each default.
 
-    margin_px: px. Every point stays this far inside each image border (or as far as its goal is, if less).
-    visibility_rate: γ in (0, 1] per control period (see the module docstring). 1: the one-step prediction.
+    margin_px: px. Every point stays this far inside each image border (or as far as its goal is, if less);
+        40 px: the safe area of the visibility weight (WeightParams.margin_u, margin_v).
+    visibility_rate: γ in (0, 1] per control period (see the module docstring). 1: the one-step prediction;
+        0.2 halves the median path excess of qp on 200 random tasks against 1 (examples/measurements/qp.md).
     max_linear_speed, max_angular_speed: m/s, rad/s bounds on each twist component; inf: none.
     joint_margin_rad: rad. Joint positions stay this far inside their limits (robot runs).
     joint_rate: γ of the joint-position rows.
     slack_penalty: ρ of the relaxation ½ρt² (core.qp), used only when the constraints are infeasible.
     """
 
-    margin_px: float = 20.0
+    margin_px: float = 40.0
     visibility_rate: float = 0.2
     max_linear_speed: float = math.inf
     max_angular_speed: float = math.inf
