@@ -24,12 +24,12 @@ import numpy as np
 from drakevs.config import RunConfig
 from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
 from drakevs.core.faults import measured_view, twist_adjoint
-from drakevs.core.features import INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows, theta_u_interaction
-from drakevs.core.law import WeightInputs, get_method, method_rows, row_weights, weighted_law
+from drakevs.core.law import Points, get_method
 from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
                                   pixel_errors)
-from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance, theta_u
+from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance
 from drakevs.core.stability import RANK_RCOND, measurement_gains, true_stack
+from drakevs.core.step import ControlStep, stack
 from drakevs.core.weights import distance_to_segment
 from drakevs.runner import (Result, RunLog, compute_run_metrics, finite_prefix, min_visible_points,
                             stability_metrics, stability_of)
@@ -129,11 +129,10 @@ class _BatchLoop:
         self.z0 = self.X[:, :3, 2].copy()
         self.ids = np.arange(B)  # task index of each working row
         self.gains = measurement_gains(self.n, self.intrinsics, self.intrinsics_estimate)
-        self.rows = _method_rows(self.method, self.n, config.reference_point)
-        self.n_rows = len(np.arange(RowLayout(self.n).size)[self.rows])
-        if config.interaction not in INTERACTION_CHOICES:
-            raise ValueError(f"unknown interaction matrix choice {config.interaction!r}; "
-                             f"expected one of {INTERACTION_CHOICES}")
+        self.step = ControlStep(self.method, self.xy_des, self.Z_des, intrinsics=self.intrinsics_estimate,
+                                params=config.weights, gain=config.gain, interaction=config.interaction,
+                                reference_point=config.reference_point, segment_start=self.segment_start,
+                                length_scale=self.scale)
         f = config.faults
         self.faults = f
         self.seeds = f.seed if seeds is None else np.asarray(seeds)
@@ -153,73 +152,30 @@ class _BatchLoop:
         return pixels, Z, measured, visibility
 
     def _step_quantities(self, pixels, Z, measured, visibility):
-        """Everything the diagram computes at one control instant, for the working rows."""
+        """Everything the diagram computes at one control instant, for the working rows: the compiled step."""
         cfg = self.config
         xy = normalize(measured, self.intrinsics_estimate)
         Z_hat = cfg.estimation.depth_scale * Z
         X_CdesC = self.X_CdesW @ self.X
-        visible = visibility > 0.0
-        inputs = WeightInputs(pixels=measured, visible=visible, camera_position=X_CdesC[:, :3, 3],
-                              segment_start=self.segment_start, visibility=visibility)
-        w, lam1, lam2 = row_weights(self.method, inputs, self.intrinsics_estimate, cfg.weights,
-                                    cfg.reference_point, self.scale)
-        rows = self.rows  # the others have weight 0 by construction: the law need not see them
-        w_rows = w[:, rows]
-        e, J = self._method_stack(xy, Z_hat, X_CdesC)
-        V = _law(e, J, w_rows, cfg.gain)
-        error_norm = np.sqrt(np.sum(np.where(w_rows != 0, e * e, 0.0), axis=-1))
-        lambdas = np.empty(w.shape[:1] + (2,))
-        lambdas[:, 0], lambdas[:, 1] = lam1, lam2
-        return dict(pixels=pixels, Z_hat=Z_hat, visible=visible, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
-                    lambdas=lambdas, error_norm=error_norm, e=e, J=J, w_rows=w_rows)
-
-    def _method_stack(self, xy, Z, X_CdesC):
-        """feature_stack's e and J restricted to the rows `self.rows` (same row functions, same order): building
-        all 3N+6 rows and dropping the unused ones cost a third of a step."""
-        interaction = self.config.interaction
-        m = self.method
-        B = xy.shape[0]
-        e = np.empty((B, self.n_rows))
-        J = np.empty((B, self.n_rows, 6))  # every point and log-depth row is written whole; pose rows zeroed below
-        k = self.config.reference_point
-        i = 0
-        if m.points != "none":
-            sel = slice(None) if m.points == "all" else slice(k, k + 1)
-            pts, Zs, pts_des, Zs_des = xy[:, sel], Z[:, sel], self.xy_des[:, sel], self.Z_des[:, sel]
-            i = 2 * pts.shape[1]
-            np.subtract(pts, pts_des, out=e[:, :i].reshape(pts.shape))
-            _mixed_rows(point_rows, interaction, pts, Zs, pts_des, Zs_des, J[:, :i])
-        if m.log_depth:
-            ratio = Z[:, k] / self.Z_des[:, k]
-            e[:, i] = np.log(np.where(ratio > 0, ratio, np.nan))  # NaN, not a warning, behind the camera
-            _mixed_rows(log_depth_rows, interaction, xy[:, k:k + 1], Z[:, k:k + 1], self.xy_des[:, k:k + 1],
-                        self.Z_des[:, k:k + 1], J[:, i:i + 1])
-            i += 1
-        R = X_CdesC[:, :3, :3]
-        pose = m.pose_weight != "joint_margin"  # as _method_rows
-        J[:, i:] = 0.0
-        if m.translation and pose:
-            e[:, i:i + 3] = X_CdesC[:, :3, 3]
-            J[:, i:i + 3, 0:3] = (R if interaction == "current" else _EYE3 if interaction == "desired"
-                                  else 0.5 * (R + _EYE3))
-            i += 3
-        if m.rotation and pose:
-            tu = theta_u(R)
-            e[:, i:i + 3] = tu
-            J[:, i:i + 3, 3:6] = (theta_u_interaction(tu) if interaction == "current" else _EYE3
-                                  if interaction == "desired" else 0.5 * (theta_u_interaction(tu) + _EYE3))
-        return e, J
+        w, lambdas = self.step.weights(measured, visibility, np.ascontiguousarray(X_CdesC[:, :3, 3]))
+        V, error_norm, _ = self.step.law(xy, Z_hat, X_CdesC, w)
+        return dict(pixels=pixels, Z_hat=Z_hat, visible=visibility > 0.0, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
+                    lambdas=lambdas, error_norm=error_norm)
 
     def _stability(self, q, keep=slice(None)):
         """L = ½‖Λê‖² and the smallest eigenvalue of sym(Ĵ_h⁺ J_h) at this step (core.stability's maths)."""
-        w = q["w_rows"]  # the method's rows: the others have weight 0 and drop out
+        w = q["w"]
         active = (w != 0) & np.isfinite(w)
         w = np.where(active, w, 0.0)
-        e_hat = np.where(active, q["e"], 0.0)
-        _, J_true = true_stack(self.X[keep], self.points_W[keep], self.X_WCdes[keep],
-                                self.intrinsics)
-        J_true = J_true[:, self.rows] * self.gains[self.rows, None]
-        Jh_hat = np.where(active[..., None], q["J"], 0.0) * w[..., None]
+        scale = self.scale[keep]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e_hat, J_hat = stack(q["xy"], q["Z_hat"], self.xy_des[keep], self.Z_des[keep], q["X_CdesC"],
+                                 self.config.interaction, scale)
+            _, J_true = true_stack(self.X[keep], self.points_W[keep], self.X_WCdes[keep], self.intrinsics,
+                                   scale)
+        e_hat = np.where(active, e_hat, 0.0)
+        J_true = J_true * self.gains[:, None]
+        Jh_hat = np.where(active[..., None], J_hat, 0.0) * w[..., None]
         Jh_true = np.where(active[..., None], J_true, 0.0) * w[..., None]
         P6 = np.linalg.pinv(Jh_hat, rcond=RANK_RCOND) @ Jh_true
         min_eig = np.linalg.eigvalsh(0.5 * (P6 + np.swapaxes(P6, -1, -2)))[:, 0]
@@ -252,7 +208,7 @@ class _BatchLoop:
             seen = view[3] > 0.0
             n_visible = np.count_nonzero(seen, axis=-1)
             lost = n_visible < self.needed
-            if self.method.points == "reference":
+            if self.method.points == Points.REFERENCE:
                 lost |= ~seen[:, reference]
             if np.any(lost):
                 for j in np.flatnonzero(lost):
@@ -306,6 +262,7 @@ class _BatchLoop:
     def _compact(self, keep: np.ndarray) -> None:
         for name in ("X", "points_W", "X_WCdes", "X_CdesW", "segment_start", "scale", "xy_des", "Z_des", "ids"):
             setattr(self, name, getattr(self, name)[keep])
+        self.step.select(keep)
         if self.V_hist is not None:
             self.V_hist = self.V_hist[keep]
         if np.ndim(self.seeds):
@@ -346,7 +303,8 @@ class _BatchLoop:
                 L, min_eig = self._stability(q)
             else:
                 ids = ids[finite]
-                L, min_eig = self._stability({key: q[key][finite] for key in ("w_rows", "e", "J")}, finite)
+                L, min_eig = self._stability({key: q[key][finite] for key in ("w", "xy", "Z_hat", "X_CdesC")},
+                                             finite)
             later = acc.stability_steps[ids] > 0
             acc.lyapunov_decreases[ids] += later & (L < acc.last_L[ids])
             acc.last_L[ids] = L
@@ -411,44 +369,3 @@ def _to_run_log(L: dict, n: int, applied: bool) -> RunLog:
                   features=np.array(L["features"]).reshape(-1, n, 2), depth_estimates=np.array(L["depths"]),
                   visible=np.array(L["visible"]), row_weights=np.array(L["w"]),
                   X_CdesC_estimate=np.array(L["X_CdesC"]))
-
-
-def _law(e: np.ndarray, J: np.ndarray, w: np.ndarray, gain: float) -> np.ndarray:
-    """core.weighted_law over the batch, task by task where fewer than 6 rows are active.
-
-    weighted_law solves the whole batch at once and, if one matrix is exactly singular (LinAlgError), falls back
-    to the pseudo-inverse for every task, which differs from a single-task solve in the last bits. A structurally
-    singular ΛJ needs fewer than 6 active rows, so those tasks go alone, as they would in the diagram.
-    """
-    few = np.count_nonzero(w, axis=-1) < 6
-    if not np.any(few):
-        return weighted_law(e, J, w, gain)
-    V = np.empty(w.shape[:-1] + (6,))
-    ok = ~few
-    if np.any(ok):
-        V[ok] = weighted_law(e[ok], J[ok], w[ok], gain)
-    for j in np.flatnonzero(few):
-        V[j] = weighted_law(e[j], J[j], w[j], gain)
-    return V
-
-
-_EYE3 = np.eye(3)
-
-
-def _mixed_rows(rows_of, interaction, xy, Z, xy_des, Z_des, out):
-    """Interaction rows at the current, the desired, or the mean of both (as feature_stack evaluates them)."""
-    if interaction == "current":
-        rows_of(xy, Z, out=out)
-    elif interaction == "desired":
-        rows_of(xy_des, Z_des, out=out)
-    else:
-        out[...] = 0.5 * (rows_of(xy, Z) + rows_of(xy_des, Z_des))
-
-
-def _method_rows(method, n: int, reference_point: int):
-    """core.law.method_rows (as core.step.StepLaw selects them) as a slice when contiguous (a view, no copy), else
-    an index array; λ2 = 0 on the free camera, so hybrid-ibvs's pose rows drop out."""
-    rows = method_rows(method, n, reference_point, pose=method.pose_weight != "joint_margin")
-    if rows == list(range(rows[0], rows[-1] + 1)):
-        return slice(rows[0], rows[-1] + 1)
-    return np.array(rows)

@@ -12,7 +12,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from drakevs.config import RunConfig
-from drakevs.core.law import get_method
+from drakevs.core.law import Points, PointWeight, get_method
 from drakevs.core.metrics import Trajectory, compute_metrics
 from drakevs.core.se3 import theta_u
 from drakevs.loop import ClosedLoop, build_closed_loop
@@ -120,8 +120,8 @@ def min_visible_points(config: RunConfig) -> int:
     """How many visible points the method needs to go on (issue 8): 4 for image-point laws and for PnP."""
     method = get_method(config.method)
     needed = 0
-    if method.points == "all" and method.point_weight == "one" and not (method.translation and
-                                                                      config.robot != "free"):
+    if method.points == Points.ALL and method.point_weight == PointWeight.ONE and not (
+            method.translation and config.robot != "free"):
         needed = MIN_IMAGE_POINTS
     if config.pose == "pnp":
         needed = MIN_IMAGE_POINTS
@@ -161,7 +161,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
             return True
         visible = [v > 0.0 for v in visible_port.Eval(visible_context).tolist()]  # fading: still seen
         seen = sum(visible)
-        if seen < needed or (method.points == "reference" and not visible[reference]):
+        if seen < needed or (method.points == Points.REFERENCE and not visible[reference]):
             stop.update(status="features_lost",
                         message=f"{seen} points visible at t = {root_context.get_time():.2f} s")
             return True

@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from drakevs.core.camera import Intrinsics, normalize, points_in_camera, project
-from drakevs.core.features import RowLayout, feature_stack, theta_u_interaction
+from drakevs.core.features import RowLayout, theta_u_interaction
+from drakevs.core.step import stack as feature_stack
 from drakevs.core.se3 import exp_twist, inverse, rotation_from_theta_u, theta_u
 from drakevs.scenarios import seed_task
 

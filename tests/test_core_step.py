@@ -1,156 +1,153 @@
-"""The per-step specialisation (core.step) gives the batched reference functions' numbers for every method."""
+"""The compiled control step (core.step) equals the textbook oracle (tests/reference.py) at random states: every
+method and interaction, scales 0.2, 1 and 3, near θ = π, rank-deficient stacks, lost points; B > 1 equals B = 1."""
 import numpy as np
 import pytest
 
+import reference
 from drakevs.core.camera import normalize
-from drakevs.core.features import INTERACTION_CHOICES, feature_stack
-from drakevs.core.law import METHODS, WeightInputs, row_weights, weighted_law
+from drakevs.core.features import INTERACTION_CHOICES
+from drakevs.core.law import METHODS
 from drakevs.core.se3 import exp_twist, inverse
-from drakevs.core.step import StepLaw, StepWeights
+from drakevs.core.step import NOT_FINITE, PSEUDO_INVERSE, SOLVED, ControlStep, stack
 from drakevs.core.weights import WeightParams
 from drakevs.scenarios import seed_task
 
-Q_LO, Q_HI = -np.ones(7) * 2.9, np.ones(7) * 2.9
+Q_LIMITS = (-np.ones(7) * 2.9, np.ones(7) * 2.9)
+PARAMS = WeightParams()
 
 
-def states(task, count=12, seed=0):
-    """Camera poses around the task's start, some with points near or past the border, one with a point lost."""
+def states(task, count=10, seed=0):
+    """Camera poses around the task's start, some with points near or past the border, some with a point lost."""
     rng = np.random.default_rng(seed)
     for k in range(count):
-        X = task.X_WC_initial @ exp_twist(rng.normal(scale=[0.3, 0.3, 0.2, 0.15, 0.15, 0.4]))
+        X = task.X_WC_initial @ exp_twist(rng.normal(scale=[0.3, 0.3, 0.2, 0.15, 0.15, 0.4])
+                                          * np.r_[[task.scale] * 3, [1.0] * 3])
         pixels, Z = task.view(X)
         visibility = np.clip(rng.uniform(0.5, 3.0, task.n_points), 0.0, 1.0)
         if k % 4 == 3:
             visibility[k % task.n_points] = 0.0
             pixels[k % task.n_points] = np.nan  # lost: NaN like an undetected marker
-        yield X, pixels, Z, visibility, rng.uniform(-2.5, 2.5, 7)
+        yield X, pixels, Z * rng.uniform(0.7, 1.4), visibility, rng.uniform(-2.5, 2.5, 7)
 
 
-@pytest.mark.parametrize("method_name", list(METHODS))
-@pytest.mark.parametrize("scale", [1.0, 0.2])
-def test_step_weights_equal_row_weights(method_name, scale):
-    task = seed_task("seed2").scaled(scale)
-    method, params = METHODS[method_name], WeightParams()
-    start = task.X_CdesC_initial[:3, 3]
-    for robot in (False, True):
-        step = StepWeights(method, task.n_points, task.intrinsics, params, start, path_scale=scale,
-                           joint_limits=(Q_LO, Q_HI) if robot else None)
-        for X, pixels, _, visibility, q in states(task):
-            p = (inverse(task.X_WC_desired) @ X)[:3, 3]
-            inputs = WeightInputs(pixels, visibility > 0, p, start, joint_positions=q if robot else None,
-                                  joint_lower=Q_LO, joint_upper=Q_HI, visibility=visibility)
-            w_ref, l1_ref, l2_ref = row_weights(method, inputs, task.intrinsics, params, path_scale=scale)
-            w, l1, l2 = step(pixels, visibility, p, q if robot else None)
-            np.testing.assert_allclose(w, w_ref, rtol=1e-13, atol=1e-300)
-            assert l1 == pytest.approx(float(l1_ref), rel=1e-13, abs=1e-300)
-            assert l2 == pytest.approx(float(l2_ref), rel=1e-13, abs=1e-300)
+def make_step(task, method, interaction="current", robot=False):
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    return ControlStep(method, normalize(pix_d, task.intrinsics)[None], Z_d[None], intrinsics=task.intrinsics,
+                       params=PARAMS, gain=0.5, interaction=interaction,
+                       segment_start=task.X_CdesC_initial[None, :3, 3], length_scale=task.scale,
+                       joint_limits=Q_LIMITS if robot else None)
 
 
-@pytest.mark.parametrize("method_name", list(METHODS))
+def oracle(task, method, interaction, X, pixels, Z, visibility, q=None):
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    X_CdesC = inverse(task.X_WC_desired) @ X
+    e, J = reference.stack(normalize(pixels, task.intrinsics), Z, normalize(pix_d, task.intrinsics), Z_d, X_CdesC,
+                           task.scale, interaction)
+    w = reference.weights(method, pixels, visibility, X_CdesC[:3, 3], task.X_CdesC_initial[:3, 3], task.scale,
+                          PARAMS, task.intrinsics.width, task.intrinsics.height, q, Q_LIMITS if q is not None else None)
+    return w, e, J, reference.law(e, J, w, 0.5)
+
+
+def run_step(step, task, X, pixels, Z, visibility, q=None):
+    X_CdesC = inverse(task.X_WC_desired) @ X
+    w, lambdas = step.weights(pixels[None], visibility[None], X_CdesC[None, :3, 3], None if q is None else q[None])
+    V, error_norm, status = step.law(normalize(pixels, task.intrinsics)[None], Z[None], X_CdesC[None], w)
+    return w[0], lambdas[0], V[0], error_norm[0], status[0]
+
+
+@pytest.mark.parametrize("method", list(METHODS))
 @pytest.mark.parametrize("interaction", INTERACTION_CHOICES)
-def test_step_law_equals_feature_stack_and_weighted_law(method_name, interaction):
-    scale = 0.2 if method_name in ("hybrid", "kc2011") else 1.0
+@pytest.mark.parametrize("scale", [0.2, 1.0, 3.0])
+def test_step_equals_the_textbook_oracle(method, interaction, scale):
     task = seed_task("seed2").scaled(scale)
-    method, params, intr = METHODS[method_name], WeightParams(), task.intrinsics
-    pix_d, Z_d = task.view(task.X_WC_desired)
-    xy_d = normalize(pix_d, intr)
-    start = task.X_CdesC_initial[:3, 3]
-    law = StepLaw(method, xy_d, Z_d, 0.5, interaction, length_scale=scale)
-    weights = StepWeights(method, task.n_points, intr, params, start, path_scale=scale)
-    for X, pixels, Z, visibility, _ in states(task, seed=1):
-        X_CdesC = inverse(task.X_WC_desired) @ X
-        xy = normalize(pixels, intr)
-        w, _, _ = weights(pixels, visibility, X_CdesC[:3, 3])
-        e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC, interaction, length_scale=scale)
-        V_ref = weighted_law(e, J, w, 0.5)
-        V, error_norm = law(xy, Z, X_CdesC, w)
-        np.testing.assert_allclose(V, V_ref, rtol=1e-10, atol=1e-12)
-        used = w != 0
-        assert error_norm == pytest.approx(float(np.linalg.norm(e[used])), rel=1e-12)
+    for robot in (False, True):
+        step = make_step(task, method, interaction, robot)
+        for X, pixels, Z, visibility, q in states(task, seed=int(10 * scale)):
+            q = q if robot else None
+            w_ref, e, _, V_ref = oracle(task, method, interaction, X, pixels, Z, visibility, q)
+            w, lambdas, V, error_norm, status = run_step(step, task, X, pixels, Z, visibility, q)
+            np.testing.assert_allclose(w, w_ref, rtol=1e-12, atol=1e-15)  # λ2 = 1 − λ1 near λ1 = 1
+            np.testing.assert_allclose(V, V_ref, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(V_ref).max()))
+            assert status == SOLVED
+            assert error_norm == pytest.approx(np.linalg.norm(e[w_ref != 0]), rel=1e-12)
+            if method == "hybrid":  # λ1 = the point rows' weight over their visibility; λ1 + λ2 = 1
+                i = int(np.argmax(visibility))
+                assert lambdas[0] == pytest.approx(w_ref[2 * i] / visibility[i], rel=1e-12)
+                assert lambdas.sum() == pytest.approx(1.0, abs=1e-15)
 
 
-def test_step_law_gives_nan_when_a_used_row_is_not_finite():
+@pytest.mark.parametrize("method", ["pbvs", "2.5d", "hybrid", "kc2011"])
+@pytest.mark.parametrize("angle", [3.0, 3.13, np.pi - 1e-7, np.pi])
+def test_step_equals_the_oracle_near_a_half_turn(method, angle):
     task = seed_task("seed2")
-    pix_d, Z_d = task.view(task.X_WC_desired)
-    law = StepLaw(METHODS["ibvs"], normalize(pix_d, task.intrinsics), Z_d, 0.5)
-    pixels, Z = task.view(task.X_WC_initial)
-    xy = normalize(pixels, task.intrinsics)
-    xy[0, 0] = np.nan
-    w = np.zeros(3 * task.n_points + 6)
-    w[: 2 * task.n_points] = 1.0
-    V, _ = law(xy, Z, inverse(task.X_WC_desired) @ task.X_WC_initial, w)
-    assert np.all(np.isnan(V))
-
-
-@pytest.mark.parametrize("method_name", ["pbvs", "2.5d", "hybrid"])
-@pytest.mark.parametrize("angle", [3.0, 3.13, np.pi])
-def test_step_law_near_a_half_turn(method_name, angle):
-    """θu's branch near π (axis from the symmetric part of R) is the one se3.theta_u takes."""
-    task = seed_task("seed2")
-    method, intr = METHODS[method_name], task.intrinsics
-    pix_d, Z_d = task.view(task.X_WC_desired)
-    xy_d = normalize(pix_d, intr)
     axis = np.array([0.3, -0.5, 0.8]) / np.linalg.norm([0.3, -0.5, 0.8])
     X_CdesC = exp_twist(np.concatenate([[0.05, -0.02, 0.1], angle * axis]))
-    # The law does not need the points to agree with the pose: features near the goal keep ΛJ well conditioned.
-    xy, Z = xy_d + 0.01 * np.cos(np.arange(xy_d.size)).reshape(xy_d.shape), Z_d * 1.1
-    w = np.ones(3 * task.n_points + 6)
-    e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC)
-    used = np.zeros_like(w, dtype=bool)
-    used[StepLaw(method, xy_d, Z_d, 0.5).rows] = True
-    law = StepLaw(method, xy_d, Z_d, 0.5)
-    V, error_norm = law(xy, Z, X_CdesC, np.where(used, w, 0.0))
-    np.testing.assert_allclose(V, weighted_law(e, J, np.where(used, w, 0.0), 0.5), rtol=1e-10, atol=1e-12)
-    assert error_norm == pytest.approx(float(np.linalg.norm(e[used])), rel=1e-12)
+    X = task.X_WC_desired @ X_CdesC
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    # The law does not need the points to agree with the pose: points near the goal keep ΛJ well conditioned.
+    pixels = pix_d + 10 * np.cos(np.arange(pix_d.size)).reshape(pix_d.shape)
+    Z = Z_d * 1.1
+    _, e, _, V_ref = oracle(task, method, "current", X, pixels, Z, np.ones(task.n_points))
+    _, _, V, _, status = run_step(make_step(task, method), task, X, pixels, Z, np.ones(task.n_points))
+    assert status == SOLVED
+    np.testing.assert_allclose(V, V_ref, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(np.linalg.norm(e[-3:]), angle, rtol=1e-12)
 
 
 @pytest.mark.parametrize("interaction", INTERACTION_CHOICES)
-def test_step_law_takes_the_pseudo_inverse_when_rank_is_short(interaction):
-    """Two points seen (4 rows, rank 4 < 6): the normal equations are singular, the law is (ΛJ)⁺ Λe."""
+def test_step_takes_the_pseudo_inverse_when_the_stack_is_rank_deficient(interaction):
+    """IBVS with two points seen (4 rows, rank 4 < 6): the normal equations are singular, V = −μ (ΛJ)⁺ Λe."""
     task = seed_task("seed1")
-    method, intr = METHODS["ibvs"], task.intrinsics
-    pix_d, Z_d = task.view(task.X_WC_desired)
-    xy_d = normalize(pix_d, intr)
-    pixels, Z = task.view(task.X_WC_initial)
-    xy = normalize(pixels, intr)
-    X_CdesC = inverse(task.X_WC_desired) @ task.X_WC_initial
-    w = np.zeros(3 * task.n_points + 6)
-    w[:4] = [1.0, 1.0, 0.5, 0.5]
-    xy[3:] = np.nan  # the unseen points may be NaN
-    e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC, interaction)
-    V, error_norm = StepLaw(method, xy_d, Z_d, 0.5, interaction)(xy, Z, X_CdesC, w)
-    rows = w != 0
-    V_ref = -0.5 * np.linalg.pinv(J[rows] * w[rows, None]) @ (e[rows] * w[rows])
+    X = task.X_WC_initial
+    pixels, Z = task.view(X)
+    visibility = np.array([1.0, 0.5, 0, 0, 0, 0])
+    pixels[2:] = np.nan  # the unseen points may be NaN
+    _, _, _, V_ref = oracle(task, "ibvs", interaction, X, pixels, Z, visibility)
+    _, _, V, _, status = run_step(make_step(task, "ibvs", interaction), task, X, pixels, Z, visibility)
+    assert status == PSEUDO_INVERSE
     np.testing.assert_allclose(V, V_ref, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(V, weighted_law(e, J, w, 0.5), rtol=1e-10, atol=1e-12)
-    assert error_norm == pytest.approx(float(np.linalg.norm(e[rows])), rel=1e-12)
 
 
-def test_kernels_give_the_same_numbers_as_plain_python(monkeypatch):
-    """numba compiles the same source that runs without it (core.jit): both give the same numbers."""
-    import drakevs.core.step as step
+def test_step_gives_nan_when_a_row_in_use_is_not_finite():
+    task = seed_task("seed2")
+    X = task.X_WC_initial
+    pixels, Z = task.view(X)
+    Z[0] = np.nan  # a corrupted depth of a point in use
+    w, _, V, _, status = run_step(make_step(task, "ibvs"), task, X, pixels, Z, np.ones(task.n_points))
+    assert status == NOT_FINITE and np.all(np.isnan(V)) and w[0] == 1.0
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_a_batch_gives_each_task_what_it_gets_alone(method):
+    """B tasks of other scales and goals at once: each row equals the task's B = 1 step, bit for bit."""
+    tasks = [seed_task("seed2").scaled(s) for s in (0.2, 1.0, 3.0)] + [seed_task("seed1")]
+    singles, inputs = [], []
+    for i, task in enumerate(tasks):
+        X, pixels, Z, visibility, _ = list(states(task, count=4, seed=i))[i]
+        singles.append(run_step(make_step(task, method, "mean"), task, X, pixels, Z, visibility))
+        X_CdesC = inverse(task.X_WC_desired) @ X
+        inputs.append((pixels, visibility, X_CdesC, normalize(pixels, task.intrinsics), Z))
+    goals = [t.view(t.X_WC_desired) for t in tasks]
+    step = ControlStep(method, np.stack([normalize(p, t.intrinsics) for (p, _), t in zip(goals, tasks)]),
+                       np.stack([Z for _, Z in goals]), intrinsics=tasks[0].intrinsics, params=PARAMS,
+                       interaction="mean", segment_start=np.stack([t.X_CdesC_initial[:3, 3] for t in tasks]),
+                       length_scale=np.array([t.scale for t in tasks]))
+    pixels, visibility, X_CdesC, xy, Z = (np.stack(a) for a in zip(*inputs))
+    w, lambdas = step.weights(pixels, visibility, np.ascontiguousarray(X_CdesC[:, :3, 3]))
+    V, error_norm, status = step.law(xy, Z, X_CdesC, w)
+    for b, single in enumerate(singles):
+        for got, want in zip((w[b], lambdas[b], V[b], error_norm[b], status[b]), single):
+            np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("interaction", INTERACTION_CHOICES)
+def test_full_stack_equals_the_oracle(interaction):
     task = seed_task("seed2").scaled(0.2)
-    intr, params = task.intrinsics, WeightParams()
     pix_d, Z_d = task.view(task.X_WC_desired)
-    xy_d = normalize(pix_d, intr)
-    start = task.X_CdesC_initial[:3, 3]
-    results = {}
-    for compiled in (True, False):
-        if not compiled:
-            for name in ("_weights_kernel", "_law_kernel"):
-                kernel = getattr(step, name)
-                monkeypatch.setattr(step, name, getattr(kernel, "py_func", kernel))
-        out = []
-        for method_name in METHODS:
-            method = METHODS[method_name]
-            weights = step.StepWeights(method, task.n_points, intr, params, start, path_scale=0.2,
-                                       joint_limits=(Q_LO, Q_HI))
-            law = step.StepLaw(method, xy_d, Z_d, 0.5, "mean", length_scale=0.2)
-            for X, pixels, Z, visibility, q in states(task, count=4, seed=2):
-                X_CdesC = inverse(task.X_WC_desired) @ X
-                w, lam1, lam2 = weights(pixels, visibility, X_CdesC[:3, 3], q)
-                out.append((w, lam1, lam2, *law(normalize(pixels, intr), Z, X_CdesC, w)))
-        results[compiled] = out
-    for a, b in zip(results[True], results[False]):
-        for x, y in zip(a, b):
-            np.testing.assert_allclose(x, y, rtol=1e-14, atol=1e-300)
+    for X, pixels, Z, _, _ in states(task, count=3):
+        args = (normalize(pixels, task.intrinsics), Z, normalize(pix_d, task.intrinsics), Z_d)
+        X_CdesC = inverse(task.X_WC_desired) @ X
+        e, J = stack(*args, X_CdesC, interaction, task.scale)
+        e_ref, J_ref = reference.stack(*args, X_CdesC, task.scale, interaction)
+        np.testing.assert_allclose(e, e_ref, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(J, J_ref, rtol=1e-12, atol=1e-12)

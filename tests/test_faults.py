@@ -8,7 +8,7 @@ from drakevs.config import Faults, RunConfig
 from drakevs.core.camera import Intrinsics
 from drakevs.core.faults import FADE_BAND_PX, border_fade, measured_view, pixel_noise, twist_adjoint
 from drakevs.core.features import RowLayout
-from drakevs.core.law import WeightInputs, get_method, row_weights
+from drakevs.core.step import ControlStep
 from drakevs.core.se3 import exp_twist, pose_from_row
 from drakevs.core.weights import WeightParams
 from drakevs.runner import run
@@ -171,10 +171,9 @@ def test_ibvs_weight_of_a_leaving_point_falls_continuously():
         pixels[0, 0] = u
         visible = np.ones(n)
         _, vis = measured_view(pixels, visible, intr, 0.0, 0, 0, 0.0)
-        inputs = WeightInputs(pixels=pixels, visible=vis > 0, visibility=vis, camera_position=np.zeros(3),
-                              segment_start=np.ones(3))
-        w, _, _ = row_weights(get_method("ibvs"), inputs, intr, params)
-        weights.append(w[0])
+        step = ControlStep("ibvs", np.zeros((1, n, 2)), np.ones((1, n)), intrinsics=intr, params=params)
+        w, _ = step.weights(pixels[None], vis[None], np.zeros((1, 3)))
+        weights.append(w[0, 0])
     weights = np.array(weights)
     assert weights[0] == 1.0 and weights[-1] == 0.0
     assert np.max(np.abs(np.diff(weights))) < 0.05

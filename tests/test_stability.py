@@ -3,7 +3,8 @@ import numpy as np
 import pytest
 
 from drakevs.core.camera import Intrinsics, points_in_camera
-from drakevs.core.features import RowLayout, feature_stack, theta_u_interaction
+from drakevs.core.features import RowLayout, theta_u_interaction
+from drakevs.core.step import stack as feature_stack
 from drakevs.core.se3 import exp_twist, rot_z
 from drakevs.core.stability import (analyse_stacks, analyse_trajectory, closed_loop_matrices, measurement_gains,
                                     true_stack)

@@ -50,73 +50,108 @@ def points_in_camera(X_WC: np.ndarray, p_WP: np.ndarray) -> np.ndarray:
 
 
 def project(p_CP: np.ndarray, intrinsics: Intrinsics):
-    """Pixels (..., N, 2) and depths Z (..., N) of points in the camera frame.
-
-    Points at or behind the camera plane get NaN pixels (their projection is meaningless).
-    """
-    Z = p_CP[..., 2]
-    Z_front = np.where(Z > 0, Z, np.nan)  # NaN propagates quietly, no warning
-    return p_CP[..., :2] / Z_front[..., None] * intrinsics.focal + intrinsics.center, Z
-
-
-def view(X_WC: np.ndarray, p_WP: np.ndarray, intrinsics: Intrinsics):
-    """project(points_in_camera(X_WC, p_WP)): pixels (..., N, 2) and depths (..., N) of points given in W."""
-    if X_WC.ndim == 2 and p_WP.ndim == 2:  # one camera, every control step
-        pixels, Z = np.empty((len(p_WP), 2)), np.empty(len(p_WP))
-        _view_into(X_WC, p_WP, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, pixels, Z)
-        return pixels, Z
-    return project(points_in_camera(X_WC, p_WP), intrinsics)
+    """Pixels (..., N, 2) and depths Z (..., N) of points in the camera frame (project_into for each)."""
+    p = np.asarray(p_CP, dtype=float)
+    flat = np.ascontiguousarray(p.reshape(-1, 3))
+    pixels, Z = np.empty((flat.shape[0], 2)), np.empty(flat.shape[0])
+    _project_all(flat, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, pixels, Z)
+    return pixels.reshape(p.shape[:-1] + (2,)), Z.reshape(p.shape[:-1])
 
 
 @njit
-def _view_into(X, p_W, fx, fy, cx, cy, pixels, Z):
-    # The same maths for one camera in scalar loops, compiled: p_C = Rᵀ (p_W − t), then the pinhole.
+def _project_all(p, fx, fy, cx, cy, pixels, Z):
+    for i in range(p.shape[0]):
+        Z[i] = p[i, 2]
+        pixels[i, 0], pixels[i, 1] = project_into(p[i, 0], p[i, 1], p[i, 2], fx, fy, cx, cy)
+
+
+@njit
+def project_into(x, y, z, fx, fy, cx, cy):
+    """The pinhole (u, v) = (fx·x/z + cx, fy·y/z + cy) of one point in C; NaN at or behind the camera plane
+    (z ≤ 0): such a projection means nothing."""
+    z_front = z if z > 0 else math.nan
+    return x / z_front * fx + cx, y / z_front * fy + cy
+
+
+def view(X_WC: np.ndarray, p_WP: np.ndarray, intrinsics: Intrinsics):
+    """Pixels (..., N, 2) and depths (..., N) of points p_WP (N, 3) or (..., N, 3) given in W, seen from the
+    camera pose(s) X_WC (4, 4) or (..., 4, 4) (view_into for each camera)."""
+    X = np.asarray(X_WC, dtype=float)
+    p = np.asarray(p_WP, dtype=float)
+    batch = np.broadcast_shapes(X.shape[:-2], p.shape[:-2])
+    Xb = np.ascontiguousarray(np.broadcast_to(X, batch + (4, 4)).reshape(-1, 4, 4))
+    pb = np.ascontiguousarray(np.broadcast_to(p, batch + p.shape[-2:]).reshape((-1,) + p.shape[-2:]))
+    n = p.shape[-2]
+    pixels, Z = np.empty((Xb.shape[0], n, 2)), np.empty((Xb.shape[0], n))
+    _views(Xb, pb, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, pixels, Z)
+    return pixels.reshape(batch + (n, 2)), Z.reshape(batch + (n,))
+
+
+@njit
+def _views(X, p_W, fx, fy, cx, cy, pixels, Z):
+    for b in range(X.shape[0]):
+        view_into(X[b], p_W[b], fx, fy, cx, cy, pixels[b], Z[b])
+
+
+@njit
+def view_into(X, p_W, fx, fy, cx, cy, pixels, Z):
+    """Pixels (N, 2) and depths (N,) of one camera X = X_WC (4x4) looking at p_W (N, 3): p_C = Rᵀ (p_W − t),
+    then project_into."""
     for i in range(p_W.shape[0]):
         d0, d1, d2 = p_W[i, 0] - X[0, 3], p_W[i, 1] - X[1, 3], p_W[i, 2] - X[2, 3]
         x = d0 * X[0, 0] + d1 * X[1, 0] + d2 * X[2, 0]
         y = d0 * X[0, 1] + d1 * X[1, 1] + d2 * X[2, 1]
         z = d0 * X[0, 2] + d1 * X[1, 2] + d2 * X[2, 2]
         Z[i] = z
-        z_front = z if z > 0 else math.nan
-        pixels[i, 0] = x / z_front * fx + cx
-        pixels[i, 1] = y / z_front * fy + cy
+        pixels[i, 0], pixels[i, 1] = project_into(x, y, z, fx, fy, cx, cy)
 
 
 def normalize(pixels: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """Normalised image coordinates (x, y) of pixels (..., N, 2)."""
+    """Normalised image coordinates (x, y) = ((u − cx)/fx, (v − cy)/fy) of pixels (..., N, 2)."""
     return (pixels - intrinsics.center) / intrinsics.focal
+
+
+@njit
+def border_distance_one(u, v, width, height, margin_u, margin_v):
+    """Signed distance (px) of pixel (u, v) to the border of the image shrunk by the margins: min(u − m_u,
+    (W − m_u) − u, v − m_v, (H − m_v) − v); negative outside, −inf for a NaN pixel (behind the camera)."""
+    if not (u == u and v == v):
+        return -math.inf
+    return min(min(u - margin_u, (width - margin_u) - u), min(v - margin_v, (height - margin_v) - v))
 
 
 def border_distance(pixels: np.ndarray, intrinsics: Intrinsics, margin_u: float = 0.0,
                     margin_v: float = 0.0) -> np.ndarray:
-    """Signed distance (px) of each point to the border of the image shrunk by the margins.
-
-    Negative outside; NaN pixels (behind the camera) give -inf.
-    """
-    # One coordinate at a time against scalar bounds: broadcasting over, or a min-reduction of, the length-2 axis
-    # is several times slower in numpy (same operations, same values).
+    """border_distance_one of each pixel (..., N, 2) -> (..., N)."""
     pixels = np.asarray(pixels, dtype=float)
-    u, v = pixels[..., 0], pixels[..., 1]
-    size = intrinsics.size
-    margin_u, margin_v = float(margin_u), float(margin_v)
-    d = np.minimum(np.minimum(u - margin_u, (float(size[0]) - margin_u) - u),
-                   np.minimum(v - margin_v, (float(size[1]) - margin_v) - v))
-    behind = np.isnan(d)
-    return np.where(behind, -np.inf, d) if np.any(behind) else d
-
-
-def in_image(pixels: np.ndarray, depths: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
-    """True where a point is in front of the camera and inside the image rectangle."""
-    if np.ndim(depths) == 1:  # one camera, every control step
-        seen = np.empty(len(depths), dtype=bool)
-        _in_image_into(pixels, depths, float(intrinsics.width), float(intrinsics.height), seen)
-        return seen
-    inside = (pixels >= 0.0) & (pixels <= intrinsics.size)  # NaN compares False
-    return (depths > 0) & inside[..., 0] & inside[..., 1]
+    flat = np.ascontiguousarray(pixels.reshape(-1, 2))
+    d = np.empty(flat.shape[0])
+    _border_distances(flat, float(intrinsics.width), float(intrinsics.height), float(margin_u), float(margin_v), d)
+    return d.reshape(pixels.shape[:-1])
 
 
 @njit
-def _in_image_into(pixels, depths, width, height, seen):
+def _border_distances(pixels, width, height, margin_u, margin_v, d):
+    for i in range(pixels.shape[0]):
+        d[i] = border_distance_one(pixels[i, 0], pixels[i, 1], width, height, margin_u, margin_v)
+
+
+@njit
+def in_image_one(u, v, z, width, height):
+    """In front of the camera (z > 0) and inside the image rectangle [0, W] x [0, H] (NaN compares False)."""
+    return z > 0 and 0.0 <= u <= width and 0.0 <= v <= height
+
+
+def in_image(pixels: np.ndarray, depths: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
+    """in_image_one of each point: pixels (..., N, 2), depths (..., N) -> bool (..., N)."""
+    pixels, depths = np.asarray(pixels, dtype=float), np.asarray(depths, dtype=float)
+    seen = np.empty(depths.size, dtype=np.bool_)
+    _in_images(np.ascontiguousarray(pixels.reshape(-1, 2)), np.ascontiguousarray(depths.reshape(-1)),
+               float(intrinsics.width), float(intrinsics.height), seen)
+    return seen.reshape(depths.shape)
+
+
+@njit
+def _in_images(pixels, depths, width, height, seen):
     for i in range(depths.shape[0]):
-        u, v = pixels[i, 0], pixels[i, 1]
-        seen[i] = depths[i] > 0 and 0.0 <= u <= width and 0.0 <= v <= height  # NaN compares False
+        seen[i] = in_image_one(pixels[i, 0], pixels[i, 1], depths[i], width, height)

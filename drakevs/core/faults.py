@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drakevs.core.camera import Intrinsics, border_distance
+from drakevs.core.camera import Intrinsics, border_distance_one
 from drakevs.core.jit import njit
 from drakevs.core.se3 import skew
 
@@ -17,28 +17,27 @@ from drakevs.core.se3 import skew
 FADE_BAND_PX = 2.0
 
 
-def border_fade(pixels: np.ndarray, intrinsics: Intrinsics, band_px: float = FADE_BAND_PX) -> np.ndarray:
-    """Visibility factor (..., N) in [0, 1]: 1 deeper than band_px inside the image, 0 on or past its border.
-
-    Smoothstep of the distance, so the weight and its slope are continuous; NaN pixels (behind) give 0.
-    """
-    if np.ndim(pixels) == 2:  # one camera, every control step
-        fade = np.empty(len(pixels))
-        _border_fade_into(pixels, float(intrinsics.width), float(intrinsics.height), float(band_px), fade)
-        return fade
-    d = border_distance(pixels, intrinsics)
-    s = np.clip(np.where(np.isfinite(d), d, -1.0) / band_px, 0.0, 1.0)
+@njit
+def border_fade_one(u, v, width, height, band_px):
+    """Visibility factor in [0, 1] of pixel (u, v): smoothstep of its border distance over band_px, so a weight
+    and its slope fall continuously; 1 deeper than band_px inside the image, 0 on or past its border, 0 for NaN."""
+    s = min(max(border_distance_one(u, v, width, height, 0.0, 0.0) / band_px, 0.0), 1.0)
     return s * s * (3.0 - 2.0 * s)
 
 
+def border_fade(pixels: np.ndarray, intrinsics: Intrinsics, band_px: float = FADE_BAND_PX) -> np.ndarray:
+    """border_fade_one of each pixel (..., N, 2) -> (..., N)."""
+    pixels = np.asarray(pixels, dtype=float)
+    flat = np.ascontiguousarray(pixels.reshape(-1, 2))
+    fade = np.empty(flat.shape[0])
+    _border_fades(flat, float(intrinsics.width), float(intrinsics.height), float(band_px), fade)
+    return fade.reshape(pixels.shape[:-1])
+
+
 @njit
-def _border_fade_into(pixels, width, height, band_px, fade):
-    # border_fade of one camera's points in scalar maths, compiled; NaN fails every comparison: s = 0.
+def _border_fades(pixels, width, height, band_px, fade):
     for i in range(pixels.shape[0]):
-        u, v = pixels[i, 0], pixels[i, 1]
-        d = min(min(u, width - u), min(v, height - v))
-        s = min(max(d / band_px, 0.0), 1.0) if d == d else 0.0
-        fade[i] = s * s * (3.0 - 2.0 * s)
+        fade[i] = border_fade_one(pixels[i, 0], pixels[i, 1], width, height, band_px)
 
 
 def pixel_noise(seed: int, step: int, shape, sigma_px: float) -> np.ndarray:

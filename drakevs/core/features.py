@@ -1,8 +1,15 @@
-"""Feature rows of SPEC §2: each feature knows its error and its interaction matrix.
+"""Feature rows of SPEC §2: the interaction rows of each feature, one compiled writer per feature.
 
-The full stack for N points has a fixed row layout (see :class:`RowLayout`); a method is a choice of row
-weights over it (``drakevs.core.law``). Interaction matrices map the camera twist V_C = [v; w] (expressed in
-the current camera frame C) to the rate of the feature.
+The full stack for N points has a fixed row layout (:class:`RowLayout`); a method is a choice of rows and row
+weights over it (``drakevs.core.law``); ``drakevs.core.step`` writes a method's errors and rows with these
+writers. Interaction matrices map the camera twist V_C = [v; w] (expressed in the current camera frame C) to
+the rate of the feature.
+
+    point_rows_into(x, y, Z, J, r)      rows r, r+1: [−1/Z, 0, x/Z, xy, −(1+x²), y], [0, −1/Z, y/Z, 1+y², −xy, −x]
+    log_depth_row_into(x, y, Z, J, r)   row r of log Z: [0, 0, −1/Z, −y, x, 0]
+    translation_rows_into(R, s, J, r)   rows r..r+2 of t/s, t = p_C*C: [R_C*C / s, 0]
+    rotation_rows_into(tu, J, r)        rows r..r+2 of θu (of R_C*C): [0, L_θu]
+    theta_u_interaction_into(tu, L)     L_θu (3x3)
 """
 from __future__ import annotations
 
@@ -11,10 +18,9 @@ import math
 import numpy as np
 
 from drakevs.core.jit import njit
-from drakevs.core.se3 import theta_u
 
+# The interaction matrix choice (SPEC §2), in the order the compiled step numbers them (0, 1, 2).
 INTERACTION_CHOICES = ("current", "desired", "mean")
-_EYE3 = np.eye(3)
 
 
 class RowLayout:
@@ -45,89 +51,49 @@ class RowLayout:
         return f"RowLayout({self.n_points})"
 
 
-def point_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Interaction rows (..., 2N, 6) of normalised image points xy (..., N, 2) at depths Z (..., N)."""
-    x, y = xy[..., 0], xy[..., 1]
-    inv_z = 1.0 / Z
-    xy_prod = x * y
-    # The 12 columns of the x row and the y row, each one contiguous (12, ..., N), then one transposing copy
-    # into (..., N, 2, 6) read as (..., 2N, 6): a column at a time into the strided output is 3x slower.
-    T = np.empty((12,) + Z.shape)
-    np.negative(inv_z, out=T[0])
-    T[1] = 0.0
-    np.multiply(x, inv_z, out=T[2])
-    T[3] = xy_prod
-    np.multiply(x, x, out=T[4])
-    np.subtract(-1.0, T[4], out=T[4])
-    T[5] = y
-    T[6] = 0.0
-    T[7] = T[0]
-    np.multiply(y, inv_z, out=T[8])
-    np.multiply(y, y, out=T[9])
-    T[9] += 1.0
-    np.negative(xy_prod, out=T[10])
-    np.negative(x, out=T[11])
-    L = np.moveaxis(T, 0, -1)
-    shape = xy.shape[:-2] + (2 * xy.shape[-2], 6)
-    if out is None:
-        return L.reshape(shape)
-    view = out.reshape(Z.shape + (12,))
-    if np.may_share_memory(view, out):
-        view[...] = L
-    else:  # out's strides do not allow the (..., N, 12) view
-        out[...] = L.reshape(shape)
-    return out
+def interaction_code(interaction: str) -> int:
+    """The index of an interaction choice (current 0, desired 1, mean 2); ValueError naming it otherwise."""
+    if interaction not in INTERACTION_CHOICES:
+        raise ValueError(f"unknown interaction matrix choice {interaction!r}; expected one of {INTERACTION_CHOICES}")
+    return INTERACTION_CHOICES.index(interaction)
 
 
-def log_depth_rows(xy: np.ndarray, Z: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """Interaction rows (..., N, 6) of log Z: [0, 0, -1/Z, -y, x, 0]."""
-    L = np.zeros(xy.shape[:-1] + (6,)) if out is None else out
-    L[..., 0:2] = 0.0
-    L[..., 2] = -1.0 / Z
-    L[..., 3] = -xy[..., 1]
-    L[..., 4] = xy[..., 0]
-    L[..., 5] = 0.0
-    return L
+@njit
+def point_rows_into(x, y, Z, J, r):
+    iz = 1.0 / Z
+    J[r, 0], J[r, 1], J[r, 2], J[r, 3], J[r, 4], J[r, 5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
+    J[r + 1, 0], J[r + 1, 1], J[r + 1, 2] = 0.0, -iz, y * iz
+    J[r + 1, 3], J[r + 1, 4], J[r + 1, 5] = 1.0 + y * y, -(x * y), -x
 
 
-def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
-    """L_θu (..., 3, 3) with d(θu)/dt = L_θu · w for θu of R_C*C and w in C (SPEC §2: the '+' sign).
-
-    L = I + ½[θu]x + c(θ)[θu]x², c = (1 − sinc θ / sinc²(θ/2)) / θ² = (1 − x·cot x)/θ² with x = θ/2,
-    by its series below 0.01 rad where the difference cancels.
-    """
-    if tu.ndim == 1:
-        return _theta_u_interaction_single(tu)
-    ux, uy, uz = tu[..., 0], tu[..., 1], tu[..., 2]
-    t2 = ux * ux + uy * uy + uz * uz
-    theta = np.sqrt(t2)
-    small = theta < 1e-2
-    x = np.where(small, 1.0, theta / 2.0)
-    c = np.where(small, 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0, (1.0 - x / np.tan(x)) / (4.0 * x * x))
-    # Entry by entry, [θu]x² = θu·θuᵀ − θ²·I (a stacked 3x3 matmul and its temporaries cost several times more).
-    L = np.empty(tu.shape[:-1] + (3, 3))
-    cx, cy = c * ux, c * uy
-    cxy, cxz, cyz = cx * uy, cx * uz, cy * uz
-    hx, hy, hz = 0.5 * ux, 0.5 * uy, 0.5 * uz
-    L[..., 0, 0] = 1.0 - c * (uy * uy + uz * uz)
-    L[..., 1, 1] = 1.0 - c * (ux * ux + uz * uz)
-    L[..., 2, 2] = 1.0 - c * (ux * ux + uy * uy)
-    L[..., 0, 1], L[..., 1, 0] = cxy - hz, cxy + hz
-    L[..., 0, 2], L[..., 2, 0] = cxz + hy, cxz - hy
-    L[..., 1, 2], L[..., 2, 1] = cyz - hx, cyz + hx
-    return L
+@njit
+def log_depth_row_into(x, y, Z, J, r):
+    J[r, 0], J[r, 1], J[r, 2], J[r, 3], J[r, 4], J[r, 5] = 0.0, 0.0, -1.0 / Z, -y, x, 0.0
 
 
-def _theta_u_interaction_single(tu: np.ndarray) -> np.ndarray:
-    L = np.empty((3, 3))
-    theta_u_interaction_into(tu, L)
-    return L
+@njit
+def translation_rows_into(R, s, J, r):
+    for i in range(3):
+        for c in range(3):
+            J[r + i, c] = R[i, c] / s
+            J[r + i, 3 + c] = 0.0
+
+
+@njit
+def rotation_rows_into(tu, J, r):
+    for i in range(3):
+        for c in range(3):
+            J[r + i, c] = 0.0
+    theta_u_interaction_into(tu, J[r:r + 3, 3:6])
 
 
 @njit
 def theta_u_interaction_into(tu, L):
-    """L_θu of one θu into L (3, 3): theta_u_interaction's formula in scalar maths, compiled (once per control
-    step in the diagram); [θu]x² = θu·θuᵀ − θ²·I."""
+    """L_θu (3, 3) with d(θu)/dt = L_θu · w for θu of R_C*C and w in C (SPEC §2: the '+' sign).
+
+    L = I + ½[θu]x + c(θ)[θu]x², c = (1 − sinc θ / sinc²(θ/2)) / θ² = (1 − x·cot x)/θ² with x = θ/2, by its
+    series below θ = 0.01 where the difference cancels; [θu]x² = θu·θuᵀ − θ²·I.
+    """
     ux, uy, uz = tu[0], tu[1], tu[2]
     t2 = ux * ux + uy * uy + uz * uz
     if t2 < 1e-4:
@@ -142,53 +108,16 @@ def theta_u_interaction_into(tu, L):
     L[2, 0], L[2, 1], L[2, 2] = cxz - 0.5 * uy, cyz + 0.5 * ux, d + c * uz * uz
 
 
-def pose_errors(X_CdesC: np.ndarray):
-    """Translation error t = p_C*C and rotation error θu of R_C*C (desired values are zero)."""
-    return X_CdesC[..., :3, 3], theta_u(X_CdesC[..., :3, :3])
+def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
+    """L_θu (..., 3, 3) of θu (..., 3) (theta_u_interaction_into for each)."""
+    tu = np.asarray(tu, dtype=float)
+    flat = np.ascontiguousarray(tu.reshape(-1, 3))
+    L = np.empty((flat.shape[0], 3, 3))
+    _theta_u_interactions(flat, L)
+    return L.reshape(tu.shape[:-1] + (3, 3))
 
 
-def feature_stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.ndarray, X_CdesC: np.ndarray,
-                  interaction: str = "current", length_scale: float = 1.0):
-    """Error e (..., 3N+6) and interaction matrix J (..., 3N+6, 6) of the full row stack.
-
-    xy, Z: current normalised points and (estimated) depths; xy_des, Z_des: the desired ones; X_CdesC: the
-    (estimated) pose of the current camera in the desired camera frame. `interaction` picks the depths and
-    points the matrix is evaluated at (SPEC §2): `current`, `desired` (constant), or `mean` of the two matrices.
-    Rows of points behind the camera (Z ≤ 0 or NaN) come out NaN; the law drops them with their zero weight.
-    `length_scale` is the task's scale s: translation rows are t/s, so a scene scaled by s gives the same image
-    trajectories when image rows and translation rows are mixed (SPEC §1; hybrid and kc2011 mix them).
-    """
-    if interaction not in INTERACTION_CHOICES:
-        raise ValueError(f"unknown interaction matrix choice {interaction!r}; expected one of {INTERACTION_CHOICES}")
-    n = xy.shape[-2]
-    layout = RowLayout(n)
-    batch = xy.shape[:-2]
-    e = np.empty(batch + (layout.size,))
-    J = np.zeros(batch + (layout.size, 6))
-
-    e[..., layout.points] = (xy - xy_des).reshape(batch + (2 * n,))
-    ratio = Z / Z_des
-    e[..., layout.log_depth] = np.log(np.where(ratio > 0, ratio, np.nan))  # NaN, not a warning, behind the camera
-    t, tu = pose_errors(X_CdesC)
-    e[..., layout.translation] = t if length_scale == 1.0 else t / length_scale
-    e[..., layout.rotation] = tu
-
-    J_pose = J[..., layout.pose, :]
-    if interaction == "current":
-        point_rows(xy, Z, out=J[..., layout.points, :])
-        log_depth_rows(xy, Z, out=J[..., layout.log_depth, :])
-        J_pose[..., 0:3, 0:3] = X_CdesC[..., :3, :3]
-        J_pose[..., 3:6, 3:6] = theta_u_interaction(tu)
-    elif interaction == "desired":
-        point_rows(xy_des, Z_des, out=J[..., layout.points, :])
-        log_depth_rows(xy_des, Z_des, out=J[..., layout.log_depth, :])
-        J_pose[..., 0:3, 0:3] = _EYE3
-        J_pose[..., 3:6, 3:6] = _EYE3
-    else:
-        J[..., layout.points, :] = 0.5 * (point_rows(xy, Z) + point_rows(xy_des, Z_des))
-        J[..., layout.log_depth, :] = 0.5 * (log_depth_rows(xy, Z) + log_depth_rows(xy_des, Z_des))
-        J_pose[..., 0:3, 0:3] = 0.5 * (X_CdesC[..., :3, :3] + _EYE3)
-        J_pose[..., 3:6, 3:6] = 0.5 * (theta_u_interaction(tu) + _EYE3)
-    if length_scale != 1.0:
-        J_pose[..., 0:3, 0:3] /= length_scale
-    return e, J
+@njit
+def _theta_u_interactions(tu, L):
+    for b in range(tu.shape[0]):
+        theta_u_interaction_into(tu[b], L[b])

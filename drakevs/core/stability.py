@@ -12,8 +12,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from drakevs.core.camera import Intrinsics, points_in_camera
-from drakevs.core.features import RowLayout, feature_stack
+from drakevs.core.features import RowLayout
 from drakevs.core.se3 import inverse, make_pose
+from drakevs.core.step import stack as feature_stack
 
 RANK_RCOND = 1e-10  # singular values below this fraction of the largest count as zero
 

@@ -1,10 +1,42 @@
-"""One control step for one camera, as the diagram runs it: the maths of `weights`, `features` and `law` in two
-compiled loops (numba, `core.jit`), one for the row weights and one for the feature rows and the law.
+"""The control step, once: row weights, feature rows, the interaction mix and the weighted law for B tasks at a
+time, compiled by numba (`core.jit`). The diagram's blocks call it with B = 1, the batch engine with B = N.
 
-The batched numpy functions (`row_weights`, `feature_stack`, `weighted_law`) are the reference: tests check that
-these kernels give the same numbers to rounding for every method and interaction. The kernels exist because
-numpy's per-call overhead (~0.5 µs) dominates a 24x6 problem: the numpy version of one step made ~60 calls
-(~35 µs), the kernels make two (~3 µs).
+    step = ControlStep(method, xy_des, Z_des, intrinsics=..., params=WeightParams(), gain=0.5,
+                       interaction="current", reference_point=0, segment_start=a, length_scale=s,
+                       joint_limits=None)
+    w, lambdas = step.weights(pixels, visibility, camera_position, joint_positions=None)
+    V, error_norm, status = step.law(xy, Z, X_CdesC, w)
+
+Shapes (B tasks, N points; every per-task input has the leading axis B, also for B = 1):
+    xy_des (B, N, 2), Z_des (B, N)   the goal: desired normalised points and depths, as the controller stores them
+    segment_start (B, 3)             camera origin at the start in the desired camera frame (the straight segment
+                                     ends at the desired origin); length_scale (B,) or a float: the task's scale s
+    pixels (B, N, 2)                 measured pixels (NaN allowed where not seen); visibility (B, N) in [0, 1]
+                                     (0: not seen; a fading point counts at its fraction)
+    camera_position (B, 3)           p_C*C, for the path weight; joint_positions (B, nq) on a robot, else None
+    xy (B, N, 2), Z (B, N)           measured normalised points and depth estimates
+    X_CdesC (B, 4, 4)                estimated pose of the camera in the desired camera frame
+    w (B, 3N+6)                      row weights in RowLayout order; lambdas (B, 2) [λ1, λ2] as the log records them
+    V (B, 6)                         V_C = [v; w] = −μ (ΛJ)⁺ Λe, NaN when a row in use is not finite
+    error_norm (B,)                  ‖e‖ over the rows with a non-zero weight (weights not applied)
+    status (B,) int                  SOLVED (normal equations), PSEUDO_INVERSE (ΛJ rank < 6), NOT_FINITE
+
+What the step computes (SPEC §2–§4), per task:
+  - weights: d_i = max(0, border distance of the safe area) (0 for a point not seen), ω2D = G(min d_i; σ_d),
+    ω3D = G(r; σ_r·s) with r the distance to the straight segment, λ1 = softmax, λ2 = 1 − λ1; kc2011's h per
+    coordinate; λ2 = G(min joint margin; σ_q) for hybrid-ibvs (0 without joints); point rows times the
+    visibility. Which of these a method takes is its record (core.law.Method.record).
+  - rows: the method's rows in the order point rows, log depth, translation t/s, θu (core.law.method_rows);
+    e = (x − x*, y − y*), log(Z/Z*), t/s, θu; J at the current state, at the desired one (x*, Z*, X_C*C = I), or
+    their mean: the interaction choice mixes the whole stack at once.
+  - law: normal equations A = (ΛJ)ᵀΛJ over the rows with non-zero weight (the others may hold NaN), Cholesky
+    (core.linalg); if a pivot fails or min pivot² ≤ 1e-12 · max pivot² (rank < 6), the pseudo-inverse.
+
+`stack(...)` gives every row of the stack (RowLayout, batched over any leading axes) with the same writers: the
+stability analysis evaluates the truth and the estimates with it.
+
+A new method that chooses weights differently is a new enum member in core.law and a branch in
+`_weights_one`; one that solves differently (e.g. a QP) a `Solve` member and a branch in `_law_one`.
 """
 from __future__ import annotations
 
@@ -12,81 +44,124 @@ import math
 
 import numpy as np
 
-from drakevs.core.camera import Intrinsics
-from drakevs.core.features import (INTERACTION_CHOICES, RowLayout, log_depth_rows, point_rows,
-                                   theta_u_interaction_into)
+from drakevs.core.camera import Intrinsics, border_distance_one
+from drakevs.core.features import (RowLayout, interaction_code, log_depth_row_into, point_rows_into,
+                                   rotation_rows_into, translation_rows_into)
 from drakevs.core.jit import njit
-from drakevs.core.law import Method, method_rows
+from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWeight, PoseWeight, get_method,
+                              method_rows)
+from drakevs.core.linalg import cholesky_factor, cholesky_solve, spd_rank_ok
 from drakevs.core.se3 import theta_u_into
-from drakevs.core.weights import WeightParams, kc2011_weights, segment_distance
+from drakevs.core.weights import WeightParams, kc2011_h, lambda1_softmax, segment_distance
+
+# The law's statuses.
+SOLVED, PSEUDO_INVERSE, NOT_FINITE = 0, 1, 2
+RANK_TOLERANCE = 1e-12  # min pivot² / max pivot² of the Cholesky factor below which ΛJ counts as rank < 6
+
+# Where each field of a method's record is, and the enum members as plain ints, for the compiled code (numba
+# reads globals as constants).
+(_POINTS, _POINT_WEIGHT, _LOG_DEPTH, _TRANSLATION, _ROTATION, _POSE_WEIGHT,
+ _SOLVE) = (METHOD_FIELDS.index(name) for name in ("points", "point_weight", "log_depth", "translation", "rotation",
+                                                   "pose_weight", "solve"))
+_P_ALL, _P_REFERENCE = int(Points.ALL), int(Points.REFERENCE)
+_W_LAMBDA1, _W_VISIBILITY, _W_KC2011 = int(PointWeight.LAMBDA1), int(PointWeight.VISIBILITY), int(PointWeight.KC2011)
+_Q_ONE, _Q_LAMBDA2, _Q_JOINT_MARGIN = int(PoseWeight.ONE), int(PoseWeight.LAMBDA2), int(PoseWeight.JOINT_MARGIN)
+_CURRENT, _DESIRED = 0, 1
+_ORIGIN = np.zeros(3)
+_IDENTITY = np.eye(4)
+
+# The shared parameters, one float array (index: meaning).
+_M0, _N0, _WIDTH, _HEIGHT, _INV_2SD2, _INV_2SQ2, _RHO, _H_MAX, _GAIN, _INTERACTION, _REFERENCE = range(11)
+# The per-task parameters, one float row per task: [s, 1/(2 (σ_r s)²), a (3), x*, y* (2N interleaved), Z* (N)].
+_SCALE, _INV_2SR2, _A, _GOAL = 0, 1, 2, 5
+# A step's plan, one int vector: the method's record (core.law.METHOD_FIELDS), then its rows (method_rows).
+_ROWS = len(METHOD_FIELDS)
 
 
-_EXP_CLIP = 700.0
-_RANK_TOL = 1e-12
+def step_parameters(intrinsics: Intrinsics, params: WeightParams, gain: float, interaction: str,
+                    reference_point: int) -> np.ndarray:
+    """The float array of what every task of a step shares (the compiled step's `shared` argument)."""
+    shared = np.zeros(11)
+    shared[_M0], shared[_N0] = params.margin_u, params.margin_v
+    shared[_WIDTH], shared[_HEIGHT] = float(intrinsics.width), float(intrinsics.height)
+    shared[_INV_2SD2] = 1.0 / (2.0 * params.sigma_d ** 2)
+    shared[_INV_2SQ2] = 1.0 / (2.0 * params.sigma_q ** 2)
+    shared[_RHO], shared[_H_MAX] = params.rho, params.kc_h_max
+    shared[_GAIN], shared[_INTERACTION], shared[_REFERENCE] = gain, interaction_code(interaction), reference_point
+    return shared
 
-# Integer codes of the method table, for the kernels.
-_POINTS = {"none": 0, "all": 1, "reference": 2}
-_POINT_WEIGHT = {"one": 0, "lambda1": 1, "visibility": 2, "kc2011": 3}
-_POSE_WEIGHT = {"one": 0, "lambda2": 1, "joint_margin": 2}
-_INTERACTION = {name: i for i, name in enumerate(INTERACTION_CHOICES)}  # current 0, desired 1, mean 2
-_OK, _RANK_DEFICIENT, _NOT_FINITE = 0, 1, 2
 
+def task_parameters(features_desired, depths_desired, segment_start, length_scale, params: WeightParams):
+    """(B, 5 + 3N) per-task parameters: the scale s, the path weight's 1/(2 (σ_r s)²), the segment start a and the
+    goal (x*, y*, Z*); features_desired (B, N, 2), depths_desired (B, N)."""
+    batch, n = np.shape(depths_desired)
+    task = np.zeros((batch, _GOAL + 3 * n))
+    task[:, _GOAL:_GOAL + 2 * n] = np.reshape(features_desired, (batch, 2 * n))
+    task[:, _GOAL + 2 * n:] = depths_desired
+    scale = np.broadcast_to(np.asarray(length_scale, dtype=float), (batch,))
+    task[:, _SCALE] = scale
+    task[:, _INV_2SR2] = 1.0 / (2.0 * (params.sigma_r * scale) ** 2)
+    if segment_start is not None:
+        task[:, _A:_A + 3] = np.broadcast_to(np.asarray(segment_start, dtype=float), (batch, 3))
+    return task
+
+
+# ---------------------------------------------------------------- the compiled step of one task
 
 @njit
-def _weights_kernel(pixels, visibility, h, p, a, origin, q, q_lower, q_upper, cfg, icfg, w):
-    """Fills w (3N+6,) and returns (λ1, λ2): SPEC §4 for one camera (see StepWeights)."""
-    points, point_weight, pose_weight, k, translation, rotation, has_q = (icfg[0], icfg[1], icfg[2], icfg[3],
-                                                                          icfg[4], icfg[5], icfg[6])
-    m0, n0, u1, v1, inv_2sd2, inv_2sr2, inv_2sq2 = cfg[0], cfg[1], cfg[2], cfg[3], cfg[4], cfg[5], cfg[6]
+def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
+    """Row weights w (3N+6,) of one task; returns (λ1, λ2) as the log records them."""
     n = visibility.shape[0]
-    lam1 = lam2 = math.nan  # NaN: not set by the method, the mean of its row weights below
-    if point_weight == 1 or point_weight == 2 or pose_weight == 1:
-        # d_i clamped at 0; a lost or NaN point counts as on the border.
-        d_min = math.inf
+    lam1 = lam2 = math.nan  # NaN: not set by the method; the mean of its row weights below
+    width, height = shared[_WIDTH], shared[_HEIGHT]
+    if m[_POINT_WEIGHT] == _W_LAMBDA1 or m[_POINT_WEIGHT] == _W_VISIBILITY or m[_POSE_WEIGHT] == _Q_LAMBDA2:
+        d_min = math.inf  # d_i clamped at 0; a point not seen (or NaN) counts as on the border
         for i in range(n):
-            u, v = pixels[i, 0], pixels[i, 1]
             d = 0.0
-            if visibility[i] > 0 and u == u and v == v:  # u == u: not NaN
-                d = max(min(min(u - m0, v - n0), min(u1 - u, v1 - v)), 0.0)
+            if visibility[i] > 0:
+                d = max(border_distance_one(pixels[i, 0], pixels[i, 1], width, height, shared[_M0],
+                                            shared[_N0]), 0.0)
             d_min = min(d_min, d)
-        log_w2d = -d_min * d_min * inv_2sd2
-        if point_weight == 2:
+        log_w2d = -d_min * d_min * shared[_INV_2SD2]
+        if m[_POINT_WEIGHT] == _W_VISIBILITY:
             lam1 = math.exp(log_w2d)
-        else:  # the camera's distance to the straight segment [a, 0]
-            r = segment_distance(p, a, origin)
-            log_w3d = -r * r * inv_2sr2
-            lam1 = 1.0 / (1.0 + math.exp(min(_EXP_CLIP, max(-_EXP_CLIP, log_w3d - log_w2d))))
+        else:
+            r = segment_distance(p, task[_A:_A + 3], _ORIGIN)
+            lam1 = lambda1_softmax(log_w2d, -r * r * task[_INV_2SR2])
             lam2 = 1.0 - lam1
-    if pose_weight == 2:
+    if m[_POSE_WEIGHT] == _Q_JOINT_MARGIN:
         lam2 = 0.0  # no joints (free camera): SPEC §3
-        if has_q:
+        if q.shape[0] > 0:
             margin = math.inf
             for j in range(q.shape[0]):
-                margin = min(margin, min(q[j] - q_lower[j], q_upper[j] - q[j]))
+                margin = min(margin, min(q[j] - q_limits[0, j], q_limits[1, j] - q[j]))
             margin = max(margin, 0.0)
-            lam2 = math.exp(-margin * margin * inv_2sq2)
+            lam2 = math.exp(-margin * margin * shared[_INV_2SQ2])
 
     w[:] = 0.0
-    if points == 1:
-        g = 1.0 if point_weight == 0 or point_weight == 3 else lam1
-        for i in range(n):
-            fade = max(visibility[i], 0.0) if visibility[i] == visibility[i] else 0.0  # np.fmax(v, 0)
-            w[2 * i] = h[2 * i] * fade * g
-            w[2 * i + 1] = h[2 * i + 1] * fade * g
-    elif points == 2:
-        fade = max(visibility[k], 0.0) if visibility[k] == visibility[k] else 0.0
-        w[2 * k] = w[2 * k + 1] = fade
-        if icfg[7]:  # log depth row
-            w[2 * n + k] = fade
-    g_pose = 1.0 if pose_weight == 0 else lam2
-    if translation:
+    k = int(shared[_REFERENCE])
+    g = lam1 if (m[_POINT_WEIGHT] == _W_LAMBDA1 or m[_POINT_WEIGHT] == _W_VISIBILITY) else 1.0
+    first, last = (0, n) if m[_POINTS] == _P_ALL else (k, k + 1) if m[_POINTS] == _P_REFERENCE else (0, 0)
+    for i in range(first, last):
+        v = visibility[i]
+        fade = max(v, 0.0) if v == v else 0.0
+        hx = hy = 1.0
+        if m[_POINT_WEIGHT] == _W_KC2011:
+            hx = kc2011_h(pixels[i, 0], 0.0, width, shared[_RHO], shared[_H_MAX])
+            hy = kc2011_h(pixels[i, 1], 0.0, height, shared[_RHO], shared[_H_MAX])
+        w[2 * i] = hx * fade * g
+        w[2 * i + 1] = hy * fade * g
+        if m[_LOG_DEPTH]:
+            w[2 * n + i] = fade * g
+    g_pose = 1.0 if m[_POSE_WEIGHT] == _Q_ONE else lam2
+    if m[_TRANSLATION]:
         w[3 * n] = w[3 * n + 1] = w[3 * n + 2] = g_pose
-    if rotation:
+    if m[_ROTATION]:
         w[3 * n + 3] = w[3 * n + 4] = w[3 * n + 5] = g_pose
     if lam1 != lam1:
-        lam1 = _mean_nonzero(w, 0, 2 * n) if points != 0 else 0.0
+        lam1 = _mean_nonzero(w, 0, 2 * n) if m[_POINTS] != 0 else 0.0
     if lam2 != lam2:
-        lam2 = _mean_nonzero(w, 3 * n, 3 * n + 6) if (translation or rotation) else 0.0
+        lam2 = _mean_nonzero(w, 3 * n, 3 * n + 6) if (m[_TRANSLATION] or m[_ROTATION]) else 0.0
     return lam1, lam2
 
 
@@ -101,197 +176,223 @@ def _mean_nonzero(w, start, stop):
 
 
 @njit
-def _law_kernel(xy, Z, X, w, rows, xy_des, Z_des, J_des_points, J_des_depth, icfg, s, gain, e, J, V):
-    """Fills e, J (the method's rows, current/desired/mean interaction) and V = −μ (ΛJ)⁺ Λe by the normal
-    equations; returns (status, ‖e‖ over the rows with a non-zero weight). status 1: ΛJ has rank < 6 (the caller
-    takes the pseudo-inverse of the e and J written here), 2: a row in use is not finite."""
-    points, k, log_depth, translation, rotation, interaction = icfg[0], icfg[1], icfg[2], icfg[3], icfg[4], icfg[5]
+def _stack_into(m, k, xy, Z, X, xy_des, Z_des, s, e, J):
+    """The method's errors e and current interaction rows J at the state (xy, Z, X = X_C*C), in the order point
+    rows, log depth, translation t/s, θu; returns the number of rows. Points behind the camera (Z ≤ 0, NaN)
+    give NaN rows (their weight is 0)."""
+    n = xy.shape[0]
+    first, last = (0, n) if m[_POINTS] == _P_ALL else (k, k + 1) if m[_POINTS] == _P_REFERENCE else (0, 0)
     r = 0
-    if points != 0:
-        first, last = (0, xy.shape[0]) if points == 1 else (k, k + 1)
+    for i in range(first, last):
+        e[r], e[r + 1] = xy[i, 0] - xy_des[i, 0], xy[i, 1] - xy_des[i, 1]
+        point_rows_into(xy[i, 0], xy[i, 1], Z[i], J, r)
+        r += 2
+    if m[_LOG_DEPTH]:
         for i in range(first, last):
-            x, y = xy[i, 0], xy[i, 1]
-            e[r], e[r + 1] = x - xy_des[i, 0], y - xy_des[i, 1]
-            if interaction == 1:
-                for c in range(6):
-                    J[r, c], J[r + 1, c] = J_des_points[2 * i, c], J_des_points[2 * i + 1, c]
-            else:  # SPEC §2: [−1/Z, 0, x/Z, xy, −(1+x²), y] and [0, −1/Z, y/Z, 1+y², −xy, −x]
-                iz = 1.0 / Z[i]
-                J[r, 0], J[r, 1], J[r, 2], J[r, 3], J[r, 4], J[r, 5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
-                J[r + 1, 0], J[r + 1, 1], J[r + 1, 2] = 0.0, -iz, y * iz
-                J[r + 1, 3], J[r + 1, 4], J[r + 1, 5] = 1.0 + y * y, -(x * y), -x
-                if interaction == 2:
-                    for c in range(6):
-                        J[r, c] = 0.5 * (J[r, c] + J_des_points[2 * i, c])
-                        J[r + 1, c] = 0.5 * (J[r + 1, c] + J_des_points[2 * i + 1, c])
-            r += 2
-    if log_depth:  # log(Z/Z*) and its row [0, 0, −1/Z, −y, x, 0]
-        ratio = Z[k] / Z_des[k]
-        e[r] = math.log(ratio) if ratio > 0 else math.nan
-        row = (0.0, 0.0, -1.0 / Z[k], -xy[k, 1], xy[k, 0], 0.0)
-        for c in range(6):
-            J[r, c] = row[c] if interaction == 0 else J_des_depth[k, c] if interaction == 1 \
-                else 0.5 * (row[c] + J_des_depth[k, c])
-        r += 1
-    if translation:  # t/s, d(t/s)/dt = R v / s (current), I v / s (desired)
+            ratio = Z[i] / Z_des[i]
+            e[r] = math.log(ratio) if ratio > 0 else math.nan
+            log_depth_row_into(xy[i, 0], xy[i, 1], Z[i], J, r)
+            r += 1
+    if m[_TRANSLATION]:
         for i in range(3):
             e[r + i] = X[i, 3] / s
-            for c in range(6):
-                J[r + i, c] = 0.0
-            for c in range(3):
-                R_ic = X[i, c]
-                eye = 1.0 if i == c else 0.0
-                J[r + i, c] = (R_ic if interaction == 0 else eye if interaction == 1 else 0.5 * (R_ic + eye)) / s
+        translation_rows_into(X, s, J, r)
         r += 3
-    if rotation:  # θu and L_θu (se3.theta_u, features.theta_u_interaction)
+    if m[_ROTATION]:
         tu = e[r:r + 3]
         theta_u_into(X, tu)
-        L = J[r:r + 3, 3:6]
-        theta_u_interaction_into(tu, L)
-        for i in range(3):
-            for c in range(3):
-                J[r + i, c] = 0.0
-                if interaction != 0:
-                    eye = 1.0 if i == c else 0.0
-                    L[i, c] = eye if interaction == 1 else 0.5 * (L[i, c] + eye)
+        rotation_rows_into(tu, J, r)
         r += 3
+    return r
 
-    # Normal equations over the rows with a non-zero weight (the others may hold NaN: a lost point).
-    A = np.zeros((6, 6))
-    b = np.zeros(6)
+
+@njit
+def _mixed_stack_into(m, k, interaction, xy, Z, X, xy_des, Z_des, s, e, J, e_des, J_des):
+    """_stack_into with the interaction choice applied to the whole stack: J at the current state, at the
+    desired one (xy*, Z*, X_C*C = I: the constant matrix), or the mean of the two."""
+    r = _stack_into(m, k, xy, Z, X, xy_des, Z_des, s, e, J)
+    if interaction != _CURRENT:
+        _stack_into(m, k, xy_des, Z_des, _IDENTITY, xy_des, Z_des, s, e_des, J_des)
+        for i in range(r):
+            for c in range(6):
+                J[i, c] = J_des[i, c] if interaction == _DESIRED else 0.5 * (J[i, c] + J_des[i, c])
+    return r
+
+
+@njit
+def _law_one(plan, shared, task, xy, Z, X, w, work, V):
+    """V = −μ (ΛJ)⁺ Λe of one task into V (6,); returns (status, ‖e‖ over the rows in use)."""
+    m, rows = plan, plan[_ROWS:]
+    n = xy.shape[0]
+    xy_des = task[_GOAL:_GOAL + 2 * n].reshape((n, 2))
+    Z_des = task[_GOAL + 2 * n:_GOAL + 3 * n]
+    R = rows.shape[0]
+    e, e_des = work[0:R], work[R:2 * R]
+    J = work[2 * R:8 * R].reshape((R, 6))
+    J_des = work[8 * R:14 * R].reshape((R, 6))
+    A = work[14 * R:14 * R + 36].reshape((6, 6))
+    L = work[14 * R + 36:14 * R + 72].reshape((6, 6))
+    b = work[14 * R + 72:14 * R + 78]
+    r = _mixed_stack_into(m, int(shared[_REFERENCE]), int(shared[_INTERACTION]), xy, Z, X, xy_des, Z_des,
+                          task[_SCALE], e, J, e_des, J_des)
+    A[:] = 0.0
+    b[:] = 0.0
     norm2 = 0.0
-    for i in range(r):
+    used = 0
+    for i in range(r):  # the rows with a non-zero weight (the others may hold NaN: a lost point)
         wi = w[rows[i]]
         if wi == 0:
             continue
+        used += 1
         ei = e[i]
         norm2 += ei * ei
         w2 = wi * wi
         for c in range(6):
             jc = w2 * J[i, c]
             b[c] += jc * ei
-            for c2 in range(c, 6):
+            for c2 in range(c + 1):
                 A[c, c2] += jc * J[i, c2]
     error_norm = math.sqrt(norm2)
     total = 0.0
     for c in range(6):
         total += b[c]
-        for c2 in range(c, 6):
+        for c2 in range(c + 1):
             total += A[c, c2]
+    gain = shared[_GAIN]
+    status = SOLVED
     if not math.isfinite(total):
-        return _NOT_FINITE, error_norm
-    # Cholesky A = LLᵀ; a failed or near-zero pivot means ΛJ has rank < 6.
-    for c in range(6):
-        for c2 in range(c):
-            A[c, c2] = 0.0
-        for c2 in range(c):
-            acc = A[c2, c]
-            for m in range(c2):
-                acc -= A[m, c2] * A[m, c]
-            A[c2, c] = acc / A[c2, c2]
-        diag = A[c, c]
-        for m in range(c):
-            diag -= A[m, c] * A[m, c]
-        if not diag > 0:
-            return _RANK_DEFICIENT, error_norm
-        A[c, c] = math.sqrt(diag)
-    lo, hi = A[0, 0], A[0, 0]
-    for c in range(1, 6):
-        lo, hi = min(lo, A[c, c]), max(hi, A[c, c])
-    if lo * lo <= _RANK_TOL * hi * hi:
-        return _RANK_DEFICIENT, error_norm
-    for c in range(6):  # Uᵀ y = b (U = the upper triangle written above)
-        acc = b[c]
-        for m in range(c):
-            acc -= A[m, c] * b[m]
-        b[c] = acc / A[c, c]
-    for c in range(5, -1, -1):  # U x = y
-        acc = b[c]
-        for m in range(c + 1, 6):
-            acc -= A[c, m] * b[m]
-        b[c] = acc / A[c, c]
-    finite = True
-    for c in range(6):
-        V[c] = -gain * b[c]
-        finite = finite and math.isfinite(V[c])
-    return (_OK if finite else _NOT_FINITE), error_norm
+        status = NOT_FINITE
+    elif cholesky_factor(A, L) and spd_rank_ok(L, RANK_TOLERANCE):
+        cholesky_solve(L, b, b)
+        for c in range(6):
+            V[c] = -gain * b[c]
+    else:  # rank < 6: the pseudo-inverse, as the law's definition says
+        status = PSEUDO_INVERSE
+        M = np.empty((used, 6))
+        y = np.empty(used)
+        j = 0
+        for i in range(r):
+            wi = w[rows[i]]
+            if wi != 0:
+                for c in range(6):
+                    M[j, c] = wi * J[i, c]
+                y[j] = wi * e[i]
+                j += 1
+        x = np.linalg.pinv(M) @ y
+        for c in range(6):
+            V[c] = -gain * x[c]
+    if status != NOT_FINITE:
+        for c in range(6):
+            if not math.isfinite(V[c]):
+                status = NOT_FINITE
+    if status == NOT_FINITE:  # a non-finite row in use: the run stops as diverged
+        for c in range(6):
+            V[c] = math.nan
+    return status, error_norm
 
 
-class StepWeights:
-    """`row_weights` of one method for one camera: (w (3N+6,), λ1, λ2) from pixels, visibility and position."""
+def work_size(n_rows: int) -> int:
+    """Floats of scratch `_law_one` needs for a method with n_rows rows."""
+    return 14 * n_rows + 78
 
-    def __init__(self, method: Method, n_points: int, intrinsics: Intrinsics, params: WeightParams,
-                 segment_start: np.ndarray, reference_point: int = 0, path_scale: float = 1.0,
+
+# ---------------------------------------------------------------- the batch entry points (B tasks)
+
+@njit
+def weights_batch(plan, shared, task, pixels, visibility, p, q, q_limits, out):
+    """out (B, 3N+8): the row weights, then [λ1, λ2]."""
+    size = out.shape[1] - 2
+    for b in range(pixels.shape[0]):
+        out[b, size], out[b, size + 1] = _weights_one(plan, shared, task[b], pixels[b], visibility[b], p[b], q[b],
+                                                      q_limits, out[b, :size])
+
+
+@njit
+def law_batch(plan, shared, task, xy, Z, X, w, work, out):
+    """out (B, 8): V (6), ‖e‖, status."""
+    for b in range(xy.shape[0]):
+        status, out[b, 6] = _law_one(plan, shared, task[b], xy[b], Z[b], X[b], w[b], work, out[b, :6])
+        out[b, 7] = status
+
+
+class ControlStep:
+    """The compiled control step of one method for B tasks sharing N, the intrinsics estimate, the weight
+    parameters, gain, interaction and reference point (see the module docstring for shapes and meaning)."""
+
+    def __init__(self, method: Method | str, features_desired: np.ndarray, depths_desired: np.ndarray, *,
+                 intrinsics: Intrinsics | None = None, params: WeightParams | None = None, gain: float = 0.5,
+                 interaction: str = "current", reference_point: int = 0, segment_start=None, length_scale=1.0,
                  joint_limits: tuple | None = None):
-        self.method, self.n = method, n_points
-        self.intrinsics, self.params = intrinsics, params
-        self.layout = RowLayout(n_points)
-        self.a = np.asarray(segment_start, dtype=float).copy()
-        self._origin = np.zeros(3)
-        self.sigma_r = params.sigma_r * path_scale
-        self.limits = joint_limits
-        upper = intrinsics.size - np.array([params.margin_u, params.margin_v])
-        self._cfg = np.array([params.margin_u, params.margin_v, *upper.tolist(), 1.0 / (2.0 * params.sigma_d ** 2),
-                              1.0 / (2.0 * self.sigma_r ** 2), 1.0 / (2.0 * params.sigma_q ** 2)])
-        self._icfg = np.array([_POINTS[method.points], _POINT_WEIGHT[method.point_weight],
-                               _POSE_WEIGHT[method.pose_weight], reference_point, method.translation,
-                               method.rotation, 0, method.log_depth], dtype=np.int64)
-        self._ones = np.ones(2 * n_points)
-        self._no_q = np.zeros(0)
-        if joint_limits is None:
-            self._q_lower = self._q_upper = self._no_q
-        else:
-            self._q_lower, self._q_upper = (np.asarray(x, dtype=float).copy() for x in joint_limits)
-        self._icfg_q = self._icfg.copy()
-        self._icfg_q[6] = 1
+        self.method = get_method(method) if isinstance(method, str) else method
+        self.params = WeightParams() if params is None else params
+        xy_des, Z_des = np.asarray(features_desired, dtype=float), np.asarray(depths_desired, dtype=float)
+        if xy_des.ndim != 3 or Z_des.shape != xy_des.shape[:2]:
+            raise ValueError(f"features_desired (B, N, 2) and depths_desired (B, N) expected, got "
+                             f"{xy_des.shape} and {Z_des.shape}")
+        self.batch, self.n = xy_des.shape[:2]
+        if not 0 <= reference_point < self.n:
+            raise ValueError(f"reference_point {reference_point} is not a point of the task (0..{self.n - 1})")
+        self.shared = step_parameters(intrinsics or Intrinsics(), self.params, float(gain), interaction,
+                                      int(reference_point))
+        self.task = task_parameters(xy_des, Z_des, segment_start, length_scale, self.params)
+        self.rows = method_rows(self.method, self.n, reference_point)
+        self.plan = np.concatenate([self.method.record, self.rows])
+        self.work = np.zeros(work_size(len(self.rows)))
+        self.q_limits = np.zeros((2, 0)) if joint_limits is None else np.array(joint_limits, dtype=float)
+        self._no_q = np.zeros((self.batch, 0))
+        self.size = RowLayout(self.n).size
 
-    def __call__(self, pixels: np.ndarray, visibility: np.ndarray, camera_position, joint_positions=None):
-        h = self._ones
-        if self.method.point_weight == "kc2011":
-            h = kc2011_weights(pixels, self.intrinsics, self.params).ravel()
-        w = np.empty(self.layout.size)
-        if joint_positions is None or self.limits is None:
-            q, icfg = self._no_q, self._icfg
-        else:
-            q, icfg = joint_positions, self._icfg_q
-        lam1, lam2 = _weights_kernel(pixels, visibility, h, camera_position, self.a, self._origin, q,
-                                     self._q_lower, self._q_upper, self._cfg, icfg, w)
-        return w, lam1, lam2
+    def select(self, keep) -> None:
+        """Keep only the tasks `keep` (a boolean mask or indices over the current B)."""
+        self.task = self.task[keep]
+        self._no_q = self._no_q[keep]
+        self.batch = self.task.shape[0]
+
+    def weights_into(self, pixels, visibility, camera_position, joint_positions, out) -> None:
+        """The weights into out (B, 3N+8): row weights, then [λ1, λ2] (joint_positions None off a robot)."""
+        q = self._no_q if joint_positions is None or self.q_limits.shape[1] == 0 else joint_positions
+        weights_batch(self.plan, self.shared, self.task, pixels, visibility, camera_position, q, self.q_limits, out)
+
+    def weights(self, pixels, visibility, camera_position, joint_positions=None):
+        """(w (B, 3N+6), lambdas (B, 2)); joint_positions (B, nq) only on a robot with joint_limits."""
+        out = np.empty((pixels.shape[0], self.size + 2))
+        self.weights_into(pixels, visibility, camera_position, joint_positions, out)
+        return out[:, :self.size], out[:, self.size:]
+
+    def law_into(self, features, depths, X_CdesC, w, out) -> None:
+        """The law into out (B, 8): V (6), ‖e‖, status."""
+        law_batch(self.plan, self.shared, self.task, features, depths, X_CdesC, w, self.work, out)
+
+    def law(self, features, depths, X_CdesC, w):
+        """(V (B, 6), error_norm (B,), status (B,)) from the measured features, depth estimates and pose."""
+        out = np.empty((features.shape[0], 8))
+        self.law_into(features, depths, X_CdesC, w, out)
+        return out[:, :6], out[:, 6], out[:, 7].astype(np.int64)
 
 
-class StepLaw:
-    """e, J of the rows a method can use and V = −μ (ΛJ)⁺ Λe, for one camera (`feature_stack` + `weighted_law`)."""
+# ---------------------------------------------------------------- the whole stack (stability analysis)
 
-    def __init__(self, method: Method, features_desired: np.ndarray, depths_desired: np.ndarray, gain: float,
-                 interaction: str = "current", length_scale: float = 1.0, reference_point: int = 0):
-        if interaction not in INTERACTION_CHOICES:
-            raise ValueError(f"unknown interaction matrix choice {interaction!r}; "
-                             f"expected one of {INTERACTION_CHOICES}")
-        self.xy_des = np.ascontiguousarray(features_desired, dtype=float).reshape(-1, 2)
-        self.Z_des = np.ascontiguousarray(depths_desired, dtype=float)
-        self.gain, self.interaction, self.s = float(gain), interaction, float(length_scale)
-        n = self.xy_des.shape[0]
-        rows = method_rows(method, n, reference_point)
-        self.rows = np.array(rows, dtype=np.int64)
-        self._icfg = np.array([_POINTS[method.points], reference_point, method.log_depth, method.translation,
-                               method.rotation, _INTERACTION[interaction]], dtype=np.int64)
-        self._J_des_points = point_rows(self.xy_des, self.Z_des)
-        self._J_des_depth = log_depth_rows(self.xy_des, self.Z_des)
-        self._e = np.empty(len(rows))
-        self._J = np.empty((len(rows), 6))
+@njit
+def _stacks(m, interaction, xy, Z, X, xy_des, Z_des, s, e, J, e_des, J_des):
+    for b in range(xy.shape[0]):
+        _mixed_stack_into(m, 0, interaction, xy[b], Z[b], X[b], xy_des[b], Z_des[b], s[b], e[b], J[b],
+                          e_des, J_des)
 
-    def __call__(self, xy: np.ndarray, Z: np.ndarray, X_CdesC: np.ndarray, w: np.ndarray):
-        """(V_C (6,), ‖e‖ over the rows in use) for features xy (N, 2), depths Z (N,), weights w (3N+6,)."""
-        V = np.empty(6)
-        status, error_norm = _law_kernel(xy, Z, X_CdesC, w, self.rows, self.xy_des, self.Z_des,
-                                         self._J_des_points, self._J_des_depth, self._icfg, self.s, self.gain,
-                                         self._e, self._J, V)
-        if status == _RANK_DEFICIENT:  # the pseudo-inverse, as the law's definition says
-            wr = w[self.rows]
-            used = wr != 0
-            V = -self.gain * (np.linalg.pinv(self._J[used] * wr[used, None]) @ (self._e[used] * wr[used]))
-            if not np.all(np.isfinite(V)):
-                status = _NOT_FINITE
-        if status == _NOT_FINITE:  # a non-finite row in use: the run stops as diverged
-            return np.full(6, np.nan), error_norm
-        return V, error_norm
+
+def stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.ndarray, X_CdesC: np.ndarray,
+          interaction: str = "current", length_scale=1.0):
+    """Error e (..., 3N+6) and interaction matrix J (..., 3N+6, 6) of every row of the stack (RowLayout), with
+    the step's writers. xy (..., N, 2), Z (..., N) current normalised points and depths; xy_des, Z_des the
+    desired ones (broadcast); X_CdesC (..., 4, 4); length_scale: the task's scale s (translation rows are t/s).
+    Rows of points behind the camera (Z ≤ 0 or NaN) come out NaN."""
+    code = interaction_code(interaction)
+    xy = np.asarray(xy, dtype=float)
+    batch, n = xy.shape[:-2], xy.shape[-2]
+    size = RowLayout(n).size
+    flat = lambda a, tail: np.ascontiguousarray(np.broadcast_to(a, batch + tail).reshape((-1,) + tail))
+    xy_b, Z_b = flat(xy, (n, 2)), flat(Z, (n,))
+    B = xy_b.shape[0]
+    e, J = np.empty((B, size)), np.empty((B, size, 6))
+    _stacks(FULL_STACK.record, code, xy_b, Z_b, flat(X_CdesC, (4, 4)), flat(xy_des, (n, 2)), flat(Z_des, (n,)),
+            flat(np.asarray(length_scale, dtype=float), ()), e, J, np.empty(size), np.empty((size, 6)))
+    return e.reshape(batch + (size,)), J.reshape(batch + (size, 6))

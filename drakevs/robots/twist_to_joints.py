@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -17,6 +16,7 @@ from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import BasicVector, Context, LeafSystem, ValueProducer
 
 from drakevs.core.jit import njit
+from drakevs.core.linalg import cholesky_factor, cholesky_solve
 from drakevs.core.se3 import exp_twist_into, theta_u_into
 
 
@@ -92,22 +92,16 @@ def _pose_residual(D, E, err):
 
 @njit
 def _cholesky_jjt(J, L):
-    """L L^T = J J^T (6 x 6, lower); False if J J^T is not positive definite."""
+    """L L^T = J J^T (6 x 6, lower; core.linalg); False if J J^T is not positive definite."""
     m, n = J.shape
+    A = np.empty((m, m))
     for i in range(m):
         for j in range(i + 1):
             acc = 0.0
             for k in range(n):
                 acc += J[i, k] * J[j, k]
-            for k in range(j):
-                acc -= L[i, k] * L[j, k]
-            if i == j:
-                if acc <= 0.0:
-                    return False
-                L[i, i] = math.sqrt(acc)
-            else:
-                L[i, j] = acc / L[j, j]
-    return True
+            A[i, j] = acc
+    return cholesky_factor(A, L)
 
 
 @njit
@@ -115,16 +109,7 @@ def _min_norm_solve(J, L, rhs, out):
     """out = J^T (J J^T)^-1 rhs, with L from _cholesky_jjt; returns max |out|."""
     m, n = J.shape
     y = np.empty(m)
-    for i in range(m):  # L z = rhs
-        acc = rhs[i]
-        for k in range(i):
-            acc -= L[i, k] * y[k]
-        y[i] = acc / L[i, i]
-    for i in range(m - 1, -1, -1):  # L^T y = z
-        acc = y[i]
-        for k in range(i + 1, m):
-            acc -= L[k, i] * y[k]
-        y[i] = acc / L[i, i]
+    cholesky_solve(L, rhs, y)
     worst = 0.0
     for j in range(n):
         acc = 0.0

@@ -5,7 +5,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.law import Method
-from drakevs.core.step import StepLaw
+from drakevs.core.step import ControlStep
 from drakevs.systems.ports import as_method, pose_value, to_matrix
 
 
@@ -39,6 +39,8 @@ class HybridController(LeafSystem):
         goal as the controller's own camera model sees it. gain: μ (1/s). period: control period (s).
       interaction: "current", "desired" or "mean" interaction matrix. length_scale: the task's scale s (the
         translation rows are t/s). reference_point: the point of 2.5d (0-based).
+
+    The law is the compiled control step's (drakevs.core.step.ControlStep.law, B = 1).
     """
 
     def __init__(self, method: Method | str, features_desired: np.ndarray, depths_desired: np.ndarray,
@@ -46,9 +48,13 @@ class HybridController(LeafSystem):
                  reference_point: int = 0):
         super().__init__()
         method = as_method(method)
-        self._law = StepLaw(method, features_desired, depths_desired, gain, interaction, length_scale,
-                            reference_point)
-        n = self._law.xy_des.shape[0]
+        xy_des = np.asarray(features_desired, dtype=float).reshape(1, -1, 2)
+        n = xy_des.shape[1]
+        self._out = np.zeros((1, 8))
+        # The law half of the compiled control step, B = 1 (the weights come in on row_weights).
+        self._step = ControlStep(method, xy_des, np.asarray(depths_desired, dtype=float).reshape(1, n),
+                                 gain=gain, interaction=interaction,
+                                 reference_point=reference_point, length_scale=length_scale)
         self._features = self.DeclareVectorInputPort("features", 2 * n)
         self._depths = self.DeclareVectorInputPort("depth_estimates", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
@@ -60,7 +66,10 @@ class HybridController(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def _update(self, context, discrete_state):
-        V, error_norm = self._law(self._features.Eval(context).reshape(-1, 2), self._depths.Eval(context),
-                                  to_matrix(self._X_CdesC.Eval(context)), self._weights.Eval(context))
-        discrete_state.set_value(self._V, V)
-        discrete_state.set_value(self._error, [error_norm])
+        out = self._out  # V, ‖e‖, status; copied into the state at once
+        self._step.law_into(self._features.Eval(context).reshape(1, -1, 2),
+                            self._depths.Eval(context).reshape(1, -1),
+                            to_matrix(self._X_CdesC.Eval(context))[None], self._weights.Eval(context).reshape(1, -1),
+                            out)
+        discrete_state.set_value(self._V, out[0, :6])
+        discrete_state.set_value(self._error, out[0, 6:7])

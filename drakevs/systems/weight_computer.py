@@ -9,7 +9,7 @@ from pydrake.math import RigidTransform
 from drakevs.core.camera import Intrinsics
 from drakevs.core.features import RowLayout
 from drakevs.core.law import Method
-from drakevs.core.step import StepWeights
+from drakevs.core.step import ControlStep
 from drakevs.core.weights import WeightParams
 from drakevs.systems.ports import as_method, pose_value, to_matrix
 
@@ -54,10 +54,12 @@ class WeightComputer(LeafSystem):
         method = as_method(method)
         if isinstance(segment_start, RigidTransform):
             segment_start = segment_start.translation()
-        self._weights_of = StepWeights(method, n_points, intrinsics_estimate, params, segment_start,
-                                       reference_point=reference_point, path_scale=path_scale,
-                                       joint_limits=joint_limits)
         n = n_points
+        # The weights half of the compiled control step, B = 1 (the goal features are the law's business).
+        self._step = ControlStep(method, np.zeros((1, n, 2)), np.ones((1, n)), intrinsics=intrinsics_estimate,
+                                 params=params, reference_point=reference_point,
+                                 segment_start=np.asarray(segment_start, dtype=float)[None], length_scale=path_scale,
+                                 joint_limits=joint_limits)
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._visible = self.DeclareVectorInputPort("visible", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
@@ -66,24 +68,25 @@ class WeightComputer(LeafSystem):
         if joint_limits is not None:
             self._q = self.DeclareVectorInputPort("joint_positions", len(joint_limits[0]))
             prerequisites.add(self._q.ticket())
-        zeros = (np.zeros(RowLayout(n).size), np.zeros(2))
+        self._size = RowLayout(n).size
+        # [row weights, λ1, λ2], written in place by the compiled step (each context owns its copy).
         self._weights = self.DeclareCacheEntry(
-            "weights", ValueProducer(allocate=AbstractValue.Make(zeros).Clone, calc=self._calc_weights),
-            prerequisites)
+            "weights", ValueProducer(allocate=AbstractValue.Make(np.zeros((1, self._size + 2))).Clone,
+                                     calc=self._calc_weights), prerequisites)
         self.DeclareVectorOutputPort("row_weights", RowLayout(n).size, self._calc_row_weights,
                                      {self._weights.ticket()})
         self.DeclareVectorOutputPort("lambdas", 2, self._calc_lambdas, {self._weights.ticket()})
 
     def _calc_weights(self, context, value):
-        w, lam1, lam2 = self._weights_of(
-            self._pixels.Eval(context).reshape(-1, 2),
-            self._visible.Eval(context),  # a fading point is still seen, at its weight
-            to_matrix(self._X_CdesC.Eval(context))[:3, 3],
-            None if self._q is None else self._q.Eval(context))
-        value.set_value((w, np.array([lam1, lam2])))
+        self._step.weights_into(
+            self._pixels.Eval(context).reshape(1, -1, 2),
+            self._visible.Eval(context).reshape(1, -1),  # a fading point is still seen, at its weight
+            to_matrix(self._X_CdesC.Eval(context))[None, :3, 3],
+            None if self._q is None else self._q.Eval(context).reshape(1, -1),
+            value.get_mutable_value())
 
     def _calc_row_weights(self, context, output):
-        output.SetFromVector(self._weights.Eval(context)[0])
+        output.SetFromVector(self._weights.Eval(context)[0, :self._size])
 
     def _calc_lambdas(self, context, output):
-        output.SetFromVector(self._weights.Eval(context)[1])
+        output.SetFromVector(self._weights.Eval(context)[0, self._size:])

@@ -16,38 +16,29 @@ from pydrake.systems.analysis import Simulator
 
 from drakevs.config import RunConfig
 from drakevs.core.camera import normalize
-from drakevs.core.features import feature_stack
-from drakevs.core.law import WeightInputs, get_method, row_weights, weighted_law
 from drakevs.core.se3 import inverse
-from drakevs.core.step import StepLaw, StepWeights
-from drakevs.core.weights import WeightParams
+from drakevs.core.step import ControlStep
 from drakevs.loop import build_closed_loop
 from drakevs.runner import run
 from drakevs.scenarios import seed_task
 
 
 def law_evaluation_us(repeats: int = 7, number: int = 2000):
-    """µs of the diagram's per-step path (median of single calls, median of the means of repeats of `number`
-    calls) and of the batched reference functions (median of the means)."""
+    """µs of the diagram's per-step path: the compiled step's weights and law at B = 1, as weight_computer and
+    hybrid_controller call them (median of single calls, median of the means of repeats of `number` calls)."""
     task = seed_task("seed2")
     intr = task.intrinsics
     pixels, Z = task.view(task.X_WC_initial)
     pix_d, Z_d = task.view(task.X_WC_desired)
     xy, xy_d = normalize(pixels, intr), normalize(pix_d, intr)
     X_CdesC = inverse(task.X_WC_desired) @ task.X_WC_initial
-    method, params, visible = get_method("hybrid"), WeightParams(), np.ones(task.n_points)
     start = task.X_CdesC_initial[:3, 3]
-    weights = StepWeights(method, task.n_points, intr, params, start)
-    law = StepLaw(method, xy_d, Z_d, 0.5)
+    step = ControlStep("hybrid", xy_d[None], Z_d[None], intrinsics=intr, segment_start=start[None])
+    visible_b, p_b = np.ones((1, task.n_points)), X_CdesC[None, :3, 3]
 
     def per_step():
-        w, _, _ = weights(pixels, visible, X_CdesC[:3, 3])
-        return law(xy, Z, X_CdesC, w)
-
-    def batched():
-        w, _, _ = row_weights(method, WeightInputs(pixels, visible > 0, X_CdesC[:3, 3], start), intr, params)
-        e, J = feature_stack(xy, Z, xy_d, Z_d, X_CdesC)
-        return weighted_law(e, J, w, 0.5)
+        w, _ = step.weights(pixels.reshape(1, -1, 2), visible_b, p_b)
+        return step.law(xy.reshape(1, -1, 2), Z.reshape(1, -1), X_CdesC[None], w)
 
     per_step()  # the first call loads the compiled kernels
     per_call = []
@@ -56,8 +47,7 @@ def law_evaluation_us(repeats: int = 7, number: int = 2000):
         per_step()
         per_call.append(time.perf_counter_ns() - t0)
     return (statistics.median(per_call) / 1e3,
-            *(statistics.median(timeit.repeat(f, number=number, repeat=repeats)) / number * 1e6
-              for f in (per_step, batched)))
+            statistics.median(timeit.repeat(per_step, number=number, repeat=repeats)) / number * 1e6)
 
 
 def run_wall_s(method: str = "hybrid", repeats: int = 5):
@@ -78,10 +68,9 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    single_us, step_us, batched_us = law_evaluation_us()
-    print(f"hybrid law, 6 points, weights included: median {single_us:.1f} us per evaluation timed alone, "
-          f"{step_us:.1f} us per evaluation in runs of 2000 "
-          f"(the batched reference functions on one camera: {batched_us:.1f} us)")
+    single_us, step_us = law_evaluation_us()
+    print(f"hybrid law, 6 points, weights included: median {single_us:.2f} us per evaluation timed alone, "
+          f"{step_us:.2f} us per evaluation in runs of 2000")
     for method in ("hybrid", "ibvs"):
         med, best, whole_med, whole_best = run_wall_s(method, args.repeats)
         print(f"seed2 {method}, 20 s on the free camera: build + simulate median {med:.3f} s (best {best:.3f} s); "
