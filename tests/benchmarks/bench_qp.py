@@ -31,7 +31,8 @@ from drakevs.config import RunConfig
 from drakevs.core.camera import normalize
 from drakevs.core.constraints import (ConstraintParams, constraint_rows, n_constraint_rows, objective_rows,
                                       visibility_bounds)
-from drakevs.core.features import RowLayout, feature_stack
+from drakevs.core.features import RowLayout
+from drakevs.core.step import stack as feature_stack
 from drakevs.core.qp import QP_RELAXED, solve_least_squares_qp
 from drakevs.runner import poses_from_vectors
 from drakevs.scenarios import seed_task
