@@ -10,24 +10,36 @@ from drakevs.config import RunConfig
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
 from drakevs.runner import run
+from drakevs.scenarios.placement import place_for_iiwa
 from drakevs.scenarios.tasks import SEED_TASKS, Task, seed_task
 
 TABLE_COLUMNS = ("method", "status") + METRIC_NAMES
+# metrics.md: what a reader compares at a glance (the full table is metrics.csv), with the unit in the header.
+KEY_COLUMNS = (("convergence_time_s", "conv. time (s)"), ("final_pixel_error_px", "final error (px)"),
+               ("path_length_m", "path (m)"), ("max_path_deviation_m", "off the line (m)"),
+               ("camera_retreat_m", "retreat (m)"), ("min_border_distance_px", "min border (px)"))
 
 
 def compare(task: Task, configs: list[RunConfig], out_dir: Path, progress: bool = False) -> list:
+    """Run every config on the task; write the figures, metrics.csv (every metric) and metrics.md (key ones)."""
     out_dir = Path(out_dir)
     results = []
     for k, config in enumerate(configs):
         result = run(task, config)
-        results.append((result, task))
+        # The run's log is in the frame of the task it ran: on the robot, the task placed in front of the arm.
+        results.append((result, place_for_iiwa(task) if config.robot == "iiwa" else task))
         if progress:
             print(f"[{k + 1}/{len(configs)}] {task.name} {config.method}: {result.status} "
                   f"({result.wall_time_s:.2f} s)", file=sys.stderr)
     out_dir.mkdir(parents=True, exist_ok=True)
-    plots.image_trajectories(results, out_dir / "image_trajectories.png", f"{task.name}: image trajectories")
-    plots.velocity_screw(results, out_dir / "velocity_screw.png", f"{task.name}: camera velocity screw")
+    weights = configs[0].weights
+    plots.image_trajectories(results, out_dir / "image_trajectories.png", f"{task.name}: image trajectories",
+                             margins=(weights.margin_u, weights.margin_v))
+    plots.velocity_screw(results, out_dir / "velocity_screw.png", f"{task.name}: camera velocity screw V_C")
     plots.camera_paths(results, out_dir / "camera_path.png", f"{task.name}: camera path")
+    plots.retreat(results, out_dir / "retreat.png",
+                  f"{task.name}: camera position along its initial optical axis")
+    plots.error_norms(results, out_dir / "errors.png", f"{task.name}: errors to the goal (log scale)")
     plots.weights_over_time(results, out_dir / "weights.png", f"{task.name}: weights λ1, λ2")
     if results[0][0].log.joint_positions is not None:
         from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
@@ -47,16 +59,44 @@ def _fmt(v):
     return str(v)
 
 
+def status_label(status: str, metrics: dict) -> str:
+    """The status a table shows: a convergence during which a point left the image is told apart."""
+    if status == "converged" and metrics.get("features_left_image"):
+        return "converged_with_visibility_loss"
+    return status
+
+
 def write_metrics_table(results, out_dir: Path) -> None:
-    rows = [[r.method, r.status] + [r.metrics.get(k) for k in METRIC_NAMES] for r in results]
+    """metrics.csv: every metric of every run; metrics.md: the key columns, readable on a laptop screen."""
+    rows = [[r.method, status_label(r.status, r.metrics)] + [r.metrics.get(k) for k in METRIC_NAMES]
+            for r in results]
     with open(out_dir / "metrics.csv", "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(TABLE_COLUMNS)
         w.writerows([["" if v is None else v for v in row] for row in rows])
-    lines = [f"Task `{results[0].task}` on robot `{results[0].robot}` (scale {results[0].scale:g}).", "",
-             "| " + " | ".join(TABLE_COLUMNS) + " |", "|" + "---|" * len(TABLE_COLUMNS)]
-    lines += ["| " + " | ".join(_fmt(v) for v in row) + " |" for row in rows]
+    head = ["method", "status"] + [h for _, h in KEY_COLUMNS]
+    lines = [f"Task `{results[0].task}` on robot `{results[0].robot}` (scale {results[0].scale:g}). "
+             "Key metrics; every metric is in metrics.csv.", "",
+             "| " + " | ".join(head) + " |", "|---|---|" + "---:|" * len(KEY_COLUMNS)]
+    for r in results:
+        cells = [r.method, status_label(r.status, r.metrics).replace("_", " ")]
+        cells += [_fmt_key(k, r.metrics.get(k)) for k, _ in KEY_COLUMNS]
+        lines.append("| " + " | ".join(cells) + " |")
+    lines += ["", "min border: the closest any point came to the image border over the run (< 0: outside the "
+              "image). off the line: the largest distance of the camera from the straight segment to its goal."]
     (out_dir / "metrics.md").write_text("\n".join(lines) + "\n")
+
+
+def _fmt_key(name: str, v) -> str:
+    if v is None:
+        return "–"
+    if name == "final_pixel_error_px":
+        return f"{v:.2g}"
+    if name.endswith("_px"):
+        return f"{v:.1f}"
+    if name.endswith("_s"):
+        return f"{v:.2f}"
+    return f"{v:.3f}"
 
 
 def demo(out_dir: Path, robot: str = "free") -> None:

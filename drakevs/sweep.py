@@ -38,9 +38,11 @@ from drakevs.core.metrics import METRIC_NAMES
 ENGINES = ("diagram", "batch")
 RUN_FIELDS = ("task", "method", "robot", "engine", "status", *METRIC_NAMES, "path_length_ratio", "sim_time_s",
               "wall_time_s", "scale", "message")
-SUMMARY_FIELDS = ("method", "runs", "converged_pct", "features_left_image_pct", "features_lost_pct",
-                  "joint_limit_pct", "timeout_pct", "diverged_or_error_pct", "median_convergence_time_s",
-                  "median_path_length_ratio")
+SUMMARY_FIELDS = ("method", "runs", "converged_pct", "converged_clean_pct", "converged_visibility_loss_pct",
+                  "features_left_image_pct", "features_lost_pct", "joint_limit_pct", "timeout_pct",
+                  "diverged_or_error_pct", "median_convergence_time_s", "median_path_length_ratio")
+# A convergence during which a point left the image: counted apart from clean convergence in every table.
+VISIBILITY_LOSS_STATUS = "converged_with_visibility_loss"
 DEFAULT_BATCH_CHUNK = 1000
 # Shorter than this, the straight line is a point (pure rotations): the path-length ratio is undefined.
 MIN_STRAIGHT_LINE_M = 1e-6
@@ -283,13 +285,15 @@ def summarise(rows: list[dict], methods) -> list[dict]:
         def pct(pred):
             return 100.0 * sum(1 for r in rs if pred(r)) / n if n else None
 
-        conv = [r for r in rs if r["status"] == "converged"]
+        conv = [r for r in rs if _converged(r)]
         times = [x for x in (_float(r["convergence_time_s"]) for r in conv) if x is not None]
         ratios = [x for x in (_float(r["path_length_ratio"]) for r in conv) if x is not None]
         out.append({
             "method": method, "runs": n,
-            "converged_pct": pct(lambda r: r["status"] == "converged"),
-            "features_left_image_pct": pct(lambda r: r["features_left_image"] == "True"),
+            "converged_pct": pct(_converged),
+            "converged_clean_pct": pct(lambda r: _converged(r) and not _left_image(r)),
+            "converged_visibility_loss_pct": pct(lambda r: _converged(r) and _left_image(r)),
+            "features_left_image_pct": pct(_left_image),
             "features_lost_pct": pct(lambda r: r["status"] == "features_lost"),
             "joint_limit_pct": pct(lambda r: r["status"] == "joint_limit"),
             "timeout_pct": pct(lambda r: r["status"] == "timeout"),
@@ -300,15 +304,28 @@ def summarise(rows: list[dict], methods) -> list[dict]:
     return out
 
 
+def _converged(row) -> bool:
+    return row["status"] in ("converged", VISIBILITY_LOSS_STATUS)
+
+
+def _left_image(row) -> bool:
+    return row["status"] == VISIBILITY_LOSS_STATUS or row["features_left_image"] == "True"
+
+
 def format_summary(summary: list[dict], title: str = "") -> str:
-    head = ["method", "runs", "converged %", "left image %", "features lost %", "joint limit %", "timeout %",
-            "diverged/error %", "median conv. time (s)", "median path ratio"]
+    head = ["method", "runs", "converged, clean %", "converged, a point left the image %", "features lost %",
+            "joint limit %", "timeout %", "diverged/error %", "median conv. time (s)", "median path ratio"]
     lines = [f"# Sweep summary{': ' + title if title else ''}", "",
-             "Medians over the converged runs; path ratio = path_length / straight_line_distance (undefined for "
-             "pure rotations). 'left image' counts runs in which a point was ever outside the image.", "",
-             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+             "'clean': converged with every point inside the image throughout; 'a point left the image': "
+             "converged, but some point was outside the image for a while. Medians over the converged runs; "
+             "path ratio = path_length / straight_line_distance (undefined for pure rotations). "
+             "summary.csv also has the total converged % and the % of runs of any status in which a point left "
+             "the image.", "",
+             "| " + " | ".join(head) + " |", "|---|" + "---:|" * (len(head) - 1)]
+    shown = ("converged_clean_pct", "converged_visibility_loss_pct", "features_lost_pct", "joint_limit_pct",
+             "timeout_pct", "diverged_or_error_pct")
     for s in summary:
-        cells = [s["method"], str(s["runs"])] + [_fmt(s[k], 1) for k in SUMMARY_FIELDS[2:8]]
+        cells = [s["method"], str(s["runs"])] + [_fmt(s[k], 1) for k in shown]
         cells += [_fmt(s["median_convergence_time_s"], 2), _fmt(s["median_path_length_ratio"], 3)]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

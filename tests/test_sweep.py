@@ -3,7 +3,7 @@ import pytest
 
 from drakevs.config import RunConfig
 from drakevs.scenarios.benchmarks import get_task_set
-from drakevs.sweep import RUN_FIELDS, read_runs, run_sweep, summarise
+from drakevs.sweep import RUN_FIELDS, format_summary, read_runs, run_sweep, summarise
 
 SHORT = RunConfig(duration=1.0)  # a second of each run is enough to compare executors and files
 VOLATILE = ("wall_time_s",)
@@ -81,10 +81,24 @@ def test_success_table_counts_statuses_and_takes_medians_over_converged_runs():
     ibvs, pbvs = summarise(rows, ["ibvs", "pbvs"])
     assert ibvs["runs"] == 4
     assert ibvs["converged_pct"] == 50.0 and ibvs["features_left_image_pct"] == 50.0
+    assert ibvs["converged_clean_pct"] == 25.0 and ibvs["converged_visibility_loss_pct"] == 25.0
     assert ibvs["features_lost_pct"] == 25.0 and ibvs["joint_limit_pct"] == 25.0
     assert ibvs["median_convergence_time_s"] == 3.0
     assert ibvs["median_path_length_ratio"] == 1.5  # the lost run's ratio does not count
     assert pbvs["timeout_pct"] == 100.0 and pbvs["median_convergence_time_s"] is None
+
+
+def test_success_table_shows_clean_and_visibility_losing_convergence_apart():
+    rows = [{**{k: "" for k in RUN_FIELDS}, "method": "pbvs", "status": status, "features_left_image": left}
+            for status, left in (("converged", "False"), ("converged", "True"),
+                                 ("converged_with_visibility_loss", "True"), ("timeout", "True"))]
+    (pbvs,) = summarise(rows, ["pbvs"])
+    assert pbvs["converged_pct"] == 75.0 and pbvs["converged_clean_pct"] == 25.0
+    assert pbvs["converged_visibility_loss_pct"] == 50.0 and pbvs["features_left_image_pct"] == 75.0
+    table = format_summary([pbvs]).splitlines()
+    head = table.index(next(line for line in table if line.startswith("| method")))
+    assert "converged, clean %" in table[head] and "a point left the image %" in table[head]
+    assert table[head + 2].startswith("| pbvs | 4 | 25.0 | 50.0 |")
 
 
 def test_batch_engine_rows_match_the_diagram_rows(tmp_path):
