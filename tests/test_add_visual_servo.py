@@ -77,11 +77,9 @@ def meshcat():
     return Meshcat()
 
 
-@pytest.mark.parametrize("method", ["hybrid", "kc2011", "pbvs"])
-def test_a_users_own_diagram_with_add_visual_servo_equals_run_on_seed2(method, meshcat):
-    task = get_task("seed2")
-    reference = run(task, RunConfig(method=method))
-    # The user's diagram: their plant, SceneGraph + Meshcat, a logger, and drakevs's chain between them.
+def users_diagram_pixels(task, method, meshcat) -> np.ndarray:
+    """The user's diagram: their plant, SceneGraph + Meshcat, a logger, and drakevs's chain between them; the
+    logged pixels (steps, N, 2) of a 20 s simulation."""
     builder = DiagramBuilder()
     scene_graph = builder.AddSystem(SceneGraph())
     camera = builder.AddSystem(UserKinematicCamera(RigidTransform(task.X_WC_initial), scene_graph))
@@ -95,8 +93,14 @@ def test_a_users_own_diagram_with_add_visual_servo_equals_run_on_seed2(method, m
     diagram = builder.Build()
     simulator = Simulator(diagram)
     simulator.AdvanceTo(RunConfig().duration)
+    return logger.FindLog(simulator.get_context()).data().T.reshape(-1, task.n_points, 2)
 
-    pixels = logger.FindLog(simulator.get_context()).data().T.reshape(-1, task.n_points, 2)
+
+@pytest.mark.parametrize("method", ["hybrid", "kc2011", "pbvs"])
+def test_a_users_own_diagram_with_add_visual_servo_equals_run_on_seed2(method, meshcat):
+    task = get_task("seed2")
+    reference = run(task, RunConfig(method=method))
+    pixels = users_diagram_pixels(task, method, meshcat)
     steps = reference.log.n_steps
     assert reference.status == "converged"
     assert pixels.shape[0] >= steps

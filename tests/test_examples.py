@@ -49,3 +49,12 @@ def test_stability_report_example_writes_the_report(tmp_path):
     pytest.importorskip("drakevs.report")
     load("stability_report").main(["--out", str(tmp_path), "--duration", "2", "--depth-scale", "1.3"])
     assert (tmp_path / "report.md").stat().st_size > 0
+
+
+def test_law_in_a_loop_converges_and_is_the_readme_loop():
+    assert load("law_in_a_loop").main() < 0.05  # px: the hybrid on seed2 ends at ~0.006 px after 20 s
+    readme = (EXAMPLES.parent / "README.md").read_text()
+    body = (EXAMPLES / "law_in_a_loop.py").read_text()
+    loop = body[body.index("    task = get_task"):body.index("    error = np.abs")]
+    for line in loop.splitlines():
+        assert line[4:] in readme, line

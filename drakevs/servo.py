@@ -1,0 +1,137 @@
+"""`VisualServo`: the control law alone, for a loop of your own (ViSP's vpServo: features in, twist out).
+
+It calls the very control step the diagram's weight_computer and hybrid_controller call (drakevs.core.step, one
+camera), so a plain Python loop around it reproduces a drakevs run step for step. No pydrake needed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from drakevs.core.camera import Intrinsics, in_image, normalize
+from drakevs.core.faults import border_fade
+from drakevs.core.law import Method, get_method
+from drakevs.core.step import StepLaw, StepWeights
+from drakevs.core.weights import WeightParams
+
+
+class VisualServo:
+    """V_C = −μ (ΛJ)⁺ Λe for one camera, with the method's row weights Λ (docs: the law, the weights).
+
+    Construct it with a method, the goal and a gain; call `compute` once per control period:
+
+        servo = VisualServo("hybrid", desired_pixels, desired_depths, gain=0.5)
+        V_C = servo.compute(pixels, depths, X_CdesC)      # [v; ω] in the camera frame (m/s, rad/s)
+        servo.e, servo.J, servo.row_weights, servo.lambda1, servo.lambda2   # of that call
+
+    Args:
+      method: a method name ("ibvs", "pbvs", "2.5d", "kc2011", "hybrid", "hybrid-ibvs", "hybrid-pbvs") or a
+        drakevs.core.law.Method.
+      desired_pixels: (N, 2) goal pixels (px), what the camera sees at the desired pose; or `desired_features`,
+        (N, 2) normalised (x, y).
+      desired_depths: (N,) depths of the points at the desired pose (m).
+      gain: μ (1/s).
+      intrinsics: the camera's intrinsics as the controller believes them (drakevs.core.camera.Intrinsics).
+      weights: drakevs.core.weights.WeightParams (σ_d, σ_r, σ_q, margins, ρ, kc_h_max).
+      segment_start: the camera's position at the start in the desired camera frame (3, m), where the straight
+        path of the hybrid's 3D weight begins; None: the position at the first `compute` call.
+      interaction: "current", "desired" or "mean" interaction matrices.
+      length_scale: the scene's scale s (translation rows are t/s; σ_r is scaled by s).
+      reference_point: the point of 2.5d (0-based).
+      joint_limits: (lower, upper) (rad) for hybrid-ibvs's joint-limit weight; `compute` then takes the joints.
+    """
+
+    def __init__(self, method: str | Method, desired_pixels=None, desired_depths=None, gain: float = 0.5, *,
+                 desired_features=None, intrinsics: Intrinsics | None = None, weights: WeightParams | None = None,
+                 segment_start=None, interaction: str = "current", length_scale: float = 1.0,
+                 reference_point: int = 0, joint_limits=None):
+        self.method = method if isinstance(method, Method) else get_method(method)
+        self.intrinsics = intrinsics or Intrinsics()
+        self.params = weights or WeightParams()
+        if (desired_pixels is None) == (desired_features is None):
+            raise ValueError("give the goal as desired_pixels or as desired_features (one of them)")
+        if desired_depths is None:
+            raise ValueError("desired_depths is required (the depths of the points at the desired pose, m)")
+        if desired_features is None:
+            desired_features = normalize(np.asarray(desired_pixels, dtype=float).reshape(-1, 2), self.intrinsics)
+        self.desired_features = np.asarray(desired_features, dtype=float).reshape(-1, 2)
+        self.desired_depths = np.asarray(desired_depths, dtype=float).ravel()
+        if self.desired_depths.shape[0] != self.desired_features.shape[0]:
+            raise ValueError(f"{self.desired_features.shape[0]} desired points but {self.desired_depths.shape[0]} "
+                             "desired depths")
+        self.n_points = self.desired_features.shape[0]
+        self.length_scale = float(length_scale)
+        self.reference_point = int(reference_point)
+        self.joint_limits = joint_limits
+        self._law = StepLaw(self.method, self.desired_features, self.desired_depths, gain, interaction,
+                            self.length_scale, self.reference_point)
+        self._segment_given = segment_start is not None
+        self._weights = self._make_weights(np.asarray(segment_start, dtype=float).ravel()) \
+            if self._segment_given else None
+        self.e = self.J = self.row_weights = self.rows = self.V_C = None
+        self.lambda1 = self.lambda2 = self.error_norm = float("nan")
+
+    @classmethod
+    def for_task(cls, task, config=None, **run_parameters) -> "VisualServo":
+        """The law a drakevs run of `task` (a Task or a task name) under `config` (a RunConfig) uses: the same goal
+        (the desired view through the controller's camera model), weights and segment as add_visual_servo's."""
+        from drakevs.builders import desired_features
+        from drakevs.config import RunConfig
+        from drakevs.scenarios.tasks import Task, get_task
+        if not isinstance(task, Task):
+            task = get_task(task)
+        config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
+        xy_des, Z_des = desired_features(task, config)
+        est = config.estimation
+        return cls(config.method, desired_features=xy_des, desired_depths=Z_des, gain=config.gain,
+                   intrinsics=task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px),
+                   weights=config.weights, segment_start=task.X_CdesC_initial[:3, 3],
+                   interaction=config.interaction, length_scale=task.scale, reference_point=config.reference_point)
+
+    def _make_weights(self, segment_start):
+        return StepWeights(self.method, self.n_points, self.intrinsics, self.params, segment_start,
+                           reference_point=self.reference_point, path_scale=self.length_scale,
+                           joint_limits=self.joint_limits)
+
+    def compute(self, pixels=None, depths=None, X_CdesC=None, joint_positions=None, *, features=None,
+                visible=None) -> np.ndarray:
+        """The twist V_C (6,) = [v; ω] in the camera frame (m/s, rad/s) for this measurement.
+
+        Args:
+          pixels: (N, 2) measured pixels (px); or `features`, (N, 2) normalised (x, y) through `intrinsics`.
+          depths: (N,) estimated depths Z in the camera frame (m).
+          X_CdesC: the camera C in the desired camera frame C*: a RigidTransform or a 4x4 array (m).
+          joint_positions: the arm's q (rad), with `joint_limits` (hybrid-ibvs); None on a free camera.
+          visible: (N,) visibility in [0, 1]; None: in front and inside the image, with the 2 px border fade of
+            drakevs's camera front end (what the diagram's blocks see with no faults).
+        After the call: e and J (the method's rows, current interaction unless configured otherwise), rows (their
+        indices in the 3N+6 stack), row_weights (3N+6), lambda1, lambda2 and error_norm of this step.
+        A non-finite row in use gives a NaN twist.
+        """
+        if (pixels is None) == (features is None):
+            raise ValueError("give the measurement as pixels or as features (one of them)")
+        if depths is None or X_CdesC is None:
+            raise ValueError("compute needs the depths and X_CdesC")
+        if pixels is None:
+            xy = np.ascontiguousarray(features, dtype=float).reshape(-1, 2)
+            pixels = xy * self.intrinsics.focal + self.intrinsics.center
+        else:
+            pixels = np.ascontiguousarray(pixels, dtype=float).reshape(-1, 2)
+            xy = normalize(pixels, self.intrinsics)
+        Z = np.ascontiguousarray(depths, dtype=float).ravel()
+        X = X_CdesC.GetAsMatrix4() if hasattr(X_CdesC, "GetAsMatrix4") else np.asarray(X_CdesC, dtype=float)
+        if visible is None:
+            visible = in_image(pixels, Z, self.intrinsics) * border_fade(pixels, self.intrinsics)
+        visible = np.asarray(visible, dtype=float)
+        if self._weights is None:  # the straight segment starts where the first call finds the camera
+            self._weights = self._make_weights(X[:3, 3].copy())
+        w, self.lambda1, self.lambda2 = self._weights(pixels, visible, X[:3, 3], joint_positions)
+        V, self.error_norm = self._law(xy, Z, X, w)
+        self.row_weights, self.rows = w, self._law.rows.copy()
+        self.e, self.J = self._law._e.copy(), self._law._J.copy()
+        self.V_C = V
+        return V
+
+    def reset(self) -> None:
+        """Forget the segment start taken from the first call (when none was given)."""
+        if not self._segment_given:
+            self._weights = None
