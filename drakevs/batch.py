@@ -58,6 +58,10 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     stability=False leaves the two SPEC §6 metrics None and saves about a third of the time (a pinv per step).
     """
     check_batch_config(config)
+    moving = [t.name for t in tasks if t.target_motion is not None]
+    if moving:
+        raise ValueError(f"task {moving[0]}: the batch engine has no moving targets (target_motion); use the "
+                         "diagram engine")
     for point, _, _ in config.faults.occlusions:
         for task in tasks:
             if point >= task.n_points:  # as the diagram's FaultInjector refuses it

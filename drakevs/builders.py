@@ -100,6 +100,9 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     if not isinstance(task, Task):
         task = get_task(task)
     config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
+    if config.vision == "rendered" and task.target_motion is not None:
+        raise ValueError("target_motion: a moving target needs vision: ideal (the rendered marker object stands "
+                         "still)")
     n = task.n_points
     intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
                                                       config.estimation.principal_offset_px)

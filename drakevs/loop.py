@@ -61,7 +61,8 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     RTF 21.7 against 21.6 without, seed2 pbvs) and not on the continuous plant, where a 1 ms log would stop
     the error-controlled integrator every 1 ms (RTF 34 -> 10); None: no log.
 
-    The built diagram exports the servo's ports: inputs `X_WO` (the object pose; unconnected, the task's) and
+    A task with a target_motion gets an `object_motion` block driving the object pose. The built diagram exports
+    the servo's ports: inputs `X_WO` (the object pose, unless target_motion drives it; unconnected, the task's) and
     outputs `X_WC` (the camera pose, RigidTransform), `V_C` (6, the commanded twist), `pixels` (2N),
     `lambdas` (2) and `error_norm` (1).
     """
@@ -127,7 +128,12 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     if station is not None and tracking_log_period is not None:
         tracking_log = builder.AddNamedSystem("log_tracking_error", VectorLogSink(7, float(tracking_log_period)))
         builder.Connect(station.tracking_error, tracking_log.get_input_port())
-    builder.ExportInput(servo.X_WO, "X_WO")
+    if task.target_motion is not None:  # a moving target: its pose as a function of time
+        from drakevs.systems.object_motion import ObjectMotion
+        target = builder.AddNamedSystem("object_motion", ObjectMotion(task.X_WO, task.target_motion))
+        builder.Connect(target.get_output_port(), servo.X_WO)
+    else:
+        builder.ExportInput(servo.X_WO, "X_WO")
     builder.ExportOutput(X_WC_port, "X_WC")
     for name in ("V_C", "pixels", "lambdas", "error_norm"):
         builder.ExportOutput(servo.V_C_commanded if name == "V_C" else getattr(servo, name), name)

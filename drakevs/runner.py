@@ -17,6 +17,7 @@ from drakevs.core.metrics import Trajectory, compute_metrics
 from drakevs.core.se3 import theta_u
 from drakevs.loop import ClosedLoop, build_closed_loop
 from drakevs.scenarios.placement import place_for_iiwa
+from drakevs.scenarios.target_motion import desired_camera_at, tracking_metrics
 from drakevs.scenarios.tasks import Task
 from drakevs.systems.pose_vector import poses_from_vectors
 
@@ -273,8 +274,13 @@ def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
     if log.joint_positions is not None:
         from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
         limits = {"joint_lower": Q_LOWER, "joint_upper": Q_UPPER}
-    return compute_metrics(traj, task.X_WC_desired[:3, 3], task.X_WC_desired[:3, :3], pixels_desired,
-                           task.intrinsics, scale=task.scale, **limits)
+    # A moving target carries the goal with it: the final errors are against the goal at the end.
+    X_WCdes = task.X_WC_desired if task.target_motion is None else desired_camera_at(task, log.t[-1])
+    metrics = compute_metrics(traj, X_WCdes[:3, 3], X_WCdes[:3, :3], pixels_desired, task.intrinsics,
+                              scale=task.scale, **limits)
+    if task.target_motion is not None:
+        metrics.update(tracking_metrics(task, log.t, log.p_WC, log.pixels))
+    return metrics
 
 
 # --- Stability along the run (issue 4): the truth from the task, the estimates from what the controller logged.

@@ -58,3 +58,8 @@ def test_law_in_a_loop_converges_and_is_the_readme_loop():
     loop = body[body.index("    task = get_task"):body.index("    error = np.abs")]
     for line in loop.splitlines():
         assert line[4:] in readme, line
+
+
+def test_moving_target_example_reports_the_tracking_error():
+    (result,) = load("moving_target").main(["--methods", "pbvs", "--duration", "6"])
+    assert result.metrics["tracking_error_px"] > 0 and result.metrics["tracking_error_m"] > 0

@@ -8,7 +8,7 @@ same schema: every malformed file gets one ValueError line naming the field.
 
 import math
 import typing
-from dataclasses import MISSING, dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Optional
 
@@ -18,6 +18,7 @@ from drakevs.config import Estimation, Faults, RunConfig
 from drakevs.core.camera import Intrinsics
 from drakevs.core.se3 import pose_from_row
 from drakevs.core.weights import WeightParams
+from drakevs.scenarios.target_motion import TargetMotion
 from drakevs.scenarios.tasks import SEED_OBJECT_POINTS, SEED_OBJECT_POSE, Task, task_from_rows
 
 REQUIRED = "required"  # field metadata: the file must give it
@@ -95,6 +96,15 @@ class RunFile:
 
 
 @dataclass
+class TargetMotionFile:
+    """drakevs.scenarios.target_motion.TargetMotion: the object moves at a constant velocity until until_s."""
+
+    linear_velocity: list[float] = _row(3, (0.0, 0.0, 0.0))  # of the object origin, in the scene frame (m/s)
+    angular_velocity: list[float] = _row(3, (0.0, 0.0, 0.0))  # in the scene frame, about the origin (rad/s)
+    until_s: Optional[float] = None  # when it stops (s); absent: never
+
+
+@dataclass
 class TaskFile:
     """The top level of a task file. Pose rows are SPEC §1 rows (Tx, Ty, Tz, R, P, Y), metres and radians."""
 
@@ -108,6 +118,7 @@ class TaskFile:
     intrinsics: IntrinsicsFile = field(default_factory=IntrinsicsFile)
     scale: float = 1.0  # the scene scaled by this about the object origin (robot workspaces)
     placement: list[float] = _row(6, (0.0,) * 6)  # pose row of the scene frame W in the robot's world
+    target_motion: Optional[TargetMotionFile] = None  # a moving object; absent: it stands at object_pose
     run: RunFile = field(default_factory=RunFile)
 
 
@@ -149,6 +160,10 @@ def task_from_spec(spec: TaskFile, default_name: str = "task") -> Task:
         raise ValueError(f"intrinsics: {err}") from None
     task = task_from_rows(spec.name or default_name, spec.initial_camera, spec.desired_camera, spec.object_pose,
                           spec.object_points, intrinsics, spec.description)
+    if spec.target_motion is not None:
+        m = spec.target_motion
+        task = replace(task, target_motion=_section("target_motion", TargetMotion, dict(
+            linear_velocity=tuple(m.linear_velocity), angular_velocity=tuple(m.angular_velocity), until_s=m.until_s)))
     if not (math.isfinite(spec.scale) and spec.scale > 0):
         raise ValueError(f"scale must be a positive finite number, got {spec.scale}")
     if spec.scale != 1.0 or any(spec.placement):

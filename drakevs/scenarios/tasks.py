@@ -7,6 +7,7 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics, in_image, view
 from drakevs.core.se3 import inverse, pose_from_row, transform_points
+from drakevs.scenarios.target_motion import TargetMotion
 
 # SPEC §1: the seed scene (paper Tables 1 and 2).
 SEED_OBJECT_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, -1.57)
@@ -42,6 +43,7 @@ class Task:
     scale: float = 1.0
     X_RW: np.ndarray = field(default_factory=lambda: np.eye(4))
     description: str = ""
+    target_motion: TargetMotion | None = None  # a moving object (X_WO is then its pose at t = 0)
 
     def __post_init__(self):
         check_task(self)
@@ -75,6 +77,7 @@ class Task:
 
         return replace(self, X_WC_initial=scale_pose(self.X_WC_initial), X_WC_desired=scale_pose(self.X_WC_desired),
                        points_O=self.points_O * s, scale=self.scale * s,
+                       target_motion=None if self.target_motion is None else self.target_motion.scaled(s),
                        X_RW=self.X_RW if X_RW is None else np.asarray(X_RW, dtype=float))
 
 
