@@ -1,7 +1,7 @@
 """`VisualServo`: the control law alone, for a loop of your own (ViSP's vpServo: features in, twist out).
 
-It calls the very control step the diagram's weight_computer and hybrid_controller call (drakevs.core.step, one
-camera), so a plain Python loop around it reproduces a drakevs run step for step. No pydrake needed.
+It calls the very control step the diagram's weight_computer and hybrid_controller call (drakevs.core.step's
+ControlStep, B = 1), so a plain Python loop around it reproduces a drakevs run step for step. No pydrake needed.
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import numpy as np
 from drakevs.core.camera import Intrinsics, in_image, normalize
 from drakevs.core.faults import border_fade
 from drakevs.core.law import Method, get_method
-from drakevs.core.step import StepLaw, StepWeights
+from drakevs.core.step import ControlStep, stack
 from drakevs.core.weights import WeightParams
 
 
@@ -59,16 +59,17 @@ class VisualServo:
             raise ValueError(f"{self.desired_features.shape[0]} desired points but {self.desired_depths.shape[0]} "
                              "desired depths")
         self.n_points = self.desired_features.shape[0]
+        self.gain = float(gain)
+        self.interaction = interaction
         self.length_scale = float(length_scale)
         self.reference_point = int(reference_point)
         self.joint_limits = joint_limits
-        self._law = StepLaw(self.method, self.desired_features, self.desired_depths, gain, interaction,
-                            self.length_scale, self.reference_point)
         self._segment_given = segment_start is not None
-        self._weights = self._make_weights(np.asarray(segment_start, dtype=float).ravel()) \
-            if self._segment_given else None
+        self._step = self._make_step(np.asarray(segment_start, dtype=float).ravel()) if self._segment_given \
+            else None
         self.e = self.J = self.row_weights = self.rows = self.V_C = None
         self.lambda1 = self.lambda2 = self.error_norm = float("nan")
+        self.status = None
 
     @classmethod
     def for_task(cls, task, config=None, **run_parameters) -> "VisualServo":
@@ -87,10 +88,12 @@ class VisualServo:
                    weights=config.weights, segment_start=task.X_CdesC_initial[:3, 3],
                    interaction=config.interaction, length_scale=task.scale, reference_point=config.reference_point)
 
-    def _make_weights(self, segment_start):
-        return StepWeights(self.method, self.n_points, self.intrinsics, self.params, segment_start,
-                           reference_point=self.reference_point, path_scale=self.length_scale,
-                           joint_limits=self.joint_limits)
+    def _make_step(self, segment_start) -> ControlStep:
+        return ControlStep(self.method, self.desired_features[None], self.desired_depths[None],
+                           intrinsics=self.intrinsics, params=self.params, gain=self.gain,
+                           interaction=self.interaction, reference_point=self.reference_point,
+                           segment_start=np.asarray(segment_start, dtype=float)[None],
+                           length_scale=self.length_scale, joint_limits=self.joint_limits)
 
     def compute(self, pixels=None, depths=None, X_CdesC=None, joint_positions=None, *, features=None,
                 visible=None) -> np.ndarray:
@@ -105,7 +108,7 @@ class VisualServo:
             drakevs's camera front end (what the diagram's blocks see with no faults).
         After the call: e and J (the method's rows, current interaction unless configured otherwise), rows (their
         indices in the 3N+6 stack), row_weights (3N+6), lambda1, lambda2 and error_norm of this step.
-        A non-finite row in use gives a NaN twist.
+        A non-finite row in use gives a NaN twist (status core.step.NOT_FINITE).
         """
         if (pixels is None) == (features is None):
             raise ValueError("give the measurement as pixels or as features (one of them)")
@@ -122,16 +125,21 @@ class VisualServo:
         if visible is None:
             visible = in_image(pixels, Z, self.intrinsics) * border_fade(pixels, self.intrinsics)
         visible = np.asarray(visible, dtype=float)
-        if self._weights is None:  # the straight segment starts where the first call finds the camera
-            self._weights = self._make_weights(X[:3, 3].copy())
-        w, self.lambda1, self.lambda2 = self._weights(pixels, visible, X[:3, 3], joint_positions)
-        V, self.error_norm = self._law(xy, Z, X, w)
-        self.row_weights, self.rows = w, self._law.rows.copy()
-        self.e, self.J = self._law._e.copy(), self._law._J.copy()
-        self.V_C = V
-        return V
+        if self._step is None:  # the straight segment starts where the first call finds the camera
+            self._step = self._make_step(X[:3, 3].copy())
+        q = None if joint_positions is None else np.asarray(joint_positions, dtype=float).reshape(1, -1)
+        w, lambdas = self._step.weights(pixels[None], visible[None], np.ascontiguousarray(X[None, :3, 3]), q)
+        V, error_norm, status = self._step.law(np.ascontiguousarray(xy[None]), Z[None],
+                                               np.ascontiguousarray(X[None]), w)
+        self.row_weights, self.lambda1, self.lambda2 = w[0], float(lambdas[0, 0]), float(lambdas[0, 1])
+        self.V_C, self.error_norm, self.status = V[0], float(error_norm[0]), int(status[0])
+        # e and J of the method's rows, with the step's own writers (the whole stack, then the method's rows).
+        self.rows = np.asarray(self._step.rows)
+        e, J = stack(xy, Z, self.desired_features, self.desired_depths, X, self.interaction, self.length_scale)
+        self.e, self.J = e[self.rows], J[self.rows]
+        return self.V_C
 
     def reset(self) -> None:
         """Forget the segment start taken from the first call (when none was given)."""
         if not self._segment_given:
-            self._weights = None
+            self._step = None
