@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drakevs.config import RunConfig
+from drakevs.errors import BadInput
 from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
 from drakevs.core.faults import measured_view, twist_adjoint
 from drakevs.core.law import Points, get_method
@@ -41,7 +42,7 @@ DEFAULT_MAX_BATCH = 10_000
 def check_batch_config(config: RunConfig) -> None:
     """The batch engine reproduces only the free camera with ideal vision and ground-truth poses (any faults)."""
     if config.robot != "free" or config.vision != "ideal" or config.pose != "ground-truth":
-        raise ValueError("the batch engine runs the free camera with ideal vision and ground-truth poses only; "
+        raise BadInput("the batch engine runs the free camera with ideal vision and ground-truth poses only; "
                          f"got robot={config.robot!r}, vision={config.vision!r}, pose={config.pose!r} "
                          "(use the diagram engine)")
 
@@ -65,7 +66,8 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     for point, _, _ in config.faults.occlusions:
         for task in tasks:
             if point >= task.n_points:  # as the diagram's FaultInjector refuses it
-                raise ValueError(f"faults: occluded point {point + 1} does not exist (the task has {task.n_points})")
+                raise BadInput(f"faults: occluded point {point} (0-based) does not exist (the task has "
+                               f"{task.n_points})")
     if noise_seeds is not None:
         noise_seeds = np.asarray(noise_seeds, dtype=np.int64)
         if noise_seeds.shape != (len(tasks),):

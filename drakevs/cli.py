@@ -1,6 +1,13 @@
 """The drakevs command line: run, compare, report, sweep, diagram, demo.
 
-Bad input ends with one line on stderr naming the problem and exit status 2; nothing is left behind as if whole.
+Exit status: 0 done; 2 bad input (one line on stderr naming the option or field and the value, before any work,
+nothing written); 1 an internal error ("internal error, please report"; `--debug` shows the traceback) or a run
+that ended in `error`; 130 interrupted (Ctrl-C; no partial result files are left).
+
+Adding an option (see `add_run_options` and friends): one `add_argument` with a help text in the function of its
+group; if it sets a RunConfig field, one entry in RUN_OPTION_FIELDS (option dest -> dotted field), and
+`config_from_args` applies it, after the task file's `run:` section. Raise drakevs.errors.BadInput for input the
+user can fix; anything else is reported as an internal error.
 """
 from __future__ import annotations
 
@@ -8,42 +15,50 @@ import argparse
 import dataclasses
 import json
 import sys
+import traceback
 from pathlib import Path
 
 from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
+from drakevs.errors import BadInput, one_line, shown
 
+EXIT_OK = 0
+EXIT_INTERNAL_ERROR = 1
 EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+INTERNAL_ERROR = "internal error, please report; rerun with --debug for the traceback"
 
-
-class UsageError(ValueError):
-    """Input the user can fix: reported in one line, exit status 2."""
+UsageError = BadInput  # the former name
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, not argparse's usage block
-        raise UsageError(message)
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("allow_abbrev", False)  # '--task' must not silently mean sweep's '--tasks'
+        super().__init__(*args, **kwargs)
 
+    def error(self, message):  # one line, not argparse's usage block
+        raise BadInput(one_line(message, 300))
+
+
+# ---------------------------------------------------------------- option values
 
 def _float_pair(text: str):
     try:
         a, b = (float(x) for x in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected two numbers 'DU,DV', got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected two numbers 'DU,DV', got {shown(text)}") from None
     return (a, b)
 
 
 def _occlusion(text: str):
-    """'K:T0:T1' -> (point index from 0, t0, t1); K counts from 1 like P1..PN and the log's u1, v1."""
+    """'K:T0:T1' -> (point index K, 0-based as in task files, t0, t1)."""
     try:
         k, t0, t1 = text.split(":")
         k, t0, t1 = int(k), float(t0), float(t1)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected 'K:T0:T1' (point from 1, seconds), got {text!r}") from None
-    if k < 1:
-        raise argparse.ArgumentTypeError(f"occluded point counts from 1, got {k}")
-    return (k - 1, t0, t1)
+        raise argparse.ArgumentTypeError(f"expected 'K:T0:T1' (point K from 0, seconds), got {shown(text)}") from None
+    return (k, t0, t1)
 
 
 def _pose_row(text: str):
@@ -52,115 +67,257 @@ def _pose_row(text: str):
     except ValueError:
         row = ()
     if len(row) != 6:
-        raise argparse.ArgumentTypeError(f"expected a pose row 'TX,TY,TZ,R,P,Y' (m, rad), got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected a pose row 'TX,TY,TZ,R,P,Y' (m, rad), got {shown(text)}")
     return row
 
 
-def _add_run_options(p: argparse.ArgumentParser, method: bool = True) -> None:
-    p.add_argument("--task", default="seed2", help="seed1, seed2 or a task file (.yaml)")
-    if method:
-        p.add_argument("--method", help=f"one of {', '.join(METHODS)} (default hybrid, or the task file's)")
-    p.add_argument("--robot", help=f"one of {', '.join(ROBOTS)} (default free, or the task file's)")
-    p.add_argument("--gain", type=float, help="μ of the law (default 0.5)")
-    p.add_argument("--duration", type=float, help="simulated seconds (default 20)")
-    p.add_argument("--period", type=float, help="control period in s (default 0.02)")
-    p.add_argument("--interaction", help=f"interaction matrix: {', '.join(INTERACTION_CHOICES)}")
-    p.add_argument("--vision", help=f"{', '.join(VISION_MODES)} (default ideal)")
-    p.add_argument("--pose", help=f"pose estimate: {', '.join(POSE_MODES)} (default ground-truth)")
-    p.add_argument("--depth-scale", type=float, help="depth estimates = true depths x this factor")
-    p.add_argument("--focal-scale", type=float, help="controller's focal length = true x this factor")
-    p.add_argument("--principal-offset", type=_float_pair, help="controller's principal point error 'DU,DV' px")
-    faults = p.add_argument_group("faults (issue 8)")
-    faults.add_argument("--pixel-noise", type=float, metavar="PX", help="Gaussian pixel noise σ in px")
-    faults.add_argument("--latency", type=int, metavar="K", help="the twist reaches the robot K periods late")
-    faults.add_argument("--occlude", type=_occlusion, action="append", metavar="K:T0:T1",
-                        help="hide point K (from 1) for T0 <= t < T1 s; repeatable")
-    faults.add_argument("--hand-eye", type=_pose_row, metavar="ROW",
-                        help="camera mount error: pose row 'TX,TY,TZ,R,P,Y' of the modelled camera in the true one")
-    faults.add_argument("--seed", type=int, help="seed of the injected noise (default 0)")
+def _count(low: int):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {shown(text)}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
+        return value
+    parse.__name__ = "integer"
+    return parse
+
+
+def _method_list(text: str) -> list[str]:
+    """'a,b,...' or 'all' -> method names, each known (BadInput naming the first unknown one)."""
+    if text.strip() == "all":
+        return list(METHODS)
+    methods = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
+    if not methods:
+        raise argparse.ArgumentTypeError(f"no method given; expected some of {', '.join(METHODS)}")
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown method {shown(unknown[0])}; expected some of "
+                                         f"{', '.join(METHODS)}")
+    return methods
+
+
+# ---------------------------------------------------------------- option groups
+
+# Options that set a RunConfig field: argparse dest -> dotted field of RunConfig.
+RUN_OPTION_FIELDS = {
+    "method": "method", "robot": "robot", "gain": "gain", "duration": "duration", "period": "period",
+    "interaction": "interaction", "reference_point": "reference_point", "max_control_steps": "max_control_steps",
+    "vision": "vision", "pose": "pose",
+    "depth_scale": "estimation.depth_scale", "focal_scale": "estimation.focal_scale",
+    "principal_offset": "estimation.principal_offset_px",
+    "pixel_noise": "faults.pixel_noise_px", "latency": "faults.latency_steps", "occlude": "faults.occlusions",
+    "hand_eye": "faults.hand_eye", "nan_from": "faults.nan_from_s", "seed": "faults.seed",
+}
+
+
+def add_task_option(p) -> None:
+    p.add_argument("--task", default="seed2", metavar="TASK",
+                   help="seed1, seed2 or a task file (.yaml) (default seed2)")
+
+
+def add_method_option(p) -> None:
+    p.add_argument("--method", metavar="METHOD",
+                   help=f"one of {', '.join(METHODS)} (default hybrid, or the task file's)")
+
+
+def add_robot_option(p, default=None) -> None:
+    text = f"(default {default})" if default else "(default free, or the task file's)"
+    p.add_argument("--robot", default=default, metavar="ROBOT", help=f"one of {', '.join(ROBOTS)} {text}")
+
+
+def add_vision_options(p) -> None:
+    p.add_argument("--vision", metavar="MODE", help=f"features from {' or '.join(VISION_MODES)} vision "
+                   "(default ideal: the analytic projection)")
+    p.add_argument("--pose", metavar="MODE", help=f"pose estimate: {' or '.join(POSE_MODES)} (default ground-truth)")
+
+
+def add_law_options(p) -> None:
+    g = p.add_argument_group("control law")
+    g.add_argument("--gain", type=float, metavar="MU", help="gain μ of the law, > 0 (default 0.5)")
+    g.add_argument("--duration", type=float, metavar="S", help="simulated seconds (default 20)")
+    g.add_argument("--period", type=float, metavar="S", help="control period in s (default 0.02)")
+    g.add_argument("--interaction", metavar="CHOICE",
+                   help=f"depths in the interaction matrix: {', '.join(INTERACTION_CHOICES)} (default current)")
+    g.add_argument("--reference-point", type=int, metavar="K",
+                   help="the 2.5d method's reference point, 0-based (default 0)")
+    g.add_argument("--max-control-steps", type=int, metavar="N",
+                   help="refuse a run of more than N control steps, duration / period (default 100000)")
+
+
+def add_estimation_options(p) -> None:
+    g = p.add_argument_group("estimation errors (what the controller believes)")
+    g.add_argument("--depth-scale", type=float, metavar="F", help="depth estimates = true depths x F (default 1)")
+    g.add_argument("--focal-scale", type=float, metavar="F",
+                   help="the controller's focal lengths = true x F (default 1)")
+    g.add_argument("--principal-offset", type=_float_pair, metavar="DU,DV",
+                   help="the controller's principal point error in px (default 0,0)")
+
+
+def add_fault_options(p) -> None:
+    g = p.add_argument_group("faults")
+    g.add_argument("--pixel-noise", type=float, metavar="PX", help="Gaussian pixel noise σ in px (default 0)")
+    g.add_argument("--latency", type=int, metavar="K", help="the twist reaches the robot K periods late (default 0)")
+    g.add_argument("--occlude", type=_occlusion, action="append", metavar="K:T0:T1",
+                   help="hide point K (0-based, as in task files) for T0 <= t < T1 s; repeatable")
+    g.add_argument("--hand-eye", type=_pose_row, metavar="ROW",
+                   help="camera mount error: pose row 'TX,TY,TZ,R,P,Y' of the modelled camera in the true one")
+    g.add_argument("--nan-from", type=float, metavar="S", help="from S seconds on, point 0's pixel is NaN")
+    g.add_argument("--seed", type=int, help="seed of the injected noise (default 0)")
+
+
+def add_run_options(p) -> None:
+    """Every option of a run beyond task, method and robot: vision, law, estimation errors, faults."""
+    add_vision_options(p)
+    add_law_options(p)
+    add_estimation_options(p)
+    add_fault_options(p)
+
+
+def _add_common(p) -> None:
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show the full traceback of an error")
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="drakevs", description="Visual servo control on Drake: IBVS, PBVS, 2.5D, "
-                     "Kermorgant-Chaumette 2011 and the weighted 2D/3D hybrid of Abdul Hafez.")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+                     "Kermorgant-Chaumette 2011 and the weighted 2D/3D hybrid of Abdul Hafez.",
+                     epilog="Run 'drakevs COMMAND --help' for a command's options. Exit status: 0 done, "
+                     "2 bad input, 1 internal error or a run that ended in error, 130 interrupted.")
+    parser.add_argument("--version", action="version", version=f"drakevs {_version()}",
+                        help="print the version and exit")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback of an error")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     p = sub.add_parser("run", help="one method on one task")
-    _add_run_options(p)
-    p.add_argument("--out", type=Path, help="write log.csv and result.json here")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    p.add_argument("--meshcat", action="store_true", help="replay the run in Meshcat on localhost (Ctrl-C ends)")
-    p.add_argument("--html", type=Path, metavar="FILE", help="write a self-contained 3D replay page of the run")
+    add_task_option(p)
+    add_method_option(p)
+    add_robot_option(p)
+    add_run_options(p)
+    g = p.add_argument_group("output")
+    g.add_argument("--out", type=Path, metavar="DIR", help="write log.csv and result.json into DIR")
+    g.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    g.add_argument("--meshcat", action="store_true", help="replay the run in Meshcat on localhost (Ctrl-C ends)")
+    g.add_argument("--html", type=Path, metavar="FILE", help="write a self-contained 3D replay page of the run")
+    _add_common(p)
 
     p = sub.add_parser("compare", help="every method on one task: figures and metrics table")
-    _add_run_options(p, method=False)
-    p.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods (default: all)")
-    p.add_argument("--out", type=Path, required=True)
+    add_task_option(p)
+    p.add_argument("--methods", type=_method_list, default=list(METHODS), metavar="M1,M2,...",
+                   help="comma-separated methods, or all (default all)")
+    add_robot_option(p)
+    add_run_options(p)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="write the figures, metrics.csv and metrics.md into DIR")
+    _add_common(p)
 
     p = sub.add_parser("report", help="stability report of one run")
-    _add_run_options(p)
-    p.add_argument("--out", type=Path, required=True)
+    add_task_option(p)
+    add_method_option(p)
+    add_robot_option(p)
+    add_run_options(p)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="write report.md, report.html, stability.json and the run's log into DIR")
+    _add_common(p)
 
     p = sub.add_parser("diagram", help="the closed loop's block diagram as .dot and .svg")
-    _add_run_options(p)
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--max-depth", type=int, default=1, help="levels of nested diagrams to expand (default 1)")
+    add_task_option(p)
+    add_method_option(p)
+    add_robot_option(p)
+    add_vision_options(p)
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="write the .dot and .svg into DIR")
+    p.add_argument("--max-depth", type=_count(0), default=1, metavar="N",
+                   help="levels of nested diagrams to expand, >= 0 (default 1)")
     p.add_argument("--loggers", action="store_true", help="also draw the log sinks")
+    _add_common(p)
 
     p = sub.add_parser("sweep", help="every (task, method) pair of a campaign; resumable; success table")
-    p.add_argument("--tasks", default="canonical", help="canonical | seed | random:N[:SEED] | FILE.yaml")
-    p.add_argument("--methods", default=",".join(METHODS), help="comma-separated methods (default: all)")
-    p.add_argument("--robot", default="free", help=f"one of {', '.join(ROBOTS)}")
-    p.add_argument("--out", type=Path, required=True)
-    p.add_argument("--workers", type=int, default=1, help="local worker processes")
-    p.add_argument("--scheduler", help="address of an existing Dask distributed scheduler (tcp://host:port)")
-    p.add_argument("--engine", default="diagram", help="diagram (Drake simulation) or batch (vectorised, free camera)")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--tasks", default="canonical", metavar="SPEC",
+                   help="canonical | seed | random:N[:SEED] | FILE.yaml, or several joined by commas "
+                   "(default canonical)")
+    p.add_argument("--methods", type=_method_list, default=list(METHODS), metavar="M1,M2,...",
+                   help="comma-separated methods, or all (default all)")
+    add_robot_option(p, default="free")
+    add_run_options(p)
+    g = p.add_argument_group("execution")
+    g.add_argument("--out", type=Path, required=True, metavar="DIR",
+                   help="write runs.csv, summary.md and summary.csv into DIR; a rerun skips finished runs")
+    g.add_argument("--workers", type=_count(1), default=1, metavar="K", help="local worker processes (default 1)")
+    g.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of a running Dask distributed scheduler (tcp://host:port)")
+    g.add_argument("--engine", default="diagram", metavar="ENGINE",
+                   help="diagram (the Drake simulation, default) or batch (vectorised, free camera only)")
+    g.add_argument("--quiet", action="store_true", help="no progress lines")
+    _add_common(p)
 
     p = sub.add_parser("demo", help="the main job: both seed tasks, every method, figures, tables")
-    p.add_argument("--out", type=Path, default=Path("drakevs-results"))
-    p.add_argument("--robot", default="free", help=f"one of {', '.join(ROBOTS)}")
+    p.add_argument("--out", type=Path, default=Path("drakevs-results"), metavar="DIR",
+                   help="write seed1/, seed2/, diagram.svg and replay.html into DIR (default drakevs-results)")
+    add_robot_option(p, default="free")
+    _add_common(p)
     return parser
 
 
+def _version() -> str:
+    import drakevs
+    version = getattr(drakevs, "__version__", None)
+    if version:
+        return version
+    try:
+        from importlib.metadata import version as installed_version
+        return installed_version("drakevs")
+    except Exception:  # not installed: a source tree on PYTHONPATH
+        return "unknown"
+
+
+# ---------------------------------------------------------------- from options to a RunConfig
+
 def config_from_args(args, method: str | None = None) -> RunConfig:
-    """RunConfig defaults, then a task file's `run:` section, then the command line's options."""
+    """RunConfig defaults, then a task file's `run:` section, then the command line's options (RUN_OPTION_FIELDS).
+
+    Raises BadInput for a value out of range, naming the field."""
     base = RunConfig()
     task_name = getattr(args, "task", None)
-    if task_name and task_name.endswith((".yaml", ".yml")):
+    if task_name and str(task_name).endswith((".yaml", ".yml")):
         from drakevs.scenarios.files import load_run_file
         base = base.replace(**load_run_file(task_name)[1])
-    changes = {k: getattr(args, k) for k in ("robot", "gain", "duration", "period", "interaction", "vision", "pose")
-               if getattr(args, k, None) is not None}
-    chosen_method = method or getattr(args, "method", None)
-    if chosen_method is not None:
-        changes["method"] = chosen_method
-    est = {}
-    for arg, name in (("depth_scale", "depth_scale"), ("focal_scale", "focal_scale"),
-                      ("principal_offset", "principal_offset_px")):
-        if getattr(args, arg, None) is not None:
-            est[name] = getattr(args, arg)
-    faults = {}
-    for arg, name in (("pixel_noise", "pixel_noise_px"), ("latency", "latency_steps"), ("occlude", "occlusions"),
-                      ("hand_eye", "hand_eye"), ("seed", "seed")):
-        if getattr(args, arg, None) is not None:
-            faults[name] = getattr(args, arg)
-    if est:
-        changes["estimation"] = dataclasses.replace(base.estimation, **est)
-    if faults:
-        changes["faults"] = dataclasses.replace(base.faults, **faults)
-    return base.replace(**changes)
+    top, sections = {}, {}
+    for dest, path in RUN_OPTION_FIELDS.items():
+        value = getattr(args, dest, None)
+        if dest == "method" and method is not None:
+            value = method
+        if value is None:
+            continue
+        section, _, name = path.rpartition(".")
+        if section:
+            sections.setdefault(section, {})[name] = value
+        else:
+            top[name] = value
+    for section, given in sections.items():
+        top[section] = dataclasses.replace(getattr(base, section), **given)
+    return base.replace(**top)
 
 
 def _task(name: str):
-    from drakevs.scenarios.tasks import get_task
+    from drakevs.scenarios import get_task
     return get_task(name)
 
 
+def _task_and_config(args, method: str | None = None):
+    """The task and the RunConfig of a command, checked together before any work."""
+    from drakevs.config import check_run
+    task = _task(args.task)
+    config = config_from_args(args, method=method)
+    check_run(task, config)
+    return task, config
+
+
+# ---------------------------------------------------------------- commands
+
 def cmd_run(args) -> int:
     from drakevs.runner import run
-    config = config_from_args(args)
-    task = _task(args.task)
+    task, config = _task_and_config(args)
     if args.meshcat:
         from drakevs.replay import serve_live
         result, _ = serve_live(task, lambda: run(task, config))
@@ -182,60 +339,95 @@ def cmd_run(args) -> int:
               f"wall {result.wall_time_s:.2f} s")
         for note in result.notes:
             print(f"note: {note}")
-    return 0 if result.status != "error" else 1
+    return EXIT_OK if result.status != "error" else EXIT_INTERNAL_ERROR
 
 
 def cmd_compare(args) -> int:
     from drakevs.compare import compare
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    configs = [config_from_args(args, method=m) for m in methods]
-    compare(_task(args.task), configs, args.out, progress=True)
-    return 0
+    task, _ = _task_and_config(args, method=args.methods[0])
+    configs = [config_from_args(args, method=m) for m in args.methods]
+    compare(task, configs, args.out, progress=True)
+    return EXIT_OK
 
 
 def cmd_report(args) -> int:
     from drakevs.report import make_report
-    make_report(_task(args.task), config_from_args(args), args.out)
+    task, config = _task_and_config(args)
+    make_report(task, config, args.out)
     print(f"report written to {args.out}/report.md and report.html")
-    return 0
+    return EXIT_OK
 
 
 def cmd_diagram(args) -> int:
     from drakevs.diagrams import write_diagram
-    dot_path, svg_path = write_diagram(_task(args.task), config_from_args(args), args.out,
-                                       max_depth=args.max_depth, loggers=args.loggers)
+    task, config = _task_and_config(args)
+    dot_path, svg_path = write_diagram(task, config, args.out, max_depth=args.max_depth, loggers=args.loggers)
     print(f"diagram written to {dot_path} and {svg_path}")
-    return 0
+    return EXIT_OK
 
 
 def cmd_sweep(args) -> int:
-    from drakevs.sweep import format_summary, sweep_from_args
-    summary = sweep_from_args(args)
+    from drakevs.sweep import format_summary, run_sweep
+    config = config_from_args(args)
+    summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=args.out, workers=args.workers,
+                        scheduler=args.scheduler, progress=not args.quiet, engine=args.engine, config=config)
     print(format_summary(summary))
-    return 0
+    return EXIT_OK
 
 
 def cmd_demo(args) -> int:
     from drakevs.compare import demo
+    RunConfig(robot=args.robot)  # checks the robot before any work
     demo(args.out, robot=args.robot)
-    return 0
+    return EXIT_OK
 
 
 COMMANDS = {"run": cmd_run, "compare": cmd_compare, "report": cmd_report, "diagram": cmd_diagram,
             "sweep": cmd_sweep, "demo": cmd_demo}
 
 
+# ---------------------------------------------------------------- the one path for errors
+
+def _error(text: str) -> None:
+    print(f"drakevs: error: {one_line(text)}", file=sys.stderr)
+
+
 def main(argv=None) -> int:
+    """The `drakevs` command; returns the exit status (see the module docstring)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    parser = build_parser()
+    if not [a for a in argv if a != "--debug"]:
+        parser.print_help()
+        return EXIT_OK
     try:
-        args = build_parser().parse_args(argv)
+        args = parser.parse_args(argv)
+        if args.command is None:
+            raise BadInput("no command given; expected one of " + ", ".join(COMMANDS))
         return COMMANDS[args.command](args)
-    except (UsageError, ValueError, FileNotFoundError) as err:
-        message = err.args[0] if err.args else str(err)
-        print(f"drakevs: error: {message}".splitlines()[0], file=sys.stderr)
+    except BadInput as err:
+        if debug:
+            traceback.print_exc()
+        _error(str(err))
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
+        if debug:
+            traceback.print_exc()
         print("drakevs: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
+    except OSError as err:  # the machine, not the program: a disk that filled up, a file that went away
+        if debug:
+            traceback.print_exc()
+        where = f"{err.filename}: " if err.filename else ""
+        _error(f"{where}{err.strerror or type(err).__name__}")
+        return EXIT_INTERNAL_ERROR
+    except SystemExit as err:  # --help, --version: argparse exits with 0
+        return err.code if isinstance(err.code, int) else EXIT_OK
+    except Exception as err:  # a bug: never a raw traceback unless asked
+        if debug:
+            traceback.print_exc()
+        print(f"drakevs: {INTERNAL_ERROR} ({type(err).__name__}: {one_line(str(err), 200)})", file=sys.stderr)
+        return EXIT_INTERNAL_ERROR
 
 
 if __name__ == "__main__":

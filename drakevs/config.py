@@ -1,13 +1,22 @@
-"""Run parameters as dataclasses with defaults (SPEC §7); task files map onto them one to one."""
+"""Run parameters as dataclasses with defaults (SPEC §7); task files map onto them one to one.
+
+This module is the one validator of run parameters: task files (drakevs.scenarios.files), the command line and
+the Python API all construct these dataclasses, whose checks raise drakevs.errors.BadInput naming the field and
+its value. `check_run(task, config)` adds the checks that need the task (point indices, the image size).
+
+Ranges: every number is checked where it enters, against the range in which the arithmetic downstream stays
+finite and meaningful (the constants below). `max_control_steps` bounds the work of one run; raise it for longer
+runs.
+"""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, fields
 
-import numpy as np
-
 from drakevs.core.features import INTERACTION_CHOICES
-from drakevs.core.law import get_method
+from drakevs.core.law import METHODS
 from drakevs.core.weights import WeightParams
+from drakevs.errors import BadInput, shown
 
 ROBOTS = ("free", "iiwa")
 VISION_MODES = ("ideal", "rendered")
@@ -15,6 +24,62 @@ POSE_MODES = ("ground-truth", "pnp")
 # The robot plant's time step (s) unless a run asks for another: the 1 ms discrete MultibodyPlant. 0 selects
 # the continuous plant (error-controlled RK3).
 DEFAULT_PLANT_TIME_STEP = 1e-3
+
+DEFAULT_MAX_CONTROL_STEPS = 100_000  # 2000 s at the default 0.02 s period; RunConfig.max_control_steps
+MAX_CONTROL_STEPS_LIMIT = 10**9      # the largest max_control_steps accepted
+MIN_PERIOD_S = 1e-4                  # below this a period is a typo (the iiwa plant steps every 1 ms)
+ESTIMATION_SCALE_RANGE = (1e-3, 1e3)  # depth_scale, focal_scale: beyond it the law's matrices lose all precision
+MAX_PIXEL_OFFSET_PX = 1e6            # principal_offset_px, pixel_noise_px
+MAX_LATENCY_STEPS = 10**6
+MAX_SEED = 2**63 - 1
+# WeightParams ranges: (low, high), low exclusive for sigmas. Outside them G(d; σ) under- or overflows.
+WEIGHT_RANGES = {"sigma_d": (1e-3, 1e6), "sigma_r": (1e-6, 1e6), "sigma_q": (1e-6, 1e3),
+                 "margin_u": (0.0, 1e6), "margin_v": (0.0, 1e6), "rho": (0.0, 0.5), "kc_h_max": (1e-6, 1e9)}
+
+
+def check_real(where: str, value, low=None, high=None, *, low_open=False, high_open=False) -> float:
+    """value as a float, or BadInput naming `where` if it is not a finite real number in [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_real(value):
+        raise BadInput(f"{where} must be a number, got {shown(value)}")
+    try:
+        x = float(value)
+    except OverflowError:  # an int past float's range
+        raise BadInput(f"{where} = {shown(value)} is out of range") from None
+    if not math.isfinite(x):
+        raise BadInput(f"{where} must be finite, got {shown(value)}")
+    if low is not None and (x < low or (low_open and x == low)):
+        raise BadInput(f"{where} must be {'above' if low_open else 'at least'} {low:g}, got {shown(value)}")
+    if high is not None and (x > high or (high_open and x == high)):
+        raise BadInput(f"{where} must be {'below' if high_open else 'at most'} {high:g}, got {shown(value)}")
+    return x
+
+
+def check_integer(where: str, value, low=None, high=None) -> int:
+    """value as an int, or BadInput naming `where` if it is not an integer in [low, high]."""
+    if isinstance(value, bool):
+        raise BadInput(f"{where} must be an integer, got {shown(value)}")
+    if isinstance(value, float) or _is_numpy_real(value):
+        if not (math.isfinite(float(value)) and float(value) == int(value)):
+            raise BadInput(f"{where} must be an integer, got {shown(value)}")
+        value = int(value)
+    if not isinstance(value, int):
+        raise BadInput(f"{where} must be an integer, got {shown(value)}")
+    if low is not None and value < low:
+        raise BadInput(f"{where} must be at least {low}, got {shown(value)}")
+    if high is not None and value > high:
+        raise BadInput(f"{where} must be at most {high}, got {shown(value)}")
+    return value
+
+
+def check_choice(where: str, value, choices) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise BadInput(f"unknown {where} {shown(value)}; expected one of {', '.join(choices)}")
+    return value
+
+
+def _is_numpy_real(value) -> bool:
+    import numpy as np
+    return isinstance(value, (np.integer, np.floating))
 
 
 @dataclass(frozen=True)
@@ -30,22 +95,26 @@ class Estimation:
     principal_offset_px: tuple = (0.0, 0.0)
 
     def __post_init__(self):
-        values = [self.depth_scale, self.focal_scale, *self.principal_offset_px]
-        if not np.all(np.isfinite(values)):
-            raise ValueError(f"estimation parameters must be finite, got {values}")
-        if self.depth_scale <= 0 or self.focal_scale <= 0:
-            raise ValueError("depth_scale and focal_scale must be positive")
+        low, high = ESTIMATION_SCALE_RANGE
+        for name in ("depth_scale", "focal_scale"):
+            object.__setattr__(self, name, check_real(f"estimation.{name}", getattr(self, name), low, high))
+        offset = self.principal_offset_px
+        if not isinstance(offset, (tuple, list)) or len(offset) != 2:
+            raise BadInput(f"estimation.principal_offset_px must be two numbers (du, dv), got {shown(offset)}")
+        object.__setattr__(self, "principal_offset_px", tuple(
+            check_real("estimation.principal_offset_px", v, -MAX_PIXEL_OFFSET_PX, MAX_PIXEL_OFFSET_PX)
+            for v in offset))
 
 
 @dataclass(frozen=True)
 class Faults:
-    """Faults injected into a run (issue 8), all off by default; every random draw derives from `seed`.
+    """Faults injected into a run, all off by default; every random draw derives from `seed`.
 
     pixel_noise_px: σ of Gaussian noise on every measured pixel. latency_steps: the twist reaches the robot this
     many control periods late. occlusions: ((point, t0, t1), ...), point 0-based, hidden for t0 <= t < t1.
     hand_eye: pose row (Tx, Ty, Tz, R, P, Y) of the modelled camera frame in the true one (the mount error); the
     twist is executed in the modelled frame. nan_from_s: from this time on point 1's pixel is NaN (a corrupted
-    measurement), to check that a run stops as `diverged`.
+    measurement, from t = 0 when 0), to check that a run stops as `diverged`.
     """
 
     pixel_noise_px: float = 0.0
@@ -56,32 +125,29 @@ class Faults:
     seed: int = 0
 
     def __post_init__(self):
-        if not (np.isfinite(self.pixel_noise_px) and self.pixel_noise_px >= 0):
-            raise ValueError(f"faults: pixel_noise_px must be a non-negative finite number, got {self.pixel_noise_px}")
-        if isinstance(self.latency_steps, bool) or int(self.latency_steps) != self.latency_steps \
-                or self.latency_steps < 0:
-            raise ValueError(f"faults: latency_steps must be a non-negative integer, got {self.latency_steps}")
-        object.__setattr__(self, "latency_steps", int(self.latency_steps))
+        set_ = object.__setattr__
+        set_(self, "pixel_noise_px", check_real("faults.pixel_noise_px", self.pixel_noise_px, 0.0,
+                                                MAX_PIXEL_OFFSET_PX))
+        set_(self, "latency_steps", check_integer("faults.latency_steps", self.latency_steps, 0, MAX_LATENCY_STEPS))
+        if not isinstance(self.occlusions, (tuple, list)):
+            raise BadInput(f"faults.occlusions must be a list of (point, t0, t1), got {shown(self.occlusions)}")
         occlusions = []
-        for occ in self.occlusions:
-            if len(occ) != 3:
-                raise ValueError(f"faults: an occlusion is (point, t0, t1), got {occ!r}")
-            point, t0, t1 = occ
-            if isinstance(point, bool) or int(point) != point or point < 0:
-                raise ValueError(f"faults: occluded point must be a non-negative index, got {point!r}")
-            if not (np.isfinite(t0) and np.isfinite(t1) and t0 < t1):
-                raise ValueError(f"faults: occlusion interval must be finite with t0 < t1, got [{t0}, {t1}]")
-            occlusions.append((int(point), float(t0), float(t1)))
-        object.__setattr__(self, "occlusions", tuple(occlusions))
-        hand_eye = tuple(float(x) for x in self.hand_eye)
-        if len(hand_eye) != 6 or not np.all(np.isfinite(hand_eye)):
-            raise ValueError(f"faults: hand_eye must be 6 finite numbers (Tx, Ty, Tz, R, P, Y), got {self.hand_eye}")
-        object.__setattr__(self, "hand_eye", hand_eye)
-        if self.nan_from_s is not None and not np.isfinite(self.nan_from_s):
-            raise ValueError(f"faults: nan_from_s must be finite, got {self.nan_from_s}")
-        if isinstance(self.seed, bool) or int(self.seed) != self.seed:
-            raise ValueError(f"faults: seed must be an integer, got {self.seed!r}")
-        object.__setattr__(self, "seed", int(self.seed))
+        for k, occ in enumerate(self.occlusions):
+            where = f"faults.occlusions[{k}]"
+            if not isinstance(occ, (tuple, list)) or len(occ) != 3:
+                raise BadInput(f"{where}: an occlusion is (point, t0, t1), got {shown(occ)}")
+            point = check_integer(f"{where} point (0-based)", occ[0], 0)
+            t0, t1 = check_real(f"{where} t0", occ[1]), check_real(f"{where} t1", occ[2])
+            if not t0 < t1:
+                raise BadInput(f"{where}: the interval needs t0 < t1, got [{t0:g}, {t1:g}]")
+            occlusions.append((point, t0, t1))
+        set_(self, "occlusions", tuple(occlusions))
+        if not isinstance(self.hand_eye, (tuple, list)) or len(self.hand_eye) != 6:
+            raise BadInput(f"faults.hand_eye must be 6 numbers (Tx, Ty, Tz, R, P, Y), got {shown(self.hand_eye)}")
+        set_(self, "hand_eye", tuple(check_real("faults.hand_eye", x) for x in self.hand_eye))
+        if self.nan_from_s is not None:
+            set_(self, "nan_from_s", check_real("faults.nan_from_s", self.nan_from_s, 0.0))
+        set_(self, "seed", check_integer("faults.seed", self.seed, 0, MAX_SEED))
 
 
 @dataclass(frozen=True)
@@ -99,31 +165,71 @@ class RunConfig:
     weights: WeightParams = field(default_factory=WeightParams)
     estimation: Estimation = field(default_factory=Estimation)
     faults: Faults = field(default_factory=Faults)
+    max_control_steps: int = DEFAULT_MAX_CONTROL_STEPS  # duration / period may not exceed it (bounded work)
 
     def __post_init__(self):
-        get_method(self.method)
-        if not isinstance(self.faults, Faults):
-            raise ValueError(f"faults must be a drakevs.config.Faults, got {type(self.faults).__name__}")
-        for name in ("gain", "period", "duration"):
-            value = getattr(self, name)
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive finite number, got {value}")
-        step = self.plant_time_step
-        if isinstance(step, bool) or not (np.isfinite(step) and 0.0 <= step <= self.period / 2):
-            raise ValueError(f"plant_time_step must be 0 (continuous) or a step in (0, period/2] s, got {step}")
-        if self.robot not in ROBOTS:
-            raise ValueError(f"unknown robot {self.robot!r}; expected one of {', '.join(ROBOTS)}")
-        if self.interaction not in INTERACTION_CHOICES:
-            raise ValueError(f"unknown interaction {self.interaction!r}; expected one of {INTERACTION_CHOICES}")
-        if self.vision not in VISION_MODES:
-            raise ValueError(f"unknown vision mode {self.vision!r}; expected one of {', '.join(VISION_MODES)}")
-        if self.pose not in POSE_MODES:
-            raise ValueError(f"unknown pose mode {self.pose!r}; expected one of {', '.join(POSE_MODES)}")
+        set_ = object.__setattr__
+        check_choice("method", self.method, METHODS)
+        check_choice("robot", self.robot, ROBOTS)
+        check_choice("interaction", self.interaction, INTERACTION_CHOICES)
+        check_choice("vision", self.vision, VISION_MODES)
+        check_choice("pose", self.pose, POSE_MODES)
+        set_(self, "gain", check_real("gain", self.gain, 0.0, low_open=True))
+        set_(self, "period", check_real("period", self.period, MIN_PERIOD_S))
+        set_(self, "duration", check_real("duration", self.duration, 0.0, low_open=True))
+        set_(self, "reference_point", check_integer("reference_point (0-based)", self.reference_point, 0))
+        set_(self, "max_control_steps", check_integer("max_control_steps", self.max_control_steps, 1,
+                                                      MAX_CONTROL_STEPS_LIMIT))
+        step = check_real("plant_time_step", self.plant_time_step, 0.0)
+        set_(self, "plant_time_step", step)
+        if not (step == 0.0 or step <= self.period / 2):
+            raise BadInput(f"plant_time_step must be 0 (continuous) or a step in (0, period/2] s, got {shown(step)}")
+        if self.period > self.duration:
+            raise BadInput(f"period {self.period:g} s is longer than the duration {self.duration:g} s")
+        steps = self.duration / self.period
+        if steps > self.max_control_steps:
+            raise BadInput(f"duration {self.duration:g} s at period {self.period:g} s is {steps:.3g} control steps, "
+                           f"more than max_control_steps = {self.max_control_steps}; raise max_control_steps "
+                           "for a longer run")
+        for name, cls in (("weights", WeightParams), ("estimation", Estimation), ("faults", Faults)):
+            if not isinstance(getattr(self, name), cls):
+                raise BadInput(f"{name} must be a {cls.__module__}.{cls.__name__}, "
+                               f"got {type(getattr(self, name)).__name__}")
+        for name, (low, high) in WEIGHT_RANGES.items():
+            check_real(f"weights.{name}", getattr(self.weights, name), low, high, low_open=name.startswith("sigma"),
+                       high_open=name == "rho")
 
     def replace(self, **changes) -> "RunConfig":
         known = {f.name for f in fields(self)}
         unknown = set(changes) - known
         if unknown:
-            raise ValueError(f"unknown run parameter(s): {', '.join(sorted(unknown))}")
+            raise BadInput(f"unknown run parameter(s): {shown(', '.join(sorted(unknown)))}")
         from dataclasses import replace
         return replace(self, **changes)
+
+
+def check_run(task, config: RunConfig) -> None:
+    """The checks of a run that need its task (BadInput naming the field): point indices within the task's
+    points, the safe area inside the image, and what rendered vision needs of the camera."""
+    n = task.n_points
+    if config.reference_point >= n:
+        raise BadInput(f"reference_point (0-based) is {config.reference_point}, but the task has {n} points "
+                       f"(0 to {n - 1})")
+    for k, (point, _, _) in enumerate(config.faults.occlusions):
+        if point >= n:
+            raise BadInput(f"faults.occlusions[{k}]: point {point} (0-based) does not exist; the task has {n} "
+                           f"points (0 to {n - 1})")
+    intrinsics = task.intrinsics
+    for name, size in (("margin_u", intrinsics.width), ("margin_v", intrinsics.height)):
+        if not 2.0 * getattr(config.weights, name) < size:
+            raise BadInput(f"weights.{name} = {getattr(config.weights, name):g} px leaves no safe area in an image "
+                           f"{size} px across")
+    if config.vision == "rendered":
+        # Drake's CameraInfo takes the centre cx + 0.5 (its pixel-centre convention) strictly inside the image.
+        if not (0.0 < intrinsics.cx + 0.5 < intrinsics.width and 0.0 < intrinsics.cy + 0.5 < intrinsics.height):
+            raise BadInput(f"rendered vision needs the principal point inside the image: intrinsics cx, cy = "
+                           f"{intrinsics.cx:g}, {intrinsics.cy:g} for a {intrinsics.width} x {intrinsics.height} "
+                           "image")
+        from drakevs.vision.markers import MARKER_COLORS
+        if n > len(MARKER_COLORS):
+            raise BadInput(f"rendered vision has {len(MARKER_COLORS)} marker colours; the task has {n} points")

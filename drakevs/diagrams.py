@@ -7,6 +7,7 @@ import subprocess
 from pathlib import Path
 
 from drakevs.config import RunConfig
+from drakevs.errors import BadInput
 from drakevs.scenarios.tasks import Task
 
 # A top-level leaf node of Drake's Graphviz output: "sN [shape=none, ... >];" over several lines.
@@ -24,13 +25,13 @@ def closed_loop_dot(task: Task, config: RunConfig, max_depth: int = 1, loggers: 
     try:
         loop = build_closed_loop(task, config)
     except NotImplementedError as err:
-        raise ValueError(f"no diagram for robot {config.robot!r} with {config.vision} vision: "
+        raise BadInput(f"no diagram for robot {config.robot!r} with {config.vision} vision: "
                          f"{str(err).splitlines()[0]}") from None
     loop.diagram.set_name(f"drakevs closed loop: {config.method}, {config.robot} robot, {config.vision} vision")
     dot = loop.diagram.GetGraphvizString(max_depth=max_depth)
     if config.vision == "rendered" and "color_image" not in dot:
         # A loop that ignores the vision mode would give a picture of the ideal chain under a wrong title.
-        raise ValueError("rendered vision is not wired into the closed loop yet (no color_image port)")
+        raise BadInput("rendered vision is not wired into the closed loop yet (no color_image port)")
     return dot if loggers else _without_bookkeeping(dot)
 
 
@@ -46,7 +47,7 @@ def _without_bookkeeping(dot: str) -> str:
 def render_svg(dot: str) -> bytes:
     exe = shutil.which("dot")
     if exe is None:
-        raise ValueError("Graphviz `dot` is not installed (apt-get install graphviz); the .dot file needs it "
+        raise BadInput("Graphviz `dot` is not installed (apt-get install graphviz); the .dot file needs it "
                          "to become an .svg")
     proc = subprocess.run([exe, "-Tsvg"], input=dot.encode(), capture_output=True, timeout=60)
     if proc.returncode != 0:

@@ -29,14 +29,6 @@ def make_report(task, config, out_dir) -> tuple:
     return result, analysis
 
 
-def report_main(args) -> int:
-    """CLI entry: args has task, method, robot, out and the estimation/interaction options of `drakevs run`."""
-    from drakevs.cli import _task, config_from_args  # the lead's CLI owns argument parsing
-
-    make_report(_task(args.task), config_from_args(args), args.out)
-    return 0
-
-
 # ---------------------------------------------------------------- writer
 
 def write_stability_report(result, analysis: StabilityAnalysis, out_dir, config=None) -> dict:

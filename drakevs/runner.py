@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from drakevs.config import RunConfig
+from drakevs.config import RunConfig, check_run
 from drakevs.core.law import Points, PointWeight, get_method
 from drakevs.core.metrics import Trajectory, compute_metrics
 from drakevs.core.se3 import theta_u
@@ -140,6 +140,7 @@ def make_simulator(loop: ClosedLoop) -> Simulator:
 def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     """Build, simulate for config.duration and report. A run that fails mid-way returns its status."""
     wall0 = time.perf_counter()
+    check_run(task, config)  # BadInput before any work
     if config.robot == "iiwa":
         task = place_for_iiwa(task)
     loop = build_closed_loop(task, config)

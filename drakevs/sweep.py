@@ -34,6 +34,7 @@ import numpy as np
 from drakevs.config import RunConfig
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
+from drakevs.errors import BadInput, shown
 
 ENGINES = ("diagram", "batch")
 RUN_FIELDS = ("task", "method", "robot", "engine", "status", *METRIC_NAMES, "path_length_ratio", "sim_time_s",
@@ -55,18 +56,18 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     tasks = _resolve_tasks(tasks)
     methods = _resolve_methods(methods)
     if engine not in ENGINES:
-        raise ValueError(f"unknown engine {engine!r}; expected one of {', '.join(ENGINES)}")
+        raise BadInput(f"unknown engine {shown(engine)}; expected one of {', '.join(ENGINES)}")
     base = (config or RunConfig()).replace(robot=robot)
     if engine == "batch":
         from drakevs.batch import check_batch_config
         check_batch_config(base)
     if workers < 1:
-        raise ValueError(f"workers must be at least 1, got {workers}")
+        raise BadInput(f"workers must be at least 1, got {workers}")
     if scheduler is not None:
         _require_dask()
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
-        raise ValueError("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
+        raise BadInput("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -160,7 +161,7 @@ def _require_dask() -> None:
     try:
         import distributed  # noqa: F401
     except ImportError:
-        raise ValueError("--scheduler needs Dask, which is not installed: pip install 'drakevs[dask]'") from None
+        raise BadInput("--scheduler needs Dask, which is not installed: pip install 'drakevs[dask]'") from None
 
 
 def _execute_dask(units, scheduler):
@@ -227,7 +228,7 @@ class _RunsWriter:
             with open(self.path, newline="") as f:
                 header = next(csv.reader(f), None)
             if header != list(RUN_FIELDS):
-                raise ValueError(f"{self.path} has other columns than a sweep's runs.csv; use another --out")
+                raise BadInput(f"{self.path} has other columns than a sweep's runs.csv; use another --out")
         self.file = open(self.path, "a", newline="")
         self.writer = csv.writer(self.file)
         if new:
@@ -360,7 +361,7 @@ def _resolve_methods(methods) -> list[str]:
     methods = list(dict.fromkeys(methods))
     unknown = [m for m in methods if m not in METHODS]
     if unknown or not methods:
-        raise ValueError(f"unknown method(s) {', '.join(unknown) or '(none given)'}; expected some of "
+        raise BadInput(f"unknown method(s) {shown(', '.join(unknown)) if unknown else '(none given)'}; expected some of "
                          f"{', '.join(METHODS)}")
     return methods
 

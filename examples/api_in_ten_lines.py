@@ -5,7 +5,7 @@ from pathlib import Path
 from drakevs.config import RunConfig
 from drakevs.replay import write_replay_html
 from drakevs.runner import run
-from drakevs.scenarios.tasks import get_task
+from drakevs.scenarios import get_task
 
 
 def main(argv=None):

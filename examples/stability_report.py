@@ -7,7 +7,7 @@ import argparse
 from pathlib import Path
 
 from drakevs.config import Estimation, RunConfig
-from drakevs.scenarios.tasks import get_task
+from drakevs.scenarios import get_task
 
 
 def main(argv=None):

@@ -198,7 +198,7 @@ def test_bad_fault_parameters_are_rejected(bad):
 
 
 def test_occluding_a_point_the_task_lacks_is_rejected():
-    with pytest.raises(ValueError, match="point 7 does not exist"):
+    with pytest.raises(ValueError, match=r"point 6 \(0-based\) does not exist"):
         run(seed_task("seed1"), RunConfig(faults=Faults(occlusions=((6, 0.0, 1.0),))))
 
 

@@ -9,7 +9,8 @@ from drakevs.cli import main
 from drakevs.config import Estimation, RunConfig
 from drakevs.core.weights import WeightParams
 from drakevs.scenarios.files import EstimationFile, RunFile, WeightsFile, load_run_file, load_task_file
-from drakevs.scenarios.tasks import SEED_TASKS, get_task, seed_task
+from drakevs.scenarios import get_task
+from drakevs.scenarios.tasks import SEED_TASKS, seed_task
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -86,14 +87,14 @@ BAD = {
                     "object_points[3] must have 3 numbers"),
     "three points": (MINIMAL + "object_points: [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0]]\n", "at least 4"),
     "coincident points": (MINIMAL + "object_points: [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0.1, 0, 0]]\n",
-                          "object points 2 and 4 coincide"),
+                          "object points 1 and 3 (0-based) coincide"),
     "point behind the camera": (MINIMAL + "object_points: [[0, 0, 0], [0.1, 0, 0], [0, 0.1, 0], [0, 0, -2.0]]\n",
                                 "behind the camera"),
-    "zero focal length": (MINIMAL + "intrinsics: {fx: 0.0}\n", "intrinsics.fx must be positive"),
-    "negative image size": (MINIMAL + "intrinsics: {height: -480}\n", "intrinsics.height must be positive"),
-    "bad scale": (MINIMAL + "scale: -1.0\n", "scale must be a positive"),
+    "zero focal length": (MINIMAL + "intrinsics: {fx: 0.0}\n", "intrinsics.fx must be at least 1"),
+    "negative image size": (MINIMAL + "intrinsics: {height: -480}\n", "intrinsics.height must be at least 2"),
+    "bad scale": (MINIMAL + "scale: -1.0\n", "scale must be at least 1e-06"),
     "unknown method": (MINIMAL + "run: {method: magic}\n", "unknown method 'magic'"),
-    "bad weight": (MINIMAL + "run: {weights: {sigma_d: -1.0}}\n", "run.weights: weight parameter sigma_d"),
+    "bad weight": (MINIMAL + "run: {weights: {sigma_d: -1.0}}\n", "run.weights: sigma_d must be above"),
     "top level list": ("- 1\n- 2\n", "top level must be a mapping"),
     "empty file": ("", "top level must be a mapping"),
     "yaml syntax": ("initial_camera: [0, 1\n", "not valid YAML"),

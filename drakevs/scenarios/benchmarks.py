@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from drakevs.core.se3 import make_pose, pose_from_row, rot_x, rot_y, rot_z, rotation_from_theta_u
+from drakevs.errors import BadInput, shown
 from drakevs.scenarios.tasks import (SEED_OBJECT_POINTS, SEED_OBJECT_POSE, SEED_TASKS, Task, check_task,
                                      seed_task)
 
@@ -118,33 +119,41 @@ def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
     return rotation_from_theta_u(np.asarray(axis, dtype=float) * angle)
 
 
+MAX_RANDOM_TASKS = 1_000_000  # random:N beyond this is a typo, not a campaign
+
+
 def random_tasks(n: int, seed: int = DEFAULT_RANDOM_SEED, **kwargs) -> list[Task]:
     """n seeded random tasks with every point visible at the start (see random_task)."""
-    if n < 0:
-        raise ValueError(f"the number of random tasks must be non-negative, got {n}")
+    if not 0 <= n <= MAX_RANDOM_TASKS:
+        raise BadInput(f"the number of random tasks must be in [0, {MAX_RANDOM_TASKS}], got {shown(n)}")
+    if not 0 <= seed < 2**63:
+        raise BadInput(f"the seed of random tasks must be in [0, 2**63), got {shown(seed)}")
     return [random_task(i, seed, **kwargs) for i in range(n)]
 
 
-def get_task_set(spec: str) -> list[Task]:
+def get_task_set(spec: str, _including=()) -> list[Task]:
     """Tasks named by `spec`: canonical | seed | random:N[:SEED] | a .yaml file, or several joined by commas.
 
     A YAML file either is a single task file (loaded by drakevs.scenarios.files.load_task_file) or holds
     `tasks: [...]`, each entry a spec string of its own (a task name, a set, or a task file path relative to
-    the list file).
+    the list file). A list that includes itself, directly or not, is refused (BadInput), as is any malformed
+    list; both kinds of file are read by drakevs.scenarios.files.read_yaml (one parse, positions in errors).
     """
     tasks: list[Task] = []
     for part in (p.strip() for p in str(spec).split(",")):
         if not part:
             continue
-        tasks.extend(_task_set_part(part))
+        tasks.extend(_task_set_part(part, _including))
+    if not tasks:
+        raise BadInput(f"task set {shown(spec)} names no task")
     names = [t.name for t in tasks]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise ValueError(f"task set {spec!r} names the same task twice: {', '.join(dup)}")
+        raise BadInput(f"task set {shown(spec)} names the same task twice: {shown(', '.join(dup))}")
     return tasks
 
 
-def _task_set_part(part: str) -> list[Task]:
+def _task_set_part(part: str, including=()) -> list[Task]:
     if part == "canonical":
         return canonical_tasks()
     if part == "seed":
@@ -162,33 +171,33 @@ def _task_set_part(part: str) -> list[Task]:
             if len(fields) > 3:
                 raise ValueError
         except (ValueError, IndexError):
-            raise ValueError(f"random task set must read random:N or random:N:SEED, got {part!r}") from None
+            raise BadInput(f"random task set must read random:N or random:N:SEED, got {shown(part)}") from None
         return random_tasks(n, seed)
     if part.endswith((".yaml", ".yml")):
-        return _load_yaml_set(Path(part))
-    raise ValueError(f"unknown task set {part!r}; expected canonical, seed, random:N[:SEED], a task name "
-                     "or a .yaml file")
+        return _load_yaml_set(Path(part), including)
+    raise BadInput(f"unknown task set {shown(part)}; expected canonical, seed, random:N[:SEED], a task name "
+                   "or a .yaml file")
 
 
-def _load_yaml_set(path: Path) -> list[Task]:
-    import yaml
-    if not path.is_file():
-        raise ValueError(f"task file {path} does not exist")
-    data = yaml.safe_load(path.read_text())
-    if isinstance(data, dict) and "tasks" in data and isinstance(data["tasks"], list):
+def _load_yaml_set(path: Path, including=()) -> list[Task]:
+    from drakevs.scenarios.files import load_task_data, read_yaml
+    key = path.resolve()
+    if key in including:
+        raise BadInput(f"task list {path} includes itself")
+    data = read_yaml(path, "task list")
+    if isinstance(data, dict) and "tasks" in data:
+        entries = data["tasks"]
+        extra = [k for k in data if k != "tasks"]
+        if extra:
+            raise BadInput(f"task list {path}: unknown field {shown(extra[0])} (a list has only 'tasks')")
+        if not isinstance(entries, list) or not entries:
+            raise BadInput(f"task list {path}: 'tasks' must be a non-empty list of task names, sets or files")
         tasks = []
-        for entry in data["tasks"]:
+        for k, entry in enumerate(entries):
             if not isinstance(entry, str):
-                raise ValueError(f"{path}: each entry of 'tasks' is a task name, set or file, got {entry!r}")
+                raise BadInput(f"task list {path}: tasks[{k}] must be a task name, set or file, got {shown(entry)}")
             if entry.endswith((".yaml", ".yml")) and not Path(entry).is_absolute():
                 entry = str(path.parent / entry)
-            tasks.extend(get_task_set(entry))
+            tasks.extend(get_task_set(entry, (*including, key)))
         return tasks
-    try:
-        from drakevs.scenarios.files import load_task_file
-    except ImportError:
-        raise ValueError(f"{path} is a single task file, and drakevs.scenarios.files is not available to "
-                         "load it") from None
-    task = load_task_file(str(path))
-    check_task(task)
-    return [task]
+    return [load_task_data(data, path)[0]]

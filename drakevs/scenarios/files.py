@@ -1,25 +1,27 @@
 """YAML task files: a task's scene and, optionally, its run parameters (SPEC §1, §7).
 
-The file is read with Drake's typed loader into the dataclasses below. Drake's loader errors are multi-line or
-do not name the field ("could not convert string to float: 'x'"), so the plain YAML is first walked against the
-same schema: every malformed file gets one ValueError line naming the field.
+A file is read once (`read_yaml`: UTF-8, safe YAML, duplicate keys rejected, syntax errors with line and column),
+walked against the dataclasses below (the schema Drake's typed YAML loader reads, `yaml_load_typed`) and built
+into them; every malformed file gets one drakevs.errors.BadInput line naming the field, and the values are
+range-checked by the one validator of drakevs.config and drakevs.scenarios.tasks.check_task.
 """
-# No `from __future__ import annotations`: Drake's typed loader reads the field types as objects, not strings.
+# No `from __future__ import annotations`: the schema walk reads the field types as objects, not strings.
 
 import math
 import typing
-from dataclasses import MISSING, dataclass, field, fields, is_dataclass, replace
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
 from typing import Optional
 
-from pydrake.common.yaml import yaml_load, yaml_load_typed
+import yaml
 
 from drakevs.config import Estimation, Faults, RunConfig
 from drakevs.core.camera import Intrinsics
-from drakevs.core.se3 import pose_from_row
 from drakevs.core.weights import WeightParams
+from drakevs.errors import BadInput, shown, shown_path
 from drakevs.scenarios.target_motion import TargetMotion
-from drakevs.scenarios.tasks import SEED_OBJECT_POINTS, SEED_OBJECT_POSE, Task, task_from_rows
+from drakevs.scenarios.tasks import (SEED_OBJECT_POINTS, SEED_OBJECT_POSE, Task, check_intrinsics, check_pose_row,
+                                     check_scale, task_from_rows)
 
 REQUIRED = "required"  # field metadata: the file must give it
 LENGTH = "length"      # field metadata: exact length of a list (pose rows 6, points 3)
@@ -93,6 +95,7 @@ class RunFile:
     weights: Optional[WeightsFile] = None
     estimation: Optional[EstimationFile] = None
     faults: Optional[FaultsFile] = None
+    max_control_steps: Optional[int] = None
 
 
 @dataclass
@@ -128,46 +131,43 @@ def load_task_file(path) -> Task:
 
 
 def load_run_file(path) -> tuple[Task, dict]:
-    """(Task, run overrides): the overrides are keyword arguments of RunConfig.replace, already validated."""
+    """(Task, run overrides): the overrides are keyword arguments of RunConfig.replace, already validated.
+
+    The file is read and parsed once; any problem raises BadInput, one line naming the file and the field."""
+    path = Path(path)
+    return load_task_data(read_yaml(path, "task file"), path)
+
+
+def load_task_data(raw, path) -> tuple[Task, dict]:
+    """load_run_file of the plain data `read_yaml` gave for the file at `path` (named in messages)."""
     path = Path(path)
     prefix = f"task file {path}"
-    if not path.is_file():
-        raise ValueError(f"{prefix}: no such file")
-    try:
-        raw = yaml_load(filename=str(path))
-    except Exception as err:  # yaml syntax errors: several lines with a caret diagram
-        raise ValueError(f"{prefix}: not valid YAML ({_first_line(err)})") from None
     if not isinstance(raw, dict):
-        raise ValueError(f"{prefix}: the top level must be a mapping of fields, got {_kind(raw)}")
+        raise BadInput(f"{prefix}: the top level must be a mapping of fields, got {_kind(raw)}")
+    # As Drake's loader: top-level keys starting with '_' are private (YAML anchors and templates).
+    raw = {k: v for k, v in raw.items() if not (isinstance(k, str) and k.startswith("_"))}
     try:
         _check(raw, TaskFile, "")
-    except ValueError as err:
-        raise ValueError(f"{prefix}: {err}") from None
-    try:
-        spec = yaml_load_typed(schema=TaskFile, filename=str(path), allow_schema_with_no_yaml=True)
-    except Exception as err:  # what the walk above did not foresee, condensed
-        raise ValueError(f"{prefix}: {_first_line(err)}") from None
-    try:
+        spec = _build(raw, TaskFile)
         return task_from_spec(spec, default_name=path.stem), run_overrides(spec.run)
-    except ValueError as err:
-        raise ValueError(f"{prefix}: {_first_line(err)}") from None
+    except BadInput as err:
+        raise BadInput(f"{prefix}: {err}") from None
 
 
 def task_from_spec(spec: TaskFile, default_name: str = "task") -> Task:
-    try:
-        intrinsics = Intrinsics(**{f.name: getattr(spec.intrinsics, f.name) for f in fields(IntrinsicsFile)})
-    except ValueError as err:
-        raise ValueError(f"intrinsics: {err}") from None
-    task = task_from_rows(spec.name or default_name, spec.initial_camera, spec.desired_camera, spec.object_pose,
-                          spec.object_points, intrinsics, spec.description)
+    intrinsics = check_intrinsics(Intrinsics, {f.name: getattr(spec.intrinsics, f.name)
+                                               for f in fields(IntrinsicsFile)})
+    rows = {name: check_pose_row(name, getattr(spec, name))
+            for name in ("initial_camera", "desired_camera", "object_pose", "placement")}
+    scale = check_scale("scale", spec.scale)
+    target_motion = None
     if spec.target_motion is not None:
         m = spec.target_motion
-        task = replace(task, target_motion=_section("target_motion", TargetMotion, dict(
-            linear_velocity=tuple(m.linear_velocity), angular_velocity=tuple(m.angular_velocity), until_s=m.until_s)))
-    if not (math.isfinite(spec.scale) and spec.scale > 0):
-        raise ValueError(f"scale must be a positive finite number, got {spec.scale}")
-    if spec.scale != 1.0 or any(spec.placement):
-        task = task.scaled(spec.scale, X_RW=pose_from_row(spec.placement))
+        target_motion = _section("target_motion", TargetMotion, dict(
+            linear_velocity=tuple(m.linear_velocity), angular_velocity=tuple(m.angular_velocity), until_s=m.until_s))
+    task = task_from_rows(spec.name or default_name, rows["initial_camera"], rows["desired_camera"],
+                          rows["object_pose"], spec.object_points, intrinsics, spec.description,
+                          scale=scale, placement_row=rows["placement"], target_motion=target_motion)
     return task
 
 
@@ -193,16 +193,93 @@ def run_overrides(run: RunFile) -> dict:
         changes["faults"] = _section("run.faults", Faults, given)
     try:
         RunConfig().replace(**changes)
-    except ValueError as err:
-        raise ValueError(f"run: {err}") from None
+    except BadInput as err:
+        raise BadInput(f"run: {err}") from None
     return changes
 
 
 def _section(name, cls, given):
+    from drakevs.config import WEIGHT_RANGES, check_real
     try:
+        if cls is WeightParams:  # range-checked here: WeightParams itself only checks signs
+            for key, value in given.items():
+                low, high = WEIGHT_RANGES[key]
+                check_real(key, value, low, high, low_open=key.startswith("sigma"), high_open=key == "rho")
         return cls(**given)
-    except ValueError as err:
-        raise ValueError(f"{name}: {err}") from None
+    except ValueError as err:  # BadInput from drakevs.config, ValueError from core's WeightParams
+        raise BadInput(f"{name}: {err}") from None
+
+
+# --- Reading YAML: once, safely, with positions.
+
+class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+    """Safe YAML (no Python tags) with LibYAML's parser when available, rejecting duplicate keys."""
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.setdefault(key, key_node)
+                except TypeError:  # an unhashable key: the base class reports it with its position
+                    break
+                if first is not key_node:
+                    raise yaml.constructor.ConstructorError(
+                        None, None, f"duplicate key {shown(key)} (first at line {first.start_mark.line + 1})",
+                        key_node.start_mark)
+        return super().construct_mapping(node, deep=deep)
+
+
+_Loader.add_constructor("tag:yaml.org,2002:map", _Loader.construct_yaml_map)
+
+
+def read_yaml(path, what: str = "file"):
+    """The plain data of a YAML file, read once; BadInput naming the file, and the line and column, if it cannot
+    be read or parsed (missing, a directory, unreadable, not UTF-8, a syntax error, a duplicate key, a tag)."""
+    path = Path(path)
+    prefix = f"{what} {shown_path(path)}"
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise BadInput(f"{prefix}: no such file") from None
+    except IsADirectoryError:
+        raise BadInput(f"{prefix}: is a directory, not a file") from None
+    except OSError as err:
+        raise BadInput(f"{prefix}: cannot read it ({err.strerror or type(err).__name__})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        line = data.count(b"\n", 0, err.start) + 1
+        raise BadInput(f"{prefix}: not UTF-8 text (byte 0x{data[err.start]:02x} at line {line})") from None
+    try:
+        return yaml.load(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as err:
+        mark = err.problem_mark or err.context_mark
+        where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+        problem = err.problem or err.context or type(err).__name__
+        raise BadInput(f"{prefix}: {where}not valid YAML ({_first_line(problem)})") from None
+    except (yaml.YAMLError, RecursionError) as err:
+        raise BadInput(f"{prefix}: not valid YAML ({_first_line(err)})") from None
+
+
+def _build(value, schema):
+    """The dataclass instance (or list, number, string) of a value `_check` accepted."""
+    origin = typing.get_origin(schema)
+    if origin is typing.Union:
+        if value is None:
+            return None
+        (inner,) = [a for a in typing.get_args(schema) if a is not type(None)]
+        return _build(value, inner)
+    if is_dataclass(schema):
+        hints = typing.get_type_hints(schema)
+        return schema(**{name: _build(v, hints[name]) for name, v in value.items()})
+    if origin is list:
+        (item,) = typing.get_args(schema)
+        return [_build(v, item) for v in value]
+    if schema is float:
+        return float(value)
+    return value
 
 
 # --- The walk of the plain YAML against the schema: one message per problem, naming the field.
@@ -216,29 +293,29 @@ def _check(value, schema, where: str, length=None) -> None:
         return _check(value, inner, where, length)
     if is_dataclass(schema):
         if not isinstance(value, dict):
-            raise ValueError(f"{where or 'the file'} must be a mapping of fields, got {_kind(value)}")
+            raise BadInput(f"{where or 'the file'} must be a mapping of fields, got {_kind(value)}")
         known = {f.name: f for f in fields(schema)}
         extra = [k for k in value if k not in known]
         if extra:
-            raise ValueError(f"unknown field {_join(where, extra[0])!r}"
-                             f" (expected one of: {', '.join(known)})")
+            raise BadInput(f"unknown field {shown(_join(where, extra[0]))}"
+                           f" (expected one of: {', '.join(known)})")
         hints = typing.get_type_hints(schema)
         for name, f in known.items():
             if name not in value:
                 if f.metadata.get(REQUIRED):
-                    raise ValueError(f"missing field {_join(where, name)!r}")
+                    raise BadInput(f"missing field {_join(where, name)!r}")
                 continue
             _check(value[name], hints[name], _join(where, name), f.metadata.get(LENGTH))
         return
     if origin is list:
         (item,) = typing.get_args(schema)
         if not isinstance(value, list):
-            raise ValueError(f"{where} must be a list, got {_kind(value)}")
+            raise BadInput(f"{where} must be a list, got {_kind(value)}")
         nested = typing.get_origin(item) is list
         if length is not None and not nested and len(value) != length:
-            raise ValueError(f"{where} must have {length} numbers, got {len(value)}")
+            raise BadInput(f"{where} must have {length} numbers, got {len(value)}")
         if nested and where.endswith("object_points") and len(value) < 4:
-            raise ValueError(f"{where} has {len(value)} points; every method needs at least 4")
+            raise BadInput(f"{where} has {len(value)} points; every method needs at least 4")
         for k, v in enumerate(value):
             _check(v, item, f"{where}[{k}]", length if nested else None)
         return
@@ -247,17 +324,21 @@ def _check(value, schema, where: str, length=None) -> None:
             hint = ""
             if isinstance(value, str) and _looks_numeric(value):
                 hint = " (YAML reads 1e3 as text: write 1.0e+3)"
-            raise ValueError(f"{where} must be a number, got {_kind(value)}{hint}")
-        if not math.isfinite(value):
-            raise ValueError(f"{where} must be finite, got {value}")
+            raise BadInput(f"{where} must be a number, got {_kind(value)}{hint}")
+        try:
+            finite = math.isfinite(value)
+        except OverflowError:  # an integer past float's range
+            finite = False
+        if not finite:
+            raise BadInput(f"{where} must be finite, got {shown(value)}")
         return
     if schema is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{where} must be an integer, got {_kind(value)}")
+            raise BadInput(f"{where} must be an integer, got {_kind(value)}")
         return
     if schema is str:
         if not isinstance(value, str):
-            raise ValueError(f"{where} must be a string, got {_kind(value)}")
+            raise BadInput(f"{where} must be a string, got {_kind(value)}")
         return
     raise TypeError(f"task file schema: unsupported type {schema} at {where}")  # a bug here, not in the file
 
@@ -279,7 +360,7 @@ def _kind(value) -> str:
         return "nothing (null)"
     if isinstance(value, (dict, list)):
         return f"a {'mapping' if isinstance(value, dict) else 'list'}"
-    return f"{type(value).__name__} {value!r}"
+    return f"{type(value).__name__} {shown(value)}"
 
 
 def _first_line(err) -> str:

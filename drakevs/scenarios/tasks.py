@@ -3,11 +3,25 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
 
+import math
+
 import numpy as np
 
 from drakevs.core.camera import Intrinsics, in_image, view
 from drakevs.core.se3 import inverse, pose_from_row, transform_points
 from drakevs.scenarios.target_motion import TargetMotion
+from drakevs.errors import BadInput, shown
+
+# Ranges a task's numbers are checked against (task files and the API): beyond them the projections and the
+# weights under- or overflow in double precision.
+MAX_LENGTH_M = 1e6           # any coordinate of a pose row or an object point
+MAX_ANGLE_RAD = 1e4          # any angle of a pose row
+SCALE_RANGE = (1e-6, 1e6)    # Task.scaled, a task file's `scale`
+FOCAL_RANGE_PX = (1.0, 1e7)  # intrinsics fx, fy
+MAX_PRINCIPAL_PX = 1e7       # |cx|, |cy|
+IMAGE_SIZE_RANGE_PX = (2, 100_000)  # intrinsics width, height
+# Object points closer than this fraction of the object's extent are taken to coincide.
+COINCIDENT_FRACTION = 1e-9
 
 # SPEC §1: the seed scene (paper Tables 1 and 2).
 SEED_OBJECT_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, -1.57)
@@ -66,8 +80,7 @@ class Task:
 
     def scaled(self, s: float, X_RW: np.ndarray | None = None) -> "Task":
         """The same task on the scene scaled by s about the object origin (SPEC §1), optionally placed at X_RW."""
-        if not (np.isfinite(s) and s > 0):
-            raise ValueError(f"scale must be a positive finite number, got {s}")
+        s = check_scale("scale", s)
         o = self.X_WO[:3, 3]
 
         def scale_pose(X):
@@ -81,37 +94,83 @@ class Task:
                        X_RW=self.X_RW if X_RW is None else np.asarray(X_RW, dtype=float))
 
 
+def check_scale(where: str, s) -> float:
+    from drakevs.config import check_real
+    return check_real(where, s, *SCALE_RANGE)
+
+
+def check_pose_row(where: str, row) -> tuple:
+    """A pose row (Tx, Ty, Tz, R, P, Y) with its lengths and angles in range, or BadInput naming `where`."""
+    from drakevs.config import check_real
+    row = tuple(row)
+    if len(row) != 6:
+        raise BadInput(f"{where} must have 6 numbers (Tx, Ty, Tz, R, P, Y), got {len(row)}")
+    return tuple(check_real(f"{where}[{k}]", x, -bound, bound)
+                 for k, (x, bound) in enumerate(zip(row, (MAX_LENGTH_M,) * 3 + (MAX_ANGLE_RAD,) * 3)))
+
+
+def check_intrinsics(cls, given: dict) -> Intrinsics:
+    """Intrinsics from field values, each range-checked (BadInput naming intrinsics.<field>)."""
+    from drakevs.config import check_integer, check_real
+    values = {}
+    for name, value in given.items():
+        where = f"intrinsics.{name}"
+        if name in ("fx", "fy"):
+            values[name] = check_real(where, value, *FOCAL_RANGE_PX)
+        elif name in ("cx", "cy"):
+            values[name] = check_real(where, value, -MAX_PRINCIPAL_PX, MAX_PRINCIPAL_PX)
+        else:
+            values[name] = check_integer(where, value, *IMAGE_SIZE_RANGE_PX)
+    try:
+        return cls(**values)
+    except ValueError as err:
+        raise BadInput(str(err)) from None
+
+
 def check_task(task: Task) -> None:
-    """Reject a task whose geometry the methods cannot start from, naming the problem."""
+    """Reject a task whose geometry the methods cannot start from, naming the problem (BadInput)."""
     P = np.asarray(task.points_O)
     if P.ndim != 2 or P.shape[1] != 3:
-        raise ValueError(f"object_points must be a list of [x, y, z] points, got shape {P.shape}")
+        raise BadInput(f"object_points must be a list of [x, y, z] points, got shape {P.shape}")
     if P.shape[0] < 4:
-        raise ValueError(f"object_points has {P.shape[0]} points; every method needs at least 4")
+        raise BadInput(f"object_points has {P.shape[0]} points; every method needs at least 4")
     for name in ("X_WC_initial", "X_WC_desired", "X_WO", "X_RW", "points_O"):
-        if not np.all(np.isfinite(getattr(task, name))):
-            raise ValueError(f"{name} has a non-finite value")
-    d = np.linalg.norm(P[:, None, :] - P[None, :, :], axis=-1) + np.eye(P.shape[0])
-    if np.min(d) < 1e-6:
+        value = np.asarray(getattr(task, name), dtype=float)
+        if not np.all(np.isfinite(value)):
+            raise BadInput(f"{name} has a non-finite value")
+        if np.max(np.abs(value)) > MAX_LENGTH_M:
+            raise BadInput(f"{name} has a value beyond {MAX_LENGTH_M:g} m ({np.max(np.abs(value)):.3g})")
+    extent = float(np.max(np.ptp(P, axis=0)))
+    d = np.linalg.norm(P[:, None, :] - P[None, :, :], axis=-1) + np.eye(P.shape[0]) * max(extent, 1.0)
+    if np.min(d) <= COINCIDENT_FRACTION * extent:
         i, j = np.unravel_index(np.argmin(d), d.shape)
-        raise ValueError(f"object points {i + 1} and {j + 1} coincide")
+        raise BadInput(f"object points {i} and {j} (0-based) coincide")
     for which in ("initial", "desired"):
         X = getattr(task, f"X_WC_{which}")
         pixels, depths = task.view(X)
         behind = np.flatnonzero(~(depths > 0))
         if behind.size:
-            raise ValueError(f"object point {behind[0] + 1} is behind the camera at the {which} pose")
+            raise BadInput(f"object point {behind[0]} (0-based) is behind the camera at the {which} pose")
         outside = np.flatnonzero(~in_image(pixels, depths, task.intrinsics))
         if outside.size:
-            raise ValueError(f"object point {outside[0] + 1} is outside the image at the {which} pose "
-                             f"(pixel {np.round(pixels[outside[0]], 1).tolist()})")
+            raise BadInput(f"object point {outside[0]} (0-based) is outside the image at the {which} pose "
+                           f"(pixel {np.round(pixels[outside[0]], 1).tolist()})")
 
 
 def task_from_rows(name: str, initial_row, desired_row, object_row=SEED_OBJECT_POSE, points=SEED_OBJECT_POINTS,
-                   intrinsics: Intrinsics | None = None, description: str = "") -> Task:
-    return Task(name=name, X_WC_initial=pose_from_row(initial_row), X_WC_desired=pose_from_row(desired_row),
-                X_WO=pose_from_row(object_row), points_O=np.asarray(points, dtype=float),
-                intrinsics=intrinsics or Intrinsics(), description=description)
+                   intrinsics: Intrinsics | None = None, description: str = "", scale: float = 1.0,
+                   placement_row=(0.0,) * 6, target_motion: TargetMotion | None = None) -> Task:
+    """A task from pose rows (SPEC §1); scale != 1 or a placement row scales and places the scene (Task.scaled)."""
+    rows = {where: check_pose_row(where, row) for where, row in
+            (("initial_camera", initial_row), ("desired_camera", desired_row), ("object_pose", object_row),
+             ("placement", placement_row))}
+    task = Task(name=name, X_WC_initial=pose_from_row(rows["initial_camera"]),
+                X_WC_desired=pose_from_row(rows["desired_camera"]), X_WO=pose_from_row(rows["object_pose"]),
+                points_O=np.asarray(points, dtype=float), intrinsics=intrinsics or Intrinsics(),
+                description=description, target_motion=target_motion)
+    if scale != 1.0 or any(rows["placement"]):
+        task = task.scaled(scale, X_RW=pose_from_row(rows["placement"]))
+    return task
 
 
 def seed_task(name: str) -> Task:
@@ -120,13 +179,3 @@ def seed_task(name: str) -> Task:
 
 
 SEED_TASKS = tuple(SEED_CAMERA_ROWS)
-
-
-def get_task(name: str) -> Task:
-    """A task by name (seed1, seed2) or from a YAML task file (path ending in .yaml / .yml)."""
-    if name in SEED_CAMERA_ROWS:
-        return seed_task(name)
-    if name.endswith((".yaml", ".yml")):
-        from drakevs.scenarios.files import load_task_file
-        return load_task_file(name)
-    raise ValueError(f"unknown task {name!r}; expected seed1, seed2 or a .yaml task file")

@@ -27,7 +27,7 @@ class FaultInjector(LeafSystem):
         super().__init__()
         for point, _, _ in faults.occlusions:
             if point >= n_points:
-                raise ValueError(f"faults: occluded point {point + 1} does not exist (the task has {n_points})")
+                raise ValueError(f"faults: occluded point {point} (0-based) does not exist (the task has {n_points})")
         self._intrinsics = intrinsics
         self._faults = faults
         self._period = float(period)

@@ -11,6 +11,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
+from drakevs.errors import BadInput
 from drakevs.robots.iiwa.model import IIWA14, ArmModel
 
 
@@ -81,7 +82,7 @@ def solve_camera_ik(
             and X_err.rotation().ToAngleAxis().angle() <= angle_tolerance
         ):
             return q_sol
-    raise ValueError(
+    raise BadInput(
         "solve_camera_ik: camera pose unreachable within joint limits "
         f"(p = {np.round(p, 4).tolist()}, tried {len(seeds)} seeds)"
     )
