@@ -15,6 +15,7 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.se3 import inverse
+from drakevs.errors import BadInput
 from drakevs.vision.markers import default_colors
 from drakevs.systems.rendering import DEFAULT_MARKER_RADIUS
 from drakevs.vision.tracking import depths_under, track_pose
@@ -80,7 +81,7 @@ def desired_view(task, config) -> DesiredView:
         pixels, found = render_view(task, task.X_WC_desired)
         if not np.all(found):
             missing = ", ".join(str(i + 1) for i in np.flatnonzero(~found))
-            raise ValueError(f"rendered desired view of {task.name}: marker(s) {missing} not detected")
+            raise BadInput(f"rendered desired view of {task.name}: marker(s) {missing} not detected")
     else:
         pixels, _ = task.view(task.X_WC_desired)
     X_CdesO_true = inverse(task.X_WC_desired) @ task.X_WO
@@ -89,7 +90,7 @@ def desired_view(task, config) -> DesiredView:
     K = estimated_intrinsics(task, config).K
     X, ok = track_pose(pixels, np.ones(task.n_points), task.points_O, K, np.full((4, 4), np.nan))
     if not ok:
-        raise ValueError(f"PnP failed on the desired view of {task.name}")
+        raise BadInput(f"PnP failed on the desired view of {task.name}")
     return DesiredView(pixels, depths_under(X, task.points_O), X)
 
 
