@@ -84,7 +84,7 @@ def test_batch_results_do_not_depend_on_batch_composition():
 def test_batch_refuses_what_it_does_not_model():
     with pytest.raises(ValueError, match="diagram engine"):
         evaluate_batch([seed_task("seed1")], RunConfig(robot="iiwa"))
-    with pytest.raises(ValueError, match="occluded point 9"):
+    with pytest.raises(ValueError, match=r"occluded point 8 \(0-based\)"):
         evaluate_batch([seed_task("seed1")], RunConfig(faults=Faults(occlusions=((8, 1.0, 2.0),))))
     with pytest.raises(ValueError, match="noise_seeds"):
         evaluate_batch([seed_task("seed1")], RunConfig(), noise_seeds=[1, 2])

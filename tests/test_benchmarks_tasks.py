@@ -87,5 +87,5 @@ def test_yaml_list_of_task_sets(tmp_path):
     assert [t.name for t in tasks] == ["seed2", "random-4-00000", "random-4-00001", "rotz-30", "mine"]
     # A single task file: 0.5 rad about the optical axis (-1.57 is not quite -pi/2, hence the tolerance).
     np.testing.assert_allclose(_motion(tasks[-1])[1], [0.0, 0.0, -0.5], atol=1e-3)
-    with pytest.raises(ValueError, match="does not exist"):
+    with pytest.raises(ValueError, match="no such file"):
         get_task_set(str(tmp_path / "missing.yaml"))
