@@ -96,7 +96,8 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     Returns: VisualServoPorts. The block names are VISION_CHAIN (plus fault_injector, and the rendering blocks in
     rendered mode), so a builder holds one vision chain.
     """
-    from drakevs.scenarios.tasks import Task, get_task
+    from drakevs.scenarios import get_task
+    from drakevs.scenarios.tasks import Task
     if not isinstance(task, Task):
         task = get_task(task)
     config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
