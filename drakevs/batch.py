@@ -29,11 +29,11 @@ from drakevs.core.law import Points, get_method
 from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
                                   pixel_errors)
 from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance
-from drakevs.core.stability import RANK_RCOND, measurement_gains, true_stack
+from drakevs.core.stability import STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains, true_stack
 from drakevs.core.step import ControlStep, stack
 from drakevs.core.weights import distance_to_segment
-from drakevs.runner import (Result, RunLog, compute_run_metrics, finite_prefix, min_visible_points,
-                            stability_metrics, stability_of)
+from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, compute_run_metrics,
+                            estimated_settings, finite_prefix, min_visible_points, stability_metrics)
 from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
@@ -99,11 +99,6 @@ class _Accumulators:
     last_px_error: np.ndarray
     last_p: np.ndarray
     last_R: np.ndarray
-    # SPEC §6 along the run, as drakevs.core.stability.analyse_trajectory defines them.
-    last_L: np.ndarray
-    lyapunov_decreases: np.ndarray
-    min_eig: np.ndarray
-    stability_steps: np.ndarray  # steps with a finite twist (the runner analyses the log's finite prefix)
 
 
 class _BatchLoop:
@@ -146,6 +141,11 @@ class _BatchLoop:
         # Ring buffer of the last `latency` commands: slot k % latency holds V_(k - latency), zero before the start.
         self.V_hist = np.zeros((B, self.latency, 6)) if self.latency else None
         self.hand_eye = twist_adjoint(pose_from_row(f.hand_eye)).T if any(f.hand_eye) else None
+        estimated = estimated_settings(config)
+        # The stability analysis streamed with the runner's definitions (runner.analyse_run): O(B·rows) memory.
+        self.stability_acc = StabilityAccumulator(
+            B, config.gain, config.period, self.latency, keep_series=False, applicable=bool(estimated),
+            reason=None if estimated else NOT_ESTIMATED_REASON) if stability else None
 
     def _view(self, k: int):
         """True pixels and depths of the working rows at step k, and what the fault injector reports:
@@ -168,25 +168,25 @@ class _BatchLoop:
         return dict(pixels=pixels, Z_hat=Z_hat, visible=visibility > 0.0, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
                     lambdas=lambdas, error_norm=error_norm)
 
-    def _stability(self, q, keep=slice(None)):
-        """L = ½‖Λê‖² and the smallest eigenvalue of sym(Ĵ_h⁺ J_h) at this step (core.stability's maths)."""
-        w = q["w"]
-        active = (w != 0) & np.isfinite(w)
-        w = np.where(active, w, 0.0)
+    def _stability(self, ids, k, q, V_applied, finite):
+        """Step k of the tasks with a finite twist into the stability accumulator (the runner analyses the log's
+        finite prefix): the controller's stack, the true one, the executed twist and map (runner.analyse_run)."""
+        keep = slice(None) if np.all(finite) else finite
+        if not np.all(finite):
+            ids, V_applied = ids[finite], V_applied[finite]
+            q = {key: q[key][finite] for key in ("w", "xy", "Z_hat", "X_CdesC", "pixels")}
+        if ids.size == 0:
+            return
         scale = self.scale[keep]
         with np.errstate(divide="ignore", invalid="ignore"):
             e_hat, J_hat = stack(q["xy"], q["Z_hat"], self.xy_des[keep], self.Z_des[keep], q["X_CdesC"],
                                  self.config.interaction, scale)
-            _, J_true = true_stack(self.X[keep], self.points_W[keep], self.X_WCdes[keep], self.intrinsics,
-                                   scale)
-        e_hat = np.where(active, e_hat, 0.0)
-        J_true = J_true * self.gains[:, None]
-        Jh_hat = np.where(active[..., None], J_hat, 0.0) * w[..., None]
-        Jh_true = np.where(active[..., None], J_true, 0.0) * w[..., None]
-        P6 = np.linalg.pinv(Jh_hat, rcond=RANK_RCOND) @ Jh_true
-        min_eig = np.linalg.eigvalsh(0.5 * (P6 + np.swapaxes(P6, -1, -2)))[:, 0]
-        we = w * e_hat
-        return 0.5 * np.sum(we * we, axis=-1), min_eig
+            e_true, J_true = true_stack(self.X[keep], self.points_W[keep], self.X_WCdes[keep], self.intrinsics,
+                                        scale)
+        M = None if self.hand_eye is None else np.broadcast_to(self.hand_eye.T, (ids.size, 6, 6))
+        unsettled = ~(pixel_errors(q["pixels"], self.pixels_des[ids]) < SETTLED_PIXEL_ERROR_PX)
+        self.stability_acc.add(ids, np.full(ids.size, k * self.config.period), e_hat, J_hat,
+                               J_true * self.gains[:, None], q["w"], V_applied, M, e_true, unsettled)
 
     def run(self) -> list[Result]:
         wall0 = time.perf_counter()
@@ -196,9 +196,7 @@ class _BatchLoop:
         B = len(self.tasks)
         acc = _Accumulators(path_length=np.zeros(B), max_deviation=np.zeros(B), max_retreat=np.zeros(B),
                             max_abs_vz=np.zeros(B), min_border=np.full(B, np.inf), last_unsettled=np.full(B, -1),
-                            last_px_error=np.zeros(B), last_p=self.p0.copy(), last_R=self.X[:, :3, :3].copy(),
-                            last_L=np.zeros(B), lyapunov_decreases=np.zeros(B, dtype=int),
-                            min_eig=np.full(B, np.nan), stability_steps=np.zeros(B, dtype=int))
+                            last_px_error=np.zeros(B), last_p=self.p0.copy(), last_R=self.X[:, :3, :3].copy())
         steps = np.full(B, n_steps)
         status = np.array([""] * B, dtype=object)
         message = [""] * B
@@ -232,6 +230,8 @@ class _BatchLoop:
             self._accumulate(acc, ids, k, p, R, q)
             finite = np.all(np.isfinite(q["V"]), axis=-1)
             V_applied = self._applied(q["V"], k)
+            if self.stability:
+                self._stability(ids, k, q, V_applied, finite)
             if logs is not None:
                 self._log(logs, ids, k * h, p, R, q, V_applied)
             if not np.all(finite):
@@ -251,7 +251,7 @@ class _BatchLoop:
                 log = _to_run_log(logs[i], self.n, bool(self.latency) or self.hand_eye is not None)
                 metrics = compute_run_metrics(task, cfg, log)
                 if self.stability:
-                    metrics.update(stability_metrics(stability_of(task, cfg, finite_prefix(log))))
+                    metrics.update(stability_metrics(analyse_run(task, cfg, finite_prefix(log), keep_series=False)))
             else:
                 log = None
                 metrics = self._metrics(acc, i, steps[i], final_errors)
@@ -302,20 +302,6 @@ class _BatchLoop:
         acc.last_px_error[ids] = px_err
         unsettled = ~(px_err < SETTLED_PIXEL_ERROR_PX)
         acc.last_unsettled[ids[unsettled]] = k
-        if self.stability:
-            # Steps with a non-finite twist are left out, as the runner analyses the log's finite prefix.
-            finite = np.all(np.isfinite(q["V"]), axis=-1)
-            if np.all(finite):
-                L, min_eig = self._stability(q)
-            else:
-                ids = ids[finite]
-                L, min_eig = self._stability({key: q[key][finite] for key in ("w", "xy", "Z_hat", "X_CdesC")},
-                                             finite)
-            later = acc.stability_steps[ids] > 0
-            acc.lyapunov_decreases[ids] += later & (L < acc.last_L[ids])
-            acc.last_L[ids] = L
-            acc.min_eig[ids] = np.fmin(acc.min_eig[ids], min_eig)  # fmin skips NaN, as core's summary does
-            acc.stability_steps[ids] += 1
 
     def _metrics(self, acc: _Accumulators, i: int, steps: int, final_errors) -> dict:
         """compute_metrics of drakevs.core.metrics from the accumulators (same definitions)."""
@@ -340,10 +326,8 @@ class _BatchLoop:
             "features_left_image": bool(acc.min_border[i] < 0),
             "min_joint_margin_rad": None,
             "max_tracking_error_rad": None,
-            "lyapunov_decrease_fraction": (float(acc.lyapunov_decreases[i] / (acc.stability_steps[i] - 1))
-                                           if self.stability and acc.stability_steps[i] > 1 else None),
-            "min_stability_eig": (float(acc.min_eig[i]) if self.stability and np.isfinite(acc.min_eig[i])
-                                  else None),
+            **(self.stability_acc.metrics(i) if self.stability else
+               dict.fromkeys(STABILITY_METRIC_NAMES)),
         }
 
     def _log(self, logs, ids, t, p, R, q, V_applied):

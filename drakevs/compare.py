@@ -17,7 +17,8 @@ TABLE_COLUMNS = ("method", "status") + METRIC_NAMES
 # metrics.md: what a reader compares at a glance (the full table is metrics.csv), with the unit in the header.
 KEY_COLUMNS = (("convergence_time_s", "conv. time (s)"), ("final_pixel_error_px", "final error (px)"),
                ("path_length_m", "path (m)"), ("max_path_deviation_m", "off the line (m)"),
-               ("camera_retreat_m", "retreat (m)"), ("min_border_distance_px", "min border (px)"))
+               ("camera_retreat_m", "retreat (m)"), ("min_border_distance_px", "min border (px)"),
+               ("min_stability_eig", "min eig sym(Ĵ⁺JM)"))
 
 
 def compare(task: Task, configs: list[RunConfig], out_dir: Path, progress: bool = False) -> list:
@@ -66,9 +67,19 @@ def status_label(status: str, metrics: dict) -> str:
     return status
 
 
+NOT_APPLICABLE = "n/a (Ĵ = J by construction)"
+
+
+def _metric_cell(result, name):
+    """A metric's table cell; the stability eigenvalue of a run where nothing is estimated is not applicable."""
+    if name == "min_stability_eig" and result.metrics.get("stability_applicable") is False:
+        return NOT_APPLICABLE
+    return result.metrics.get(name)
+
+
 def write_metrics_table(results, out_dir: Path) -> None:
     """metrics.csv: every metric of every run; metrics.md: the key columns, readable on a laptop screen."""
-    rows = [[r.method, status_label(r.status, r.metrics)] + [r.metrics.get(k) for k in METRIC_NAMES]
+    rows = [[r.method, status_label(r.status, r.metrics)] + [_metric_cell(r, k) for k in METRIC_NAMES]
             for r in results]
     with open(out_dir / "metrics.csv", "w", newline="") as f:
         w = csv.writer(f)
@@ -80,16 +91,20 @@ def write_metrics_table(results, out_dir: Path) -> None:
              "| " + " | ".join(head) + " |", "|---|---|" + "---:|" * len(KEY_COLUMNS)]
     for r in results:
         cells = [r.method, status_label(r.status, r.metrics).replace("_", " ")]
-        cells += [_fmt_key(k, r.metrics.get(k)) for k, _ in KEY_COLUMNS]
+        cells += [_fmt_key(k, _metric_cell(r, k)) for k, _ in KEY_COLUMNS]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "min border: the closest any point came to the image border over the run (< 0: outside the "
-              "image). off the line: the largest distance of the camera from the straight segment to its goal."]
+              "image). off the line: the largest distance of the camera from the straight segment to its goal. "
+              "min eig: the stability condition along the run (docs/stability.md); n/a where nothing is estimated "
+              "and the camera executes the command, so Ĵ = J by construction."]
     (out_dir / "metrics.md").write_text("\n".join(lines) + "\n")
 
 
 def _fmt_key(name: str, v) -> str:
     if v is None:
         return "–"
+    if isinstance(v, str):
+        return v
     if name == "final_pixel_error_px":
         return f"{v:.2g}"
     if name.endswith("_px"):

@@ -1,4 +1,4 @@
-"""The stability report of one run (SPEC §6): report.md, a self-contained report.html and stability.json."""
+"""The stability report of one run (docs/stability.md): report.md, a self-contained report.html and stability.json."""
 from __future__ import annotations
 
 import base64
@@ -19,10 +19,12 @@ from drakevs.core.stability import StabilityAnalysis  # noqa: E402
 
 def make_report(task, config, out_dir) -> tuple:
     """Run `task` with `config`, analyse it and write the report (plus the run's log.csv and result.json)."""
-    from drakevs.runner import run, stability_of
+    from drakevs.runner import finite_prefix, run, stability_of
+    from drakevs.scenarios.placement import place_for_iiwa
 
     result = run(task, config)
-    analysis = stability_of(task, config, result.log)
+    placed = place_for_iiwa(task) if config.robot == "iiwa" else task  # the scene the run used
+    analysis = stability_of(placed, config, finite_prefix(result.log))
     out_dir = Path(out_dir)
     result.write(out_dir)
     write_stability_report(result, analysis, out_dir, config=config)
@@ -83,35 +85,58 @@ def _sections(result, a: StabilityAnalysis, config):
     out = []
     run_lines = [f"- status: `{result.status}`; {T} control steps logged"]
     if config is not None:
-        est = config.estimation
-        run_lines.append(f"- gain μ = {config.gain}, period {config.period} s, interaction `{config.interaction}`, "
-                         f"depth scale {est.depth_scale}, focal scale {est.focal_scale}, principal offset "
-                         f"{tuple(est.principal_offset_px)} px")
+        from drakevs.runner import run_settings
+        run_lines.append(f"- gain μ = {config.gain}, period {config.period} s, duration {config.duration} s, "
+                         f"robot `{config.robot}`, vision `{config.vision}`, pose `{config.pose}`, interaction "
+                         f"`{config.interaction}`")
+        settings = run_settings(config)
+        run_lines.append("- faults and estimation: " + ("; ".join(settings) if settings else
+                                                         "none (true depths and pose, exact intrinsics, current "
+                                                         "interaction, the commanded twist executed exactly)"))
     if result.message:
         run_lines.append(f"- {result.message}")
     out.append(("Run", run_lines))
     if T == 0:
         return out
 
-    cond = [f"- sym(Ĵ_h⁺ J_h) (6x6) positive definite at {100 * s['condition_holds_fraction']:.1f} % of steps.",
-            f"- smallest eigenvalue {_f(s['min_stability_eig'])} at t = {_f(s['min_stability_eig_time_s'])} s; "
-            f"largest {_f(s['max_stability_eig'])}."]
-    if s["condition_holds_everywhere"]:
-        cond.append("- It never fails along this run.")
+    if not s.get("applicable", True):
+        cond = [f"- Not applicable: {s['not_applicable_reason']}. Nothing is estimated and the camera executes the "
+                "commanded twist, so Ĵ_h and J_h are built from the same inputs and sym(Ĵ_h⁺J_h) = I at every step "
+                f"(smallest eigenvalue computed: {_f(s['min_stability_eig'])}). It is not a finding about the law."]
     else:
-        cond.append(f"- It fails at {s['failing_steps']} steps, first at t = {_f(s['first_failure_time_s'])} s, "
-                    f"by up to {_f(s['worst_violation'])} below zero.")
-        cond.append("- Failure intervals (s): " + ", ".join(f"[{_f(x)}, {_f(y)}]" for x, y in
-                                                             s["failure_intervals_s"][:20]))
-        deficient = int(np.count_nonzero(~a.holds & (a.rank < 6)))
-        if deficient:
-            cond.append(f"- {deficient} of the failing steps have rank(Ĵ_h) < 6 (too few rows: lost points).")
-    out.append(("Sufficient condition (SPEC §6)", cond))
+        cond = [f"- sym(Ĵ_h⁺ J_h M) (6x6, M the executed map) positive definite at "
+                f"{100 * s['condition_holds_fraction']:.1f} % of steps.",
+                f"- smallest eigenvalue {_f(s['min_stability_eig'])} at t = {_f(s['min_stability_eig_time_s'])} s; "
+                f"largest {_f(s['max_stability_eig'])}."]
+        if s["condition_holds_everywhere"]:
+            cond.append(f"- It holds at every one of the {T} steps.")
+        else:
+            cond.append(f"- It fails at {s['failing_steps']} steps, first at t = {_f(s['first_failure_time_s'])} s, "
+                        f"by up to {_f(s['worst_violation'])} below zero.")
+            cond.append("- Failure intervals (s): " + ", ".join(f"[{_f(x)}, {_f(y)}]" for x, y in
+                                                                 s["failure_intervals_s"][:20]))
+            deficient = int(np.count_nonzero(~a.holds & (a.rank < 6)))
+            if deficient:
+                cond.append(f"- {deficient} of the failing steps have rank(Ĵ_h) < 6 (too few rows: lost points).")
+    d = s.get("delay_steps", 0)
+    rad = s.get("max_loop_spectral_radius")
+    if d:
+        cond.append(f"- Latency of {d} periods: the static condition above is only a heuristic (the twist applied "
+                    "now was computed from an older error). Delay-aware check, the frozen discrete loop "
+                    f"x_k+1 = x_k − μhλ x_k−{d} for every eigenvalue λ of Ĵ_h⁺J_hM: spectral radius up to {_f(rad)}"
+                    f", ≥ 1 at {s['loop_unstable_steps']} steps.")
+    else:
+        cond.append(f"- Frozen discrete loop (period h, no delay): spectral radius of I − μhĴ_h⁺J_hM up to "
+                    f"{_f(rad)}, ≥ 1 at {s['loop_unstable_steps']} steps.")
+    if s.get("executed_descent_fraction") is not None:
+        cond.append(f"- Along the executed twist, êᵀΛ²J V_exec < 0 (L decreasing to first order) at "
+                    f"{100 * s['executed_descent_fraction']:.1f} % of the steps before the run settles.")
+    out.append(("Sufficient condition (docs/stability.md)", cond))
 
     rows = [f"- active rows: {s['min_active_rows']}–{s['max_active_rows']}; rank(Ĵ_h) ≥ {s['min_rank']} "
             f"({s['rank_deficient_steps']} rank-deficient steps); largest condition number "
             f"{_f(s['max_condition_number'])} at t = {_f(s['max_condition_number_time_s'])} s.",
-            f"- sym(J_h Ĵ_h⁺) over the active rows: eigenvalues in [{_f(s['min_rows_eig'])}, "
+            f"- sym(J_h M Ĵ_h⁺) over the active rows: eigenvalues in [{_f(s['min_rows_eig'])}, "
             f"{_f(s['max_rows_eig'])}]; positive definite at {100 * s['rows_positive_definite_fraction']:.1f} % "
             "of steps (the paper's Eq. 35 literally; impossible with more than 6 rows, rank ≤ 6)."]
     out.append(("Rank and conditioning", rows))
@@ -119,7 +144,10 @@ def _sections(result, a: StabilityAnalysis, config):
     lyap = [f"- L = ½‖Λê‖² from {_f(s['L_initial'])} to {_f(s['L_final'])} (with the true error: "
             f"{_f(s['L_true_initial'])} to {_f(s['L_true_final'])})."]
     if s.get("lyapunov_decrease_fraction") is not None:
-        lyap.append(f"- L_(k+1) < L_k at {100 * s['lyapunov_decrease_fraction']:.2f} % of steps "
+        lyap.append(f"- L_(k+1) < L_k at {100 * s['lyapunov_decrease_fraction']:.2f} % of the "
+                    f"{s['lyapunov_pairs_counted']} steps before the run settles (mean pixel error below 1 px from "
+                    f"then on; over every step, noise floor included: "
+                    f"{100 * (s['lyapunov_decrease_fraction_all_steps'] or 0):.2f} %) "
                     f"({s['lyapunov_increase_steps']} increases, first at t = "
                     f"{_f(s['first_lyapunov_increase_time_s'])} s, largest relative increase "
                     f"{_f(s['max_relative_lyapunov_increase'])}).")
@@ -152,18 +180,18 @@ def _figures(result, a: StabilityAnalysis) -> dict:
     ax.axhline(0, color="k", lw=0.8)
     _shade(ax, t, fails)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("eig sym(Ĵ_h⁺ J_h)")
-    ax.set_title("6x6 sufficient condition (red: fails)")
+    ax.set_ylabel("eig sym(Ĵ_h⁺ J_h M)")
+    ax.set_title("6x6 sufficient condition (red: fails)" if a.summary.get("applicable", True) else
+                 "6x6 condition: not applicable (Ĵ = J by construction)")
     ax.legend(fontsize=7, ncol=6)
     figs["eigenvalues_6x6"] = fig
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    er = a.eig_rows
-    ax.plot(t, np.nanmin(er, axis=-1), label="min")
-    ax.plot(t, np.nanmax(er, axis=-1), label="max")
+    ax.plot(t, a.rows_eig_min, label="min")
+    ax.plot(t, a.rows_eig_max, label="max")
     ax.axhline(0, color="k", lw=0.8)
     ax.set_xlabel("t (s)")
-    ax.set_ylabel("eig sym(J_h Ĵ_h⁺)")
+    ax.set_ylabel("eig sym(J_h M Ĵ_h⁺)")
     ax.set_title("Eigenvalue range of the rows x rows matrix (active rows)")
     ax.legend(fontsize=8)
     figs["eigenvalues_rows"] = fig
@@ -250,8 +278,13 @@ def _clean(v):
 def _config_dict(config):
     if config is None:
         return None
-    est = config.estimation
-    return {"method": config.method, "robot": config.robot, "gain": config.gain, "period": config.period,
-            "duration": config.duration, "interaction": config.interaction,
-            "depth_scale": est.depth_scale, "focal_scale": est.focal_scale,
-            "principal_offset_px": list(est.principal_offset_px)}
+    import dataclasses
+
+    from drakevs.runner import run_settings
+    out = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
+           if f.name not in ("weights", "estimation", "faults")}
+    out["weights"] = dataclasses.asdict(config.weights)
+    out["estimation"] = dataclasses.asdict(config.estimation)
+    out["faults"] = dataclasses.asdict(config.faults)
+    out["settings"] = run_settings(config)
+    return _clean(out)

@@ -188,7 +188,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     if stop["status"] is not None:
         status, message = stop["status"], stop["message"]
     metrics = compute_run_metrics(task, config, log)
-    metrics.update(stability_metrics(stability_of(task, config, finite_prefix(log))))  # SPEC §5/§6, issue 4
+    metrics.update(stability_metrics(analyse_run(task, config, finite_prefix(log), keep_series=False)))
     metrics["max_tracking_error_rad"] = loop.max_tracking_error(context)  # iiwa, discrete plant: every 1 ms step
     if "pose_fallbacks" in log.extra:  # PnP steps that reused the previous estimate (issue 8)
         metrics["pose_fallbacks"] = int(log.extra["pose_fallbacks"][-1]) if log.n_steps else 0
@@ -200,6 +200,9 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
                     simulation_wall_s=simulation_wall)
     if config.method == "hybrid-ibvs" and config.robot == "free":
         result.notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 (pure IBVS)")
+    if metrics.get("stability_applicable") is False:
+        result.notes.append(f"min_stability_eig: not applicable, {NOT_ESTIMATED_REASON} (nothing is estimated "
+                            "and the camera executes the commanded twist; docs/stability.md)")
     return result
 
 
@@ -284,10 +287,79 @@ def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
     return metrics
 
 
-# --- Stability along the run (issue 4): the truth from the task, the estimates from what the controller logged.
+# --- Stability along the run: the truth from the task, the estimates from what the controller logged, the executed
+# twist from what the camera did (docs/stability.md).
 
-def stability_of(task: Task, config: RunConfig, log: RunLog):
-    """drakevs.core.stability.StabilityAnalysis of a logged run (SPEC §6)."""
+NOT_ESTIMATED_REASON = "Ĵ = J by construction"
+
+
+def estimated_settings(config: RunConfig) -> list[str]:
+    """Every setting of a run that makes the controller's Ĵ_h or the executed map M differ from the truth, in words
+    (empty: nothing is estimated, the stability condition is not applicable)."""
+    est, f = config.estimation, config.faults
+    out = []
+    if est.depth_scale != 1.0:
+        out.append(f"depth estimates x {est.depth_scale:g}")
+    if est.focal_scale != 1.0:
+        out.append(f"focal length x {est.focal_scale:g}")
+    if any(est.principal_offset_px):
+        out.append(f"principal point offset {tuple(est.principal_offset_px)} px")
+    if config.interaction != "current":
+        out.append(f"interaction matrix `{config.interaction}`")
+    if config.pose != "ground-truth":
+        out.append(f"pose from {config.pose}")
+    if config.vision != "ideal":
+        out.append(f"{config.vision} vision (detected markers)")
+    if f.pixel_noise_px:
+        out.append(f"pixel noise σ = {f.pixel_noise_px:g} px (seed {f.seed})")
+    if any(f.hand_eye):
+        out.append(f"hand-eye error {tuple(f.hand_eye)} (M = Ad(X_CM))")
+    if f.latency_steps:
+        out.append(f"latency {f.latency_steps} periods (the delayed command)")
+    if config.robot != "free":
+        out.append(f"robot {config.robot}: M is the realised camera twist (DiffIK scaling, joint tracking)")
+    return out
+
+
+def run_settings(config: RunConfig) -> list[str]:
+    """Every fault and estimation setting of a run, in words, the estimated ones first (for reports)."""
+    f = config.faults
+    out = estimated_settings(config)
+    for point, t0, t1 in f.occlusions:
+        out.append(f"point {point} (from 0) occluded for {t0:g} <= t < {t1:g} s")
+    if f.nan_from_s is not None:
+        out.append(f"point 0's pixel NaN from t = {f.nan_from_s:g} s")
+    return out
+
+
+def executed_motion(task: Task, config: RunConfig, log: RunLog):
+    """(V_exec (T, 6), M (T, 6, 6) or one (6, 6) or None): the twist the camera executed over each period and the
+    map from the commanded twist to it (docs/stability.md).
+
+    Free camera: the twist it was given (the delayed command under latency, through Ad(X_CM) under a hand-eye
+    error), M = Ad(X_CM). iiwa: the realised twist from consecutive camera poses, M = robot_map(given, realised)·Ad.
+    """
+    from drakevs.core.faults import twist_adjoint
+    from drakevs.core.se3 import pose_from_row
+    from drakevs.core.stability import executed_twists, robot_map
+
+    names = [f"{c}_applied" for c in ("vx", "vy", "vz", "wx", "wy", "wz")]
+    given = np.column_stack([log.extra[c] for c in names]) if names[0] in log.extra else log.V_C
+    Ad = twist_adjoint(pose_from_row(config.faults.hand_eye)) if any(config.faults.hand_eye) else None
+    if config.robot == "free" or log.n_steps < 2:
+        return given, Ad
+    X = np.zeros((log.n_steps, 4, 4))
+    X[:, :3, :3], X[:, :3, 3], X[:, 3, 3] = log.R_WC, log.p_WC, 1.0
+    realised = given.copy()
+    realised[:-1] = executed_twists(X, config.period)
+    M = robot_map(given, realised, task.scale, config.period)
+    return realised, (M if Ad is None else M @ Ad)
+
+
+def analyse_run(task: Task, config: RunConfig, log: RunLog, keep_series: bool = True):
+    """The streamed StabilityAccumulator of a logged run (drakevs.core.stability); `task` as the run used it
+    (placed, on a robot)."""
+    from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, pixel_errors
     from drakevs.core.stability import analyse_trajectory
     from drakevs.loop import desired_features
 
@@ -296,12 +368,25 @@ def stability_of(task: Task, config: RunConfig, log: RunLog):
     X_CdesC = np.zeros((log.n_steps, 4, 4))
     X_CdesC[:, :3, :3], X_CdesC[:, :3, 3], X_CdesC[:, 3, 3] = R, p, 1.0
     est = config.estimation
+    V_exec, M = executed_motion(task, config, log)
+    pixels_desired, _ = task.view(task.X_WC_desired)
+    unsettled = ~(pixel_errors(log.pixels, pixels_desired) < SETTLED_PIXEL_ERROR_PX)
+    estimated = estimated_settings(config)
     return analyse_trajectory(
         log.t, log.p_WC, log.R_WC, task.points_W, task.X_WC_desired, task.intrinsics, log.features,
-        log.depth_estimates, X_CdesC, log.row_weights, log.V_C, xy_des, Z_des, config.interaction,
-        task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px), length_scale=task.scale)
+        log.depth_estimates, X_CdesC, log.row_weights, V_exec, xy_des, Z_des, config.interaction,
+        task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px), length_scale=task.scale, M=M,
+        gain=config.gain, period=config.period, latency_steps=config.faults.latency_steps, unsettled=unsettled,
+        applicable=bool(estimated), reason=None if estimated else NOT_ESTIMATED_REASON, keep_series=keep_series)
+
+
+def stability_of(task: Task, config: RunConfig, log: RunLog):
+    """drakevs.core.stability.StabilityAnalysis of a logged run (per-step series and summary)."""
+    return analyse_run(task, config, log).analysis(0)
 
 
 def stability_metrics(analysis) -> dict:
-    from drakevs.core.stability import metrics_from
-    return metrics_from(analysis)
+    """The stability metrics of a StabilityAnalysis or a StabilityAccumulator (run 0)."""
+    if hasattr(analysis, "metrics") and callable(analysis.metrics):
+        return analysis.metrics(0)
+    return dict(analysis.metrics)

@@ -1,4 +1,5 @@
-"""Stability module (SPEC §6): hand-checkable cases, then the seed runs."""
+"""Stability module (docs/stability.md): hand-checkable cases, the streamed accumulator, then closed-loop runs with
+numbers a wrong analysis would miss."""
 import numpy as np
 import pytest
 
@@ -6,8 +7,9 @@ from drakevs.core.camera import Intrinsics, points_in_camera
 from drakevs.core.features import RowLayout, theta_u_interaction
 from drakevs.core.step import stack as feature_stack
 from drakevs.core.se3 import exp_twist, rot_z
-from drakevs.core.stability import (analyse_stacks, analyse_trajectory, closed_loop_matrices, measurement_gains,
-                                    true_stack)
+from drakevs.core.stability import (StabilityAccumulator, analyse_stacks, analyse_trajectory,
+                                    closed_loop_matrices, loop_spectral_radius, measurement_gains, robot_map,
+                                    step_quantities, true_stack)
 from drakevs.scenarios import seed_task
 
 TASK = seed_task("seed2")
@@ -36,7 +38,8 @@ def _analyse(X_WC, weights, depth_scale=1.0, V=None):
     T = X_WC.shape[0]
     V = np.zeros((T, 6)) if V is None else V
     return analyse_trajectory(np.arange(T) * 0.02, X_WC[:, :3, 3], X_WC[:, :3, :3], TASK.points_W,
-                              TASK.X_WC_desired, TASK.intrinsics, xy, Z, X_CdesC, weights, V, xy_des, Z_des)
+                              TASK.X_WC_desired, TASK.intrinsics, xy, Z, X_CdesC, weights, V, xy_des,
+                              Z_des).analysis(0)
 
 
 def _weights(T, points=True, pose=False, value=1.0):
@@ -70,8 +73,13 @@ def test_rows_matrix_has_rank_at_most_six_and_is_not_positive_definite():
     _, P_rows = closed_loop_matrices(J_hat[:, active] * w[:, active, None], J[:, active] * w[:, active, None])
     assert P_rows.shape[-1] == np.count_nonzero(active) > 6
     assert np.all(np.linalg.matrix_rank(P_rows) <= 6)
-    # Eq. 35 cannot hold literally: its symmetric part has non-positive eigenvalues at every step.
-    assert np.all(np.nanmin(a.eig_rows, axis=-1) <= 1e-9)
+    # Eq. 35 cannot hold literally: its symmetric part has non-positive eigenvalues at every step; the streamed
+    # extremes equal those of the full rows x rows matrix.
+    S = 0.5 * (P_rows + np.swapaxes(P_rows, -1, -2))
+    full = np.linalg.eigvalsh(S)
+    np.testing.assert_allclose(a.rows_eig_min, full[:, 0], atol=1e-12)
+    np.testing.assert_allclose(a.rows_eig_max, full[:, -1], atol=1e-12)
+    assert np.all(a.rows_eig_min <= 1e-9)
     assert a.summary["rows_positive_definite_fraction"] == 0.0
     assert a.n_active[0] == layout.size - N  # points and pose, no log-depth rows
 
@@ -83,8 +91,8 @@ def test_exactly_six_rows_with_exact_estimates_is_positive_definite():
     w = np.zeros((3, layout.size))
     w[:, 0:6] = 1.0
     a = _analyse(X, w)
-    np.testing.assert_allclose(a.eig_rows[:, :6], 1.0, atol=1e-8)
-    assert np.all(np.isnan(a.eig_rows[:, 6:]))
+    np.testing.assert_allclose(a.rows_eig_min, 1.0, atol=1e-8)
+    np.testing.assert_allclose(a.rows_eig_max, 1.0, atol=1e-8)
     assert a.summary["rows_positive_definite_fraction"] == 1.0
 
 
@@ -148,6 +156,10 @@ def test_lyapunov_and_weight_rate_term_by_hand():
     np.testing.assert_allclose(a.L, [0.5, 0.125, 0.5])
     assert a.L_decreased.tolist() == [True, False]
     assert a.summary["lyapunov_decrease_fraction"] == 0.5
+    # Counted until the run settles: settled from step 1 on, only the pair (0, 1) counts, and it decreased.
+    b = analyse_stacks(t, e, J, J, w, V, unsettled=np.array([True, False, False]))
+    assert b.summary["lyapunov_decrease_fraction"] == 1.0 and b.summary["lyapunov_pairs_counted"] == 1
+    assert b.summary["lyapunov_decrease_fraction_all_steps"] == 0.5
     np.testing.assert_allclose(a.weight_rate_term[:2], [0.0, 0.25])
     np.testing.assert_allclose(a.main_term, [-0.5, -0.25, -1.0])
     np.testing.assert_allclose(a.weight_rate_ratio[:2], [0.0, 1.0])
@@ -179,8 +191,20 @@ def test_run_fills_stability_metrics_and_matches_hand_value():
     a = stability_of(TASK, config, r.log)
     np.testing.assert_allclose(a.min_eig, 1.0, atol=1e-9)  # min(c, 1) with c = 2 at every step
     np.testing.assert_allclose(a.eig_6x6[:, 3:], 2.0, atol=1e-9)
-    assert r.metrics["min_stability_eig"] == pytest.approx(1.0)
-    assert 0.0 <= r.metrics["lyapunov_decrease_fraction"] <= 1.0
+    assert r.metrics["min_stability_eig"] == pytest.approx(1.0, abs=1e-9)
+    assert r.metrics["stability_applicable"] is True
+
+
+def test_nothing_estimated_is_not_applicable():
+    from drakevs.config import RunConfig
+    from drakevs.runner import run, stability_of
+    config = RunConfig(method="hybrid", duration=2.0)
+    r = run(TASK, config)
+    assert r.metrics["min_stability_eig"] is None and r.metrics["stability_applicable"] is False
+    a = stability_of(TASK, config, r.log)
+    assert a.summary["condition"] == "not applicable (Ĵ = J by construction)"
+    assert "not applicable" in a.summary["verdict"]
+    np.testing.assert_allclose(a.eig_6x6, 1.0, atol=1e-9)  # what "by construction" means
 
 
 def test_report_files(tmp_path):
@@ -206,3 +230,115 @@ def test_seed_tasks_keep_the_condition(task):
         assert r.metrics["min_stability_eig"] > 0, (task, method)
         if method in ("ibvs", "pbvs", "2.5d"):
             assert r.metrics["lyapunov_decrease_fraction"] >= 0.99, (task, method)
+
+
+# ---------------------------------------------------------------- the streamed accumulator
+
+def _random_stacks(T, R, seed=0):
+    rng = np.random.default_rng(seed)
+    J = rng.standard_normal((T, R, 6))
+    J_hat = J + 0.3 * rng.standard_normal((T, R, 6))
+    w = np.abs(rng.standard_normal((T, R))) + 0.1
+    w[:, :3] *= (np.arange(T) % 5 != 0)[:, None]  # some rows switch off and on
+    return rng.standard_normal((T, R)), J_hat, J, w, rng.standard_normal((T, 6)), rng.standard_normal((T, 6, 6))
+
+
+def test_streaming_in_chunks_one_step_at_a_time_and_in_a_batch_agree():
+    T, R = 23, 10
+    e, J_hat, J, w, V, M = _random_stacks(T, R)
+    t = np.arange(T) * 0.02
+    uns = np.arange(T) < 15
+    whole = analyse_stacks(t, e, J_hat, J, w, V, M=M, unsettled=uns)
+    acc = StabilityAccumulator(2, 0.5, 0.02, latency_steps=2)
+    e2, J_hat2, J2, w2, V2, M2 = _random_stacks(T, R, seed=1)
+    for k in range(T):  # two runs interleaved, one step at a time, as the batch engine feeds them
+        acc.add([0, 1], np.full(2, t[k]), np.stack([e[k], e2[k]]), np.stack([J_hat[k], J_hat2[k]]),
+                np.stack([J[k], J2[k]]), np.stack([w[k], w2[k]]), np.stack([V[k], V2[k]]), np.stack([M[k], M2[k]]),
+                None, np.array([uns[k], True]))
+    one = acc.analysis(0)
+    for key in ("min_eig", "rows_eig_min", "rows_eig_max", "L", "weight_rate_term", "main_term", "condition"):
+        np.testing.assert_allclose(getattr(one, key), getattr(whole, key), rtol=1e-12, atol=1e-12, err_msg=key)
+    for key in ("min_stability_eig", "lyapunov_decrease_fraction", "weight_rate_integral_ratio",
+                "executed_descent_fraction", "failing_steps", "first_failure_time_s"):
+        assert one.summary[key] == pytest.approx(whole.summary[key], rel=1e-12), key
+    other = analyse_stacks(t, e2, J_hat2, J2, w2, V2, M=M2, latency_steps=2)
+    assert acc.metrics(1) == pytest.approx(other.metrics)
+
+
+def test_large_stack_rows_eigenvalues_without_the_rows_matrix():
+    # 70 rows: past the direct route's limit (64), the 12x12 route, checked against the full rows x rows matrix.
+    T, R = 3, 70
+    e, J_hat, J, w, V, M = _random_stacks(T, R, seed=3)
+    q = step_quantities(e, J_hat, J, w, M)
+    active = w != 0
+    for k in range(T):
+        rows = np.flatnonzero(active[k])
+        Jh_hat, Jh = J_hat[k][rows] * w[k][rows, None], J[k][rows] * w[k][rows, None]
+        A = Jh @ M[k] @ np.linalg.pinv(Jh_hat)
+        ev = np.linalg.eigvalsh(0.5 * (A + A.T))
+        assert q["rows_min"][k] == pytest.approx(ev[0], abs=1e-9)
+        assert q["rows_max"][k] == pytest.approx(ev[-1], abs=1e-9)
+        P = np.linalg.pinv(Jh_hat) @ Jh @ M[k]
+        np.testing.assert_allclose(q["eig6"][k], np.linalg.eigvalsh(0.5 * (P + P.T)), atol=1e-10)
+
+
+def test_loop_spectral_radius_by_hand():
+    # d = 0: z = 1 − μhλ. d = 1: z² − z + c = 0; for c > 1/4 complex roots with |z|² = c.
+    lam = np.array([[1.0, 2.0, 0.5, 1.0, 1.0, 1.0]])
+    assert loop_spectral_radius(lam, 0.01)[0] == pytest.approx(0.995)
+    assert loop_spectral_radius(np.full((1, 6), 2.0), 0.3, 1)[0] == pytest.approx(np.sqrt(0.6))  # c = 0.6
+    assert loop_spectral_radius(lam, 0.3, 1)[0] == pytest.approx((1 + np.sqrt(1 - 4 * 0.15)) / 2)  # λ = 0.5: real
+    # A negative real part makes the undelayed loop grow: |1 − μhλ| > 1.
+    assert loop_spectral_radius(np.array([[-0.13 + 0.99j] * 6]), 0.01)[0] > 1.0
+    # Delay: z^(d+1) − z^d + c = 0 with real c > 0 is stable iff c < 2 sin(π / (2(2d + 1))): 0.445 for d = 3,
+    # 0.241 for d = 6, so c = 0.3 is stable with a 3-step delay and unstable with 6.
+    assert loop_spectral_radius(np.ones((1, 6)), 0.3, 3)[0] < 1.0
+    assert loop_spectral_radius(np.ones((1, 6)), 0.3, 6)[0] > 1.0
+    assert loop_spectral_radius(np.ones((1, 6)), 0.44, 3)[0] < 1.0 < loop_spectral_radius(np.ones((1, 6)), 0.45, 3)[0]
+
+
+def test_robot_map_reproduces_the_realised_twist():
+    rng = np.random.default_rng(0)
+    a, b = rng.standard_normal((5, 6)), rng.standard_normal((5, 6))
+    M = robot_map(a, b)
+    np.testing.assert_allclose(np.einsum("kij,kj->ki", M, a), b, atol=1e-12)
+    np.testing.assert_allclose(robot_map(a, 0.4 * a), 0.4 * np.eye(6)[None].repeat(5, 0), atol=1e-12)  # scaling
+    np.testing.assert_allclose(robot_map(np.zeros((1, 6)), b[:1]), np.eye(6)[None])  # no motion asked: I
+
+
+def test_pbvs_hand_eye_rotation_fails_the_condition_and_the_run():
+    # PBVS with the true pose: Ĵ = J on the pose rows, so Ĵ⁺JM = M = Ad(X_CM); a mount rotation φ about z with no
+    # offset gives Ad = diag(Rz(φ), Rz(φ)), sym eigenvalues cos φ (four times) and 1: cos 1.7 = −0.1288.
+    from drakevs.config import Faults, RunConfig
+    from drakevs.runner import run, stability_of
+    config = RunConfig(method="pbvs", duration=5.0, faults=Faults(hand_eye=(0, 0, 0, 1.7, 0, 0)))
+    r = run(TASK, config)
+    assert r.metrics["min_stability_eig"] == pytest.approx(np.cos(1.7), abs=1e-9)
+    a = stability_of(TASK, config, r.log)
+    assert a.summary["failing_steps"] == a.summary["n_steps"]
+    np.testing.assert_allclose(a.eig_6x6[:, :4], np.cos(1.7), atol=1e-9)
+    assert a.summary["max_loop_spectral_radius"] > 1.0  # the discrete loop grows too
+    assert r.status != "converged" and r.metrics["final_position_error_m"] > 1.0
+
+
+@pytest.mark.parametrize("method, depth_scale, expected", [("hybrid", 0.3, 0.32690), ("kc2011", 3.0, 0.94615)])
+def test_depth_errors_on_mixed_stacks_regression(method, depth_scale, expected):
+    # Measured (examples/measurements/stability.md): the minimum over the run of sym(Ĵ_h⁺J_h); checked here against
+    # an independent recomputation with numpy's pinv at the step of the minimum.
+    from drakevs.config import Estimation, RunConfig
+    from drakevs.loop import desired_features
+    from drakevs.runner import run, stability_of
+    config = RunConfig(method=method, estimation=Estimation(depth_scale=depth_scale))
+    r = run(TASK, config)
+    a = stability_of(TASK, config, r.log)
+    assert r.metrics["min_stability_eig"] == pytest.approx(expected, abs=2e-5)
+    k = int(np.argmin(a.min_eig))
+    xy_des, Z_des = desired_features(TASK, config)
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = r.log.R_WC[k], r.log.p_WC[k]
+    X_CdesC = np.linalg.inv(TASK.X_WC_desired) @ X
+    _, J_hat = feature_stack(r.log.features[k], r.log.depth_estimates[k], xy_des, Z_des, X_CdesC)
+    _, J = true_stack(X, TASK.points_W, TASK.X_WC_desired, TASK.intrinsics)
+    w = r.log.row_weights[k]
+    P = np.linalg.pinv(J_hat * w[:, None]) @ (J * w[:, None])
+    assert np.linalg.eigvalsh(0.5 * (P + P.T))[0] == pytest.approx(expected, abs=2e-5)

@@ -187,3 +187,23 @@ def rotation_from_theta_u(tu: np.ndarray) -> np.ndarray:
 def rotation_distance(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     """Angle of R_aᵀ R_b in radians."""
     return np.linalg.norm(theta_u(np.swapaxes(R_a, -1, -2) @ R_b), axis=-1)
+
+
+def log_twist(X: np.ndarray) -> np.ndarray:
+    """The twist V = [v; w] (..., 6) with exp(V^) = X for poses X (..., 4, 4): exp_twist's inverse.
+
+    w = θu of R; v = A(w)⁻¹ p with A = I + b·[w]x + c·[w]x², b = (1 − cos θ)/θ², c = (θ − sin θ)/θ³ (exp_twist's
+    translation map). The average twist of a
+    body that moves from X_k to X_k+1 in time h is log_twist(X_k⁻¹ X_k+1) / h (exact when it was held constant).
+    """
+    X = np.asarray(X, dtype=float)
+    w = theta_u(X[..., :3, :3])
+    theta = np.linalg.norm(w, axis=-1)
+    small = theta < _SERIES_ANGLE
+    th, t2 = np.where(small, 1.0, theta), theta * theta
+    b = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * np.sin(th / 2.0) ** 2 / (th * th))
+    c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, (th - np.sin(th)) / (th * th * th))
+    W = skew(w)
+    A = np.eye(3) + b[..., None, None] * W + c[..., None, None] * (W @ W)
+    v = np.linalg.solve(A, X[..., :3, 3][..., None])[..., 0]
+    return np.concatenate([v, w], axis=-1)
