@@ -22,6 +22,7 @@ from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.errors import BadInput, one_line, shown
+from drakevs.outputs import OutputPlan
 
 EXIT_OK = 0
 EXIT_INTERNAL_ERROR = 1
@@ -69,6 +70,15 @@ def _pose_row(text: str):
     if len(row) != 6:
         raise argparse.ArgumentTypeError(f"expected a pose row 'TX,TY,TZ,R,P,Y' (m, rad), got {shown(text)}")
     return row
+
+
+def _path(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("is empty; give a path")
+    return Path(text)
+
+
+_path.__name__ = "path"
 
 
 def _count(low: int):
@@ -196,10 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_option(p)
     add_run_options(p)
     g = p.add_argument_group("output")
-    g.add_argument("--out", type=Path, metavar="DIR", help="write log.csv and result.json into DIR")
+    g.add_argument("--out", type=_path, metavar="DIR", help="write log.csv and result.json into DIR")
     g.add_argument("--json", action="store_true", help="print the result as one JSON object")
     g.add_argument("--meshcat", action="store_true", help="replay the run in Meshcat on localhost (Ctrl-C ends)")
-    g.add_argument("--html", type=Path, metavar="FILE", help="write a self-contained 3D replay page of the run")
+    g.add_argument("--html", type=_path, metavar="FILE", help="write a self-contained 3D replay page of the run")
     _add_common(p)
 
     p = sub.add_parser("compare", help="every method on one task: figures and metrics table")
@@ -208,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="comma-separated methods, or all (default all)")
     add_robot_option(p)
     add_run_options(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+    p.add_argument("--out", type=_path, required=True, metavar="DIR",
                    help="write the figures, metrics.csv and metrics.md into DIR")
     _add_common(p)
 
@@ -217,7 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_method_option(p)
     add_robot_option(p)
     add_run_options(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR",
+    p.add_argument("--out", type=_path, required=True, metavar="DIR",
                    help="write report.md, report.html, stability.json and the run's log into DIR")
     _add_common(p)
 
@@ -226,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_method_option(p)
     add_robot_option(p)
     add_vision_options(p)
-    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="write the .dot and .svg into DIR")
+    p.add_argument("--out", type=_path, required=True, metavar="DIR", help="write the .dot and .svg into DIR")
     p.add_argument("--max-depth", type=_count(0), default=1, metavar="N",
                    help="levels of nested diagrams to expand, >= 0 (default 1)")
     p.add_argument("--loggers", action="store_true", help="also draw the log sinks")
@@ -241,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_option(p, default="free")
     add_run_options(p)
     g = p.add_argument_group("execution")
-    g.add_argument("--out", type=Path, required=True, metavar="DIR",
+    g.add_argument("--out", type=_path, required=True, metavar="DIR",
                    help="write runs.csv, summary.md and summary.csv into DIR; a rerun skips finished runs")
     g.add_argument("--workers", type=_count(1), default=1, metavar="K", help="local worker processes (default 1)")
     g.add_argument("--scheduler", metavar="ADDRESS",
@@ -252,7 +262,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
 
     p = sub.add_parser("demo", help="the main job: both seed tasks, every method, figures, tables")
-    p.add_argument("--out", type=Path, default=Path("drakevs-results"), metavar="DIR",
+    p.add_argument("--out", type=_path, default=Path("drakevs-results"), metavar="DIR",
                    help="write seed1/, seed2/, diagram.svg and replay.html into DIR (default drakevs-results)")
     add_robot_option(p, default="free")
     _add_common(p)
@@ -273,15 +283,19 @@ def _version() -> str:
 
 # ---------------------------------------------------------------- from options to a RunConfig
 
-def config_from_args(args, method: str | None = None) -> RunConfig:
+def config_from_args(args, method: str | None = None, file_overrides: dict | None = None) -> RunConfig:
     """RunConfig defaults, then a task file's `run:` section, then the command line's options (RUN_OPTION_FIELDS).
 
-    Raises BadInput for a value out of range, naming the field."""
+    file_overrides: the `run:` section already read (drakevs.scenarios.files.load_run_file), so that a task file is
+    parsed once; None reads it here if --task names a file. Raises BadInput for a value out of range."""
     base = RunConfig()
-    task_name = getattr(args, "task", None)
-    if task_name and str(task_name).endswith((".yaml", ".yml")):
-        from drakevs.scenarios.files import load_run_file
-        base = base.replace(**load_run_file(task_name)[1])
+    if file_overrides is None:
+        task_name = getattr(args, "task", None)
+        if task_name and str(task_name).endswith((".yaml", ".yml")):
+            from drakevs.scenarios.files import load_run_file
+            file_overrides = load_run_file(task_name)[1]
+    if file_overrides:
+        base = base.replace(**file_overrides)
     top, sections = {}, {}
     for dest, path in RUN_OPTION_FIELDS.items():
         value = getattr(args, dest, None)
@@ -299,35 +313,41 @@ def config_from_args(args, method: str | None = None) -> RunConfig:
     return base.replace(**top)
 
 
-def _task(name: str):
-    from drakevs.scenarios import get_task
-    return get_task(name)
-
-
-def _task_and_config(args, method: str | None = None):
-    """The task and the RunConfig of a command, checked together before any work."""
+def _task_and_config(args, methods=(None,)):
+    """The task and one RunConfig per method (None: the --method option), checked together before any work;
+    a task file is read once."""
     from drakevs.config import check_run
-    task = _task(args.task)
-    config = config_from_args(args, method=method)
-    check_run(task, config)
-    return task, config
+    name = args.task
+    if str(name).endswith((".yaml", ".yml")):
+        from drakevs.scenarios.files import load_run_file
+        task, overrides = load_run_file(name)
+    else:
+        from drakevs.scenarios import get_task
+        task, overrides = get_task(name), {}
+    configs = [config_from_args(args, method=m, file_overrides=overrides) for m in methods]
+    for config in configs:
+        check_run(task, config)
+    return task, configs
 
 
 # ---------------------------------------------------------------- commands
 
 def cmd_run(args) -> int:
     from drakevs.runner import run
-    task, config = _task_and_config(args)
-    if args.meshcat:
-        from drakevs.replay import serve_live
-        result, _ = serve_live(task, lambda: run(task, config))
-    else:
-        result = run(task, config)
-    if args.out:
-        result.write(args.out)
-    if args.html:
-        from drakevs.replay import write_replay_html
-        write_replay_html(task, result, args.html)
+    task, (config,) = _task_and_config(args)
+    with OutputPlan() as outputs:
+        out = outputs.directory(args.out, "--out")
+        html = outputs.file(args.html, "--html")
+        if args.meshcat:
+            from drakevs.replay import serve_live
+            result, _ = serve_live(task, lambda: run(task, config))
+        else:
+            result = run(task, config)
+        if out:
+            result.write(out)
+        if html:
+            from drakevs.replay import write_replay_html
+            write_replay_html(task, result, html)
     if args.json:
         print(json.dumps(result.to_json()))
     else:
@@ -344,24 +364,27 @@ def cmd_run(args) -> int:
 
 def cmd_compare(args) -> int:
     from drakevs.compare import compare
-    task, _ = _task_and_config(args, method=args.methods[0])
-    configs = [config_from_args(args, method=m) for m in args.methods]
-    compare(task, configs, args.out, progress=True)
+    task, configs = _task_and_config(args, methods=args.methods)
+    with OutputPlan() as outputs:
+        compare(task, configs, outputs.directory(args.out, "--out"), progress=True)
     return EXIT_OK
 
 
 def cmd_report(args) -> int:
     from drakevs.report import make_report
-    task, config = _task_and_config(args)
-    make_report(task, config, args.out)
+    task, (config,) = _task_and_config(args)
+    with OutputPlan() as outputs:
+        make_report(task, config, outputs.directory(args.out, "--out"))
     print(f"report written to {args.out}/report.md and report.html")
     return EXIT_OK
 
 
 def cmd_diagram(args) -> int:
     from drakevs.diagrams import write_diagram
-    task, config = _task_and_config(args)
-    dot_path, svg_path = write_diagram(task, config, args.out, max_depth=args.max_depth, loggers=args.loggers)
+    task, (config,) = _task_and_config(args)
+    with OutputPlan() as outputs:
+        dot_path, svg_path = write_diagram(task, config, outputs.directory(args.out, "--out"),
+                                           max_depth=args.max_depth, loggers=args.loggers)
     print(f"diagram written to {dot_path} and {svg_path}")
     return EXIT_OK
 
@@ -369,8 +392,10 @@ def cmd_diagram(args) -> int:
 def cmd_sweep(args) -> int:
     from drakevs.sweep import format_summary, run_sweep
     config = config_from_args(args)
-    summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=args.out, workers=args.workers,
-                        scheduler=args.scheduler, progress=not args.quiet, engine=args.engine, config=config)
+    with OutputPlan(keep={"runs.csv"}) as outputs:  # every row of runs.csv is a finished run: kept
+        out = outputs.directory(args.out, "--out")
+        summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=out, workers=args.workers,
+                            scheduler=args.scheduler, progress=not args.quiet, engine=args.engine, config=config)
     print(format_summary(summary))
     return EXIT_OK
 
@@ -378,7 +403,8 @@ def cmd_sweep(args) -> int:
 def cmd_demo(args) -> int:
     from drakevs.compare import demo
     RunConfig(robot=args.robot)  # checks the robot before any work
-    demo(args.out, robot=args.robot)
+    with OutputPlan() as outputs:
+        demo(outputs.directory(args.out, "--out"), robot=args.robot)
     return EXIT_OK
 
 

@@ -23,7 +23,8 @@ KEY_COLUMNS = (("convergence_time_s", "conv. time (s)"), ("final_pixel_error_px"
 
 def compare(task: Task, configs: list[RunConfig], out_dir: Path, progress: bool = False) -> list:
     """Run every config on the task; write the figures, metrics.csv (every metric) and metrics.md (key ones)."""
-    out_dir = Path(out_dir)
+    from drakevs.outputs import check_output_directory
+    out_dir = check_output_directory(out_dir, "out_dir")  # before the runs, not after
     results = []
     for k, config in enumerate(configs):
         result = run(task, config)

@@ -3,7 +3,7 @@
     run_sweep(tasks, methods, robot="free", out_dir="sweep", workers=1, scheduler=None, progress=True,
               engine="diagram", config=None) -> list of per-method summary rows
 
-Arguments (the `drakevs sweep` CLI maps onto them one to one, see `sweep_from_args`):
+Arguments (the `drakevs sweep` CLI maps onto them one to one):
   tasks      a task-set spec ('canonical', 'seed', 'random:N', 'random:N:SEED', a .yaml file, or several joined
              by commas; drakevs.scenarios.benchmarks.get_task_set) or a list of Task objects.
   methods    method names (list, or a comma-separated string; 'all' for every method of drakevs.core.law).
@@ -53,6 +53,8 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
               progress: bool = True, engine: str = "diagram", config: RunConfig | None = None,
               batch_chunk: int = DEFAULT_BATCH_CHUNK) -> list[dict]:
     """Run the missing (task, method) pairs, append them to out_dir/runs.csv, write and return the summary."""
+    from drakevs.outputs import check_output_directory
+    check_output_directory(out_dir, "out_dir")
     tasks = _resolve_tasks(tasks)
     methods = _resolve_methods(methods)
     if engine not in ENGINES:
@@ -65,6 +67,8 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
         raise BadInput(f"workers must be at least 1, got {workers}")
     if scheduler is not None:
         _require_dask()
+        if isinstance(scheduler, str):
+            check_scheduler_reachable(scheduler)
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
         raise BadInput("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
@@ -91,13 +95,6 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     summary = summarise([r for r in rows if r["task"] in wanted and r["method"] in methods], methods)
     write_summary(summary, out_dir, title=f"{len(tasks)} tasks on {robot}, {engine} engine")
     return summary
-
-
-def sweep_from_args(args) -> list[dict]:
-    """`drakevs sweep` entry: an argparse namespace with tasks, methods, robot, out, workers, scheduler, engine."""
-    return run_sweep(args.tasks, args.methods, robot=getattr(args, "robot", "free"), out_dir=args.out,
-                     workers=getattr(args, "workers", 1) or 1, scheduler=getattr(args, "scheduler", None),
-                     progress=not getattr(args, "quiet", False), engine=getattr(args, "engine", "diagram"))
 
 
 # ---------------------------------------------------------------- work units (picklable, top level)
@@ -162,6 +159,27 @@ def _require_dask() -> None:
         import distributed  # noqa: F401
     except ImportError:
         raise BadInput("--scheduler needs Dask, which is not installed: pip install 'drakevs[dask]'") from None
+
+
+SCHEDULER_CONNECT_TIMEOUT_S = 5.0
+
+
+def check_scheduler_reachable(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT_S) -> None:
+    """BadInput, within `timeout` seconds, if nothing listens at a scheduler address 'tcp://host:port'."""
+    import socket
+    from urllib.parse import urlsplit
+    try:
+        parts = urlsplit(address if "://" in address else f"tcp://{address}")
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if parts.scheme not in ("tcp", "tls") or not host or not port:
+        raise BadInput(f"--scheduler {shown(address)}: expected an address tcp://host:port")
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as err:
+        raise BadInput(f"--scheduler {shown(address)}: no scheduler reachable there "
+                       f"({err.strerror or type(err).__name__})") from None
 
 
 def _execute_dask(units, scheduler):
@@ -337,13 +355,18 @@ def _fmt(v, digits):
 
 
 def write_summary(summary: list[dict], out_dir, title: str = "") -> None:
+    """summary.csv and summary.md, each written to a .partial name first and renamed when whole."""
     out_dir = Path(out_dir)
-    with open(out_dir / "summary.csv", "w", newline="") as f:
+    tmp = out_dir / "summary.csv.partial"
+    with open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(SUMMARY_FIELDS)
         for s in summary:
             w.writerow([_cell(s[k]) for k in SUMMARY_FIELDS])
-    (out_dir / "summary.md").write_text(format_summary(summary, title))
+    tmp.replace(out_dir / "summary.csv")
+    tmp = out_dir / "summary.md.partial"
+    tmp.write_text(format_summary(summary, title))
+    tmp.replace(out_dir / "summary.md")
 
 
 # ---------------------------------------------------------------- helpers

@@ -141,9 +141,12 @@ def check_task(task: Task) -> None:
         if np.max(np.abs(value)) > MAX_LENGTH_M:
             raise BadInput(f"{name} has a value beyond {MAX_LENGTH_M:g} m ({np.max(np.abs(value)):.3g})")
     extent = float(np.max(np.ptp(P, axis=0)))
-    d = np.linalg.norm(P[:, None, :] - P[None, :, :], axis=-1) + np.eye(P.shape[0]) * max(extent, 1.0)
-    if np.min(d) <= COINCIDENT_FRACTION * extent:
-        i, j = np.unravel_index(np.argmin(d), d.shape)
+    from scipy.spatial import cKDTree  # nearest neighbours in O(N log N): a task may have 10^5 points
+    distance, nearest = cKDTree(P).query(P, k=2)
+    i = int(np.argmin(distance[:, 1]))
+    if distance[i, 1] <= COINCIDENT_FRACTION * extent:
+        j = int(nearest[i, 1]) if nearest[i, 1] != i else int(nearest[i, 0])  # two at distance 0: either order
+        i, j = sorted((i, j))
         raise BadInput(f"object points {i} and {j} (0-based) coincide")
     for which in ("initial", "desired"):
         X = getattr(task, f"X_WC_{which}")
