@@ -77,7 +77,8 @@ class VisualServo:
         (the desired view through the controller's camera model), weights and segment as add_visual_servo's."""
         from drakevs.builders import desired_features
         from drakevs.config import RunConfig
-        from drakevs.scenarios.tasks import Task, get_task
+        from drakevs.scenarios import get_task
+        from drakevs.scenarios.tasks import Task
         if not isinstance(task, Task):
             task = get_task(task)
         config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
