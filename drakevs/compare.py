@@ -10,7 +10,6 @@ from drakevs.config import RunConfig
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
 from drakevs.runner import run
-from drakevs.scenarios.placement import place_for_iiwa
 from drakevs.scenarios.tasks import SEED_TASKS, Task, seed_task
 
 TABLE_COLUMNS = ("method", "status") + METRIC_NAMES
@@ -21,34 +20,82 @@ KEY_COLUMNS = (("convergence_time_s", "conv. time (s)"), ("final_pixel_error_px"
                ("min_stability_eig", "min eig sym(Ĵ⁺JM)"))
 
 
-def compare(task: Task, configs: list[RunConfig], out_dir: Path, progress: bool = False) -> list:
-    """Run every config on the task; write the figures, metrics.csv (every metric) and metrics.md (key ones)."""
+def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress: bool = False,
+            run_dirs=()) -> list:
+    """Run every config on the task and read every finished run directory of `run_dirs` (Result.read); write the
+    figures, metrics.csv (every metric), metrics.md (key ones) and each run's files under runs/NN-<method>/, from
+    which `drakevs plot` redraws the figures. `task` may be None when every run comes from a directory."""
     from drakevs.outputs import check_output_directory
+    from drakevs.runner import Result
     out_dir = check_output_directory(out_dir, "out_dir")  # before the runs, not after
     results = []
     for k, config in enumerate(configs):
         result = run(task, config)
         # The run's log is in the frame of the task it ran: on the robot, the task placed in front of the arm.
-        results.append((result, place_for_iiwa(task) if config.robot == "iiwa" else task))
+        results.append((result, result.scene))
         if progress:
             print(f"[{k + 1}/{len(configs)}] {task.name} {config.method}: {result.status} "
                   f"({result.wall_time_s:.2f} s)", file=sys.stderr)
+    results += [(r, r.scene) for r in map(Result.read, run_dirs)]
     out_dir.mkdir(parents=True, exist_ok=True)
-    weights = configs[0].weights
-    plots.image_trajectories(results, out_dir / "image_trajectories.png", f"{task.name}: image trajectories",
-                             margins=(weights.margin_u, weights.margin_v))
-    plots.velocity_screw(results, out_dir / "velocity_screw.png", f"{task.name}: camera velocity screw V_C")
-    plots.camera_paths(results, out_dir / "camera_path.png", f"{task.name}: camera path")
-    plots.retreat(results, out_dir / "retreat.png",
-                  f"{task.name}: camera position along its initial optical axis")
-    plots.error_norms(results, out_dir / "errors.png", f"{task.name}: errors to the goal (log scale)")
-    plots.weights_over_time(results, out_dir / "weights.png", f"{task.name}: weights λ1, λ2")
-    if results[0][0].log.joint_positions is not None:
-        from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
-        plots.joint_positions(results, out_dir / "joints.png", Q_LOWER, Q_UPPER,
-                              f"{task.name}: joint positions")
+    for label, (result, _) in zip(run_labels([r for r, _ in results]), results):
+        result.write(out_dir / RUNS_DIR / label)
+    write_figures(results, out_dir)
     write_metrics_table([r for r, _ in results], out_dir)
     return [r for r, _ in results]
+
+
+RUNS_DIR = "runs"  # compare --out DIR: DIR/runs/01-<method>/, ... hold each run's log.csv, result.json, setup.json
+
+
+def run_labels(results) -> list[str]:
+    """One directory name per run, in compare's order: 01-hybrid, 02-pbvs, ..."""
+    return [f"{k + 1:02d}-{r.method}" for k, r in enumerate(results)]
+
+
+def write_figures(results, out_dir: Path) -> list[Path]:
+    """compare's figures of (Result, Task) pairs of one task (the task as run; the results carry their config)."""
+    out_dir = Path(out_dir)
+    result, task = results[0]
+    names = sorted({r.task for r, _ in results})
+    if len(names) > 1:
+        raise ValueError(f"the runs compared are of different tasks ({', '.join(names)})")
+    weights = result.config.weights if result.config is not None else RunConfig().weights
+    written = [
+        plots.image_trajectories(results, out_dir / "image_trajectories.png", f"{task.name}: image trajectories",
+                                 margins=(weights.margin_u, weights.margin_v)),
+        plots.velocity_screw(results, out_dir / "velocity_screw.png", f"{task.name}: camera velocity screw V_C"),
+        plots.camera_paths(results, out_dir / "camera_path.png", f"{task.name}: camera path"),
+        plots.retreat(results, out_dir / "retreat.png",
+                      f"{task.name}: camera position along its initial optical axis"),
+        plots.error_norms(results, out_dir / "errors.png", f"{task.name}: errors to the goal (log scale)"),
+        plots.weights_over_time(results, out_dir / "weights.png", f"{task.name}: weights λ1, λ2"),
+    ]
+    if result.log.joint_positions is not None:
+        from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
+        written.append(plots.joint_positions(results, out_dir / "joints.png", Q_LOWER, Q_UPPER,
+                                             f"{task.name}: joint positions"))
+    return written
+
+
+def plot_run_dirs(path: Path, out_dir: Path | None = None) -> list[Path]:
+    """Redraw the figures of finished runs from their files: `path` is a run directory (run --out) or a compare
+    directory (its runs/NN-<method>/); figures go to out_dir (default: path)."""
+    from drakevs.run_files import is_run_dir
+    from drakevs.runner import Result
+    path = Path(path)
+    if is_run_dir(path):
+        dirs = [path]
+    else:
+        runs = path / RUNS_DIR
+        dirs = sorted(d for d in runs.iterdir() if is_run_dir(d)) if runs.is_dir() else []  # compare's order
+        if not dirs:
+            raise ValueError(f"{path}: no finished run here (a run directory holds log.csv, result.json and "
+                             f"setup.json; a compare directory holds them under {RUNS_DIR}/NN-<method>/)")
+    results = [(r, r.scene) for r in map(Result.read, dirs)]
+    out_dir = Path(out_dir) if out_dir is not None else path
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return write_figures(results, out_dir)
 
 
 def _fmt(v):

@@ -86,6 +86,14 @@ class Result:
     loop: ClosedLoop | None = None
     notes: list = field(default_factory=list)
     simulation_wall_s: float | None = None  # wall time in the Simulator alone (wall_time_s adds build and analyses)
+    scene: Task | None = None  # the task as run (placed in front of the robot on one): write() saves it
+    config: RunConfig | None = None  # the run's configuration: write() saves it
+
+    @classmethod
+    def read(cls, run_dir) -> "Result":
+        """The Result a run directory holds (Result.write's files); see drakevs.run_files.read_result."""
+        from drakevs.run_files import read_result
+        return read_result(run_dir)
 
     def to_json(self) -> dict:
         """The one JSON object of SPEC §7 (non-finite numbers become null)."""
@@ -99,13 +107,17 @@ class Result:
         return out
 
     def write(self, out_dir: Path) -> None:
-        """log.csv and result.json; written to temporary names first so a crash leaves nothing half-written."""
+        """log.csv, setup.json (the task and config, when known) and result.json, last; each written to a
+        temporary name first so a crash leaves nothing half-written."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         if self.log is not None:
             tmp = out_dir / "log.csv.partial"
             self.log.write_csv(tmp)
             tmp.replace(out_dir / "log.csv")
+        if self.scene is not None and self.config is not None:  # what Result.read needs besides the log
+            from drakevs.run_files import write_setup
+            write_setup(self.scene, self.config, out_dir)
         tmp = out_dir / "result.json.partial"
         tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
         tmp.replace(out_dir / "result.json")
@@ -197,7 +209,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     result = Result(task=task.name, method=config.method, robot=config.robot, status=status, metrics=metrics,
                     wall_time_s=time.perf_counter() - wall0, sim_time_s=min(sim_time, config.duration),
                     scale=task.scale, message=message, log=log, loop=loop if keep_loop else None,
-                    simulation_wall_s=simulation_wall)
+                    simulation_wall_s=simulation_wall, scene=task, config=config)
     if config.method == "hybrid-ibvs" and config.robot == "free":
         result.notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 (pure IBVS)")
     if metrics.get("stability_applicable") is False:

@@ -1,0 +1,68 @@
+"""Results as data: a run directory reads back as the Result that wrote it, and its figures redraw from files."""
+import json
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from drakevs.compare import compare, plot_run_dirs
+from drakevs.config import RunConfig
+from drakevs.runner import Result, run
+from drakevs.scenarios import get_task
+from drakevs.scenarios.placement import place_for_iiwa
+
+
+@pytest.mark.parametrize("task_name, config", [
+    ("seed2", RunConfig(method="hybrid", duration=2.0)),
+    ("seed1", RunConfig(method="pbvs", robot="iiwa", duration=1.0)),
+])
+def test_a_run_directory_reads_back_as_the_result_that_wrote_it(tmp_path, task_name, config):
+    task = get_task(task_name)
+    result = run(task, config)
+    result.write(tmp_path)
+    back = Result.read(tmp_path)
+    assert (back.task, back.method, back.robot, back.status) == (result.task, result.method, result.robot,
+                                                                 result.status)
+    assert back.to_json() == json.loads(json.dumps(result.to_json()))
+    assert back.config == config
+    placed = place_for_iiwa(task) if config.robot == "iiwa" else task
+    np.testing.assert_array_equal(back.scene.X_WC_desired, placed.X_WC_desired)
+    np.testing.assert_array_equal(back.scene.X_RW, placed.X_RW)
+    for name in ("t", "p_WC", "pixels", "V_C", "lambdas", "error_norm"):
+        np.testing.assert_array_equal(getattr(back.log, name), getattr(result.log, name), err_msg=name)
+    np.testing.assert_allclose(back.log.R_WC, result.log.R_WC, atol=1e-14)  # through θu
+    if config.robot == "iiwa":
+        np.testing.assert_array_equal(back.log.joint_positions, result.log.joint_positions)
+
+
+def test_a_directory_without_the_files_is_refused_in_one_line(tmp_path):
+    with pytest.raises(ValueError, match="is not a run directory: no result.json"):
+        Result.read(tmp_path)
+    with pytest.raises(ValueError, match="no finished run here"):
+        plot_run_dirs(tmp_path)
+
+
+def test_plot_redraws_compares_figures_from_the_run_files(tmp_path):
+    task = get_task("seed2")
+    configs = [RunConfig(method=m, duration=3.0) for m in ("pbvs", "hybrid", "kc2011")]
+    compare(task, configs, tmp_path / "compare")
+    written = plot_run_dirs(tmp_path / "compare", tmp_path / "plot")
+    assert {p.name for p in written} >= {"image_trajectories.png", "camera_path.png", "velocity_screw.png",
+                                         "weights.png", "errors.png", "retreat.png"}
+    for path in written:
+        original, redrawn = imread(tmp_path / "compare" / path.name), imread(path)
+        assert original.shape == redrawn.shape, path.name
+        assert np.mean(np.abs(original - redrawn)) < 1e-6, path.name  # measured: identical pixels
+
+
+def test_compare_takes_finished_run_directories_beside_methods(tmp_path):
+    task = get_task("seed1")
+    earlier = run(task, RunConfig(method="ibvs", gain=0.8, duration=2.0))
+    earlier.write(tmp_path / "ibvs-fast")
+    results = compare(task, [RunConfig(method="ibvs", duration=2.0)], tmp_path / "out",
+                      run_dirs=[tmp_path / "ibvs-fast"])
+    assert [r.config.gain for r in results] == [0.5, 0.8]
+    assert sorted(p.name for p in (tmp_path / "out" / "runs").iterdir()) == ["01-ibvs", "02-ibvs"]
+    with pytest.raises(ValueError, match="different tasks"):
+        compare(get_task("seed2"), [RunConfig(method="ibvs", duration=0.2)], tmp_path / "mixed",
+                run_dirs=[tmp_path / "ibvs-fast"])
