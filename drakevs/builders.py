@@ -14,6 +14,7 @@ from pydrake.systems.framework import InputPort, OutputPort
 
 from drakevs.config import RunConfig
 from drakevs.core.camera import normalize
+from drakevs.errors import BadInput
 from drakevs.systems.camera_model import CameraModel
 from drakevs.systems.feature_extractor import FeatureExtractor
 from drakevs.systems.hybrid_controller import HybridController
@@ -102,7 +103,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         task = get_task(task)
     config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
     if config.vision == "rendered" and task.target_motion is not None:
-        raise ValueError("target_motion: a moving target needs vision: ideal (the rendered marker object stands "
+        raise BadInput("target_motion: a moving target needs vision: ideal (the rendered marker object stands "
                          "still)")
     n = task.n_points
     intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,

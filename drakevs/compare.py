@@ -9,6 +9,7 @@ from drakevs import plots
 from drakevs.config import RunConfig
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
+from drakevs.errors import BadInput
 from drakevs.runner import run
 from drakevs.scenarios.tasks import SEED_TASKS, Task, seed_task
 
@@ -59,7 +60,7 @@ def write_figures(results, out_dir: Path) -> list[Path]:
     result, task = results[0]
     names = sorted({r.task for r, _ in results})
     if len(names) > 1:
-        raise ValueError(f"the runs compared are of different tasks ({', '.join(names)})")
+        raise BadInput(f"the runs compared are of different tasks ({', '.join(names)})")
     weights = result.config.weights if result.config is not None else RunConfig().weights
     written = [
         plots.image_trajectories(results, out_dir / "image_trajectories.png", f"{task.name}: image trajectories",
@@ -72,8 +73,9 @@ def write_figures(results, out_dir: Path) -> list[Path]:
         plots.weights_over_time(results, out_dir / "weights.png", f"{task.name}: weights λ1, λ2"),
     ]
     if result.log.joint_positions is not None:
-        from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
-        written.append(plots.joint_positions(results, out_dir / "joints.png", Q_LOWER, Q_UPPER,
+        from drakevs.robots.arms import get_arm
+        arm = get_arm(result.robot).model
+        written.append(plots.joint_positions(results, out_dir / "joints.png", arm.q_lower, arm.q_upper,
                                              f"{task.name}: joint positions"))
     return written
 
@@ -90,7 +92,7 @@ def plot_run_dirs(path: Path, out_dir: Path | None = None) -> list[Path]:
         runs = path / RUNS_DIR
         dirs = sorted(d for d in runs.iterdir() if is_run_dir(d)) if runs.is_dir() else []  # compare's order
         if not dirs:
-            raise ValueError(f"{path}: no finished run here (a run directory holds log.csv, result.json and "
+            raise BadInput(f"{path}: no finished run here (a run directory holds log.csv, result.json and "
                              f"setup.json; a compare directory holds them under {RUNS_DIR}/NN-<method>/)")
     results = [(r, r.scene) for r in map(Result.read, dirs)]
     out_dir = Path(out_dir) if out_dir is not None else path

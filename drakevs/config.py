@@ -18,7 +18,9 @@ from drakevs.core.law import METHODS
 from drakevs.core.weights import WeightParams
 from drakevs.errors import BadInput, shown
 
-ROBOTS = ("free", "iiwa")
+ROBOTS = ("free", "iiwa", "ur5e")  # and any robot description / model file (drakevs.robots.arms)
+# RunConfig.robot may also name a robot description or model file, or a task file's robot section (#robot).
+ROBOT_FILE_ENDINGS = (".yaml", ".yml", ".urdf", ".sdf", "#robot")
 VISION_MODES = ("ideal", "rendered")
 POSE_MODES = ("ground-truth", "pnp")
 # The robot plant's time step (s) unless a run asks for another: the 1 ms discrete MultibodyPlant. 0 selects
@@ -170,7 +172,11 @@ class RunConfig:
     def __post_init__(self):
         set_ = object.__setattr__
         check_choice("method", self.method, METHODS)
-        check_choice("robot", self.robot, ROBOTS)
+        if isinstance(self.robot, str) and self.robot not in ROBOTS and self.robot.endswith(ROBOT_FILE_ENDINGS):
+            from drakevs.robots.arms import get_arm  # an arm of the user's: loaded (and checked) once per process
+            get_arm(self.robot)
+        else:
+            check_choice("robot", self.robot, ROBOTS)
         check_choice("interaction", self.interaction, INTERACTION_CHOICES)
         check_choice("vision", self.vision, VISION_MODES)
         check_choice("pose", self.pose, POSE_MODES)

@@ -19,9 +19,9 @@ _BOOKKEEPING = re.compile(r"name=(log_\w+|camera_pose_vector|X_CdesC_vector|\w+_
 def closed_loop_dot(task: Task, config: RunConfig, max_depth: int = 1, loggers: bool = False) -> str:
     """The Graphviz text of the closed loop for this task and configuration."""
     from drakevs.loop import build_closed_loop
-    if config.robot == "iiwa":  # as runner.run does: the scene scaled and placed in the robot's workspace
-        from drakevs.scenarios.placement import place_for_iiwa
-        task = place_for_iiwa(task)
+    if config.robot != "free":  # as runner.run does: the scene scaled and placed in the robot's workspace
+        from drakevs.robots.arms import place_for_arm
+        task = place_for_arm(task, config.robot)
     try:
         loop = build_closed_loop(task, config)
     except NotImplementedError as err:

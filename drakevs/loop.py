@@ -54,7 +54,7 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
                       ) -> ClosedLoop:
     """robot → add_visual_servo (camera_model → ... → hybrid_controller) → robot, with the run's log sinks.
 
-    On the iiwa, `task` must already be placed (drakevs.scenarios.placement.place_for_iiwa): its X_RW puts the
+    On an arm, `task` must already be placed (drakevs.robots.arms.place_for_arm): its X_RW puts the
     scene in the robot's world, and the initial joint configuration is the IK of the initial camera pose.
     `tracking_log_period` (iiwa only): also log the joint loop's q - q_d that often (s), for
     ClosedLoop.max_tracking_error. The default, "plant_step", logs at every step of a discrete plant (free:
@@ -75,15 +75,17 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         X_WC_port = plant.GetOutputPort("X_WC")
         twist_input = plant.GetInputPort("V_C")
     else:
-        from drakevs.robots.iiwa import Q_HOME, Q_LOWER, Q_UPPER, add_iiwa_station, solve_camera_ik
+        from drakevs.robots.arms import get_arm
+        from drakevs.robots.iiwa import add_arm_station, solve_camera_ik
         from drakevs.robots.twist_to_joints import TwistToJoints
         from pydrake.math import RigidTransform
         # Seed the start's IK from the goal's so both sit on the same branch of the arm's redundancy.
-        q_desired = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_desired), Q_HOME)
-        q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired)
+        arm = get_arm(config.robot).model
+        q_desired = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_desired), arm.q_home, arm=arm)
+        q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired, arm=arm)
         # The camera pose comes out in the scene frame straight from the station; its SceneGraph only when
         # something renders (each system in the diagram costs time at every 1 ms plant step).
-        station = add_iiwa_station(builder, config.plant_time_step, control_period=period,
+        station = add_arm_station(builder, config.plant_time_step, arm=arm, control_period=period,
                                    X_WR=RigidTransform(inverse(task.X_RW)),
                                    scene_graph=config.vision == "rendered")
         X_WC_port = station.X_WC
@@ -93,7 +95,7 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         builder.Connect(station.q_desired_free, twist.GetInputPort("q_desired"))
         builder.Connect(twist.GetOutputPort("joint_velocity_command"), station.joint_velocity_command)
         twist_input = twist.GetInputPort("V_C")
-        joint_limits = (Q_LOWER, Q_UPPER)
+        joint_limits = (arm.q_lower, arm.q_upper)
 
     servo = add_visual_servo(builder, task, config, joint_limits=joint_limits, station=station)
     builder.Connect(X_WC_port, servo.X_WC)
@@ -126,7 +128,8 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     if station is not None and tracking_log_period == "plant_step":
         tracking_log_period = station.plant.time_step() or None
     if station is not None and tracking_log_period is not None:
-        tracking_log = builder.AddNamedSystem("log_tracking_error", VectorLogSink(7, float(tracking_log_period)))
+        tracking_log = builder.AddNamedSystem("log_tracking_error", VectorLogSink(station.arm.num_joints,
+                                                                              float(tracking_log_period)))
         builder.Connect(station.tracking_error, tracking_log.get_input_port())
     if task.target_motion is not None:  # a moving target: its pose as a function of time
         from drakevs.systems.object_motion import ObjectMotion

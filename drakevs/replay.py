@@ -126,9 +126,9 @@ def record_replay(meshcat, task: Task, result, max_fps: float = 50.0) -> None:
     log = result.log
     if log is None or log.n_steps == 0:
         raise ValueError("the result has no log to replay")
-    if result.robot == "iiwa":  # as runner.run did: the log is in the placed, scaled scene
-        from drakevs.scenarios.placement import place_for_iiwa
-        task = place_for_iiwa(task)
+    if result.robot != "free":  # as runner.run did: the log is in the placed, scaled scene
+        from drakevs.robots.arms import place_for_arm
+        task = place_for_arm(task, result.robot)
     draw_scene(meshcat, task, log)
     robot = _RobotGeometry(meshcat) if log.joint_positions is not None else None
     dt = float(log.t[1] - log.t[0]) if log.n_steps > 1 else 1.0

@@ -21,6 +21,7 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics, in_image
 from drakevs.core.se3 import rotation_from_theta_u
+from drakevs.errors import BadInput
 
 SETUP_FILE = "setup.json"
 
@@ -120,7 +121,7 @@ def read_result(run_dir: Path):
     run_dir = Path(run_dir)
     for name in ("result.json", "log.csv", SETUP_FILE):
         if not (run_dir / name).is_file():
-            raise ValueError(f"{run_dir} is not a run directory: no {name} (drakevs run --out writes one)")
+            raise BadInput(f"{run_dir} is not a run directory: no {name} (drakevs run --out writes one)")
     task, config = read_setup(run_dir)
     info = json.loads((run_dir / "result.json").read_text())
     log = read_log_csv(run_dir / "log.csv", task.n_points)

@@ -16,7 +16,6 @@ from drakevs.core.law import Points, PointWeight, get_method
 from drakevs.core.metrics import Trajectory, compute_metrics
 from drakevs.core.se3 import theta_u
 from drakevs.loop import ClosedLoop, build_closed_loop
-from drakevs.scenarios.placement import place_for_iiwa
 from drakevs.scenarios.target_motion import desired_camera_at, tracking_metrics
 from drakevs.scenarios.tasks import Task
 from drakevs.systems.pose_vector import poses_from_vectors
@@ -153,8 +152,9 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     """Build, simulate for config.duration and report. A run that fails mid-way returns its status."""
     wall0 = time.perf_counter()
     check_run(task, config)  # BadInput before any work
-    if config.robot == "iiwa":
-        task = place_for_iiwa(task)
+    if config.robot != "free":  # the scene scaled and placed in the arm's workspace
+        from drakevs.robots.arms import place_for_arm
+        task = place_for_arm(task, config.robot)
     loop = build_closed_loop(task, config)
     simulator = make_simulator(loop)
     context = simulator.get_mutable_context()
@@ -288,8 +288,9 @@ def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
                       joint_positions=log.joint_positions)
     limits = {}
     if log.joint_positions is not None:
-        from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
-        limits = {"joint_lower": Q_LOWER, "joint_upper": Q_UPPER}
+        from drakevs.robots.arms import get_arm
+        arm = get_arm(config.robot).model
+        limits = {"joint_lower": arm.q_lower, "joint_upper": arm.q_upper}
     # A moving target carries the goal with it: the final errors are against the goal at the end.
     X_WCdes = task.X_WC_desired if task.target_motion is None else desired_camera_at(task, log.t[-1])
     metrics = compute_metrics(traj, X_WCdes[:3, 3], X_WCdes[:3, :3], pixels_desired, task.intrinsics,

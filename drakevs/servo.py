@@ -12,6 +12,7 @@ from drakevs.core.faults import border_fade
 from drakevs.core.law import Method, get_method
 from drakevs.core.step import ControlStep, stack
 from drakevs.core.weights import WeightParams
+from drakevs.errors import BadInput
 
 
 class VisualServo:
@@ -48,15 +49,15 @@ class VisualServo:
         self.intrinsics = intrinsics or Intrinsics()
         self.params = weights or WeightParams()
         if (desired_pixels is None) == (desired_features is None):
-            raise ValueError("give the goal as desired_pixels or as desired_features (one of them)")
+            raise BadInput("give the goal as desired_pixels or as desired_features (one of them)")
         if desired_depths is None:
-            raise ValueError("desired_depths is required (the depths of the points at the desired pose, m)")
+            raise BadInput("desired_depths is required (the depths of the points at the desired pose, m)")
         if desired_features is None:
             desired_features = normalize(np.asarray(desired_pixels, dtype=float).reshape(-1, 2), self.intrinsics)
         self.desired_features = np.asarray(desired_features, dtype=float).reshape(-1, 2)
         self.desired_depths = np.asarray(desired_depths, dtype=float).ravel()
         if self.desired_depths.shape[0] != self.desired_features.shape[0]:
-            raise ValueError(f"{self.desired_features.shape[0]} desired points but {self.desired_depths.shape[0]} "
+            raise BadInput(f"{self.desired_features.shape[0]} desired points but {self.desired_depths.shape[0]} "
                              "desired depths")
         self.n_points = self.desired_features.shape[0]
         self.gain = float(gain)
@@ -112,9 +113,9 @@ class VisualServo:
         A non-finite row in use gives a NaN twist (status core.step.NOT_FINITE).
         """
         if (pixels is None) == (features is None):
-            raise ValueError("give the measurement as pixels or as features (one of them)")
+            raise BadInput("give the measurement as pixels or as features (one of them)")
         if depths is None or X_CdesC is None:
-            raise ValueError("compute needs the depths and X_CdesC")
+            raise BadInput("compute needs the depths and X_CdesC")
         if pixels is None:
             xy = np.ascontiguousarray(features, dtype=float).reshape(-1, 2)
             pixels = xy * self.intrinsics.focal + self.intrinsics.center

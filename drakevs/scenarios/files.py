@@ -108,6 +108,20 @@ class TargetMotionFile:
 
 
 @dataclass
+class RobotFile:
+    """drakevs.robots.arms.RobotDescription: your arm (a model file) and where its camera sits."""
+
+    model: str = field(default="", metadata={REQUIRED: True})  # .urdf, .sdf or .dmd.yaml, relative to the task file
+    camera_parent: str = ""  # the model's frame the camera is fixed to (default: the chain's last body)
+    camera_offset: list[float] = _row(6, (0.0,) * 6)  # pose row of the camera in camera_parent
+    base_frame: str = ""  # welded at the world origin
+    home: Optional[list[float]] = None  # the first IK seed (default: mid-range)
+    desired_camera: Optional[list[float]] = field(default=None, metadata={LENGTH: 6})  # goal camera, robot world
+    scale: float = 0.2  # the scene scaled by this when the task gives no placement
+    name: str = ""
+
+
+@dataclass
 class TaskFile:
     """The top level of a task file. Pose rows are SPEC §1 rows (Tx, Ty, Tz, R, P, Y), metres and radians."""
 
@@ -122,6 +136,7 @@ class TaskFile:
     scale: float = 1.0  # the scene scaled by this about the object origin (robot workspaces)
     placement: list[float] = _row(6, (0.0,) * 6)  # pose row of the scene frame W in the robot's world
     target_motion: Optional[TargetMotionFile] = None  # a moving object; absent: it stands at object_pose
+    robot: Optional[RobotFile] = None  # your arm; the run goes on it (run.robot must then be absent)
     run: RunFile = field(default_factory=RunFile)
 
 
@@ -149,7 +164,12 @@ def load_task_data(raw, path) -> tuple[Task, dict]:
     try:
         _check(raw, TaskFile, "")
         spec = _build(raw, TaskFile)
-        return task_from_spec(spec, default_name=path.stem), run_overrides(spec.run)
+        overrides = run_overrides(spec.run)
+        if spec.robot is not None:
+            if spec.run.robot is not None:
+                raise BadInput("robot: the file gives both a robot section and run.robot; keep one")
+            overrides["robot"] = _register_robot(spec.robot, path)
+        return task_from_spec(spec, default_name=path.stem), overrides
     except BadInput as err:
         raise BadInput(f"{prefix}: {err}") from None
 
@@ -196,6 +216,17 @@ def run_overrides(run: RunFile) -> dict:
     except BadInput as err:
         raise BadInput(f"run: {err}") from None
     return changes
+
+
+def _register_robot(robot: "RobotFile", path: Path) -> str:
+    """The task file's robot section as a robot drakevs.robots.arms knows (RunConfig.robot = its key)."""
+    from drakevs.robots.arms import description_from_dict, register_description
+    data = {f.name: getattr(robot, f.name) for f in fields(RobotFile) if getattr(robot, f.name) is not None}
+    try:
+        description = description_from_dict(data, source=str(path))
+        return register_description(f"{path.resolve()}#robot", description)
+    except ValueError as err:  # "robot description FILE: ..." -> "robot: ..."
+        raise BadInput("robot: " + str(err).split(": ", 1)[-1]) from None
 
 
 def _section(name, cls, given):

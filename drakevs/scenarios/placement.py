@@ -30,7 +30,13 @@ def place_for_iiwa(task: Task, scale: float = IIWA_SCALE) -> Task:
 
     A task that already carries a robot placement (scale ≠ 1 or X_RW ≠ I, e.g. from a task file) is kept.
     """
+    return place_for_robot(task, scale, iiwa_desired_camera_pose())
+
+
+def place_for_robot(task: Task, scale: float, X_RCdes: np.ndarray) -> Task:
+    """The task scaled by `scale`, its desired camera pose at X_RCdes in the robot's world (a task that already
+    carries a placement is kept)."""
     if task.scale != 1.0 or not np.allclose(task.X_RW, np.eye(4)):
         return task
     scaled = task.scaled(scale)
-    return scaled.scaled(1.0, X_RW=iiwa_desired_camera_pose() @ inverse(scaled.X_WC_desired))
+    return scaled.scaled(1.0, X_RW=np.asarray(X_RCdes, dtype=float) @ inverse(scaled.X_WC_desired))

@@ -11,6 +11,7 @@ import numpy as np
 
 from drakevs.core.metrics import pixel_errors
 from drakevs.core.se3 import inverse, rotation_from_theta_u
+from drakevs.errors import BadInput
 
 
 @dataclass(frozen=True)
@@ -29,10 +30,10 @@ class TargetMotion:
         for name in ("linear_velocity", "angular_velocity"):
             value = tuple(float(x) for x in getattr(self, name))
             if len(value) != 3 or not np.all(np.isfinite(value)):
-                raise ValueError(f"target_motion.{name} must be 3 finite numbers, got {getattr(self, name)}")
+                raise BadInput(f"target_motion.{name} must be 3 finite numbers, got {getattr(self, name)}")
             object.__setattr__(self, name, value)
         if self.until_s is not None and not (np.isfinite(self.until_s) and self.until_s >= 0):
-            raise ValueError(f"target_motion.until_s must be a non-negative finite time, got {self.until_s}")
+            raise BadInput(f"target_motion.until_s must be a non-negative finite time, got {self.until_s}")
 
     def object_pose(self, X_WO_initial: np.ndarray, t) -> np.ndarray:
         """X_WO at time t (a scalar, or an array of times: (T, 4, 4)): p(t) = p0 + v τ, R(t) = exp([ω] τ) R0,

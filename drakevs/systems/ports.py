@@ -9,6 +9,8 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 
+from drakevs.errors import BadInput
+
 
 def pose_value() -> AbstractValue:
     return AbstractValue.Make(RigidTransform())
@@ -29,7 +31,7 @@ def as_pose_matrix(X, name: str = "pose") -> np.ndarray:
         return X.GetAsMatrix4()
     M = np.array(X, dtype=float)
     if M.shape != (4, 4):
-        raise ValueError(f"{name} must be a RigidTransform or a 4x4 array, got shape {M.shape}")
+        raise BadInput(f"{name} must be a RigidTransform or a 4x4 array, got shape {M.shape}")
     return M
 
 
@@ -40,4 +42,4 @@ def as_method(method):
         return method
     if isinstance(method, str):
         return get_method(method)
-    raise ValueError(f"method must be a method name or a drakevs.core.law.Method, got {type(method).__name__}")
+    raise BadInput(f"method must be a method name or a drakevs.core.law.Method, got {type(method).__name__}")

@@ -21,7 +21,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex
 
 MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 IIWA_URDF = MODELS_DIR / "iiwa14.urdf"
@@ -66,6 +66,10 @@ class ArmModel:
     v_limit: np.ndarray
     effort_limit: np.ndarray
     q_home: np.ndarray
+    # A camera frame the model file does not hold: added at load as `camera_frame`, at X_parent_camera from the
+    # frame `camera_parent` (drakevs.robots.arms builds such arms from a robot description).
+    camera_parent: str | None = None
+    X_parent_camera: RigidTransform | None = None
 
     @property
     def num_joints(self) -> int:
@@ -79,7 +83,11 @@ class ArmModel:
         (model,) = parser.AddModels(str(self.model_file))
         if model_name and plant.GetModelInstanceName(model) != model_name:
             plant.RenameModelInstance(model, model_name)
-        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(self.base_frame, model), RigidTransform())
+        if self.base_frame:  # a model directive welds its own base
+            plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(self.base_frame, model), RigidTransform())
+        if self.camera_parent is not None:
+            plant.AddFrame(FixedOffsetFrame(self.camera_frame, plant.GetFrameByName(self.camera_parent, model),
+                                            self.X_parent_camera or RigidTransform()))
         return model
 
     def make_plant(self, time_step: float = 0.0) -> MultibodyPlant:
@@ -94,7 +102,9 @@ class ArmModel:
 
         It outlives every system that points at it (InverseDynamics does not own its plant).
         """
-        key = (self.name, str(self.model_file))
+        X = self.X_parent_camera
+        key = (self.name, str(self.model_file), self.camera_parent,
+               None if X is None else tuple(X.GetAsMatrix34().ravel()))
         plant = _SHARED_PLANTS.get(key)
         if plant is None:
             plant = _SHARED_PLANTS[key] = self.make_plant()

@@ -1,0 +1,101 @@
+"""Bring your own arm: robot descriptions, the bundled UR5e, and one-line errors for models that cannot work."""
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drakevs.config import RunConfig
+from drakevs.core.law import METHODS
+from drakevs.robots.arms import UR5E_DESCRIPTION, get_arm
+from drakevs.robots.iiwa.ik import camera_pose
+from drakevs.runner import run
+from drakevs.scenarios import get_task, seed_task
+
+UR5E_URDF = UR5E_DESCRIPTION.parent / "ur5e.urdf"
+
+
+def test_the_ur5e_model_has_the_published_kinematics_and_limits():
+    arm = get_arm("ur5e").model
+    assert arm.num_joints == 6
+    np.testing.assert_allclose(arm.q_upper, np.deg2rad([360, 360, 180, 360, 360, 360]))
+    np.testing.assert_allclose(arm.v_limit, np.deg2rad(np.full(6, 180.0)))
+    np.testing.assert_allclose(arm.effort_limit, [150, 150, 150, 28, 28, 28])
+    # At q = 0 the flange is at (a2 + a3, −(d4 + d6), d1 − d5) of the DH table; the camera 5 cm further along
+    # the flange's z axis, which then points along −y.
+    X = camera_pose(np.zeros(6), arm=arm)
+    np.testing.assert_allclose(X.translation(), [-0.425 - 0.3922, -(0.1333 + 0.0996) - 0.05, 0.1625 - 0.0997],
+                               atol=1e-12)
+    np.testing.assert_allclose(X.rotation().matrix()[:, 2], [0, -1, 0], atol=1e-12)
+    # A general configuration against the DH product T = Π Rz(q_i) Tz(d_i) Tx(a_i) Rx(α_i).
+    q = np.array([0.3, -1.1, 1.4, -0.7, -1.2, 0.5])
+    d, a, alpha = [0.1625, 0, 0, 0.1333, 0.0997, 0.0996], [0, -0.425, -0.3922, 0, 0, 0], [np.pi / 2, 0, 0,
+                                                                                          np.pi / 2, -np.pi / 2, 0]
+    T = np.eye(4)
+    for qi, di, ai, al in zip(q, d, a, alpha):
+        c, s, ca, sa = np.cos(qi), np.sin(qi), np.cos(al), np.sin(al)
+        T = T @ np.array([[c, -s * ca, s * sa, ai * c], [s, c * ca, -c * sa, ai * s], [0, sa, ca, di], [0, 0, 0, 1]])
+    T[:3, 3] += 0.05 * T[:3, 2]
+    np.testing.assert_allclose(camera_pose(q, arm=arm).GetAsMatrix4(), T, atol=1e-12)
+
+
+def test_an_arm_from_a_task_files_robot_section_runs(tmp_path):
+    (tmp_path / "arm.urdf").write_text(UR5E_URDF.read_text())
+    (tmp_path / "task.yaml").write_text(
+        (Path(__file__).resolve().parents[1] / "examples" / "seed1.yaml").read_text().split("\nrun:")[0]
+        + "\nrobot:\n  model: arm.urdf\n  base_frame: base_link\n  camera_parent: tool0\n"
+        "  camera_offset: [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]\n  home: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]\n"
+        "  desired_camera: [0.55, 0.0, 0.35, -1.5708, 0.0, -1.5708]\n")
+    from drakevs.scenarios.files import load_run_file
+    task, overrides = load_run_file(tmp_path / "task.yaml")
+    result = run(task, RunConfig(duration=1.0).replace(**overrides))
+    bundled = run(seed_task("seed1"), RunConfig(duration=1.0, robot="ur5e"))
+    # The same arm, camera and placement as the bundled description: the same run.
+    np.testing.assert_allclose(result.log.joint_positions, bundled.log.joint_positions, atol=1e-9)
+
+
+def _urdf_with(tmp_path, old, new):
+    text = UR5E_URDF.read_text()
+    assert old in text
+    path = tmp_path / "arm.urdf"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda p: p / "missing.urdf", "no such file"),
+    (lambda p: _urdf_with(p, 'lower="-3.141592653589793" upper="3.141592653589793"', 'lower="0" upper="0"'),
+     "joint 'elbow_joint' has position limits [0.0, 0.0]; every joint needs a finite, non-zero range"),
+    (lambda p: _urdf_with(p, '<limit lower="-6.283185307179586" upper="6.283185307179586" velocity=',
+                          '<limit velocity='), "joint 'shoulder_pan_joint' has position limits"),
+])
+def test_a_model_that_cannot_work_is_one_line_naming_the_problem(tmp_path, make, message):
+    path = make(tmp_path)
+    description = tmp_path / "robot.yaml"
+    description.write_text(f"model: {path}\nbase_frame: base_link\ncamera_parent: tool0\n")
+    with pytest.raises(ValueError, match=re.escape(message)) as err:
+        RunConfig(robot=str(description))
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("camera_parent", "tool9", "camera_parent 'tool9' is not a frame of the model"),
+    ("base_frame", "floor", "base_frame 'floor' is not a frame of the model"),
+    ("camera_offset", "[0, 0, 0.05]", "camera_offset must be 6 finite numbers"),
+    ("wheels", "4", "unknown field 'wheels'"),
+])
+def test_a_bad_robot_description_field_is_named(tmp_path, field, value, message):
+    lines = {"model": str(UR5E_URDF), "base_frame": "base_link", "camera_parent": "tool0", field: value}
+    description = tmp_path / "robot.yaml"
+    description.write_text("".join(f"{k}: {v}\n" for k, v in lines.items()))
+    with pytest.raises(ValueError, match=re.escape(message)):
+        RunConfig(robot=str(description))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("task", ["seed1", "seed2"])
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_method_converges_on_both_seed_tasks_on_the_ur5e(task, method):
+    result = run(get_task(task), RunConfig(method=method, robot="ur5e"))
+    assert result.status == "converged", result.message
+    assert result.metrics["min_joint_margin_rad"] > 0.5
