@@ -63,3 +63,8 @@ def test_law_in_a_loop_converges_and_is_the_readme_loop():
 def test_moving_target_example_reports_the_tracking_error():
     (result,) = load("moving_target").main(["--methods", "pbvs", "--duration", "6"])
     assert result.metrics["tracking_error_px"] > 0 and result.metrics["tracking_error_m"] > 0
+
+
+def test_arm_table_runs_a_method_on_the_ur5e():
+    (result,) = load("arm_table").main(["--methods", "pbvs", "--tasks", "seed1", "--duration", "0.5"])
+    assert result.robot == "ur5e" and result.metrics["min_joint_margin_rad"] > 0
