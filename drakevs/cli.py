@@ -1,4 +1,4 @@
-"""The drakevs command line: run, compare, report, sweep, diagram, demo.
+"""The drakevs command line: run, compare, plot, report, sweep, diagram, demo.
 
 Exit status: 0 done; 2 bad input (one line on stderr naming the option or field and the value, before any work,
 nothing written); 1 an internal error ("internal error, please report"; `--debug` shows the traceback) or a run
@@ -21,7 +21,7 @@ from pathlib import Path
 from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
-from drakevs.errors import BadInput, one_line, shown
+from drakevs.errors import BadInput, one_line, shown, shown_path
 from drakevs.outputs import OutputPlan
 
 EXIT_OK = 0
@@ -108,6 +108,21 @@ def _method_list(text: str) -> list[str]:
     return methods
 
 
+def _methods_or_runs(text: str) -> list[str]:
+    """compare's list: method names and finished run directories (run --out, or a compare's runs/NN-method/)."""
+    if text.strip() == "all":
+        return list(METHODS)
+    items = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
+    if not items:
+        raise argparse.ArgumentTypeError(f"no method given; expected some of {', '.join(METHODS)}")
+    from drakevs.run_files import is_run_dir
+    unknown = [m for m in items if m not in METHODS and not is_run_dir(m)]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"{shown(unknown[0])} is neither a method ({', '.join(METHODS)}) nor a "
+                                         "finished run directory (log.csv, result.json, setup.json)")
+    return items
+
+
 # ---------------------------------------------------------------- option groups
 
 # Options that set a RunConfig field: argparse dest -> dotted field of RunConfig.
@@ -134,7 +149,9 @@ def add_method_option(p) -> None:
 
 def add_robot_option(p, default=None) -> None:
     text = f"(default {default})" if default else "(default free, or the task file's)"
-    p.add_argument("--robot", default=default, metavar="ROBOT", help=f"one of {', '.join(ROBOTS)} {text}")
+    p.add_argument("--robot", default=default, metavar="ROBOT",
+                   help=f"one of {', '.join(ROBOTS)}, or your arm: a robot description (.yaml) or a model file "
+                   f"(.urdf, .sdf) {text}")
 
 
 def add_vision_options(p) -> None:
@@ -214,12 +231,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("compare", help="every method on one task: figures and metrics table")
     add_task_option(p)
-    p.add_argument("--methods", type=_method_list, default=list(METHODS), metavar="M1,M2,...",
-                   help="comma-separated methods, or all (default all)")
+    p.add_argument("--methods", type=_methods_or_runs, default=list(METHODS), metavar="M1,M2,...",
+                   help="comma-separated methods and finished run directories (read, not rerun), or all "
+                   "(default all)")
     add_robot_option(p)
     add_run_options(p)
     p.add_argument("--out", type=_path, required=True, metavar="DIR",
                    help="write the figures, metrics.csv and metrics.md into DIR")
+    _add_common(p)
+
+    p = sub.add_parser("plot", help="redraw a finished run's (or compare's) figures from its files")
+    p.add_argument("run_dir", type=Path, metavar="DIR",
+                   help="a run directory (run --out) or a compare directory (compare --out)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="write the figures into DIR (default: into DIR itself)")
     _add_common(p)
 
     p = sub.add_parser("report", help="stability report of one run")
@@ -364,9 +388,22 @@ def cmd_run(args) -> int:
 
 def cmd_compare(args) -> int:
     from drakevs.compare import compare
-    task, configs = _task_and_config(args, methods=args.methods)
+    methods = [m for m in args.methods if m in METHODS]
+    run_dirs = [Path(m) for m in args.methods if m not in METHODS]
+    task, configs = _task_and_config(args, methods=methods) if methods else (None, [])
     with OutputPlan() as outputs:
-        compare(task, configs, outputs.directory(args.out, "--out"), progress=True)
+        compare(task, configs, outputs.directory(args.out, "--out"), progress=True, run_dirs=run_dirs)
+    return EXIT_OK
+
+
+def cmd_plot(args) -> int:
+    from drakevs.compare import plot_run_dirs
+    if not args.run_dir.is_dir():
+        raise BadInput(f"plot: {shown_path(args.run_dir)}: no such directory")
+    with OutputPlan() as outputs:
+        out = outputs.directory(args.out, "--out") if args.out is not None else None
+        written = plot_run_dirs(args.run_dir, out)
+    print(f"{len(written)} figures written to {written[0].parent}")
     return EXIT_OK
 
 
@@ -408,7 +445,7 @@ def cmd_demo(args) -> int:
     return EXIT_OK
 
 
-COMMANDS = {"run": cmd_run, "compare": cmd_compare, "report": cmd_report, "diagram": cmd_diagram,
+COMMANDS = {"run": cmd_run, "compare": cmd_compare, "plot": cmd_plot, "report": cmd_report, "diagram": cmd_diagram,
             "sweep": cmd_sweep, "demo": cmd_demo}
 
 

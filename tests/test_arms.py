@@ -99,3 +99,18 @@ def test_every_method_converges_on_both_seed_tasks_on_the_ur5e(task, method):
     result = run(get_task(task), RunConfig(method=method, robot="ur5e"))
     assert result.status == "converged", result.message
     assert result.metrics["min_joint_margin_rad"] > 0.5
+
+
+def test_the_command_line_takes_a_robot_file_and_refuses_a_bad_one_in_one_line(tmp_path, capsys):
+    from drakevs.cli import main
+    assert main(["run", "--task", "seed1", "--robot", str(UR5E_DESCRIPTION), "--duration", "0.2"]) == 0
+    capsys.readouterr()
+    bad = tmp_path / "robot.yaml"
+    bad.write_text(f"model: {UR5E_URDF}\nbase_frame: base_link\ncamera_parent: flange_cam\n")
+    out = tmp_path / "out"
+    assert main(["run", "--task", "seed1", "--robot", str(bad), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "camera_parent 'flange_cam' is not a frame of the model" in err and err.count("\n") == 1
+    assert not out.exists()
+    assert main(["run", "--robot", str(tmp_path / "nothing.urdf")]) == 2
+    assert "no such file" in capsys.readouterr().err

@@ -66,3 +66,31 @@ def test_compare_takes_finished_run_directories_beside_methods(tmp_path):
     with pytest.raises(ValueError, match="different tasks"):
         compare(get_task("seed2"), [RunConfig(method="ibvs", duration=0.2)], tmp_path / "mixed",
                 run_dirs=[tmp_path / "ibvs-fast"])
+
+
+def test_the_command_line_plots_a_finished_compare_and_compares_run_directories(tmp_path, capsys):
+    from drakevs.cli import main
+    assert main(["compare", "--task", "seed1", "--methods", "ibvs,pbvs", "--duration", "1", "--out",
+                 str(tmp_path / "c")]) == 0
+    assert main(["plot", str(tmp_path / "c"), "--out", str(tmp_path / "p")]) == 0
+    for name in ("image_trajectories.png", "camera_path.png"):
+        np.testing.assert_array_equal(imread(tmp_path / "p" / name), imread(tmp_path / "c" / name))
+    # A single run directory plots too, and run directories stand beside methods in compare.
+    assert main(["run", "--task", "seed1", "--method", "2.5d", "--duration", "1", "--out", str(tmp_path / "r")]) == 0
+    assert main(["plot", str(tmp_path / "r")]) == 0
+    assert (tmp_path / "r" / "image_trajectories.png").stat().st_size > 0
+    assert main(["compare", "--task", "seed1", "--methods", f"ibvs,{tmp_path / 'r'}", "--duration", "1",
+                 "--out", str(tmp_path / "mixed")]) == 0
+    assert sorted(p.name for p in (tmp_path / "mixed" / "runs").iterdir()) == ["01-ibvs", "02-2.5d"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["plot", "/nonexistent/run"], "plot: /nonexistent/run: no such directory"),
+    (["compare", "--methods", "ibvs,/nonexistent/run", "--out", "/tmp/x"],
+     "'/nonexistent/run' is neither a method"),
+])
+def test_bad_plot_and_compare_arguments_are_one_line_exit_2(argv, message, capsys):
+    from drakevs.cli import main
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1
