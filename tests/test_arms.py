@@ -114,3 +114,16 @@ def test_the_command_line_takes_a_robot_file_and_refuses_a_bad_one_in_one_line(t
     assert not out.exists()
     assert main(["run", "--robot", str(tmp_path / "nothing.urdf")]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_a_drake_model_directive_is_an_arm_too(tmp_path):
+    (tmp_path / "arm.dmd.yaml").write_text(
+        f"directives:\n- add_model:\n    name: my_ur\n    file: file://{UR5E_URDF}\n"
+        "- add_weld:\n    parent: world\n    child: my_ur::base_link\n")
+    bundled = UR5E_DESCRIPTION.read_text()
+    (tmp_path / "robot.yaml").write_text("".join(line + "\n" for line in bundled.splitlines()
+                                                 if not line.startswith(("model:", "base_frame:")))
+                                         + "model: arm.dmd.yaml\n")
+    a = run(seed_task("seed1"), RunConfig(robot=str(tmp_path / "robot.yaml"), duration=0.5))
+    b = run(seed_task("seed1"), RunConfig(robot="ur5e", duration=0.5))
+    np.testing.assert_array_equal(a.log.joint_positions, b.log.joint_positions)
