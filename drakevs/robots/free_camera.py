@@ -5,11 +5,23 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.se3 import exp_twist
-from drakevs.systems.ports import pose_value, to_rigid_transform
+from drakevs.systems.ports import as_pose_matrix, pose_value, to_rigid_transform
 
 
 class FreeFlyingCamera(LeafSystem):
     """X_WC(t) = X_WC(t_k) · exp((t − t_k) · V_C) on [t_k, t_k+1), V_C held over each control period.
+
+    .. pydrake_system::
+
+        name: free_camera
+        input_ports:
+        - V_C
+        output_ports:
+        - X_WC
+
+    Inputs:  V_C (6: the camera twist [v; ω] in the camera frame C, m/s and rad/s).
+    Outputs: X_WC (AbstractValue[RigidTransform]: the camera C in the scene frame W, m, at the context's time).
+    Args: X_WC_initial (RigidTransform or 4x4), period (s: the control period, when the pose is stored).
 
     The state is the pose at the last control instant t_k; the output is the exact pose at any time, so at
     t_k+1 the controller (and the log) see X_WC(t_k+1) = X_WC(t_k)·exp(h·V_C), like a continuous plant.
@@ -18,7 +30,7 @@ class FreeFlyingCamera(LeafSystem):
     def __init__(self, X_WC_initial: np.ndarray, period: float):
         super().__init__()
         self._V = self.DeclareVectorInputPort("V_C", 6)
-        self._pose = self.DeclareDiscreteState(np.asarray(X_WC_initial, dtype=float).ravel())
+        self._pose = self.DeclareDiscreteState(as_pose_matrix(X_WC_initial, "X_WC_initial").ravel())
         self._t_last = self.DeclareDiscreteState(1)
         self._X_WC = self.DeclareAbstractOutputPort("X_WC", pose_value, self._calc_X_WC,
                                                     {self.xd_ticket(), self.time_ticket(), self._V.ticket()})

@@ -163,10 +163,21 @@ _warm_up_kernels()
 class TwistToJoints(LeafSystem):
     """Maps the camera twist V_C = [v; w] (expressed in the camera frame C) to joint velocities.
 
-    Inputs:  ``V_C`` (6), ``joint_state`` (2 nv: [q; v]), ``q_desired`` (nv, optional: where the
+    .. pydrake_system::
+
+        name: twist_to_joints
+        input_ports:
+        - V_C
+        - joint_state
+        - q_desired (optional)
+        output_ports:
+        - joint_velocity_command
+        - twist_scale
+
+    Inputs:  ``V_C`` (6, m/s and rad/s), ``joint_state`` (2 nv: [q; v], rad, rad/s), ``q_desired`` (nv, rad, optional: where the
     joint loop's position reference q_d will be one period from now if the command from now on were
     zero; for a joint loop that integrates the held command, q_d itself; see ``command_gain``).
-    Outputs: ``joint_velocity_command`` (nv), ``twist_scale`` (1).
+    Outputs: ``joint_velocity_command`` (nv, rad/s), ``twist_scale`` (1, in [0, 1]).
 
     Timing: a periodic discrete update samples [q; v] and q_d every ``period`` s (and once at
     initialization). Both outputs depend only on that sample and on ``V_C``, so they are

@@ -20,7 +20,23 @@ from drakevs.core.se3 import pose_from_row
 
 
 class FaultInjector(LeafSystem):
-    """Stateless: the noise of control step k = floor(t / period) is drawn from (seed, k), so any evaluation
+    """What the vision front end reports: noise, occlusions, the border fade and NaN corruption of drakevs.config.Faults.
+
+    .. pydrake_system::
+
+        name: fault_injector
+        input_ports:
+        - pixels
+        - visible
+        output_ports:
+        - pixels
+        - visible
+
+    Inputs:  pixels (2N, px: the true projection), visible (N: 1 in front and inside the image, else 0).
+    Outputs: pixels (2N, px: measured), visible (N, in [0, 1]: the camera's times the 2 px border fade of the
+             measured pixel; 0 while occluded).
+
+    Stateless: the noise of control step k = floor(t / period) is drawn from (seed, k), so any evaluation
     order, and any number of evaluations, gives the same measurement."""
 
     def __init__(self, n_points: int, intrinsics: Intrinsics, faults: Faults, period: float):

@@ -19,7 +19,21 @@ from drakevs.vision.tracking import measure_image
 
 
 class ImageFeatureExtractor(LeafSystem):
-    """Inputs `color_image` (ImageRgba8U) and `depths` (N, the depth source: true depths, or the PnP estimate's).
+    """The feature extractor of rendered vision: coloured markers found in the camera image.
+
+    .. pydrake_system::
+
+        name: feature_extractor
+        input_ports:
+        - color_image
+        - depths
+        output_ports:
+        - features
+        - depth_estimates
+        - pixels
+        - visible
+
+    Inputs `color_image` (ImageRgba8U) and `depths` (N, m: the depth source: true depths, or the PnP estimate's).
 
     Outputs, as FeatureExtractor: `features` (2N, normalised with the controller's intrinsics), `depth_estimates`
     (N, depths × depth_scale), `pixels` (2N, measured; NaN where a marker was not found) and `visible` (N, in [0, 1]

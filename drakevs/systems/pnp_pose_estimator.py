@@ -13,6 +13,18 @@ from drakevs.vision.tracking import camera_in_desired, depths_under, track_pose
 class PnpPoseEstimator(LeafSystem):
     """X̂_CO = PnP(current pixels, seeded with the previous estimate); X̂_C*C = X̂_C*O · X̂_CO⁻¹.
 
+    .. pydrake_system::
+
+        name: pose_estimator
+        input_ports:
+        - pixels
+        - visible
+        output_ports:
+        - X_CO
+        - X_CdesC
+        - depths
+        - pose_fallbacks
+
     Inputs `pixels` (2N, measured) and `visible` (N). Outputs `X_CO`, `X_CdesC` (as GroundTruthPoseEstimator),
     `depths` (N: Z of the model points under X̂_CO, the depth source when the pose is estimated) and
     `pose_fallbacks` (1: how many control steps so far had a failed estimate and reused the previous one).

@@ -8,6 +8,20 @@ from drakevs.systems.ports import pose_value, to_matrix
 
 
 class PoseVector(LeafSystem):
+    """A pose as a vector a VectorLogSink records.
+
+    .. pydrake_system::
+
+        name: pose_vector
+        input_ports:
+        - X
+        output_ports:
+        - pose_vector
+
+    Inputs:  X (AbstractValue[RigidTransform], any frames: X_AB).
+    Outputs: pose_vector (12: [p_AB (m); R_AB row-major]).
+    """
+
     def __init__(self):
         super().__init__()
         self._X = self.DeclareAbstractInputPort("X", pose_value())

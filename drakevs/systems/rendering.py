@@ -198,7 +198,19 @@ def make_camera_models(intrinsics, renderer_name: str = DEFAULT_RENDERER, near: 
 
 
 class CameraPoseToGeometry(LeafSystem):
-    """X_WC (AbstractValue RigidTransform input) -> FramePoseVector for one SceneGraph frame."""
+    """The camera pose as the pose of one SceneGraph frame (the rendered camera's).
+
+    .. pydrake_system::
+
+        name: camera_pose_to_geometry
+        input_ports:
+        - X_WC
+        output_ports:
+        - geometry_pose
+
+    Inputs:  X_WC (AbstractValue[RigidTransform]: the camera in the scene frame W, m).
+    Outputs: geometry_pose (AbstractValue[FramePoseVector]: that pose for the frame, to SceneGraph's source port).
+    """
 
     def __init__(self, source_id, frame_id):
         super().__init__()

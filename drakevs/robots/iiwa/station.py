@@ -53,7 +53,21 @@ class CameraPoseSelector(LeafSystem):
     """Picks the camera body's pose out of the plant's ``body_poses`` output: ``X_RC``, and with
     ``X_WR`` (the robot world R's pose in a scene frame W) also ``X_WC = X_WR X_RC`` and
     ``X_WC_vector``, the 12-vector [p; R row-major] of X_WC (drakevs.systems.pose_vector's layout,
-    for vector log sinks)."""
+    for vector log sinks). Any frame of the plant works (an object on a moving body, too).
+
+    .. pydrake_system::
+
+        name: camera_pose
+        input_ports:
+        - body_poses
+        output_ports:
+        - X_RC
+        - X_WC (with X_WR)
+        - X_WC_vector (with X_WR)
+
+    Inputs:  body_poses (the plant's std::vector<RigidTransform> of body poses in its world R).
+    Outputs: X_RC (AbstractValue[RigidTransform], m), X_WC (the same in W), X_WC_vector (12: [p; R row-major]).
+    """
 
     def __init__(self, plant: MultibodyPlant, camera_frame: Frame, X_WR: Optional[RigidTransform] = None):
         super().__init__()
