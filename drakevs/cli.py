@@ -94,13 +94,19 @@ def _count(low: int):
     return parse
 
 
-def _method_list(text: str) -> list[str]:
-    """'a,b,...' or 'all' -> method names, each known (BadInput naming the first unknown one)."""
+def _method_items(text: str) -> list[str]:
+    """'a,b,...' (each once, in order) or 'all' (every method); at least one."""
     if text.strip() == "all":
         return list(METHODS)
-    methods = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
-    if not methods:
+    items = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
+    if not items:
         raise argparse.ArgumentTypeError(f"no method given; expected some of {', '.join(METHODS)}")
+    return items
+
+
+def _method_list(text: str) -> list[str]:
+    """'a,b,...' or 'all' -> method names, each known (BadInput naming the first unknown one)."""
+    methods = _method_items(text)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise argparse.ArgumentTypeError(f"unknown method {shown(unknown[0])}; expected some of "
@@ -110,12 +116,8 @@ def _method_list(text: str) -> list[str]:
 
 def _methods_or_runs(text: str) -> list[str]:
     """compare's list: method names and finished run directories (run --out, or a compare's runs/NN-method/)."""
-    if text.strip() == "all":
-        return list(METHODS)
-    items = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
-    if not items:
-        raise argparse.ArgumentTypeError(f"no method given; expected some of {', '.join(METHODS)}")
     from drakevs.run_files import is_run_dir
+    items = _method_items(text)
     unknown = [m for m in items if m not in METHODS and not is_run_dir(m)]
     if unknown:
         raise argparse.ArgumentTypeError(f"{shown(unknown[0])} is neither a method ({', '.join(METHODS)}) nor a "
