@@ -94,17 +94,18 @@ def _set_view(meshcat, task: Task, points_W: np.ndarray, on_robot: bool) -> None
 
 
 class _RobotGeometry:
-    """The iiwa's geometry drawn by a MeshcatVisualizer of its own small diagram (plant + scene graph only)."""
+    """The arm's geometry (default the iiwa's) drawn by a MeshcatVisualizer of its own small diagram (plant + scene
+    graph only)."""
 
-    def __init__(self, meshcat):
+    def __init__(self, meshcat, robot: str = "iiwa"):
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
         from pydrake.systems.framework import DiagramBuilder
 
-        from drakevs.robots.iiwa import load_iiwa
+        from drakevs.robots.arms import get_arm
         builder = DiagramBuilder()
         self.plant, scene_graph = AddMultibodyPlantSceneGraph(builder, 0.0)
-        load_iiwa(self.plant)
+        get_arm(robot).model.load(self.plant)
         self.plant.Finalize()
         params = MeshcatVisualizerParams()
         params.prefix = ROBOT_PREFIX
@@ -130,7 +131,7 @@ def record_replay(meshcat, task: Task, result, max_fps: float = 50.0) -> None:
         from drakevs.robots.arms import place_for_arm
         task = place_for_arm(task, result.robot)
     draw_scene(meshcat, task, log)
-    robot = _RobotGeometry(meshcat) if log.joint_positions is not None else None
+    robot = _RobotGeometry(meshcat, result.robot) if log.joint_positions is not None else None
     dt = float(log.t[1] - log.t[0]) if log.n_steps > 1 else 1.0
     stride = max(1, int(np.ceil(1.0 / (max_fps * dt))))  # long or fine runs: keep the page small
     fps = 1.0 / (stride * dt)
