@@ -227,9 +227,10 @@ def _unconverged_status(metrics: dict) -> str:
 
 
 def finite_prefix(log: RunLog) -> RunLog:
-    """The steps before the first non-finite twist (a diverged run keeps its whole log; this is for analyses)."""
+    """The steps before the first non-finite twist (a diverged run keeps its whole log; this is for analyses);
+    no steps at all when the first twist already is."""
     bad = np.flatnonzero(~np.all(np.isfinite(log.V_C), axis=1))
-    if bad.size == 0 or bad[0] == 0:
+    if bad.size == 0:
         return log
     k = int(bad[0])
     cut = {f.name: getattr(log, f.name)[:k] for f in fields(log) if isinstance(getattr(log, f.name), np.ndarray)}
