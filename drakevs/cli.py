@@ -483,7 +483,7 @@ def main(argv=None) -> int:
     except OSError as err:  # the machine, not the program: a disk that filled up, a file that went away
         if debug:
             traceback.print_exc()
-        where = f"{err.filename}: " if err.filename else ""
+        where = f"{shown_path(err.filename)}: " if err.filename else ""
         _error(f"{where}{err.strerror or type(err).__name__}")
         return EXIT_INTERNAL_ERROR
     except SystemExit as err:  # --help, --version: argparse exits with 0

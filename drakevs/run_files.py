@@ -83,7 +83,10 @@ def read_setup(run_dir: Path):
 
 def is_run_dir(path) -> bool:
     path = Path(path)
-    return all((path / name).is_file() for name in ("log.csv", "result.json", SETUP_FILE))
+    try:
+        return all((path / name).is_file() for name in ("log.csv", "result.json", SETUP_FILE))
+    except OSError:  # a name too long to be a path, and the like: not a run directory
+        return False
 
 
 def read_log_csv(path: Path, n_points: int):
