@@ -21,12 +21,10 @@ def make_report(task, config, out_dir) -> tuple:
     """Run `task` with `config`, analyse it and write the report (plus the run's log.csv and result.json)."""
     from drakevs.outputs import check_output_directory
     from drakevs.runner import finite_prefix, run, stability_of
-    from drakevs.scenarios.placement import place_for_iiwa
 
     check_output_directory(out_dir, "out_dir")  # before the run, not after
     result = run(task, config)
-    placed = place_for_iiwa(task) if config.robot == "iiwa" else task  # the scene the run used
-    analysis = stability_of(placed, config, finite_prefix(result.log))
+    analysis = stability_of(result.scene, config, finite_prefix(result.log))  # the scene the run used (placed)
     out_dir = Path(out_dir)
     result.write(out_dir)
     write_stability_report(result, analysis, out_dir, config=config)

@@ -7,7 +7,7 @@ Arguments (the `drakevs sweep` CLI maps onto them one to one):
   tasks      a task-set spec ('canonical', 'seed', 'random:N', 'random:N:SEED', a .yaml file, or several joined
              by commas; drakevs.scenarios.benchmarks.get_task_set) or a list of Task objects.
   methods    method names (list, or a comma-separated string; 'all' for every method of drakevs.core.law).
-  robot      'free' or 'iiwa'.
+  robot      'free', 'iiwa', 'ur5e' or a robot file (drakevs.robots.arms).
   out_dir    holds runs.csv (one row per finished run, flushed row by row), summary.csv and summary.md.
   workers    K local processes (concurrent.futures.ProcessPoolExecutor); 1 runs in this process.
   scheduler  address of a running Dask distributed scheduler ('tcp://host:8786'), or a distributed.Client:
