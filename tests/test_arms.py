@@ -127,3 +127,20 @@ def test_a_drake_model_directive_is_an_arm_too(tmp_path):
     a = run(seed_task("seed1"), RunConfig(robot=str(tmp_path / "robot.yaml"), duration=0.5))
     b = run(seed_task("seed1"), RunConfig(robot="ur5e", duration=0.5))
     np.testing.assert_array_equal(a.log.joint_positions, b.log.joint_positions)
+
+
+def test_a_run_on_a_task_files_arm_reads_back_in_a_fresh_registry(tmp_path):
+    from drakevs.robots import arms
+    from drakevs.scenarios.files import load_run_file
+    task_file = tmp_path / "task.yaml"
+    task_file.write_text("initial_camera: [0.0, -1.7, 0.0, 0.0, 0.0, -1.57]\n"
+                         "desired_camera: [0.0, -1.7, 0.0, 0.0, 0.78, -1.57]\n"
+                         f"robot:\n  model: {UR5E_URDF}\n  base_frame: base_link\n  camera_parent: tool0\n"
+                         "  home: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]\n"
+                         "  desired_camera: [0.55, 0.0, 0.35, -1.5708, 0.0, -1.5708]\n")
+    task, overrides = load_run_file(task_file)
+    run(task, RunConfig(duration=0.2).replace(**overrides)).write(tmp_path / "run")
+    arms._REGISTERED.clear()  # as in another process
+    from drakevs.runner import Result
+    back = Result.read(tmp_path / "run")
+    assert get_arm(back.robot).model.num_joints == 6

@@ -68,6 +68,9 @@ def get_arm(name: str) -> Arm:
         return Arm(IIWA14, IIWA_SCALE, iiwa_desired_camera_pose())
     if name == "ur5e":
         return _arm_of(str(UR5E_DESCRIPTION))
+    if name.endswith("#robot") and name not in _REGISTERED:  # a task file's robot section, read in another process
+        from drakevs.scenarios.files import load_run_file
+        load_run_file(name[:-len("#robot")])  # registers it
     if name in _REGISTERED:
         return _arm_from_description(_REGISTERED[name])
     if is_robot_file(name):
