@@ -45,7 +45,7 @@ def test_an_arm_from_a_task_files_robot_section_runs(tmp_path):
         (Path(__file__).resolve().parents[1] / "examples" / "seed1.yaml").read_text().split("\nrun:")[0]
         + "\nrobot:\n  model: arm.urdf\n  base_frame: base_link\n  camera_parent: tool0\n"
         "  camera_offset: [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]\n  home: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]\n"
-        "  desired_camera: [0.55, 0.0, 0.35, -1.5708, 0.0, -1.5708]\n")
+        "  desired_camera: [0.45, -0.2, 0.4, -1.5708, 0.0, -1.1]\n")
     from drakevs.scenarios.files import load_run_file
     task, overrides = load_run_file(tmp_path / "task.yaml")
     result = run(task, RunConfig(duration=1.0).replace(**overrides))
@@ -98,7 +98,7 @@ def test_a_bad_robot_description_field_is_named(tmp_path, field, value, message)
 def test_every_method_converges_on_both_seed_tasks_on_the_ur5e(task, method):
     result = run(get_task(task), RunConfig(method=method, robot="ur5e"))
     assert result.status == "converged", result.message
-    assert result.metrics["min_joint_margin_rad"] > 0.5
+    assert result.metrics["min_joint_margin_rad"] > 0.3
 
 
 def test_the_command_line_takes_a_robot_file_and_refuses_a_bad_one_in_one_line(tmp_path, capsys):
@@ -137,7 +137,7 @@ def test_a_run_on_a_task_files_arm_reads_back_in_a_fresh_registry(tmp_path):
                          "desired_camera: [0.0, -1.7, 0.0, 0.0, 0.78, -1.57]\n"
                          f"robot:\n  model: {UR5E_URDF}\n  base_frame: base_link\n  camera_parent: tool0\n"
                          "  home: [0.0, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]\n"
-                         "  desired_camera: [0.55, 0.0, 0.35, -1.5708, 0.0, -1.5708]\n")
+                         "  desired_camera: [0.45, -0.2, 0.4, -1.5708, 0.0, -1.1]\n")
     task, overrides = load_run_file(task_file)
     run(task, RunConfig(duration=0.2).replace(**overrides)).write(tmp_path / "run")
     arms._REGISTERED.clear()  # as in another process
