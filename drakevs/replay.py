@@ -56,7 +56,7 @@ def draw_scene(meshcat, task: Task, log=None) -> None:
     diag = float(np.linalg.norm(np.ptp(everything, axis=0)))
     reach = float(np.linalg.norm(p0 - task.X_WO[:3, 3]))
     size, depth = 0.04 * reach, 0.25 * reach
-    radius = max(0.04 * float(np.ptp(task.points_O, axis=0).max()), 0.01 * diag)
+    radius = max(0.05 * float(np.ptp(task.points_O, axis=0).max()), 0.012 * diag)
     for i, p in enumerate(task.points_W):
         name = f"{SCENE}/object/P{i + 1}"
         meshcat.SetObject(name, Sphere(radius), _rgba(POINT_COLORS[i % len(POINT_COLORS)]))
@@ -74,23 +74,64 @@ def draw_scene(meshcat, task: Task, log=None) -> None:
     _set_view(meshcat, task, everything, on_robot)
 
 
+MESHCAT_FOV_DEG = 75.0  # the vertical field of view of Meshcat's default perspective camera
+MIN_ASPECT = 1.0  # frame for 3D views at least square (beside the replay page's side bar, 1000x700 and up)
+
+
 def _set_view(meshcat, task: Task, points_W: np.ndarray, on_robot: bool) -> None:
-    """Look at the scene (and the robot standing at the world origin) from the side, far enough to see it all."""
+    """Look at the scene (and the robot standing at the world origin) from where it spreads widest, close
+    enough that it fills the view of a window at least 4:3 (`view_pose`)."""
     R, p = task.X_RW[:3, :3], task.X_RW[:3, 3]
     pts = points_W @ R.T + p
-    if on_robot:
-        pts = np.vstack([pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.3]])  # iiwa base and flange height
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    centre, diag = 0.5 * (lo + hi), max(float(np.linalg.norm(hi - lo)), 1e-3)
+    direction = None
     if on_robot:  # across the line from the robot base to the object, so the arm does not hide the scene
+        pts = np.vstack([pts, [0.0, 0.0, 0.0], [0.0, 0.0, 1.3]])  # iiwa base and flange height
         reach = task.X_RW[:3, :3] @ task.X_WO[:3, 3] + p
         side = np.cross([0.0, 0.0, 1.0], reach)
         side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, -1.0, 0.0])
         direction = side + np.array([0.0, 0.0, 0.6])
-    else:
-        direction = np.array([0.55, -1.0, 0.75])
-    eye = centre + (1.0 if on_robot else 0.8) * diag * direction / np.linalg.norm(direction)
-    meshcat.SetCameraPose(eye, centre)
+    eye, target = view_pose(pts, direction)
+    meshcat.SetCameraPose(eye, target)
+
+
+def view_pose(points: np.ndarray, direction=None, fill: float = 0.9):
+    """(eye, target) of a perspective camera (z up, Meshcat's field of view) that sees every point, their
+    widest extent spanning `fill` of the view of a window at least 4:3. Without a `direction` (target to eye),
+    the one of a grid of azimuths and elevations whose view the points fill most (largest projected box)."""
+    pts = np.asarray(points, dtype=float)
+    if direction is not None:
+        return _fit_view(pts, np.asarray(direction, dtype=float), fill)[:2]
+    best = None
+    for elevation in np.deg2rad((20.0, 35.0, 50.0)):
+        for azimuth in np.deg2rad(np.arange(0.0, 360.0, 15.0)):
+            d = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
+                          np.sin(elevation)])
+            eye, target, area = _fit_view(pts, d, fill)
+            if best is None or area > best[2] * (1.0 + 1e-9):
+                best = (eye, target, area)
+    return best[0], best[1]
+
+
+def _fit_view(pts: np.ndarray, direction: np.ndarray, fill: float):
+    """(eye, target, the fraction of the view the points' box fills from afar) for one view direction."""
+    direction = direction / np.linalg.norm(direction)
+    forward = -direction
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right = right / np.linalg.norm(right) if np.linalg.norm(right) > 1e-9 else np.array([1.0, 0.0, 0.0])
+    up = np.cross(right, forward)
+    centre = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+    x, y = (pts - centre) @ right, (pts - centre) @ up
+    centre = centre + right * 0.5 * (x.max() + x.min()) + up * 0.5 * (y.max() + y.min())  # centre the view
+    x, y, z = (pts - centre) @ right, (pts - centre) @ up, (pts - centre) @ forward
+    tan_v = np.tan(np.deg2rad(MESHCAT_FOV_DEG) / 2) * fill
+    tan_h = tan_v * MIN_ASPECT
+    distance = float(np.max(np.maximum(np.abs(y) / tan_v, np.abs(x) / tan_h) - z))
+    distance = max(distance, 1e-3 + float(np.max(-z)))
+    # How much of the view the points' box fills seen from afar (perspective aside, which would favour views
+    # from right beside a near point).
+    span_x, span_y = float(np.ptp(x)) / MIN_ASPECT, float(np.ptp(y))
+    area = span_x * span_y / max(span_x, span_y, 1e-12) ** 2
+    return centre - distance * forward, centre, area
 
 
 class _RobotGeometry:
@@ -168,12 +209,107 @@ def write_replay_html(task: Task, result, path, meshcat=None) -> Path:
     finally:
         if own:
             del meshcat  # frees its port
+    html = add_overlay(html, task, result)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".partial")
     tmp.write_text(html)
     tmp.replace(path)
     return path
+
+
+def _css_color(color, alpha=1.0) -> str:
+    from matplotlib.colors import to_rgb
+    r, g, b = (int(round(255 * c)) for c in to_rgb(color))
+    return f"rgba({r}, {g}, {b}, {alpha:g})"
+
+
+def legend_entries(task: Task) -> list[tuple[str, str, str]]:
+    """(kind, CSS colour, label) of what the replay draws: 'box' for solids, 'line' for lines."""
+    from drakevs.plots import POINT_COLORS
+    entries = [("box", _css_color("tab:blue"), "camera (with its view pyramid)"),
+               ("line", _css_color("tab:blue"), "camera path"),
+               ("box", _css_color("tab:green", 0.45), "desired camera"),
+               ("line", _css_color("tab:green"), "straight segment to the goal")]
+    entries += [("dot", _css_color(POINT_COLORS[i % len(POINT_COLORS)]), f"P{i + 1}") for i in range(task.n_points)]
+    return entries
+
+
+OVERLAY_ID = "drakevs-overlay"
+SIDEBAR_PX = 280  # the legend and the controls, left of the 3D view
+
+
+def add_overlay(html: str, task: Task, result) -> str:
+    """The replay page with a legend, the run's title and a time display on top of the 3D view, and Meshcat's
+    controls (play, pause, the time scrubber) open."""
+    import html as html_lib
+
+    from drakevs.compare import status_label
+    esc = html_lib.escape
+    duration = float(result.log.t[-1]) if result.log is not None and result.log.n_steps else 0.0
+    m = result.metrics
+    facts = []
+    for key, text in (("max_path_deviation_m", "off the line {:.3f} m"), ("camera_retreat_m", "retreat {:.3f} m"),
+                      ("min_border_distance_px", "min border {:.0f} px")):
+        if m.get(key) is not None:
+            facts.append(text.format(m[key]))
+    swatches = []
+    for kind, color, label in legend_entries(task):
+        shape = {"box": "width:14px;height:10px;border-radius:2px",
+                 "line": "width:18px;height:3px;margin:4px 0",
+                 "dot": "width:10px;height:10px;border-radius:50%;margin:0 4px"}[kind]
+        swatches.append(f'<div class="dvs-row"><span class="dvs-sw" style="{shape};background:{color}"></span>'
+                        f"{esc(label)}</div>")
+    points = "".join(s for s in swatches[4:])
+    overlay = f"""
+<style>
+  #meshcat-pane {{ position: absolute; left: {SIDEBAR_PX}px; top: 0; width: calc(100vw - {SIDEBAR_PX}px) !important; }}
+  #{OVERLAY_ID} {{ position: fixed; left: 0; top: 0; bottom: 0; width: {SIDEBAR_PX - 20}px; z-index: 10;
+    overflow-y: auto; padding: 10px; font: 13px/1.35 system-ui, sans-serif; color: #222; background: #f7f7f7;
+    border-right: 1px solid #ccc; }}
+  #{OVERLAY_ID} .dvs-title {{ font-weight: 600; font-size: 14px; }}
+  #{OVERLAY_ID} .dvs-time {{ font: 600 20px/1.3 ui-monospace, monospace; margin: 6px 0; }}
+  #{OVERLAY_ID} .dvs-row {{ display: flex; align-items: center; gap: 6px; }}
+  #{OVERLAY_ID} .dvs-points {{ display: flex; flex-wrap: wrap; gap: 2px 8px; margin: 2px 0 8px; }}
+  #{OVERLAY_ID} .dvs-sw {{ display: inline-block; flex: none; }}
+  #{OVERLAY_ID} .dvs-hint {{ color: #555; font-size: 11px; margin: 6px 0; }}
+  #{OVERLAY_ID} .dg.main {{ position: static !important; margin: 0 !important; }}
+</style>
+<div id="{OVERLAY_ID}">
+  <div class="dvs-title">{esc(result.task)} · {esc(result.method)} · {esc(result.robot)}</div>
+  <div>{esc(status_label(result.status, m).replace("_", " "))}</div>
+  <div>{esc(", ".join(facts))}</div>
+  <div class="dvs-time" id="{OVERLAY_ID}-time">t = 0.00 s / {duration:.2f} s</div>
+  {"".join(swatches[:4])}
+  <div class="dvs-points">{points}</div>
+  <div class="dvs-hint">Drag to orbit, scroll to zoom. Play, pause and the time scrubber: Animations below.</div>
+  <div id="{OVERLAY_ID}-controls"></div>
+</div>
+<script>
+(function () {{
+  var label = document.getElementById("{OVERLAY_ID}-time");
+  function tick() {{
+    if (typeof viewer !== "undefined" && viewer.animator) {{
+      var t = Math.min(viewer.animator.time || 0, {duration:.6f});
+      label.textContent = "t = " + t.toFixed(2) + " s / {duration:.2f} s";
+    }}
+    requestAnimationFrame(tick);
+  }}
+  tick();
+  if (typeof viewer !== "undefined" && viewer.gui) {{  // the controls open in the side bar, scene tree folded
+    document.getElementById("{OVERLAY_ID}-controls").appendChild(viewer.gui.domElement);
+    viewer.gui.width = {SIDEBAR_PX - 20};
+    viewer.gui.open();
+    if (viewer.gui.__folders && viewer.gui.__folders["Scene"]) {{ viewer.gui.__folders["Scene"].close(); }}
+    window.addEventListener("load", function () {{ viewer.set_3d_pane_size(); }});
+  }}
+}})();
+</script>
+"""
+    at = html.rfind("</body>")
+    if at < 0:
+        raise ValueError("Meshcat's page has no </body>: cannot add the legend")
+    return html[:at] + overlay + html[at:]
 
 
 def serve_live(task: Task, run_fn, wait: bool = True):

@@ -7,7 +7,8 @@ import pytest
 
 from drakevs.cli import main
 from drakevs.config import RunConfig
-from drakevs.replay import CAMERA, ROBOT_PREFIX, SCENE, record_replay
+from drakevs.replay import (CAMERA, MESHCAT_FOV_DEG, OVERLAY_ID, ROBOT_PREFIX, SCENE, SIDEBAR_PX, add_overlay,
+                            record_replay, view_pose)
 from drakevs.runner import run
 from drakevs.scenarios.tasks import seed_task
 
@@ -90,10 +91,43 @@ def test_replay_page_draws_something_in_headless_chromium(tmp_path):
                     "--disable-component-update", "--disable-sync", "--no-first-run",
                     f"--user-data-dir={tmp_path / 'profile'}", f"--screenshot={shot}", "--window-size=800,600",
                     "--virtual-time-budget=10000", html.as_uri()], capture_output=True, timeout=120, check=True)
+    assert f'id="{OVERLAY_ID}-time"' in text and "straight segment to the goal" in text
     pixels = np.asarray(Image.open(shot).convert("RGB"), dtype=float)
-    # The page's only text is a control bar on top; below it WebGL must have drawn the scene.
-    body = pixels[40:]
+    sidebar = pixels[:, :SIDEBAR_PX - 5]
+    assert np.count_nonzero(sidebar.max(axis=-1) - sidebar.min(axis=-1) > 60) > 50  # the legend's colours
+    # Right of the side bar (legend, time, controls) WebGL must have drawn the scene.
+    body = pixels[:, SIDEBAR_PX + 5:]
     assert body.std() > 5.0
     # Coloured (saturated) pixels: the blue camera and path, the points; a grey-only page has none.
     saturation = body.max(axis=-1) - body.min(axis=-1)
     assert np.count_nonzero(saturation > 60) > 200
+
+
+@pytest.mark.parametrize("task_name", ["seed1", "seed2"])
+def test_the_view_frames_the_scene(task_name):
+    """Every scene point projects inside the view (a square view of Meshcat's field of view), and the widest
+    extent fills most of it."""
+    task = seed_task(task_name)
+    pts = np.vstack([task.points_W, task.X_WC_initial[:3, 3], task.X_WC_desired[:3, 3]])
+    eye, target = view_pose(pts)
+    forward = (target - eye) / np.linalg.norm(target - eye)
+    right = np.cross(forward, [0.0, 0.0, 1.0])
+    right /= np.linalg.norm(right)
+    up = np.cross(right, forward)
+    d = pts - eye
+    depth = d @ forward
+    assert np.all(depth > 0)
+    tan = np.tan(np.deg2rad(MESHCAT_FOV_DEG) / 2)
+    u, v = (d @ right) / depth / tan, (d @ up) / depth / tan  # -1..1 across a square view
+    extent = max(np.abs(u).max(), np.abs(v).max())
+    assert 0.8 < extent <= 0.9 + 1e-9
+
+
+def test_the_page_has_a_legend_a_time_display_and_open_controls(short_run):
+    task, result = short_run
+    page = add_overlay("<html><body><script>var viewer;</script></body></html>", task, result)
+    assert page.index(OVERLAY_ID) < page.index("</body>")
+    for text in ("camera path", "desired camera", "straight segment to the goal",
+                 *(f"P{i + 1}" for i in range(task.n_points)), f"/ {result.log.t[-1]:.2f} s",
+                 "viewer.gui.open()", "viewer.animator"):
+        assert text in page, text
