@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import sys
 import traceback
 from pathlib import Path
@@ -227,7 +228,14 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("output")
     g.add_argument("--out", type=_path, metavar="DIR", help="write log.csv and result.json into DIR")
     g.add_argument("--json", action="store_true", help="print the result as one JSON object")
-    g.add_argument("--meshcat", action="store_true", help="replay the run in Meshcat on localhost (Ctrl-C ends)")
+    g.add_argument("--meshcat", action="store_true",
+                   help="show the run live in Meshcat on localhost while it simulates, with sliders for the gain, "
+                        "sigma_d and sigma_r, a button per method and a stop button; closes when the run ends")
+    g.add_argument("--keep-open", action="store_true",
+                   help="with --meshcat: keep serving the page after the run, until Ctrl-C or its stop button")
+    g.add_argument("--rate", type=float, default=1.0, metavar="R",
+                   help="with --meshcat: simulated seconds per wall second (default 1: real time; 0: as fast as "
+                        "it goes)")
     g.add_argument("--html", type=_path, metavar="FILE", help="write a self-contained 3D replay page of the run")
     _add_common(p)
 
@@ -361,12 +369,15 @@ def _task_and_config(args, methods=(None,)):
 def cmd_run(args) -> int:
     from drakevs.runner import run
     task, (config,) = _task_and_config(args)
+    if args.meshcat and not (math.isfinite(args.rate) and args.rate >= 0):
+        raise BadInput(f"--rate must be a non-negative number of simulated seconds per second, got {args.rate}")
     with OutputPlan() as outputs:
         out = outputs.directory(args.out, "--out")
         html = outputs.file(args.html, "--html")
         if args.meshcat:
-            from drakevs.replay import serve_live
-            result, _ = serve_live(task, lambda: run(task, config))
+            from drakevs.live import run_live
+            result, _ = run_live(task, config, rate=args.rate or None, keep_open=args.keep_open,
+                                 out=lambda line: print(line, file=sys.stderr))
         else:
             result = run(task, config)
         if out:

@@ -69,6 +69,7 @@ def draw_scene(meshcat, task: Task, log=None) -> None:
     if log is not None:
         meshcat.SetLine(f"{SCENE}/camera_path", np.ascontiguousarray(log.p_WC.T), 3.0, _rgba("tab:blue"))
     on_robot = not np.allclose(task.X_RW, np.eye(4))
+    meshcat.SetProperty("/Axes", "visible", False)  # the world triad would sit on the object
     if not on_robot:
         meshcat.SetProperty("/Grid", "visible", False)  # the seed scene straddles z = 0: a grid would cut it
     _set_view(meshcat, task, everything, on_robot)
@@ -100,19 +101,19 @@ def view_pose(points: np.ndarray, direction=None, fill: float = 0.9):
     the one of a grid of azimuths and elevations whose view the points fill most (largest projected box)."""
     pts = np.asarray(points, dtype=float)
     if direction is not None:
-        return _fit_view(pts, np.asarray(direction, dtype=float), fill)[:2]
+        return fit_view(pts, np.asarray(direction, dtype=float), fill)[:2]
     best = None
     for elevation in np.deg2rad((20.0, 35.0, 50.0)):
         for azimuth in np.deg2rad(np.arange(0.0, 360.0, 15.0)):
             d = np.array([np.cos(elevation) * np.cos(azimuth), np.cos(elevation) * np.sin(azimuth),
                           np.sin(elevation)])
-            eye, target, area = _fit_view(pts, d, fill)
+            eye, target, area = fit_view(pts, d, fill)
             if best is None or area > best[2] * (1.0 + 1e-9):
                 best = (eye, target, area)
     return best[0], best[1]
 
 
-def _fit_view(pts: np.ndarray, direction: np.ndarray, fill: float):
+def fit_view(pts: np.ndarray, direction: np.ndarray, fill: float):
     """(eye, target, the fraction of the view the points' box fills from afar) for one view direction."""
     direction = direction / np.linalg.norm(direction)
     forward = -direction
@@ -310,27 +311,3 @@ def add_overlay(html: str, task: Task, result) -> str:
     if at < 0:
         raise ValueError("Meshcat's page has no </body>: cannot add the legend")
     return html[:at] + overlay + html[at:]
-
-
-def serve_live(task: Task, run_fn, wait: bool = True):
-    """Start Meshcat on localhost, draw the scene, run, then play the run there; serve until Ctrl-C.
-
-    run_fn() -> Result. Returns (result, meshcat).
-    """
-    import sys
-    import time
-
-    from pydrake.geometry import StartMeshcat
-    meshcat = StartMeshcat()
-    print(f"meshcat: open {meshcat.web_url()} to watch", file=sys.stderr)
-    draw_scene(meshcat, task)
-    result = run_fn()
-    record_replay(meshcat, task, result)
-    if wait:
-        print("meshcat: replaying the run; press Ctrl-C to stop serving", file=sys.stderr)
-        try:
-            while True:
-                time.sleep(1.0)
-        except KeyboardInterrupt:
-            pass
-    return result, meshcat

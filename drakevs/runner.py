@@ -148,8 +148,12 @@ def make_simulator(loop: ClosedLoop) -> Simulator:
     return simulator
 
 
-def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
-    """Build, simulate for config.duration and report. A run that fails mid-way returns its status."""
+def run(task: Task, config: RunConfig, keep_loop: bool = False, observer=None) -> Result:
+    """Build, simulate for config.duration and report. A run that fails mid-way returns its status.
+
+    observer (e.g. drakevs.live.LiveView): `observer.started(loop, context)` once the simulator is initialized,
+    `observer.step(context)` after each control period; a True from `step` ends the run there (its status is
+    then what the metrics say, with a message)."""
     wall0 = time.perf_counter()
     check_run(task, config)  # BadInput before any work
     if config.robot != "free":  # the scene scaled and placed in the arm's workspace
@@ -184,6 +188,8 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
     simulation0 = time.perf_counter()
     simulator.Initialize()
     status, message = None, ""
+    if observer is not None:
+        observer.started(loop, context)
     try:
         # One control period per AdvanceTo, checked at each instant t_k (after its publishes, before its updates,
         # as a monitor would be): a Simulator monitor would call Python at every integrator or plant step.
@@ -192,6 +198,9 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False) -> Result:
         while not stopped(context) and k < n_steps:
             k += 1
             simulator.AdvanceTo(k * period)
+            if observer is not None and observer.step(context):
+                message = f"stopped by the observer at t = {context.get_time():.2f} s"
+                break
     except RuntimeError as err:
         status, message = "error", str(err).splitlines()[0]
     simulation_wall = time.perf_counter() - simulation0

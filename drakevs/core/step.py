@@ -341,17 +341,31 @@ class ControlStep:
         self.q_limits = np.zeros((2, 0)) if joint_limits is None else np.array(joint_limits, dtype=float)
         self._no_q = np.zeros((self.batch, 0))
         self.size = RowLayout(self.n).size
+        # Scratch copies for a call with other gain or weight parameters (overwritten by every such call).
+        self._shared_tuned, self._task_tuned = self.shared.copy(), self.task.copy()
 
     def select(self, keep) -> None:
         """Keep only the tasks `keep` (a boolean mask or indices over the current B)."""
         self.task = self.task[keep]
         self._no_q = self._no_q[keep]
+        self._task_tuned = self.task.copy()
         self.batch = self.task.shape[0]
 
-    def weights_into(self, pixels, visibility, camera_position, joint_positions, out) -> None:
-        """The weights into out (B, 3N+8): row weights, then [λ1, λ2] (joint_positions None off a robot)."""
+    def weights_into(self, pixels, visibility, camera_position, joint_positions, out, *, sigma_d=None,
+                     sigma_r=None) -> None:
+        """The weights into out (B, 3N+8): row weights, then [λ1, λ2] (joint_positions None off a robot).
+        sigma_d (px) and sigma_r (m, times each task's scale) replace the step's `params` for this call."""
         q = self._no_q if joint_positions is None or self.q_limits.shape[1] == 0 else joint_positions
-        weights_batch(self.plan, self.shared, self.task, pixels, visibility, camera_position, q, self.q_limits, out)
+        shared, task = self.shared, self.task
+        if sigma_d is not None:
+            shared = self._shared_tuned
+            shared[:] = self.shared
+            shared[_INV_2SD2] = 1.0 / (2.0 * float(sigma_d) ** 2)
+        if sigma_r is not None:
+            task = self._task_tuned
+            task[:] = self.task
+            task[:, _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * self.task[:, _SCALE]) ** 2)
+        weights_batch(self.plan, shared, task, pixels, visibility, camera_position, q, self.q_limits, out)
 
     def weights(self, pixels, visibility, camera_position, joint_positions=None):
         """(w (B, 3N+6), lambdas (B, 2)); joint_positions (B, nq) only on a robot with joint_limits."""
@@ -359,9 +373,14 @@ class ControlStep:
         self.weights_into(pixels, visibility, camera_position, joint_positions, out)
         return out[:, :self.size], out[:, self.size:]
 
-    def law_into(self, features, depths, X_CdesC, w, out) -> None:
-        """The law into out (B, 8): V (6), ‖e‖, status."""
-        law_batch(self.plan, self.shared, self.task, features, depths, X_CdesC, w, self.work, out)
+    def law_into(self, features, depths, X_CdesC, w, out, *, gain=None) -> None:
+        """The law into out (B, 8): V (6), ‖e‖, status; `gain` (μ, 1/s) replaces the step's for this call."""
+        shared = self.shared
+        if gain is not None:
+            shared = self._shared_tuned
+            shared[:] = self.shared
+            shared[_GAIN] = float(gain)
+        law_batch(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out)
 
     def law(self, features, depths, X_CdesC, w):
         """(V (B, 6), error_norm (B,), status (B,)) from the measured features, depth estimates and pose."""

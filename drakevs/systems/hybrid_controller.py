@@ -2,9 +2,9 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import BasicVector, LeafSystem
 
-from drakevs.core.law import Method
+from drakevs.core.law import METHODS, Method
 from drakevs.core.step import ControlStep
 from drakevs.systems.ports import as_method, pose_value, to_matrix
 
@@ -41,6 +41,11 @@ class HybridController(LeafSystem):
         translation rows are t/s). reference_point: the point of 2.5d (0-based).
 
     The law is the compiled control step's (drakevs.core.step.ControlStep.law, B = 1).
+
+    Parameters (numeric, in the context; the next update reads them): `gain` (1: μ, 1/s, default the
+    constructor's) and `method` (1: an index into `method_names()`, 0 = the constructor's method; the other
+    methods of drakevs.core.law.METHODS follow). `set_gain`, `set_method` write them into a context: a live
+    view tunes a running loop so (the weight computer has the matching `method` parameter).
     """
 
     def __init__(self, method: Method | str, features_desired: np.ndarray, depths_desired: np.ndarray,
@@ -51,10 +56,16 @@ class HybridController(LeafSystem):
         xy_des = np.asarray(features_desired, dtype=float).reshape(1, -1, 2)
         n = xy_des.shape[1]
         self._out = np.zeros((1, 8))
-        # The law half of the compiled control step, B = 1 (the weights come in on row_weights).
-        self._step = ControlStep(method, xy_des, np.asarray(depths_desired, dtype=float).reshape(1, n),
-                                 gain=gain, interaction=interaction,
-                                 reference_point=reference_point, length_scale=length_scale)
+        # The law half of the compiled control step, B = 1 (the weights come in on row_weights): one step per
+        # method the `method` parameter can select, the constructor's first.
+        self._methods = (method,) + tuple(m for m in METHODS.values() if m.name != method.name)
+        Z_des = np.asarray(depths_desired, dtype=float).reshape(1, n)
+        self._steps = [ControlStep(m, xy_des, Z_des, gain=gain, interaction=interaction,
+                                   reference_point=reference_point, length_scale=length_scale)
+                       for m in self._methods]
+        self._default_gain = float(gain)
+        self._gain = self.DeclareNumericParameter(BasicVector([float(gain)]))
+        self._method = self.DeclareNumericParameter(BasicVector([0.0]))
         self._features = self.DeclareVectorInputPort("features", 2 * n)
         self._depths = self.DeclareVectorInputPort("depth_estimates", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
@@ -65,11 +76,31 @@ class HybridController(LeafSystem):
         self.DeclareStateOutputPort("error_norm", self._error)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
+    def method_names(self) -> list[str]:
+        """The methods the `method` parameter selects, by index."""
+        return [m.name for m in self._methods]
+
+    def set_method(self, context, name: str) -> None:
+        context.get_mutable_numeric_parameter(self._method).SetAtIndex(0, float(self.method_names().index(name)))
+
+    def method_name(self, context) -> str:
+        return self._methods[int(context.get_numeric_parameter(self._method).GetAtIndex(0))].name
+
+    def set_gain(self, context, gain: float) -> None:
+        if not (np.isfinite(gain) and gain > 0):
+            raise ValueError(f"gain must be a positive finite number, got {gain}")
+        context.get_mutable_numeric_parameter(self._gain).SetAtIndex(0, float(gain))
+
+    def gain(self, context) -> float:
+        return context.get_numeric_parameter(self._gain).GetAtIndex(0)
+
     def _update(self, context, discrete_state):
         out = self._out  # V, ‖e‖, status; copied into the state at once
-        self._step.law_into(self._features.Eval(context).reshape(1, -1, 2),
-                            self._depths.Eval(context).reshape(1, -1),
-                            to_matrix(self._X_CdesC.Eval(context))[None], self._weights.Eval(context).reshape(1, -1),
-                            out)
+        gain = context.get_numeric_parameter(self._gain).GetAtIndex(0)
+        step = self._steps[int(context.get_numeric_parameter(self._method).GetAtIndex(0))]
+        step.law_into(self._features.Eval(context).reshape(1, -1, 2),
+                      self._depths.Eval(context).reshape(1, -1),
+                      to_matrix(self._X_CdesC.Eval(context))[None], self._weights.Eval(context).reshape(1, -1),
+                      out, gain=None if gain == self._default_gain else gain)
         discrete_state.set_value(self._V, out[0, :6])
         discrete_state.set_value(self._error, out[0, 6:7])

@@ -2,13 +2,13 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem, ValueProducer
+from pydrake.systems.framework import BasicVector, LeafSystem, NumericParameterIndex, ValueProducer
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.features import RowLayout
-from drakevs.core.law import Method
+from drakevs.core.law import METHODS, Method
 from drakevs.core.step import ControlStep
 from drakevs.core.weights import WeightParams
 from drakevs.systems.ports import as_method, pose_value, to_matrix
@@ -45,6 +45,11 @@ class WeightComputer(LeafSystem):
       segment_start: the camera origin at the start, in the desired camera frame (3, m); the segment ends at the
         desired origin. A RigidTransform X_C*C (the start pose) is accepted too.
       joint_limits: (lower, upper) in rad adds the `joint_positions` input (robot runs).
+
+    Parameters (numeric, in the context): `sigmas` (2: σ_d in px and σ_r in m, times path_scale; default
+    params') and `method` (1: an index into `method_names()`, 0 = the constructor's method, as in
+    HybridController). `set_sigmas` and `set_method` write them into a context (a live view tunes a running
+    loop so).
     """
 
     def __init__(self, method: Method | str, n_points: int, intrinsics_estimate: Intrinsics, params: WeightParams,
@@ -56,14 +61,22 @@ class WeightComputer(LeafSystem):
             segment_start = segment_start.translation()
         n = n_points
         # The weights half of the compiled control step, B = 1 (the goal features are the law's business).
-        self._step = ControlStep(method, np.zeros((1, n, 2)), np.ones((1, n)), intrinsics=intrinsics_estimate,
-                                 params=params, reference_point=reference_point,
-                                 segment_start=np.asarray(segment_start, dtype=float)[None], length_scale=path_scale,
-                                 joint_limits=joint_limits)
+        # One step per method the `method` parameter can select, the constructor's first.
+        self._methods = (method,) + tuple(m for m in METHODS.values() if m.name != method.name)
+        self._steps = [ControlStep(m, np.zeros((1, n, 2)), np.ones((1, n)), intrinsics=intrinsics_estimate,
+                                   params=params, reference_point=reference_point,
+                                   segment_start=np.asarray(segment_start, dtype=float)[None],
+                                   length_scale=path_scale, joint_limits=joint_limits)
+                       for m in self._methods]
+        self._default_sigmas = (float(params.sigma_d), float(params.sigma_r))
+        self._sigmas = self.DeclareNumericParameter(BasicVector(list(self._default_sigmas)))
+        self._method = self.DeclareNumericParameter(BasicVector([0.0]))
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._visible = self.DeclareVectorInputPort("visible", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
-        prerequisites = {self._pixels.ticket(), self._visible.ticket(), self._X_CdesC.ticket()}
+        prerequisites = {self._pixels.ticket(), self._visible.ticket(), self._X_CdesC.ticket(),
+                         self.numeric_parameter_ticket(NumericParameterIndex(self._sigmas)),
+                         self.numeric_parameter_ticket(NumericParameterIndex(self._method))}
         self._q = None
         if joint_limits is not None:
             self._q = self.DeclareVectorInputPort("joint_positions", len(joint_limits[0]))
@@ -77,13 +90,34 @@ class WeightComputer(LeafSystem):
                                      {self._weights.ticket()})
         self.DeclareVectorOutputPort("lambdas", 2, self._calc_lambdas, {self._weights.ticket()})
 
+    def method_names(self) -> list[str]:
+        """The methods the `method` parameter selects, by index."""
+        return [m.name for m in self._methods]
+
+    def set_method(self, context, name: str) -> None:
+        context.get_mutable_numeric_parameter(self._method).SetAtIndex(0, float(self.method_names().index(name)))
+
+    def set_sigmas(self, context, sigma_d: float, sigma_r: float) -> None:
+        if not (np.isfinite(sigma_d) and sigma_d > 0 and np.isfinite(sigma_r) and sigma_r > 0):
+            raise ValueError(f"sigma_d and sigma_r must be positive finite numbers, got {sigma_d}, {sigma_r}")
+        context.get_mutable_numeric_parameter(self._sigmas).SetFromVector([float(sigma_d), float(sigma_r)])
+
+    def sigmas(self, context) -> tuple[float, float]:
+        """(σ_d px, σ_r m) in the context."""
+        v = context.get_numeric_parameter(self._sigmas).get_value()
+        return float(v[0]), float(v[1])
+
     def _calc_weights(self, context, value):
-        self._step.weights_into(
+        sigma_d, sigma_r = context.get_numeric_parameter(self._sigmas).get_value()
+        step = self._steps[int(context.get_numeric_parameter(self._method).GetAtIndex(0))]
+        step.weights_into(
             self._pixels.Eval(context).reshape(1, -1, 2),
             self._visible.Eval(context).reshape(1, -1),  # a fading point is still seen, at its weight
             to_matrix(self._X_CdesC.Eval(context))[None, :3, 3],
             None if self._q is None else self._q.Eval(context).reshape(1, -1),
-            value.get_mutable_value())
+            value.get_mutable_value(),
+            sigma_d=None if sigma_d == self._default_sigmas[0] else sigma_d,
+            sigma_r=None if sigma_r == self._default_sigmas[1] else sigma_r)
 
     def _calc_row_weights(self, context, output):
         output.SetFromVector(self._weights.Eval(context)[0, :self._size])
