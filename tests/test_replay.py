@@ -66,7 +66,7 @@ def test_replay_draws_the_iiwa_when_the_log_has_joint_positions(meshcat, short_r
     task, result = short_run
     n = result.log.n_steps
     q = Q_HOME + np.outer(np.linspace(0.0, 1.0, n), np.full(7, 0.1))
-    robot_result = replace(result, log=replace(result.log, joint_positions=q))
+    robot_result = replace(result, robot="iiwa", log=replace(result.log, joint_positions=q))
     meshcat.Delete()
     record_replay(meshcat, task, robot_result)
     assert meshcat.HasPath(ROBOT_PREFIX)
