@@ -224,7 +224,8 @@ def run_live(task, config, *, rate: float | None = 1.0, keep_open: bool = False,
 
     from drakevs.runner import run
     meshcat = meshcat or StartMeshcat()
-    out(f"meshcat: open {meshcat.web_url()} to watch the run (paced at {rate or 'full speed'}x real time)")
+    pace = f"at {rate:g}x real time" if rate else "as fast as it goes"
+    out(f"meshcat: open {meshcat.web_url()} to watch the run ({pace})")
     view = LiveView(meshcat, task, config, rate=rate)
     result = run(task, config, observer=view)
     if keep_open:
