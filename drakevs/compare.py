@@ -29,6 +29,7 @@ def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress
     from drakevs.outputs import check_output_directory
     from drakevs.runner import Result
     out_dir = check_output_directory(out_dir, "out_dir")  # before the runs, not after
+    finished = [(r, r.scene) for r in map(Result.read, run_dirs)]  # a damaged directory: BadInput before the runs
     results = []
     for k, config in enumerate(configs):
         result = run(task, config)
@@ -37,7 +38,7 @@ def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress
         if progress:
             print(f"[{k + 1}/{len(configs)}] {task.name} {config.method}: {result.status} "
                   f"({result.wall_time_s:.2f} s)", file=sys.stderr)
-    results += [(r, r.scene) for r in map(Result.read, run_dirs)]
+    results += finished
     out_dir.mkdir(parents=True, exist_ok=True)
     for label, (result, _) in zip(run_labels([r for r, _ in results]), results):
         result.write(out_dir / RUNS_DIR / label)

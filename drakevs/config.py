@@ -34,6 +34,8 @@ ESTIMATION_SCALE_RANGE = (1e-3, 1e3)  # depth_scale, focal_scale: beyond it the 
 MAX_PIXEL_OFFSET_PX = 1e6            # principal_offset_px, pixel_noise_px
 MAX_LATENCY_STEPS = 10**6
 MAX_SEED = 2**63 - 1
+MAX_HAND_EYE_M = 1e3      # faults.hand_eye translation: a mount error beyond a kilometre is a typo
+MAX_HAND_EYE_RAD = 1e4    # faults.hand_eye angles
 # WeightParams ranges: (low, high), low exclusive for sigmas. Outside them G(d; σ) under- or overflows.
 WEIGHT_RANGES = {"sigma_d": (1e-3, 1e6), "sigma_r": (1e-6, 1e6), "sigma_q": (1e-6, 1e3),
                  "margin_u": (0.0, 1e6), "margin_v": (0.0, 1e6), "rho": (0.0, 0.5), "kc_h_max": (1e-6, 1e9)}
@@ -146,7 +148,8 @@ class Faults:
         set_(self, "occlusions", tuple(occlusions))
         if not isinstance(self.hand_eye, (tuple, list)) or len(self.hand_eye) != 6:
             raise BadInput(f"faults.hand_eye must be 6 numbers (Tx, Ty, Tz, R, P, Y), got {shown(self.hand_eye)}")
-        set_(self, "hand_eye", tuple(check_real("faults.hand_eye", x) for x in self.hand_eye))
+        set_(self, "hand_eye", tuple(check_real(f"faults.hand_eye[{k}]", x, -bound, bound) for k, (x, bound) in
+                                     enumerate(zip(self.hand_eye, (MAX_HAND_EYE_M,) * 3 + (MAX_HAND_EYE_RAD,) * 3))))
         if self.nan_from_s is not None:
             set_(self, "nan_from_s", check_real("faults.nan_from_s", self.nan_from_s, 0.0))
         set_(self, "seed", check_integer("faults.seed", self.seed, 0, MAX_SEED))

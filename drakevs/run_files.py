@@ -21,7 +21,7 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics, in_image
 from drakevs.core.se3 import rotation_from_theta_u
-from drakevs.errors import BadInput
+from drakevs.errors import BadInput, one_line, shown_path
 
 SETUP_FILE = "setup.json"
 
@@ -119,12 +119,23 @@ def read_log_csv(path: Path, n_points: int):
 def read_result(run_dir: Path):
     """The Result of a run directory written by Result.write (log.csv, result.json, setup.json).
 
-    Its `scene` and `config` are the task (as run) and the RunConfig of setup.json."""
-    from drakevs.runner import Result
+    Its `scene` and `config` are the task (as run) and the RunConfig of setup.json. BadInput, naming the directory,
+    if a file is missing or damaged."""
     run_dir = Path(run_dir)
     for name in ("result.json", "log.csv", SETUP_FILE):
         if not (run_dir / name).is_file():
             raise BadInput(f"{run_dir} is not a run directory: no {name} (drakevs run --out writes one)")
+    try:
+        return _read_result(run_dir)
+    except BadInput as err:
+        raise BadInput(f"run directory {shown_path(run_dir)}: {err}") from None
+    except (ValueError, KeyError, TypeError, AttributeError, IndexError, OSError) as err:  # a damaged file
+        raise BadInput(f"run directory {shown_path(run_dir)} is damaged ({type(err).__name__}: "
+                       f"{one_line(str(err), 160)})") from None
+
+
+def _read_result(run_dir: Path):
+    from drakevs.runner import Result
     task, config = read_setup(run_dir)
     info = json.loads((run_dir / "result.json").read_text())
     log = read_log_csv(run_dir / "log.csv", task.n_points)

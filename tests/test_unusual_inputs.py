@@ -162,6 +162,8 @@ CASES += [
     ("nan-from-negative-cli", RUN + ["--nan-from", "-1"], {}, "nan_from_s"),
     _run_file("run: {faults: {occlusions: [[0, .inf, 1.0]]}}\n", "finite", "occlusion-inf"),
     _run_file("run: {faults: {hand_eye: [0, 0, 0]}}\n", "hand_eye", "hand-eye-short"),
+    ("hand-eye-translation-1e308", RUN + ["--hand-eye", "1e308,0,0,0,0,0"], {}, "faults.hand_eye[0]"),
+    ("hand-eye-rotation-1e308", RUN + ["--hand-eye", "0,0,0,0,1e308,0"], {}, "faults.hand_eye[4]"),
     _run_file("object_points: [[0, 0, 0], [1.0e+300, 0, 0], [0, 0.1, 0], [0.1, 0.1, 0]]\n", "points_O",
               "point-huge"),
     ("pose-row-huge", RUN + ["--task", TASK], {"task.yaml": "initial_camera: [0, -1.7, 1.0e+300, 0, 0, -1.57]\n"
@@ -258,3 +260,56 @@ def test_unusual_input_is_handled_cleanly(tmp_path, capsys, monkeypatch, name, a
     assert word.lower() in lines[0].lower(), lines[0]
     assert _tree(tmp_path) == before, "files left behind"
     assert not (tmp_path / "out").exists() or (tmp_path / "out" / "runs.csv").exists()
+
+
+# ---- 8. Finished runs read back (plot, compare with run directories): a damaged run directory is bad input.
+DAMAGES = [
+    ("result-json-not-json", "result.json", "{\n", "damaged"),
+    ("result-json-a-number", "result.json", "3\n", "damaged"),
+    ("log-csv-no-pixel-columns", "log.csv", "t,x\n1,2\n", "damaged"),
+    ("log-csv-text-cells", "log.csv", None, "damaged"),
+    ("setup-json-wrong-shape", "setup.json", '{"task": 3}', "damaged"),
+    ("setup-json-not-utf8", "setup.json", b"\xff\xfe", "damaged"),
+    ("setup-json-bad-task", "setup.json", None, "coincide"),
+    ("log-csv-missing", "log.csv", "", "no finished run"),
+]
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("finished") / "run"
+    assert main(["run", "--duration", "0.2", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.mark.parametrize("name,file,content,word", DAMAGES, ids=[d[0] for d in DAMAGES])
+@pytest.mark.parametrize("command", ["plot", "compare"])
+def test_a_damaged_run_directory_is_bad_input(tmp_path, capsys, finished_run, command, name, file, content, word):
+    import json
+    import shutil
+    run = tmp_path / "run"
+    shutil.copytree(finished_run, run)
+    path = run / file
+    if name == "log-csv-missing":
+        path.unlink()
+    elif name == "log-csv-text-cells":
+        path.write_text(path.read_text().replace("0.0", "zero", 1))
+    elif name == "setup-json-bad-task":
+        setup = json.loads(path.read_text())
+        setup["task"]["points_O"][1] = setup["task"]["points_O"][0]
+        path.write_text(json.dumps(setup))
+    elif isinstance(content, bytes):
+        path.write_bytes(content)
+    else:
+        path.write_text(content)
+    before = _tree(tmp_path)
+    argv = ["plot", str(run)] if command == "plot" else ["compare", "--methods", f"ibvs,{run}", "--duration", "0.1",
+                                                          "--out", str(tmp_path / "out")]
+    code = main(argv)
+    err = capsys.readouterr().err
+    if name == "log-csv-missing":  # not a run directory: not taken for one
+        word = "neither a method" if command == "compare" else "no finished run"
+    assert code == EXIT_BAD_INPUT, err[-1500:]
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in err and word in lines[0], err[-1500:]
+    assert _tree(tmp_path) == before
