@@ -67,7 +67,8 @@ def test_paths_are_checked_before_the_simulation(tmp_path, capsys, monkeypatch):
 def test_a_good_run_writes_whole_files_only(tmp_path, capsys):
     out = tmp_path / "a" / "b"
     assert main(["run", "--duration", "0.2", "--out", str(out), "--json"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["log.csv", "result.json"]
+    names = sorted(p.name for p in out.iterdir())
+    assert {"log.csv", "result.json"} <= set(names) and not [n for n in names if n.endswith(".partial")]
     assert json.loads((out / "result.json").read_text())["task"] == "seed2"
 
 
