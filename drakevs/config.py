@@ -23,6 +23,9 @@ ROBOTS = ("free", "iiwa", "ur5e")  # and any robot description / model file (dra
 ROBOT_FILE_ENDINGS = (".yaml", ".yml", ".urdf", ".sdf", "#robot")
 VISION_MODES = ("ideal", "rendered")
 POSE_MODES = ("ground-truth", "pnp")
+# Render engines of --vision rendered: auto = gl when an X display or Xvfb is at hand, else vtk
+# (drakevs.systems.rendering).
+RENDERERS = ("auto", "vtk", "gl")
 # The robot plant's time step (s) unless a run asks for another: the 1 ms discrete MultibodyPlant. 0 selects
 # the continuous plant (error-controlled RK3).
 DEFAULT_PLANT_TIME_STEP = 1e-3
@@ -167,6 +170,7 @@ class RunConfig:
     vision: str = "ideal"
     pose: str = "ground-truth"
     plant_time_step: float = DEFAULT_PLANT_TIME_STEP  # s, robot runs: 0 continuous, > 0 the discrete step
+    renderer: str = "auto"  # vision rendered: the render engine, one of RENDERERS
     weights: WeightParams = field(default_factory=WeightParams)
     estimation: Estimation = field(default_factory=Estimation)
     faults: Faults = field(default_factory=Faults)
@@ -183,6 +187,7 @@ class RunConfig:
         check_choice("interaction", self.interaction, INTERACTION_CHOICES)
         check_choice("vision", self.vision, VISION_MODES)
         check_choice("pose", self.pose, POSE_MODES)
+        check_choice("renderer", self.renderer, RENDERERS)
         set_(self, "gain", check_real("gain", self.gain, 0.0, low_open=True))
         set_(self, "period", check_real("period", self.period, MIN_PERIOD_S))
         set_(self, "duration", check_real("duration", self.duration, 0.0, low_open=True))

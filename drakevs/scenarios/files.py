@@ -92,6 +92,7 @@ class RunFile:
     vision: Optional[str] = None
     pose: Optional[str] = None
     plant_time_step: Optional[float] = None
+    renderer: Optional[str] = None
     weights: Optional[WeightsFile] = None
     estimation: Optional[EstimationFile] = None
     faults: Optional[FaultsFile] = None

@@ -1,8 +1,10 @@
-"""image_feature_extractor: a rendered colour image → the ports of the ideal feature_extractor (issue 5).
+"""image_feature_extractor: a rendered colour image → the ports of the ideal feature_extractor.
 
 Detection runs in a periodic *unrestricted* update at the control period: Drake handles unrestricted updates before
 the discrete ones at the same instant, so the controller's update at t_k sees the t_k image, and the image is
-rendered and searched once per period however many blocks read the outputs (they read the state).
+rendered and searched once per period however many blocks read the outputs (they read the state). Each marker is
+searched first around its blob in the previous image (drakevs.vision.markers.track_markers: the same centres as a
+whole-image search, which runs for any marker not found there).
 """
 from __future__ import annotations
 
@@ -15,7 +17,7 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from drakevs.config import Faults
 from drakevs.core.camera import Intrinsics, normalize
-from drakevs.vision.tracking import measure_image
+from drakevs.vision.tracking import measure_image_tracked
 
 
 class ImageFeatureExtractor(LeafSystem):
@@ -38,7 +40,8 @@ class ImageFeatureExtractor(LeafSystem):
     Outputs, as FeatureExtractor: `features` (2N, normalised with the controller's intrinsics), `depth_estimates`
     (N, depths × depth_scale), `pixels` (2N, measured; NaN where a marker was not found) and `visible` (N, in [0, 1]
     with the border fade; 0 where not found or occluded). Faults (noise, occlusion, NaN) are applied to the
-    detections with the fault injector's own model, at the step of the update.
+    detections with the fault injector's own model, at the step of the update. Discrete state: the measured pixels
+    and visibility, and each marker's blob box (the next image's search region).
     """
 
     def __init__(self, n_points: int, colors, intrinsics: Intrinsics, intrinsics_estimate: Intrinsics,
@@ -58,6 +61,7 @@ class ImageFeatureExtractor(LeafSystem):
         # Before the first update nothing has been seen.
         self._pixels = self.DeclareDiscreteState(np.full(2 * n, np.nan))
         self._visible = self.DeclareDiscreteState(np.zeros(n))
+        self._boxes = self.DeclareDiscreteState(np.full(4 * n, -1.0))
         self.DeclareVectorOutputPort("features", 2 * n, self._calc_features, {self.xd_ticket()})
         self.DeclareVectorOutputPort("depth_estimates", n, self._calc_depths, {self._depths.ticket()})
         self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self.xd_ticket()})
@@ -69,10 +73,12 @@ class ImageFeatureExtractor(LeafSystem):
     def _detect(self, context, state):
         t = context.get_time()
         step = math.floor(t / self._period + 1e-6)  # same step numbering as the fault injector's noise
-        pixels, visible = measure_image(self._image.Eval(context).data, self._colors, self._intrinsics, t, step,
-                                        self._faults)
+        previous = context.get_discrete_state(self._boxes).value().reshape(-1, 4).astype(np.int64)
+        pixels, visible, boxes = measure_image_tracked(self._image.Eval(context).data, self._colors,
+                                                       self._intrinsics, t, step, self._faults, previous)
         state.get_mutable_discrete_state(self._pixels).set_value(pixels.ravel())
         state.get_mutable_discrete_state(self._visible).set_value(visible)
+        state.get_mutable_discrete_state(self._boxes).set_value(boxes.ravel().astype(float))
         return EventStatus.Succeeded()
 
     def _calc_features(self, context, output):

@@ -1,4 +1,4 @@
-"""pose_estimator (PnP): the object pose from the measured pixels, in place of the ground-truth estimator (issue 5)."""
+"""pose_estimator (PnP): the object pose from the measured pixels, in place of the ground-truth estimator."""
 from __future__ import annotations
 
 import numpy as np
@@ -30,7 +30,9 @@ class PnpPoseEstimator(LeafSystem):
     `pose_fallbacks` (1: how many control steps so far had a failed estimate and reused the previous one).
     PnP uses the controller's intrinsics (a miscalibrated camera biases the pose, as on a real robot).
     Discrete state: the last estimate (the next guess; NaN before the first) and the fallback count, both
-    updated at the control period from the value the outputs show at that instant.
+    updated at the control period from the value the outputs show at that instant, and the pixels, visibility
+    and success of that estimate: until the measurement changes, the outputs show that same estimate (one PnP
+    solve a period, not a second one seeded with its own result).
     """
 
     def __init__(self, n_points: int, points_O: np.ndarray, intrinsics_estimate: Intrinsics, X_CdesO: np.ndarray,
@@ -44,10 +46,13 @@ class PnpPoseEstimator(LeafSystem):
         self._visible = self.DeclareVectorInputPort("visible", n)
         self._guess = self.DeclareDiscreteState(np.full(16, np.nan))
         self._fallbacks = self.DeclareDiscreteState(1)
+        # The measurement the guess was estimated from (NaN: none yet) and whether that estimate succeeded.
+        self._solved = self.DeclareDiscreteState(np.full(3 * n + 1, np.nan))
         # One PnP per input change, shared by every output and the update.
         self._estimate = self.DeclareCacheEntry(
             "estimate", ValueProducer(allocate=AbstractValue.Make((np.eye(4), True)).Clone, calc=self._calc_estimate),
-            {self._pixels.ticket(), self._visible.ticket(), self.discrete_state_ticket(self._guess)})
+            {self._pixels.ticket(), self._visible.ticket(), self.discrete_state_ticket(self._guess),
+             self.discrete_state_ticket(self._solved)})
         prerequisites = {self._estimate.ticket()}
         self.DeclareAbstractOutputPort("X_CO", pose_value, self._calc_X_CO, prerequisites)
         self.DeclareAbstractOutputPort("X_CdesC", pose_value, self._calc_X_CdesC, prerequisites)
@@ -57,12 +62,19 @@ class PnpPoseEstimator(LeafSystem):
 
     def _calc_estimate(self, context, value):
         guess = context.get_discrete_state(self._guess).value().reshape(4, 4)
-        value.set_value(track_pose(self._pixels.Eval(context), self._visible.Eval(context), self._points_O,
-                                   self._K, guess))
+        pixels, visible = self._pixels.Eval(context), self._visible.Eval(context)
+        solved = context.get_discrete_state(self._solved).value()
+        n2 = pixels.size
+        if np.array_equal(solved[:n2], pixels, equal_nan=True) and np.array_equal(solved[n2:-1], visible):
+            value.set_value((guess.copy(), bool(solved[-1])))  # the guess is this measurement's estimate
+            return
+        value.set_value(track_pose(pixels, visible, self._points_O, self._K, guess))
 
     def _update(self, context, discrete_state):
         X, ok = self._estimate.Eval(context)
         discrete_state.set_value(self._guess, X.ravel())
+        discrete_state.set_value(self._solved, np.concatenate(
+            [self._pixels.Eval(context), self._visible.Eval(context), [1.0 if ok else 0.0]]))
         count = context.get_discrete_state(self._fallbacks).value()[0]
         discrete_state.set_value(self._fallbacks, [count + (0.0 if ok else 1.0)])
 

@@ -34,13 +34,16 @@ def intrinsics_tuple(intrinsics: Intrinsics) -> tuple:
     return (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, intrinsics.width, intrinsics.height)
 
 
-def render_view(task, X_WC: np.ndarray):
+def render_view(task, X_WC: np.ndarray, renderer: str = "vtk"):
     """(pixels (N, 2), found (N,)) detected in the rendered image of the task's object seen from X_WC (scene frame).
 
-    A standalone diagram (SceneGraph, marker object, free camera); cached per task geometry and pose.
+    A standalone diagram (SceneGraph, marker object, free camera) on the render engine `renderer` ('vtk', 'gl',
+    'auto'); cached per engine, task geometry and pose.
     """
+    from drakevs.systems.rendering import resolve_renderer
+    renderer = resolve_renderer(renderer)
     key = (np.asarray(task.X_WO).tobytes(), np.asarray(task.points_O).tobytes(), np.asarray(X_WC).tobytes(),
-           intrinsics_tuple(task.intrinsics))
+           intrinsics_tuple(task.intrinsics), renderer)
     if key not in _RENDERED_VIEWS:
         from pydrake.geometry import SceneGraph
         from pydrake.math import RigidTransform
@@ -57,7 +60,7 @@ def render_view(task, X_WC: np.ndarray):
                           radius=marker_radius(task))
         pose = builder.AddSystem(ConstantValueSource(AbstractValue.Make(RigidTransform(np.asarray(X_WC)))))
         color, sensor = add_rendered_camera(builder, scene_graph, intrinsics_tuple(task.intrinsics),
-                                            pose.get_output_port(0))
+                                            pose.get_output_port(0), renderer=renderer)
         diagram = builder.Build()
         context = diagram.CreateDefaultContext()
         image = color.Eval(sensor.GetMyContextFromRoot(context)).data
@@ -78,7 +81,7 @@ class DesiredView:
 def desired_view(task, config) -> DesiredView:
     """The desired pixels (rendered + detected, or analytic) and depths/X_C*O (PnP, or the truth) for a run."""
     if config.vision == "rendered":
-        pixels, found = render_view(task, task.X_WC_desired)
+        pixels, found = render_view(task, task.X_WC_desired, config.renderer)
         if not np.all(found):
             missing = ", ".join(str(i + 1) for i in np.flatnonzero(~found))
             raise BadInput(f"rendered desired view of {task.name}: marker(s) {missing} not detected")
@@ -115,14 +118,14 @@ def add_rendered_vision(builder, task, config, X_WC_port=None, station=None):
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         add_marker_object(scene_graph, scene_graph.RegisterSource("marker_object"), task.X_WO, task.points_O,
                           radius=marker_radius(task))
-        color, _ = add_rendered_camera(builder, scene_graph, intrinsics, X_WC_port)
+        color, _ = add_rendered_camera(builder, scene_graph, intrinsics, X_WC_port, renderer=config.renderer)
     else:
         scene_graph = station.scene_graph
         add_marker_object(scene_graph, scene_graph.RegisterSource("marker_object"), task.X_RW @ task.X_WO,
                           task.points_O, radius=marker_radius(task))
         frame = station.camera_frame
         color, _ = add_plant_camera(builder, scene_graph, station.plant, frame.body(),
-                                    frame.GetFixedPoseInBodyFrame(), intrinsics)
+                                    frame.GetFixedPoseInBodyFrame(), intrinsics, renderer=config.renderer)
     extractor = builder.AddNamedSystem("feature_extractor", ImageFeatureExtractor(
         task.n_points, default_colors(task.n_points), task.intrinsics, estimated_intrinsics(task, config),
         config.period, config.estimation.depth_scale, config.faults))

@@ -1,5 +1,10 @@
 """Drake building blocks that render the seed object: coloured marker spheres seen by an RgbdSensor.
 
+Two render engines (``drakevs.config.RENDERERS``): ``"vtk"`` (RenderEngineVtk, headless through EGL) and
+``"gl"`` (RenderEngineGl: ~12x less CPU a 640x480 frame, measured, but it needs an X display;
+``ensure_x_display`` starts a private Xvfb when there is none). ``"auto"`` picks gl when a display or Xvfb is at
+hand, else vtk.
+
 Camera frame C (Drake's RgbdSensor convention and SPEC.md §1): z along the optical axis, x right, y down.
 Drake puts pixel centres at u = fx·X/Z + center_x − 0.5, so CameraInfo gets cx + 0.5, cy + 0.5: the
 rendered image then follows u = fx·X/Z + cx with pixel (0, 0) centred at u = 0, as detect_markers assumes.
@@ -7,7 +12,11 @@ rendered image then follows u = fx·X/Z + cx with pixel (0, 0) centred at u = 0,
 
 from __future__ import annotations
 
+import atexit
 import functools
+import os
+import shutil
+import subprocess
 
 import numpy as np
 from pydrake.common import MemoryFile
@@ -24,10 +33,12 @@ from pydrake.geometry import (
     IllustrationProperties,
     InMemoryMesh,
     LightParameter,
+    MakeRenderEngineGl,
     MakeRenderEngineVtk,
     Mesh,
     PerceptionProperties,
     RenderCameraCore,
+    RenderEngineGlParams,
     RenderEngineVtkParams,
     RenderLabel,
     Rgba,
@@ -37,7 +48,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
-from drakevs.vision.markers import MarkerColor, default_colors
+from drakevs.config import RENDERERS
+from drakevs.vision.markers import DRAKE_BACKGROUND_RGB, MarkerColor, default_colors
 
 DEFAULT_RENDERER = "renderer"
 DEFAULT_MARKER_RADIUS = 0.018  # m: ~11 px at 1.7 m, so P3 and P5 (28 px apart in seed 1's goal view) do not touch
@@ -56,7 +68,19 @@ def as_rigid_transform(X) -> RigidTransform:
     return RigidTransform(X)
 
 
-def render_engine_params(light_intensity: float = 2.0) -> RenderEngineVtkParams:
+# The point light's intensity per engine, for the same marker shading: VTK's lit core saturates at 2 with a thin
+# dark rim; RenderEngineGl at 1 (seed views: centroid rms 0.058 px, jitter 0.001-0.002 px between poses 0.1 mm
+# apart, against 0.048 px and 0.017 px for VTK at 2; GL at 2 gave 0.091 px and 0.006 px).
+LIGHT_INTENSITY = {"vtk": 2.0, "gl": 1.0}
+_BACKGROUND = Rgba(*(c / 255.0 for c in DRAKE_BACKGROUND_RGB), 1.0)
+
+
+def _camera_light(intensity: float) -> LightParameter:
+    return LightParameter(type="point", frame="camera", position=[0.0, 0.0, 0.0], intensity=float(intensity),
+                          attenuation_values=[1.0, 0.0, 0.0])
+
+
+def render_engine_params(light_intensity: float = LIGHT_INTENSITY["vtk"]) -> RenderEngineVtkParams:
     """VTK parameters for flat, saturated marker colours.
 
     One point light at the camera centre: its direction to a surface point is the viewing ray, so the
@@ -66,20 +90,82 @@ def render_engine_params(light_intensity: float = 2.0) -> RenderEngineVtkParams:
     at 255; zero channels stay zero, so hue and saturation are unchanged) and leaves only a thin,
     symmetric dark rim.
     """
-    light = LightParameter(
-        type="point",
-        frame="camera",
-        position=[0.0, 0.0, 0.0],
-        intensity=float(light_intensity),
-        attenuation_values=[1.0, 0.0, 0.0],
-    )
-    return RenderEngineVtkParams(lights=[light])
+    return RenderEngineVtkParams(lights=[_camera_light(light_intensity)])
 
 
-def ensure_renderer(scene_graph, name: str = DEFAULT_RENDERER, params: RenderEngineVtkParams | None = None):
-    """Add a RenderEngineVtk called `name` unless SceneGraph already has one; returns the name."""
+_XVFB: list = []  # the private X server of this process, if one was started
+
+
+def x_display_available() -> bool:
+    """Whether RenderEngineGl can get an X display here: DISPLAY is set, or Xvfb is installed."""
+    return bool(os.environ.get("DISPLAY")) or shutil.which("Xvfb") is not None
+
+
+def ensure_x_display() -> str:
+    """The X display RenderEngineGl will use: $DISPLAY, or a private Xvfb started once (stopped at exit).
+
+    The Xvfb's display number is chosen by Xvfb (-displayfd) and exported as DISPLAY, so processes started
+    from this one (sweep workers) share it. RuntimeError if there is no display and no Xvfb.
+    """
+    if os.environ.get("DISPLAY"):
+        return os.environ["DISPLAY"]
+    xvfb = shutil.which("Xvfb")
+    if xvfb is None:
+        raise RuntimeError("the gl renderer needs an X display: DISPLAY is not set and Xvfb is not installed "
+                           "(apt-get install xvfb), or use the vtk renderer")
+    read_end, write_end = os.pipe()
+    proc = subprocess.Popen([xvfb, "-displayfd", str(write_end), "-screen", "0", "64x64x24", "-nolisten", "tcp"],
+                            pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    os.close(write_end)
+    with os.fdopen(read_end) as pipe:
+        number = pipe.readline().strip()
+    if not number:
+        proc.kill()
+        raise RuntimeError("Xvfb did not start (no display number on -displayfd)")
+    _XVFB.append(proc)
+    atexit.register(_stop_xvfb, proc)
+    os.environ["DISPLAY"] = f":{number}"
+    return os.environ["DISPLAY"]
+
+
+def _stop_xvfb(proc) -> None:
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+
+
+def resolve_renderer(renderer: str) -> str:
+    """'vtk' or 'gl' for a RunConfig.renderer value ('auto': gl when an X display or Xvfb is at hand)."""
+    if renderer not in RENDERERS:
+        raise ValueError(f"unknown renderer {renderer!r}; expected one of {', '.join(RENDERERS)}")
+    if renderer == "auto":
+        return "gl" if x_display_available() else "vtk"
+    return renderer
+
+
+def make_render_engine(renderer: str = "vtk"):
+    """A RenderEngineVtk ('vtk') or RenderEngineGl ('gl', starting Xvfb if needed) lit by a point light at the camera."""
+    renderer = resolve_renderer(renderer)
+    if renderer == "gl":
+        ensure_x_display()
+        return MakeRenderEngineGl(RenderEngineGlParams(lights=[_camera_light(LIGHT_INTENSITY["gl"])],
+                                                       default_clear_color=_BACKGROUND))
+    return MakeRenderEngineVtk(render_engine_params())
+
+
+def ensure_renderer(scene_graph, name: str = DEFAULT_RENDERER, params: RenderEngineVtkParams | None = None,
+                    renderer: str = "vtk"):
+    """Add a render engine called `name` unless SceneGraph already has one; returns the name.
+
+    `params` (VTK parameters) wins over `renderer` ('vtk', 'gl' or 'auto', see make_render_engine).
+    """
     if not scene_graph.HasRenderer(name):
-        scene_graph.AddRenderer(name, MakeRenderEngineVtk(params if params is not None else render_engine_params()))
+        engine = MakeRenderEngineVtk(params) if params is not None else make_render_engine(renderer)
+        scene_graph.AddRenderer(name, engine)
     return name
 
 
@@ -243,17 +329,19 @@ def add_rendered_camera(
     near: float = DEFAULT_NEAR,
     far: float = DEFAULT_FAR,
     name: str = "camera",
+    renderer: str = "vtk",
 ):
     """A free-flying rendered camera whose pose comes from an upstream port.
 
     X_WC_output_port: an output port of a system already in `builder` producing an AbstractValue
     RigidTransform, the camera pose in world (camera frame: z optical axis, x right, y down).
-    Adds (if missing) the RenderEngineVtk `renderer_name`, a SceneGraph source and frame for the camera,
-    a CameraPoseToGeometry writing that frame's pose, and an RgbdSensor on the frame.
-    Returns (color_port, sensor): color_port is the sensor's `color_image` output (ImageRgba8U,
-    height x width x 4; `.data[..., :3]` is RGB). Rendering happens when that port is evaluated (~18 ms).
+    Adds (if missing) the render engine `renderer_name` (`renderer`: 'vtk', 'gl' or 'auto'), a SceneGraph
+    source and frame for the camera, a CameraPoseToGeometry writing that frame's pose, and an RgbdSensor on
+    the frame. Returns (color_port, sensor): color_port is the sensor's `color_image` output (ImageRgba8U,
+    height x width x 4; `.data[..., :3]` is RGB). Rendering happens when that port is evaluated, colour only
+    (the sensor's depth and label images are rendered only if someone evaluates their ports).
     """
-    ensure_renderer(scene_graph, renderer_name, engine_params)
+    ensure_renderer(scene_graph, renderer_name, engine_params, renderer)
     source_id = scene_graph.RegisterSource(f"{name}_pose_source")
     frame_id = scene_graph.RegisterFrame(source_id, GeometryFrame(f"{name}_frame"))
     pose_sys = builder.AddSystem(CameraPoseToGeometry(source_id, frame_id))
@@ -277,6 +365,7 @@ def add_plant_camera(
     near: float = DEFAULT_NEAR,
     far: float = DEFAULT_FAR,
     name: str = "camera",
+    renderer: str = "vtk",
 ):
     """A rendered camera rigidly attached to a MultibodyPlant body (e.g. the iiwa's last link).
 
@@ -285,7 +374,7 @@ def add_plant_camera(
     Returns (color_port, sensor) as add_rendered_camera. Note the robot's own visual geometry also has the
     perception role and is rendered: keep it out of the view (or near-clip it) with X_BC / `near`.
     """
-    ensure_renderer(scene_graph, renderer_name, engine_params)
+    ensure_renderer(scene_graph, renderer_name, engine_params, renderer)
     frame_id = plant.GetBodyFrameIdOrThrow(body.index())
     sensor = _add_sensor(builder, scene_graph, frame_id, X_BC, intrinsics, renderer_name, near, far, name)
     return sensor.color_image_output_port(), sensor

@@ -83,6 +83,37 @@ def detect_markers(
     (outline pixels not on the border and not within `contact_radius` px of another saturated blob).
     If that free outline is too short (less than half a circle), the marker is reported not found.
     """
+    pixels, found, _ = track_markers(rgb_image, colors, None, hue_tolerance=hue_tolerance,
+                                     min_saturation=min_saturation, min_value=min_value, min_area=min_area,
+                                     fit_partial=fit_partial, contact_radius=contact_radius,
+                                     background_rgb=background_rgb)
+    return pixels, found
+
+
+def track_markers(
+    rgb_image,
+    colors,
+    previous_boxes=None,
+    *,
+    margin: int = 8,
+    hue_tolerance: float = 10.0,
+    min_saturation: int = 120,
+    min_value: int = 40,
+    min_area: int = 6,
+    fit_partial: bool = True,
+    contact_radius: int = 3,
+    background_rgb=DRAKE_BACKGROUND_RGB,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`detect_markers`, searching first around where each marker was: (pixels (N, 2), found (N,), boxes (N, 4)).
+
+    previous_boxes: (N, 4) int [x0, y0, x1, y1] (inclusive pixel bounds) of each marker's blob in the previous
+    image, a row of -1 where it was not found (None: no previous image). A marker with a previous box is
+    measured in that box grown by `margin` px (its motion between two images) plus the measurement's own
+    window; the result is kept only if the blob found there stays that window inside the region (or meets the
+    image border), so it is the blob and the centre the whole-image search gives. Otherwise, and for every
+    marker without a box, the whole-image search runs (a coarse pass on every second pixel, then the same
+    measurement). Returns the blobs' boxes for the next image (-1 where not found).
+    """
     img = np.asarray(rgb_image)
     if img.ndim != 3 or img.shape[2] not in (3, 4) or img.dtype != np.uint8:
         raise ValueError(f"expected an (H, W, 3|4) uint8 RGB image, got {img.dtype} {img.shape}")
@@ -90,9 +121,40 @@ def detect_markers(
     n = len(colors)
     pixels = np.full((n, 2), np.nan)
     found = np.zeros(n, dtype=bool)
+    boxes = np.full((n, 4), -1, dtype=np.int64)
     hues = [int(round(float(c.hue))) for c in colors]
     sat_lo = (0, int(min_saturation), int(min_value))
     sat_hi = (180, 255, 255)
+    pad = 4 + contact_radius + 2  # coarse sampling slack + the partial-fit window
+    keep = contact_radius + 2  # the partial fit looks this far around a blob: a region must hold it
+    options = (sat_lo, sat_hi, hue_tolerance, min_area, fit_partial, contact_radius, background_rgb)
+
+    def measure(i, ox, oy, ex, ey, check):
+        m = _measure_marker(img, i, hues[i], colors[i], ox, oy, ex, ey, width, height, options)
+        if m is None:
+            return False
+        centre, (bx0, by0, bx1, by1) = m
+        if check and ((ox > 0 and bx0 - ox < keep) or (oy > 0 and by0 - oy < keep)
+                      or (ex < width and ex - 1 - bx1 < keep) or (ey < height and ey - 1 - by1 < keep)):
+            return False  # the blob may continue outside the region: search the whole image
+        pixels[i] = centre
+        found[i] = True
+        boxes[i] = (bx0, by0, bx1, by1)
+        return True
+
+    todo = []
+    for i in range(n):
+        box = None if previous_boxes is None else np.asarray(previous_boxes[i])
+        if box is None or box[0] < 0:
+            todo.append(i)
+            continue
+        grow = margin + pad
+        ox, oy = max(int(box[0]) - grow, 0), max(int(box[1]) - grow, 0)
+        ex, ey = min(int(box[2]) + grow + 1, width), min(int(box[3]) + grow + 1, height)
+        if ox >= ex or oy >= ey or not measure(i, ox, oy, ex, ey, check=True):
+            todo.append(i)
+    if not todo:
+        return pixels, found, boxes
     # Coarse pass on every second pixel (a quarter of the HSV work): where is each colour? The exact pass
     # then runs in small crops only. Blobs under ~4 px area can fall between the samples (below min_area anyway).
     small = cv2.resize(img, (width // 2, height // 2), interpolation=cv2.INTER_NEAREST)  # even pixels, fast
@@ -101,50 +163,58 @@ def detect_markers(
     coarse = cv2.cvtColor(small, cv2.COLOR_RGB2HSV)
     nz = cv2.findNonZero(cv2.inRange(coarse, sat_lo, sat_hi))
     if nz is None:
-        return pixels, found
+        return pixels, found, boxes
     cpts = nz.reshape(-1, 2)
     chue = coarse[cpts[:, 1], cpts[:, 0], 0].astype(np.int16)
-    pad = 4 + contact_radius + 2  # coarse sampling slack + the partial-fit window
-    for i, hue_i in enumerate(hues):
-        cp = cpts[_hue_distance(chue, hue_i) <= hue_tolerance]
+    for i in todo:
+        cp = cpts[_hue_distance(chue, hues[i]) <= hue_tolerance]
         if len(cp) == 0:
             continue
         (cx0, cy0), (cx1, cy1) = cp.min(axis=0), cp.max(axis=0)
         ox, oy = max(2 * int(cx0) - pad, 0), max(2 * int(cy0) - pad, 0)
         ex, ey = min(2 * int(cx1) + pad + 1, width), min(2 * int(cy1) + pad + 1, height)
-        crop_hsv = cv2.cvtColor(np.ascontiguousarray(img[oy:ey, ox:ex, :3]), cv2.COLOR_RGB2HSV)
-        sat = cv2.inRange(crop_hsv, sat_lo, sat_hi)
-        nzc = cv2.findNonZero(sat)
-        if nzc is None:
-            continue
-        pts = nzc.reshape(-1, 2)
-        p = pts[_hue_distance(crop_hsv[pts[:, 1], pts[:, 0], 0].astype(np.int16), hue_i) <= hue_tolerance]
-        if len(p) < min_area:
-            continue
-        x0, y0 = p.min(axis=0)
-        x1, y1 = p.max(axis=0)
-        sub = np.zeros((y1 - y0 + 1, x1 - x0 + 1), np.uint8)
-        sub[p[:, 1] - y0, p[:, 0] - x0] = 1
-        count, labels, stats, centroids = cv2.connectedComponentsWithStats(sub, connectivity=8)
-        if count < 2:
-            continue
-        k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        if stats[k, cv2.CC_STAT_AREA] < min_area:
-            continue
-        centre = (centroids[k, 0] + x0, centroids[k, 1] + y0)
-        coverage = None
-        if background_rgb is not None:
-            centre, coverage = _soft_centroid(img[oy:ey, ox:ex, :3], labels == k, int(x0), int(y0),
-                                              background_rgb, colors[i])
-        if fit_partial:
-            borders = (ox == 0, oy == 0, ex == width, ey == height)
-            blob = (labels == k).astype(np.uint8)
-            centre = _partial_blob_centre(blob, int(x0), int(y0), sat, borders, contact_radius, centre, coverage)
-            if centre is None:
-                continue
-        pixels[i] = (centre[0] + ox, centre[1] + oy)
-        found[i] = True
-    return pixels, found
+        measure(i, ox, oy, ex, ey, check=False)
+    return pixels, found, boxes
+
+
+def _measure_marker(img, i, hue_i, color, ox, oy, ex, ey, width, height, options):
+    """The centre (u, v) and blob box (x0, y0, x1, y1, image pixels) of colour `hue_i` in img[oy:ey, ox:ex]; None if
+    no blob of at least min_area is there (or a cut blob's free outline is too short)."""
+    sat_lo, sat_hi, hue_tolerance, min_area, fit_partial, contact_radius, background_rgb = options
+    crop_hsv = cv2.cvtColor(np.ascontiguousarray(img[oy:ey, ox:ex, :3]), cv2.COLOR_RGB2HSV)
+    sat = cv2.inRange(crop_hsv, sat_lo, sat_hi)
+    nzc = cv2.findNonZero(sat)
+    if nzc is None:
+        return None
+    pts = nzc.reshape(-1, 2)
+    p = pts[_hue_distance(crop_hsv[pts[:, 1], pts[:, 0], 0].astype(np.int16), hue_i) <= hue_tolerance]
+    if len(p) < min_area:
+        return None
+    x0, y0 = p.min(axis=0)
+    x1, y1 = p.max(axis=0)
+    sub = np.zeros((y1 - y0 + 1, x1 - x0 + 1), np.uint8)
+    sub[p[:, 1] - y0, p[:, 0] - x0] = 1
+    count, labels, stats, centroids = cv2.connectedComponentsWithStats(sub, connectivity=8)
+    if count < 2:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[k, cv2.CC_STAT_AREA] < min_area:
+        return None
+    centre = (centroids[k, 0] + x0, centroids[k, 1] + y0)
+    coverage = None
+    if background_rgb is not None:
+        centre, coverage = _soft_centroid(img[oy:ey, ox:ex, :3], labels == k, int(x0), int(y0),
+                                          background_rgb, color)
+    if fit_partial:
+        borders = (ox == 0, oy == 0, ex == width, ey == height)
+        blob = (labels == k).astype(np.uint8)
+        centre = _partial_blob_centre(blob, int(x0), int(y0), sat, borders, contact_radius, centre, coverage)
+        if centre is None:
+            return None
+    bx, by, bw, bh = (int(stats[k, c]) for c in (cv2.CC_STAT_LEFT, cv2.CC_STAT_TOP, cv2.CC_STAT_WIDTH,
+                                                  cv2.CC_STAT_HEIGHT))
+    box = (ox + int(x0) + bx, oy + int(y0) + by, ox + int(x0) + bx + bw - 1, oy + int(y0) + by + bh - 1)
+    return (centre[0] + ox, centre[1] + oy), box
 
 
 def _soft_centroid(crop_rgb, blob, x0, y0, background_rgb, color):
@@ -162,9 +232,11 @@ def _soft_centroid(crop_rgb, blob, x0, y0, background_rgb, color):
     col = 255.0 * np.asarray(color.rgb, dtype=float)
     brightness = np.clip((rgb @ col) / (col @ col), 0.0, 1.0)
     weight = brightness ** 4 * blob
-    ys, xs = np.mgrid[y0:y0 + h, x0:x0 + w]
-    total = weight.sum()
-    return (float((weight * xs).sum() / total), float((weight * ys).sum() / total)), (blob.astype(float), x0, y0)
+    columns, rows = weight.sum(axis=0), weight.sum(axis=1)
+    total = columns.sum()
+    u = float(columns @ np.arange(x0, x0 + w, dtype=float) / total)
+    v = float(rows @ np.arange(y0, y0 + h, dtype=float) / total)
+    return (u, v), (blob.astype(float), x0, y0)
 
 
 def _border_cut_centre(coverage, across_rows: bool):

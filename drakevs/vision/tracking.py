@@ -1,4 +1,4 @@
-"""The maths behind the rendered vision chain (issue 5): image -> measured pixels, pixels -> tracked object pose.
+"""The maths behind the rendered vision chain: image -> measured pixels, pixels -> tracked object pose.
 
 Pure functions, so the LeafSystems that call them hold no logic of their own and stay deterministic.
 """
@@ -9,7 +9,7 @@ import numpy as np
 from drakevs.core.camera import Intrinsics
 from drakevs.core.faults import measured_view
 from drakevs.core.se3 import inverse, transform_points
-from drakevs.vision.markers import detect_markers
+from drakevs.vision.markers import track_markers
 from drakevs.vision.pnp import estimate_pose
 
 
@@ -20,11 +20,19 @@ def measure_image(rgb_image, colors, intrinsics: Intrinsics, t: float, step: int
     occlusion, border fade, NaN corruption). A marker not found has a NaN pixel and visibility 0, never a stale value.
     `intrinsics` are the true ones (only the image size matters: the border fade).
     """
-    pixels, found = detect_markers(rgb_image, colors)
+    pixels, visible, _ = measure_image_tracked(rgb_image, colors, intrinsics, t, step, faults)
+    return pixels, visible
+
+
+def measure_image_tracked(rgb_image, colors, intrinsics: Intrinsics, t: float, step: int, faults=None,
+                          previous_boxes=None):
+    """`measure_image`, searching each marker first around its blob in the previous image (`previous_boxes`,
+    drakevs.vision.markers.track_markers: the same measurement): (pixels, visibility, the blobs' boxes)."""
+    pixels, found, boxes = track_markers(rgb_image, colors, previous_boxes)
     if faults is None:
-        return measured_view(pixels, found.astype(float), intrinsics, t, step, 0, 0.0)
+        return measured_view(pixels, found.astype(float), intrinsics, t, step, 0, 0.0) + (boxes,)
     return measured_view(pixels, found.astype(float), intrinsics, t, step, faults.seed, faults.pixel_noise_px,
-                         faults.occlusions, faults.nan_from_s)
+                         faults.occlusions, faults.nan_from_s) + (boxes,)
 
 
 def track_pose(pixels, visibility, points_O, K, X_CO_previous):
