@@ -34,7 +34,7 @@ def intrinsics_tuple(intrinsics: Intrinsics) -> tuple:
     return (intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, intrinsics.width, intrinsics.height)
 
 
-def render_view(task, X_WC: np.ndarray, renderer: str = "vtk"):
+def render_view(task, X_WC: np.ndarray, renderer: str = "auto"):
     """(pixels (N, 2), found (N,)) detected in the rendered image of the task's object seen from X_WC (scene frame).
 
     A standalone diagram (SceneGraph, marker object, free camera) on the render engine `renderer` ('vtk', 'gl',

@@ -2,8 +2,10 @@
 
 Two render engines (``drakevs.config.RENDERERS``): ``"vtk"`` (RenderEngineVtk, headless through EGL) and
 ``"gl"`` (RenderEngineGl: ~12x less CPU a 640x480 frame, measured, but it needs an X display;
-``ensure_x_display`` starts a private Xvfb when there is none). ``"auto"`` picks gl when a display or Xvfb is at
-hand, else vtk.
+``ensure_x_display`` starts a private Xvfb when there is none). ``"auto"`` (every default here) picks the engine
+this process already renders with, else gl when a display or Xvfb is at hand, else vtk. One process renders with
+one engine: RenderEngineGl's GLX context fails (X error, the process exits) once a RenderEngineVtk has rendered,
+so asking for the other engine later raises a RuntimeError instead.
 
 Camera frame C (Drake's RgbdSensor convention and SPEC.md §1): z along the optical axis, x right, y down.
 Drake puts pixel centres at u = fx·X/Z + center_x − 0.5, so CameraInfo gets cx + 0.5, cy + 0.5: the
@@ -12,7 +14,6 @@ rendered image then follows u = fx·X/Z + cx with pixel (0, 0) centred at u = 0,
 
 from __future__ import annotations
 
-import atexit
 import functools
 import os
 import shutil
@@ -105,7 +106,9 @@ def ensure_x_display() -> str:
     """The X display RenderEngineGl will use: $DISPLAY, or a private Xvfb started once (stopped at exit).
 
     The Xvfb's display number is chosen by Xvfb (-displayfd) and exported as DISPLAY, so processes started
-    from this one (sweep workers) share it. RuntimeError if there is no display and no Xvfb.
+    from this one (sweep workers) share it. The server ends when this process does (the kernel signals it:
+    stopping it from an atexit hook would pull the display from under Drake's GL context, still open then).
+    RuntimeError if there is no display and no Xvfb.
     """
     if os.environ.get("DISPLAY"):
         return os.environ["DISPLAY"]
@@ -116,7 +119,7 @@ def ensure_x_display() -> str:
     read_end, write_end = os.pipe()
     proc = subprocess.Popen([xvfb, "-displayfd", str(write_end), "-screen", "0", "64x64x24", "-nolisten", "tcp"],
                             pass_fds=(write_end,), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_end_with_parent)
     os.close(write_end)
     with os.fdopen(read_end) as pipe:
         number = pipe.readline().strip()
@@ -124,32 +127,45 @@ def ensure_x_display() -> str:
         proc.kill()
         raise RuntimeError("Xvfb did not start (no display number on -displayfd)")
     _XVFB.append(proc)
-    atexit.register(_stop_xvfb, proc)
     os.environ["DISPLAY"] = f":{number}"
     return os.environ["DISPLAY"]
 
 
-def _stop_xvfb(proc) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+def _end_with_parent() -> None:
+    """In the Xvfb child before exec: SIGTERM when the parent process ends (Linux prctl PR_SET_PDEATHSIG)."""
+    import ctypes
+    import signal
+    ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)
+
+
+_ENGINE_IN_USE: list = []  # the engine kind this process has made, if any
 
 
 def resolve_renderer(renderer: str) -> str:
-    """'vtk' or 'gl' for a RunConfig.renderer value ('auto': gl when an X display or Xvfb is at hand)."""
+    """'vtk' or 'gl' for a RunConfig.renderer value ('auto': the engine this process already uses, else gl when
+    an X display or Xvfb is at hand, else vtk)."""
     if renderer not in RENDERERS:
         raise ValueError(f"unknown renderer {renderer!r}; expected one of {', '.join(RENDERERS)}")
     if renderer == "auto":
+        if _ENGINE_IN_USE:
+            return _ENGINE_IN_USE[0]
         return "gl" if x_display_available() else "vtk"
     return renderer
 
 
-def make_render_engine(renderer: str = "vtk"):
-    """A RenderEngineVtk ('vtk') or RenderEngineGl ('gl', starting Xvfb if needed) lit by a point light at the camera."""
+def _claim(renderer: str) -> None:
+    if _ENGINE_IN_USE and _ENGINE_IN_USE[0] != renderer:
+        raise RuntimeError(f"this process already renders with the {_ENGINE_IN_USE[0]} engine; RenderEngineVtk and "
+                           f"RenderEngineGl cannot both be used in one process (asked for {renderer})")
+    if not _ENGINE_IN_USE:
+        _ENGINE_IN_USE.append(renderer)
+
+
+def make_render_engine(renderer: str = "auto"):
+    """A RenderEngineVtk ('vtk') or RenderEngineGl ('gl', starting Xvfb if needed) lit by a point light at the
+    camera ('auto': see resolve_renderer)."""
     renderer = resolve_renderer(renderer)
+    _claim(renderer)
     if renderer == "gl":
         ensure_x_display()
         return MakeRenderEngineGl(RenderEngineGlParams(lights=[_camera_light(LIGHT_INTENSITY["gl"])],
@@ -158,13 +174,18 @@ def make_render_engine(renderer: str = "vtk"):
 
 
 def ensure_renderer(scene_graph, name: str = DEFAULT_RENDERER, params: RenderEngineVtkParams | None = None,
-                    renderer: str = "vtk"):
+                    renderer: str = "auto"):
     """Add a render engine called `name` unless SceneGraph already has one; returns the name.
 
-    `params` (VTK parameters) wins over `renderer` ('vtk', 'gl' or 'auto', see make_render_engine).
+    `params` (VTK parameters: a RenderEngineVtk) wins over `renderer` ('vtk', 'gl' or 'auto', see
+    make_render_engine).
     """
     if not scene_graph.HasRenderer(name):
-        engine = MakeRenderEngineVtk(params) if params is not None else make_render_engine(renderer)
+        if params is not None:
+            _claim("vtk")
+            engine = MakeRenderEngineVtk(params)
+        else:
+            engine = make_render_engine(renderer)
         scene_graph.AddRenderer(name, engine)
     return name
 
@@ -329,7 +350,7 @@ def add_rendered_camera(
     near: float = DEFAULT_NEAR,
     far: float = DEFAULT_FAR,
     name: str = "camera",
-    renderer: str = "vtk",
+    renderer: str = "auto",
 ):
     """A free-flying rendered camera whose pose comes from an upstream port.
 
@@ -365,7 +386,7 @@ def add_plant_camera(
     near: float = DEFAULT_NEAR,
     far: float = DEFAULT_FAR,
     name: str = "camera",
-    renderer: str = "vtk",
+    renderer: str = "auto",
 ):
     """A rendered camera rigidly attached to a MultibodyPlant body (e.g. the iiwa's last link).
 
