@@ -19,7 +19,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from drakevs.config import POSE_MODES, ROBOTS, VISION_MODES, RunConfig
+from drakevs.config import DEFAULT_PLANT_TIME_STEP, POSE_MODES, RENDERERS, ROBOTS, VISION_MODES, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.errors import BadInput, one_line, shown, shown_path
@@ -132,7 +132,7 @@ def _methods_or_runs(text: str) -> list[str]:
 RUN_OPTION_FIELDS = {
     "method": "method", "robot": "robot", "gain": "gain", "duration": "duration", "period": "period",
     "interaction": "interaction", "reference_point": "reference_point", "max_control_steps": "max_control_steps",
-    "vision": "vision", "pose": "pose",
+    "vision": "vision", "pose": "pose", "renderer": "renderer", "plant_time_step": "plant_time_step",
     "depth_scale": "estimation.depth_scale", "focal_scale": "estimation.focal_scale",
     "principal_offset": "estimation.principal_offset_px",
     "pixel_noise": "faults.pixel_noise_px", "latency": "faults.latency_steps", "occlude": "faults.occlusions",
@@ -161,6 +161,15 @@ def add_vision_options(p) -> None:
     p.add_argument("--vision", metavar="MODE", help=f"features from {' or '.join(VISION_MODES)} vision "
                    "(default ideal: the analytic projection)")
     p.add_argument("--pose", metavar="MODE", help=f"pose estimate: {' or '.join(POSE_MODES)} (default ground-truth)")
+    p.add_argument("--renderer", metavar="ENGINE",
+                   help=f"render engine of rendered vision: {', '.join(RENDERERS)} (default auto: gl when an X "
+                   "display or Xvfb is at hand, else vtk)")
+
+
+def add_robot_plant_option(p) -> None:
+    p.add_argument("--plant-time-step", type=float, metavar="S",
+                   help=f"the robot plant's time step in s: 0 continuous, else at most period/2 "
+                   f"(default {DEFAULT_PLANT_TIME_STEP:g})")
 
 
 def add_law_options(p) -> None:
@@ -200,6 +209,7 @@ def add_fault_options(p) -> None:
 def add_run_options(p) -> None:
     """Every option of a run beyond task, method and robot: vision, law, estimation errors, faults."""
     add_vision_options(p)
+    add_robot_plant_option(p)
     add_law_options(p)
     add_estimation_options(p)
     add_fault_options(p)

@@ -26,6 +26,13 @@ POSE_MODES = ("ground-truth", "pnp")
 # Render engines of --vision rendered: auto = gl when an X display or Xvfb is at hand, else vtk
 # (drakevs.systems.rendering).
 RENDERERS = ("auto", "vtk", "gl")
+
+
+def x_display_available() -> bool:
+    """Whether the gl renderer can get an X display here: DISPLAY is set, or Xvfb is installed (started on demand)."""
+    import os
+    import shutil
+    return bool(os.environ.get("DISPLAY")) or shutil.which("Xvfb") is not None
 # The robot plant's time step (s) unless a run asks for another: the 1 ms discrete MultibodyPlant. 0 selects
 # the continuous plant (error-controlled RK3).
 DEFAULT_PLANT_TIME_STEP = 1e-3
@@ -188,6 +195,9 @@ class RunConfig:
         check_choice("vision", self.vision, VISION_MODES)
         check_choice("pose", self.pose, POSE_MODES)
         check_choice("renderer", self.renderer, RENDERERS)
+        if self.vision == "rendered" and self.renderer == "gl" and not x_display_available():
+            raise BadInput("renderer gl needs an X display: DISPLAY is not set and Xvfb is not installed "
+                           "(apt-get install xvfb); use renderer vtk")
         set_(self, "gain", check_real("gain", self.gain, 0.0, low_open=True))
         set_(self, "period", check_real("period", self.period, MIN_PERIOD_S))
         set_(self, "duration", check_real("duration", self.duration, 0.0, low_open=True))

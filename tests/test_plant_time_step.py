@@ -36,3 +36,20 @@ def test_the_loop_builds_the_plant_the_config_asks_for(step):
                              tracking_log_period=None)
     assert loop.station.plant.time_step() == step
     assert loop.station.joint_reference.time_step == step
+
+
+@pytest.mark.parametrize("args, word", [(["--plant-time-step", "-0.001"], "plant_time_step"),
+                                        (["--plant-time-step", "0.05"], "plant_time_step"),
+                                        (["--renderer", "povray"], "renderer")])
+def test_cli_refuses_a_bad_plant_step_or_renderer_in_one_line(capsys, args, word):
+    from drakevs.cli import main
+    assert main(["run", "--robot", "iiwa", "--task", "seed1", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and word in err[0]
+
+
+def test_cli_option_reaches_the_config():
+    from drakevs.cli import build_parser, config_from_args
+    args = build_parser().parse_args(["run", "--robot", "iiwa", "--plant-time-step", "0.002", "--renderer", "vtk"])
+    config = config_from_args(args)
+    assert (config.plant_time_step, config.renderer) == (0.002, "vtk")

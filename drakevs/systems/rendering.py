@@ -49,7 +49,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
-from drakevs.config import RENDERERS
+from drakevs.config import RENDERERS, x_display_available
 from drakevs.vision.markers import DRAKE_BACKGROUND_RGB, MarkerColor, default_colors
 
 DEFAULT_RENDERER = "renderer"
@@ -95,11 +95,6 @@ def render_engine_params(light_intensity: float = LIGHT_INTENSITY["vtk"]) -> Ren
 
 
 _XVFB: list = []  # the private X server of this process, if one was started
-
-
-def x_display_available() -> bool:
-    """Whether RenderEngineGl can get an X display here: DISPLAY is set, or Xvfb is installed."""
-    return bool(os.environ.get("DISPLAY")) or shutil.which("Xvfb") is not None
 
 
 def ensure_x_display() -> str:
