@@ -5,6 +5,9 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 apt_packages=()
 command -v dot >/dev/null 2>&1 || apt_packages+=(graphviz)
+# Xvfb: the virtual display of the gl render engine (RenderEngineGl, ~5x less CPU a rendered control period
+# than RenderEngineVtk); without it, rendered vision falls back to vtk.
+command -v Xvfb >/dev/null 2>&1 || apt_packages+=(xvfb)
 if [[ "${1:-}" == "--with-browser" ]] && ! command -v chromium >/dev/null 2>&1; then apt_packages+=(chromium); fi
 if (( ${#apt_packages[@]} )); then
   echo "installing Debian packages: ${apt_packages[*]}" >&2

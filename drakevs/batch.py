@@ -163,7 +163,8 @@ class _BatchLoop:
         xy = normalize(measured, self.intrinsics_estimate)
         Z_hat = cfg.estimation.depth_scale * Z
         X_CdesC = self.X_CdesW @ self.X
-        w, lambdas = self.step.weights(measured, visibility, np.ascontiguousarray(X_CdesC[:, :3, 3]))
+        w, lambdas = self.step.weights(measured, visibility, np.ascontiguousarray(X_CdesC[:, :3, 3]),
+                                       self._joint_positions())
         V, error_norm, _ = self.step.law(xy, Z_hat, X_CdesC, w)
         return dict(pixels=pixels, Z_hat=Z_hat, visible=visibility > 0.0, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
                     lambdas=lambdas, error_norm=error_norm)
@@ -241,7 +242,7 @@ class _BatchLoop:
                     message[i] = f"non-finite twist at t = {(k + 1) * h:.2f} s"
                 self._compact(finite)
                 V_applied = V_applied[finite]
-            self.X = self.X @ exp_twist(V_applied, h)
+            self._advance(V_applied, h)
 
         wall = time.perf_counter() - wall0
         results = []
@@ -255,15 +256,26 @@ class _BatchLoop:
             else:
                 log = None
                 metrics = self._metrics(acc, i, steps[i], final_errors)
-            st = status[i] or ("converged" if metrics["converged"] else "timeout")
+            st = status[i] or ("converged" if metrics["converged"] else self._unconverged_status(metrics))
             sim_time = min(steps[i] * h, cfg.duration)  # where the diagram's clock stops (see above)
-            results.append(Result(task=task.name, method=cfg.method, robot="free", status=st, metrics=metrics,
+            results.append(Result(task=task.name, method=cfg.method, robot=cfg.robot, status=st, metrics=metrics,
                                   wall_time_s=wall / B, sim_time_s=float(sim_time), scale=task.scale,
                                   message=message[i], log=log))
-            if cfg.method == "hybrid-ibvs":
+            if cfg.method == "hybrid-ibvs" and cfg.robot == "free":
                 results[-1].notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 "
                                          "(pure IBVS)")
         return results
+
+    # Hooks of a robot's batch loop (drakevs.robots.iiwa.batch): the camera moves by the twist; no joints.
+    def _advance(self, V_applied: np.ndarray, h: float) -> None:
+        """The working rows' camera poses one period on: X_{k+1} = X_k · exp(h V_k)."""
+        self.X = self.X @ exp_twist(V_applied, h)
+
+    def _joint_positions(self):
+        return None
+
+    def _unconverged_status(self, metrics: dict) -> str:
+        return "timeout"
 
     def _compact(self, keep: np.ndarray) -> None:
         for name in ("X", "points_W", "X_WCdes", "X_CdesW", "segment_start", "scale", "xy_des", "Z_des", "ids"):

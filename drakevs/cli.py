@@ -301,7 +301,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="address of a running Dask distributed scheduler (tcp://host:port)")
     g.add_argument("--engine", default="diagram", metavar="ENGINE",
-                   help="diagram (the Drake simulation, default) or batch (vectorised, free camera only)")
+                   help="diagram (the Drake simulation, default) or batch (vectorised: free camera, or the "
+                   "kinematic iiwa; ideal vision and ground-truth poses)")
     g.add_argument("--quiet", action="store_true", help="no progress lines")
     _add_common(p)
 

@@ -13,7 +13,8 @@ Arguments (the `drakevs sweep` CLI maps onto them one to one):
   scheduler  address of a running Dask distributed scheduler ('tcp://host:8786'), or a distributed.Client:
              the runs go to that cluster instead of local processes. Results do not depend on the executor.
   engine     'diagram' (drakevs.runner.run, the Drake diagram, any robot) or 'batch' (drakevs.batch, the
-             vectorised free-camera evaluator: the same trajectories, for 10^4-task sweeps; chunks of
+             vectorised free-camera evaluator, or on the iiwa drakevs.arm_batch's kinematic arm: the same
+             trajectories, for 10^4-task sweeps; chunks of
              `batch_chunk` tasks per work unit; the two stability metrics are left empty there).
   config     base RunConfig (method and robot are set per run); default RunConfig().
 
@@ -61,7 +62,10 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
         raise BadInput(f"unknown engine {shown(engine)}; expected one of {', '.join(ENGINES)}")
     base = (config or RunConfig()).replace(robot=robot)
     if engine == "batch":
-        from drakevs.batch import check_batch_config
+        if base.robot == "iiwa":
+            from drakevs.arm_batch import check_arm_batch_config as check_batch_config
+        else:
+            from drakevs.batch import check_batch_config
         check_batch_config(base)
     if workers < 1:
         raise BadInput(f"workers must be at least 1, got {workers}")
@@ -102,7 +106,10 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
 def run_unit(tasks, config: RunConfig, engine: str) -> list[dict]:
     """Run one work unit in whatever process it lands in; failures become `error` rows, never exceptions."""
     if engine == "batch":
-        from drakevs.batch import evaluate_batch
+        if config.robot == "iiwa":
+            from drakevs.arm_batch import evaluate_arm_batch as evaluate_batch
+        else:
+            from drakevs.batch import evaluate_batch
         try:
             return [result_row(r, engine) for r in evaluate_batch(list(tasks), config, stability=False)]
         except Exception as err:  # a broken chunk must not stop the sweep

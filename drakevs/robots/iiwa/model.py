@@ -97,6 +97,16 @@ class ArmModel:
         plant.Finalize()
         return plant
 
+    def chain(self):
+        """The camera's kinematic chain as data (drakevs.core.kinematics.SerialChain), read off the shared plant:
+        each revolute joint's axis and the fixed transforms between the joints, the base and the camera frame
+        (welded links folded in). Cached per arm."""
+        key = (self.name, str(self.model_file))
+        chain = _CHAINS.get(key)
+        if chain is None:
+            chain = _CHAINS[key] = _serial_chain(self.shared_plant(), self.camera_frame)
+        return chain
+
     def shared_plant(self) -> MultibodyPlant:
         """One robot-only continuous plant per arm and process, for kinematics, IK and inverse dynamics.
 
@@ -112,6 +122,41 @@ class ArmModel:
 
 
 _SHARED_PLANTS: dict = {}
+_CHAINS: dict = {}
+
+
+def _serial_chain(plant: MultibodyPlant, camera_frame_name: str):
+    """Walk from the camera frame's body to the world: revolute joints (in q order) and the transforms between."""
+    from drakevs.core.kinematics import SerialChain
+
+    frame = plant.GetFrameByName(camera_frame_name)
+    body = frame.body()
+    tail = frame.GetFixedPoseInBodyFrame().GetAsMatrix4()  # from the current body to the camera frame
+    joints, links = [], []
+    world = plant.world_body().index()
+    while body.index() != world:
+        joint = next(plant.get_joint(j) for j in plant.GetJointIndices() if plant.get_joint(j).child_body().index()
+                     == body.index())
+        X_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame().GetAsMatrix4()
+        X_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().GetAsMatrix4()
+        to_child = np.linalg.inv(X_CM) @ tail  # from the joint's moving frame M to the chain's end
+        if joint.num_positions() == 0:  # welded: fold it in
+            tail = X_PF @ to_child
+        elif joint.type_name() == "revolute":
+            joints.append(joint)
+            links.append(to_child)
+            tail = X_PF
+        else:
+            raise ValueError(f"joint {joint.name()}: only revolute and welded joints form a serial chain")
+        body = joint.parent_body()
+    links.append(tail)
+    joints.reverse()
+    links.reverse()
+    order = [joint.position_start() for joint in joints]
+    if order != list(range(plant.num_positions())):
+        raise ValueError("the chain's joints must be the plant's positions, in order")
+    axes = np.array([joint.revolute_axis() for joint in joints], dtype=float)
+    return SerialChain(np.ascontiguousarray(np.array(links, dtype=float)), np.ascontiguousarray(axes))
 
 IIWA14 = ArmModel(
     name="iiwa",
