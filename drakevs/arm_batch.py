@@ -76,6 +76,14 @@ def evaluate_arm_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = F
     trace_of: dict = {}
     groups: dict[tuple, list[int]] = {}
     for i, task in enumerate(placed):
+        try:
+            initial_joints(task)
+        except ValueError as err:  # a start or goal the arm cannot reach: this task's error, as a diagram run's
+            results[i] = Result(task=task.name, method=config.method, robot=config.robot, status="error",
+                                metrics={}, wall_time_s=0.0, sim_time_s=0.0, scale=task.scale,
+                                message=f"{type(err).__name__}: {str(err).splitlines()[0]}")
+            trace_of[i] = None
+            continue
         groups.setdefault((task.n_points, task.intrinsics), []).append(i)
     for indices in groups.values():
         seeds = None if noise_seeds is None else np.asarray(noise_seeds)[indices]
