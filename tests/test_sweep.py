@@ -116,4 +116,8 @@ def test_unknown_methods_and_engines_are_refused(tmp_path):
     with pytest.raises(ValueError, match="unknown engine"):
         run_sweep("seed1", "ibvs", out_dir=tmp_path, progress=False, engine="gpu")
     with pytest.raises(ValueError, match="free camera"):
-        run_sweep("seed1", "ibvs", robot="iiwa", out_dir=tmp_path, progress=False, engine="batch")
+        run_sweep("seed1", "ibvs", out_dir=tmp_path, progress=False, engine="batch",
+                  config=RunConfig(vision="rendered"))
+    with pytest.raises(ValueError, match="ideal vision"):  # the iiwa batch engine: ideal vision too
+        run_sweep("seed1", "ibvs", robot="iiwa", out_dir=tmp_path, progress=False, engine="batch",
+                  config=RunConfig(vision="rendered"))
