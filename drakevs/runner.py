@@ -172,10 +172,17 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False, observer=None) -
     V_context = _port_context(loop, V_port, context)
     visible_context = _port_context(loop, visible_port, context)
 
+    X_WC_port = loop.diagram.GetOutputPort("X_WC")
+
     def stopped(root_context) -> bool:
         """The check at a control instant: records why the run stops, if it does (scalar maths: every step)."""
         if not all(map(math.isfinite, V_port.Eval(V_context).tolist())):
             stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
+            return True
+        X_WC = X_WC_port.Eval(root_context)
+        X_WC = X_WC.GetAsMatrix4() if hasattr(X_WC, "GetAsMatrix4") else np.asarray(X_WC)
+        if not np.all(np.isfinite(X_WC)):  # a pose that over- or underflowed: the twist alone misses it
+            stop.update(status="diverged", message=f"non-finite camera pose at t = {root_context.get_time():.2f} s")
             return True
         visible = [v > 0.0 for v in visible_port.Eval(visible_context).tolist()]  # fading: still seen
         seen = sum(visible)
