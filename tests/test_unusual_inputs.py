@@ -207,7 +207,7 @@ CASES += [
     ("sweep-scheduler-unreachable", SWEEP + ["seed1", "--scheduler", "tcp://127.0.0.1:9"], {}, "scheduler"),
     ("sweep-scheduler-garbage", SWEEP + ["seed1", "--scheduler", "not an address"], {}, "scheduler"),
     ("sweep-engine-unknown", SWEEP + ["seed1", "--engine", "warp"], {}, "engine"),
-    ("sweep-batch-on-iiwa", SWEEP + ["seed1", "--engine", "batch", "--robot", "iiwa"], {}, "batch"),
+    ("sweep-batch-rendered", SWEEP + ["seed1", "--engine", "batch", "--vision", "rendered"], {}, "batch"),
     ("sweep-other-runs-csv", SWEEP + ["seed1"], {"out/runs.csv": "a,b\n1,2\n"}, "runs.csv"),
     ("report-unknown-method", ["report", "--method", "magic", "--out", OUT], {}, "magic"),
     ("report-bad-task", ["report", "--task", "seed9", "--out", OUT], {}, "seed9"),
