@@ -45,6 +45,8 @@ def check_batch_config(config: RunConfig) -> None:
         raise BadInput("the batch engine runs the free camera with ideal vision and ground-truth poses only; "
                          f"got robot={config.robot!r}, vision={config.vision!r}, pose={config.pose!r} "
                          "(use the diagram engine)")
+    if config.depth_model == "pnp":
+        raise BadInput("the batch engine has no PnP depth estimate (estimation.depth: pnp); use the diagram engine")
 
 
 def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False, stability: bool = True,
@@ -125,6 +127,8 @@ class _BatchLoop:
         # loop.desired_features of ideal vision for the whole batch: the desired view through the estimated model.
         self.pixels_des, depths_des = project(points_in_camera(X_WCdes, self.points_W), self.intrinsics)
         self.xy_des = normalize(self.pixels_des, self.intrinsics_estimate)
+        if config.depth_model == "fixed":
+            depths_des = np.full_like(depths_des, est.fixed_depth_m)
         self.Z_des = est.depth_scale * depths_des
         self.p0 = self.X[:, :3, 3].copy()
         self.z0 = self.X[:, :3, 2].copy()
@@ -161,7 +165,9 @@ class _BatchLoop:
         """Everything the diagram computes at one control instant, for the working rows: the compiled step."""
         cfg = self.config
         xy = normalize(measured, self.intrinsics_estimate)
-        Z_hat = cfg.estimation.depth_scale * Z
+        # Depth estimates (config.depth_model): the true ones, or the goal's (desired Z*, or fixed) as the diagram's
+        # constant depth source gives them; every one times depth_scale, as self.Z_des.
+        Z_hat = cfg.estimation.depth_scale * Z if cfg.depth_model == "true" else self.Z_des
         X_CdesC = self.X_CdesW @ self.X
         w, lambdas = self.step.weights(measured, visibility, np.ascontiguousarray(X_CdesC[:, :3, 3]),
                                        self._joint_positions())

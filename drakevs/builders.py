@@ -8,7 +8,10 @@ whatever loggers and visualisers it likes. `drakevs.loop.build_closed_loop` is o
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from pydrake.systems.framework import InputPort, OutputPort
 
@@ -74,6 +77,8 @@ def desired_features(task, config: RunConfig):
         pixels, depths = task.view(task.X_WC_desired)
     intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
                                                       config.estimation.principal_offset_px)
+    if config.depth_model == "fixed":  # the controller believes every depth is this, at the goal too
+        depths = np.full(task.n_points, config.estimation.fixed_depth_m)
     return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
 
 
@@ -153,6 +158,28 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         systems=systems)
 
 
+def _depth_source(builder, task, config: RunConfig, extractor, pose_depths):
+    """The port the extractor reads its depths from, by config.depth_model (the extractor applies depth_scale):
+    the pose source's (true or PnP), a constant (desired Z* or fixed), or a PnP estimate beside a true pose."""
+    model = config.depth_model
+    if model == "true" or (model == "pnp" and config.pose == "pnp"):
+        return pose_depths
+    if model == "pnp":
+        from drakevs.systems.pnp_pose_estimator import PnpPoseEstimator
+        from drakevs.systems.rendered_vision import desired_view, estimated_intrinsics
+        pnp = builder.AddNamedSystem("depth_estimator", PnpPoseEstimator(
+            task.n_points, task.points_O, estimated_intrinsics(task, config), desired_view(task, config).X_CdesO,
+            config.period))
+        builder.Connect(extractor.GetOutputPort("pixels"), pnp.GetInputPort("pixels"))
+        builder.Connect(extractor.GetOutputPort("visible"), pnp.GetInputPort("visible"))
+        return pnp.GetOutputPort("depths")
+    from pydrake.systems.primitives import ConstantVectorSource
+    _, Z_goal = desired_features(task, config.replace(estimation=dataclasses.replace(config.estimation,
+                                                                                      depth_scale=1.0)))
+    return builder.AddNamedSystem("depth_model", ConstantVectorSource(np.asarray(Z_goal, dtype=float))
+                                  ).get_output_port()
+
+
 def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
     """Feature extractor (ideal: camera model → fault injector; rendered: the RgbdSensor image) and pose estimator
     (ground truth: the camera model's true X_CO; or PnP on the measured pixels), wired to each other.
@@ -184,6 +211,7 @@ def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
         builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
         builder.Connect(camera.GetOutputPort("X_CO"), estimator.GetInputPort("X_CO_true"))
         depths = camera.GetOutputPort("depths")
+    depths = _depth_source(builder, task, config, extractor, depths)
     builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
     builder.Connect(depths, extractor.GetInputPort("depths"))
     return extractor, estimator

@@ -19,7 +19,8 @@ import sys
 import traceback
 from pathlib import Path
 
-from drakevs.config import DEFAULT_PLANT_TIME_STEP, POSE_MODES, RENDERERS, ROBOTS, VISION_MODES, RunConfig
+from drakevs.config import DEFAULT_PLANT_TIME_STEP, DEPTH_MODELS, POSE_MODES, RENDERERS, ROBOTS, VISION_MODES, \
+    RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.errors import BadInput, one_line, shown, shown_path
@@ -134,7 +135,8 @@ RUN_OPTION_FIELDS = {
     "interaction": "interaction", "reference_point": "reference_point", "max_control_steps": "max_control_steps",
     "vision": "vision", "pose": "pose", "renderer": "renderer", "plant_time_step": "plant_time_step",
     "depth_scale": "estimation.depth_scale", "focal_scale": "estimation.focal_scale",
-    "principal_offset": "estimation.principal_offset_px",
+    "principal_offset": "estimation.principal_offset_px", "depth": "estimation.depth",
+    "fixed_depth": "estimation.fixed_depth_m",
     "pixel_noise": "faults.pixel_noise_px", "latency": "faults.latency_steps", "occlude": "faults.occlusions",
     "hand_eye": "faults.hand_eye", "nan_from": "faults.nan_from_s", "seed": "faults.seed",
 }
@@ -192,6 +194,11 @@ def add_estimation_options(p) -> None:
                    help="the controller's focal lengths = true x F (default 1)")
     g.add_argument("--principal-offset", type=_float_pair, metavar="DU,DV",
                    help="the controller's principal point error in px (default 0,0)")
+    g.add_argument("--depth", metavar="MODEL", help=f"depth estimates: {', '.join(DEPTH_MODELS)} (default: the "
+                   "pose source's, true or pnp; desired = each point's Z*, the classic constant-depth IBVS; "
+                   "docs/stability.md)")
+    g.add_argument("--fixed-depth", type=float, metavar="M", help="with --depth fixed: the one depth (m) "
+                   "the controller assumes for every point")
 
 
 def add_fault_options(p) -> None:
@@ -273,6 +280,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_run_options(p)
     p.add_argument("--out", type=_path, required=True, metavar="DIR",
                    help="write report.md, report.html, stability.json and the run's log into DIR")
+    g = p.add_argument_group("stability map (docs/stability.md)")
+    g.add_argument("--map", nargs=2, metavar=("PARAM1", "PARAM2"),
+                   help="instead of one run, a grid over two error parameters (depth_scale, focal_scale, "
+                        "hand_eye_angle, latency_steps, pixel_noise_px, gain): writes map.csv, map.png, map.md")
+    g.add_argument("--grid1", metavar="V,V,...", help="values of PARAM1 (default: its built-in grid)")
+    g.add_argument("--grid2", metavar="V,V,...", help="values of PARAM2 (default: its built-in grid)")
+    g.add_argument("--engine", default="diagram", choices=("diagram", "batch"),
+                   help="what runs each cell (default diagram; batch: free camera, ideal vision, true pose only)")
     _add_common(p)
 
     p = sub.add_parser("diagram", help="the closed loop's block diagram as .dot and .svg")
@@ -434,8 +449,23 @@ def cmd_plot(args) -> int:
 def cmd_report(args) -> int:
     from drakevs.report import make_report
     task, (config,) = _task_and_config(args)
+    if args.map:  # the grid checked before any output exists
+        from drakevs.stability_map import check_map, stability_map
+        (a, b), grids = args.map, (args.grid1, args.grid2)
+        values = check_map(config, a, b, args.grid1, args.grid2)
+        if args.engine == "batch":
+            from drakevs.batch import check_batch_config
+            check_batch_config(config)
     with OutputPlan() as outputs:
-        make_report(task, config, outputs.directory(args.out, "--out"))
+        out_dir = outputs.directory(args.out, "--out")
+        if args.map:
+            out = stability_map(task, config, a, b, values[0], values[1], out_dir, engine=args.engine,
+                                progress=lambda line: print(line, file=sys.stderr))
+            s = out["summary"]
+            print(f"stability map written to {args.out}/map.png, map.csv and map.md: condition held in "
+                  f"{s['condition_holds']} of {s['cells']} cells, converged in {s['converged']}")
+            return EXIT_OK
+        make_report(task, config, out_dir)
     print(f"report written to {args.out}/report.md and report.html")
     return EXIT_OK
 

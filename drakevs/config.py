@@ -33,6 +33,11 @@ def x_display_available() -> bool:
     import os
     import shutil
     return bool(os.environ.get("DISPLAY")) or shutil.which("Xvfb") is not None
+
+
+# Where the controller's depth estimates come from (docs/stability.md, "Estimation models").
+DEPTH_MODELS = ("true", "desired", "fixed", "pnp")
+MAX_FIXED_DEPTH_M = 1e6
 # The robot plant's time step (s) unless a run asks for another: the 1 ms discrete MultibodyPlant. 0 selects
 # the continuous plant (error-controlled RK3).
 DEFAULT_PLANT_TIME_STEP = 1e-3
@@ -100,13 +105,18 @@ def _is_numpy_real(value) -> bool:
 class Estimation:
     """What the controller believes, against the truth: the knobs that break the stability condition.
 
-    depth_scale multiplies every depth estimate; focal_scale and principal_offset_px give the intrinsics the
-    controller uses (the camera itself keeps the true ones).
+    depth: where the depth estimates come from (docs/stability.md): "true" (the true depths), "desired" (each
+    point's desired depth Z*, the classic constant-depth IBVS), "fixed" (fixed_depth_m for every point, the goal
+    included), "pnp" (the model points under a PnP pose estimate); None: the pose source's ("pnp" with pose pnp,
+    else "true"). depth_scale multiplies every depth estimate (and the goal's); focal_scale and
+    principal_offset_px give the intrinsics the controller uses (the camera itself keeps the true ones).
     """
 
     depth_scale: float = 1.0
     focal_scale: float = 1.0
     principal_offset_px: tuple = (0.0, 0.0)
+    depth: str | None = None
+    fixed_depth_m: float | None = None
 
     def __post_init__(self):
         low, high = ESTIMATION_SCALE_RANGE
@@ -118,6 +128,16 @@ class Estimation:
         object.__setattr__(self, "principal_offset_px", tuple(
             check_real("estimation.principal_offset_px", v, -MAX_PIXEL_OFFSET_PX, MAX_PIXEL_OFFSET_PX)
             for v in offset))
+        if self.depth is not None:
+            check_choice("estimation.depth", self.depth, DEPTH_MODELS)
+        if self.depth == "fixed":
+            if self.fixed_depth_m is None:
+                raise BadInput("estimation.depth: fixed needs estimation.fixed_depth_m (m)")
+            object.__setattr__(self, "fixed_depth_m", check_real("estimation.fixed_depth_m", self.fixed_depth_m,
+                                                                 0.0, MAX_FIXED_DEPTH_M, low_open=True))
+        elif self.fixed_depth_m is not None:
+            raise BadInput(f"estimation.fixed_depth_m = {shown(self.fixed_depth_m)} is only used with "
+                           "estimation.depth: fixed")
 
 
 @dataclass(frozen=True)
@@ -219,9 +239,17 @@ class RunConfig:
             if not isinstance(getattr(self, name), cls):
                 raise BadInput(f"{name} must be a {cls.__module__}.{cls.__name__}, "
                                f"got {type(getattr(self, name)).__name__}")
+        if self.method == "2.5d" and self.depth_model in ("desired", "fixed"):
+            raise BadInput(f"estimation.depth: {self.depth_model} gives 2.5d a constant log(Z/Z*) row; it needs a "
+                           "measured depth (true or pnp)")
         for name, (low, high) in WEIGHT_RANGES.items():
             check_real(f"weights.{name}", getattr(self.weights, name), low, high, low_open=name.startswith("sigma"),
                        high_open=name == "rho")
+
+    @property
+    def depth_model(self) -> str:
+        """Where the depth estimates come from: estimation.depth, or the pose source's ("pnp" or "true")."""
+        return self.estimation.depth or ("pnp" if self.pose == "pnp" else "true")
 
     def replace(self, **changes) -> "RunConfig":
         known = {f.name for f in fields(self)}

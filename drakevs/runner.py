@@ -328,6 +328,13 @@ def estimated_settings(config: RunConfig) -> list[str]:
     (empty: nothing is estimated, the stability condition is not applicable)."""
     est, f = config.estimation, config.faults
     out = []
+    model = config.depth_model
+    if model == "desired":
+        out.append("depths: each point's desired depth Z* (constant-depth IBVS)")
+    elif model == "fixed":
+        out.append(f"depths: fixed at {est.fixed_depth_m:g} m for every point")
+    elif model == "pnp" and config.pose != "pnp":
+        out.append("depths: from a PnP pose estimate")
     if est.depth_scale != 1.0:
         out.append(f"depth estimates x {est.depth_scale:g}")
     if est.focal_scale != 1.0:

@@ -2,7 +2,7 @@
 
 The iiwa runs the task placed in front of the arm at scale 0.2, the free camera runs it at scale 1;
 pinhole images are invariant to that scaling, so ``log.pixels`` must agree at every control step
-within 0.5 px. Once a joint limit binds (``twist_scale`` < 1) the iiwa realises a shorter twist and
+within TOLERANCE_PX (1e-4 px, 25 times the largest difference measured on the 1 ms plant). Once a joint limit binds (``twist_scale`` < 1) the iiwa realises a shorter twist and
 the runs legitimately part, so only the steps up to the first binding one are compared.
 
 Two comparisons: the iiwa against the free camera on the same placed (scaled) scene isolates the
@@ -33,7 +33,7 @@ from drakevs.runner import run  # noqa: E402
 from drakevs.scenarios import seed_task  # noqa: E402
 from drakevs.scenarios.placement import place_for_iiwa  # noqa: E402
 
-TOLERANCE_PX = 0.5
+TOLERANCE_PX = 1e-4  # the 1 ms plant (the default); measured below 4e-6 px (module docstring)
 UNSCALED = 1.0 - 1e-6  # TwistToJoints.UNSCALED_TOLERANCE
 TASKS = ("seed1", "seed2")
 

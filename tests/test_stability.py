@@ -221,15 +221,47 @@ def test_report_files(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("task", ["seed1", "seed2"])
-def test_seed_tasks_keep_the_condition(task):
+def test_seed_tasks_nominal_runs_are_not_applicable_and_decrease_L(task):
     from drakevs.config import RunConfig
     from drakevs.core.law import METHODS
     from drakevs.runner import run
     for method in METHODS:
         r = run(seed_task(task), RunConfig(method=method))
-        assert r.metrics["min_stability_eig"] > 0, (task, method)
+        assert r.metrics["stability_applicable"] is False and r.metrics["min_stability_eig"] is None, method
         if method in ("ibvs", "pbvs", "2.5d"):
-            assert r.metrics["lyapunov_decrease_fraction"] >= 0.99, (task, method)
+            assert r.metrics["lyapunov_decrease_fraction"] == 1.0, (task, method)
+
+
+def test_lyapunov_decrease_is_counted_until_the_run_settles():
+    # hybrid on seed2 under 0.5 px noise: it settles (mean pixel error below 1 px for good) at 10.68 s, so exactly
+    # 10.68 / 0.02 = 534 steps count; over every step the jitter of the converged tail drags the fraction down.
+    from drakevs.config import Faults, RunConfig
+    from drakevs.runner import run, stability_of
+    config = RunConfig(method="hybrid", faults=Faults(pixel_noise_px=0.5, seed=3))
+    r = run(TASK, config)
+    a = stability_of(TASK, config, r.log)
+    s = a.summary
+    assert s["lyapunov_pairs_counted"] == round(r.metrics["convergence_time_s"] / config.period)
+    assert r.metrics["lyapunov_decrease_fraction"] == s["lyapunov_decrease_fraction"] > 0.9
+    assert s["lyapunov_decrease_fraction_all_steps"] < 0.8
+
+
+def test_iiwa_reports_the_realised_twist_when_diffik_scales_it():
+    # seed2 IBVS on the iiwa: the first commands exceed the joint speed limits, DiffIK scales them (twist_scale
+    # 0.85 at t = 0) keeping their direction, so M = s·I and all six eigenvalues of sym(Ĵ_h⁺J_hM) equal s. At the
+    # first step the joint reference also ramps up from rest, so the camera realises only ~0.70 of the command:
+    # that, not 1, is the smallest eigenvalue the module reports.
+    from drakevs.config import RunConfig
+    from drakevs.runner import run, stability_of
+    from drakevs.scenarios.placement import place_for_iiwa
+    config = RunConfig(method="ibvs", robot="iiwa", duration=0.5)
+    r = run(TASK, config)
+    a = stability_of(place_for_iiwa(TASK), config, r.log)
+    scale = r.log.extra["twist_scale"]
+    assert scale[0] == pytest.approx(0.850, abs=1e-3)
+    np.testing.assert_allclose(a.eig_6x6[4:-1], np.repeat(scale[4:-1, None], 6, 1), atol=1e-6)
+    assert r.metrics["stability_applicable"] is True
+    assert r.metrics["min_stability_eig"] == pytest.approx(0.698, abs=0.01) == a.min_eig[0]
 
 
 # ---------------------------------------------------------------- the streamed accumulator

@@ -64,6 +64,8 @@ class EstimationFile:
     depth_scale: Optional[float] = None
     focal_scale: Optional[float] = None
     principal_offset_px: Optional[list[float]] = field(default=None, metadata={LENGTH: 2})
+    depth: Optional[str] = None
+    fixed_depth_m: Optional[float] = None
 
 
 @dataclass

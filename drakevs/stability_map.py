@@ -1,0 +1,217 @@
+"""The stability map (docs/stability.md): over a grid of two error parameters, where the sufficient condition holds
+at every step against where the run converges. `drakevs report --map PARAM1 PARAM2` writes map.csv, map.png and
+map.md.
+
+Each cell is one run of the task with the base configuration and the two parameters set, on the Drake diagram
+(engine "diagram", the default: its analysis is streamed in chunks of steps, ~1.1 s of CPU for a 20 s seed run)
+or the batch engine ("batch": the same numbers, tests/test_batch.py, but one task at a time it pays the per-step
+analysis for B = 1, ~2.5 s).
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from drakevs.config import RunConfig
+from drakevs.errors import BadInput, shown
+
+# name: (how it sets a RunConfig, default grid, log axis)
+MAP_PARAMETERS = {
+    "depth_scale": ("estimation.depth_scale", (0.2, 0.35, 0.6, 1.0, 1.7, 3.0, 5.0), True),
+    "focal_scale": ("estimation.focal_scale", (0.5, 0.65, 0.8, 1.0, 1.25, 1.6, 2.0), True),
+    "hand_eye_angle": ("faults.hand_eye", (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5, 1.75, 2.0), False),
+    "latency_steps": ("faults.latency_steps", (0, 1, 2, 3, 5, 8, 12, 20), False),
+    "pixel_noise_px": ("faults.pixel_noise_px", (0.0, 0.25, 0.5, 1.0, 2.0, 4.0), False),
+    "gain": ("gain", (0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0), True),
+}
+# The four outcomes of a cell, in legend order.
+OUTCOMES = ("holds, converges", "fails, converges (conservative)", "holds, does not converge",
+            "fails, does not converge")
+OUTCOME_COLORS = ("#4daf4a", "#377eb8", "#ff7f00", "#e41a1c")
+MAX_CELLS = 2500
+STATUS_LETTERS = {"converged": "C", "timeout": "T", "features_lost": "L", "diverged": "D", "joint_limit": "J",
+                  "error": "E"}
+
+
+def parse_grid(name: str, text: str | None) -> tuple:
+    """The values of a map parameter: the default grid, or a comma-separated list."""
+    if name not in MAP_PARAMETERS:
+        raise BadInput(f"unknown map parameter {shown(name)}; expected one of {', '.join(MAP_PARAMETERS)}")
+    if text is None:
+        return MAP_PARAMETERS[name][1]
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise BadInput(f"--grid for {name}: expected comma-separated numbers, got {shown(text)}") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise BadInput(f"--grid for {name}: expected finite numbers, got {shown(text)}")
+    if name == "latency_steps":
+        values = tuple(int(v) for v in values)
+    return values
+
+
+def check_map(config: RunConfig, name1: str, name2: str, text1: str | None = None, text2: str | None = None):
+    """The two grids of a map (parse_grid), every cell's configuration checked (BadInput before any work)."""
+    if name1 == name2:
+        raise BadInput(f"--map needs two different parameters, got {name1} twice")
+    values1, values2 = parse_grid(name1, text1), parse_grid(name2, text2)
+    if len(values1) * len(values2) > MAX_CELLS:
+        raise BadInput(f"the map has {len(values1) * len(values2)} cells, more than {MAX_CELLS}")
+    for a in values1:
+        for b in values2:
+            configure(configure(config, name1, a), name2, b)
+    return values1, values2
+
+
+def configure(config: RunConfig, name: str, value) -> RunConfig:
+    """config with map parameter `name` set to `value` (hand_eye_angle: a mount rotation about the optical axis)."""
+    path = MAP_PARAMETERS[name][0]
+    section, _, field = path.rpartition(".")
+    if name == "hand_eye_angle":
+        value = (0.0, 0.0, 0.0, float(value), 0.0, 0.0)
+    if not section:
+        return config.replace(**{field: value})
+    return config.replace(**{section: dataclasses.replace(getattr(config, section), **{field: value})})
+
+
+def evaluate_cell(task, config: RunConfig, engine: str = "diagram") -> dict:
+    """One cell: the run's status, convergence, and the stability condition along it."""
+    if engine == "batch":
+        from drakevs.batch import evaluate_batch
+        result = evaluate_batch([task], config)[0]
+    else:
+        from drakevs.runner import run
+        result = run(task, config)
+    m = result.metrics
+    eig = m.get("min_stability_eig")
+    applicable = m.get("stability_applicable", True)
+    return {"status": result.status, "converged": bool(m["converged"]), "min_stability_eig": eig,
+            "condition_holds": (None if not applicable else bool(eig is not None and eig > 0)),
+            "final_pixel_error_px": m["final_pixel_error_px"],
+            "lyapunov_decrease_fraction": m.get("lyapunov_decrease_fraction")}
+
+
+def outcome(cell: dict) -> int | None:
+    """Index into OUTCOMES (None where the condition is not applicable: nothing estimated in that cell)."""
+    holds = cell["condition_holds"]
+    if holds is None:
+        return None
+    return (0 if holds else 1) if cell["converged"] else (2 if holds else 3)
+
+
+def stability_map(task, config: RunConfig, name1: str, name2: str, values1=None, values2=None, out_dir=".",
+                  engine: str = "diagram", progress=None) -> dict:
+    """Run the grid, write map.csv, map.png and map.md into out_dir; return {"cells": [...], "summary": {...}}."""
+    if values1 is None or values2 is None:
+        d1, d2 = check_map(config, name1, name2)
+        values1, values2 = (d1 if values1 is None else tuple(values1)), (d2 if values2 is None else tuple(values2))
+    configs = [[configure(configure(config, name1, a), name2, b) for a in values1] for b in values2]  # check first
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cells = []
+    for j, b in enumerate(values2):
+        for i, a in enumerate(values1):
+            cell = {name1: a, name2: b, **evaluate_cell(task, configs[j][i], engine)}
+            cells.append(cell)
+            if progress:
+                progress(f"[{len(cells)}/{len(values1) * len(values2)}] {name1}={a:g} {name2}={b:g}: "
+                         f"{cell['status']}, min eig {cell['min_stability_eig']}")
+    summary = summarise_map(cells)
+    summary.update(task=task.name, method=config.method, robot=config.robot, depth_model=config.depth_model,
+                   parameters=[name1, name2])
+    _write_csv(cells, name1, name2, out_dir / "map.csv")
+    _write_png(cells, name1, name2, values1, values2, summary, out_dir / "map.png")
+    (out_dir / "map.md").write_text(_markdown(summary, name1, name2) + "\n")
+    return {"cells": cells, "summary": summary}
+
+
+def summarise_map(cells: list) -> dict:
+    counts = [0] * len(OUTCOMES)
+    not_applicable = 0
+    for c in cells:
+        k = outcome(c)
+        if k is None:
+            not_applicable += 1
+        else:
+            counts[k] += 1
+    holds = counts[0] + counts[2]
+    converges = counts[0] + counts[1]
+    return {"cells": len(cells), "outcomes": dict(zip(OUTCOMES, counts)), "not_applicable": not_applicable,
+            "condition_holds": holds, "converged": sum(c["converged"] for c in cells),
+            "converged_where_applicable": converges,
+            # Sufficient: holding implies converging. Conservative: converging cells where it fails.
+            "holds_but_not_converged": counts[2], "converged_but_fails": counts[1],
+            "conservative_fraction": (counts[1] / converges) if converges else None}
+
+
+def _write_csv(cells, name1, name2, path: Path) -> None:
+    cols = [name1, name2, "status", "converged", "min_stability_eig", "condition_holds", "outcome",
+            "final_pixel_error_px", "lyapunov_decrease_fraction"]
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for c in cells:
+            k = outcome(c)
+            row = {**c, "outcome": "not applicable" if k is None else OUTCOMES[k]}
+            w.writerow(["" if row[k2] is None else row[k2] for k2 in cols])
+
+
+def _markdown(s: dict, name1: str, name2: str) -> str:
+    lines = [f"# Stability map: {s['task']}, {s['method']} ({s['robot']}, depths {s['depth_model']}), "
+             f"{name1} x {name2}", "",
+             f"{s['cells']} runs. The condition sym(Ĵ_h⁺J_hM) > 0 held at every step in {s['condition_holds']} cells, "
+             f"the run converged in {s['converged']}.", "", "| outcome | cells |", "|---|---:|"]
+    lines += [f"| {k} | {v} |" for k, v in s["outcomes"].items()]
+    if s["not_applicable"]:
+        lines.append(f"| not applicable (nothing estimated) | {s['not_applicable']} |")
+    lines.append("")
+    if s["holds_but_not_converged"] == 0:
+        lines.append("Sufficient on this grid: wherever the condition held, the run converged.")
+    else:
+        lines.append(f"In {s['holds_but_not_converged']} cells the condition held and the run still did not "
+                     "converge (a local condition: e.g. points lost, a local minimum, too short a duration).")
+    if s["conservative_fraction"] is not None:
+        lines.append(f"Conservative by {s['converged_but_fails']} of {s['converged_where_applicable']} converging "
+                     f"cells ({100 * s['conservative_fraction']:.0f} %): there the run converged although the "
+                     "condition failed at some step.")
+    return "\n".join(lines)
+
+
+def _write_png(cells, name1, name2, values1, values2, summary, path: Path) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+
+    grid = np.full((len(values2), len(values1)), np.nan)
+    for idx, c in enumerate(cells):
+        k = outcome(c)
+        grid[idx // len(values1), idx % len(values1)] = np.nan if k is None else k
+    fig, ax = plt.subplots(figsize=(max(6.4, 1.2 + 0.8 * len(values1)), 2.4 + 0.55 * len(values2)),
+                           constrained_layout=True)
+    ax.set_facecolor("#dddddd")  # not applicable cells (NaN) show the background
+    ax.imshow(grid, cmap=ListedColormap(OUTCOME_COLORS), vmin=-0.5, vmax=3.5, origin="lower", aspect="auto")
+    for idx, c in enumerate(cells):
+        e = c["min_stability_eig"]
+        letter = STATUS_LETTERS.get(c["status"], "?")
+        text = f"n/a {letter}" if c["condition_holds"] is None else (f"– {letter}" if e is None else
+                                                                        f"{e:.2f} {letter}")
+        ax.text(idx % len(values1), idx // len(values1), text, ha="center", va="center", fontsize=7,
+                color="black" if outcome(c) in (0, None) else "white")
+    ax.set_xticks(range(len(values1)), [f"{v:g}" for v in values1])
+    ax.set_yticks(range(len(values2)), [f"{v:g}" for v in values2])
+    ax.set_xlabel(name1)
+    ax.set_ylabel(name2)
+    ax.set_title(f"{summary['task']} / {summary['method']} (depths {summary['depth_model']}): condition vs "
+                 "convergence\ncell: min eig of sym(Ĵ_h⁺J_hM) along the run, status (C converged, T timeout, "
+                 "L features lost, D diverged)", fontsize=8)
+    handles = [Patch(color=col, label=lab) for col, lab in zip(OUTCOME_COLORS, OUTCOMES)]
+    handles.append(Patch(color="#dddddd", label="not applicable (nothing estimated)"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=7, frameon=False)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,105 @@
+"""Estimation models (docs/stability.md): where the controller's depths come from, in the API, the command line and
+task files, and what the stability analysis makes of them."""
+import numpy as np
+import pytest
+
+from drakevs.config import Estimation, RunConfig
+from drakevs.core.camera import points_in_camera
+from drakevs.errors import BadInput
+from drakevs.scenarios import seed_task
+
+SEED1 = seed_task("seed1")
+
+
+def _point_rows(xy, Z):
+    return np.vstack([[[-1 / z, 0, x / z, x * y, -(1 + x * x), y], [0, -1 / z, y / z, 1 + y * y, -x * y, -x]]
+                      for (x, y), z in zip(xy, Z)])
+
+
+def test_desired_depth_model_feeds_each_points_goal_depth():
+    from drakevs.runner import run
+    config = RunConfig(method="ibvs", duration=1.0, estimation=Estimation(depth="desired", depth_scale=1.2))
+    r = run(SEED1, config)
+    _, Z_des = SEED1.view(SEED1.X_WC_desired)
+    np.testing.assert_allclose(r.log.depth_estimates, np.broadcast_to(1.2 * Z_des, r.log.depth_estimates.shape))
+    assert r.metrics["stability_applicable"] is True
+
+
+def test_fixed_depth_first_step_eigenvalue_by_hand():
+    # seed1 at its start: four coplanar points at 1.7 m and two at 1.5 and 1.8 m. One depth of 1.7 m for all makes
+    # Ĵ⁺J indefinite (an eigenvalue of about −0.89, of its symmetric part about −1.063): recomputed here from the
+    # projections, independently of the stack code.
+    from drakevs.runner import run, stability_of
+    config = RunConfig(method="ibvs", duration=0.5, estimation=Estimation(depth="fixed", fixed_depth_m=1.7))
+    r = run(SEED1, config)
+    a = stability_of(SEED1, config, r.log)
+    p = points_in_camera(SEED1.X_WC_initial, SEED1.points_W)
+    xy, Z = p[:, :2] / p[:, 2:], p[:, 2]
+    P = np.linalg.pinv(_point_rows(xy, np.full(6, 1.7))) @ _point_rows(xy, Z)
+    expected = np.linalg.eigvalsh(0.5 * (P + P.T))[0]
+    assert expected == pytest.approx(-1.0631, abs=1e-4)
+    assert a.min_eig[0] == pytest.approx(expected, abs=1e-9)
+    np.testing.assert_allclose(r.log.depth_estimates, 1.7)
+
+
+def test_pnp_depths_beside_the_true_pose():
+    from drakevs.runner import run
+    config = RunConfig(method="ibvs", duration=1.0, estimation=Estimation(depth="pnp"))
+    assert config.depth_model == "pnp"
+    r = run(SEED1, config)
+    true = np.stack([points_in_camera(np.block([[R, p[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]]),
+                                      SEED1.points_W)[:, 2] for p, R in zip(r.log.p_WC, r.log.R_WC)])
+    np.testing.assert_allclose(r.log.depth_estimates, true, atol=1e-6)  # ideal pixels: PnP is exact to rounding
+
+
+def test_the_batch_engine_takes_the_constant_depth_models():
+    from drakevs.batch import evaluate_batch
+    from drakevs.runner import run
+    for est in (Estimation(depth="desired"), Estimation(depth="fixed", fixed_depth_m=1.6)):
+        config = RunConfig(method="hybrid", duration=2.0, estimation=est)
+        d, b = run(SEED1, config), evaluate_batch([SEED1], config)[0]
+        assert b.metrics["min_stability_eig"] == pytest.approx(d.metrics["min_stability_eig"], abs=1e-9)
+        assert b.metrics["final_pixel_error_px"] == pytest.approx(d.metrics["final_pixel_error_px"], abs=1e-9)
+
+
+
+
+def test_bad_depth_models_are_bad_input():
+    with pytest.raises(BadInput, match="estimation.depth"):
+        Estimation(depth="guess")
+    with pytest.raises(BadInput, match="fixed_depth_m"):
+        Estimation(depth="fixed")
+    with pytest.raises(BadInput, match="only used with"):
+        Estimation(fixed_depth_m=1.0)
+    with pytest.raises(BadInput, match="fixed_depth_m"):
+        Estimation(depth="fixed", fixed_depth_m=-1.0)
+    with pytest.raises(BadInput, match="2.5d"):
+        RunConfig(method="2.5d", estimation=Estimation(depth="desired"))
+
+
+def test_depth_model_from_the_command_line_and_a_task_file(tmp_path):
+    from drakevs.cli import build_parser, config_from_args
+    args = build_parser().parse_args(["run", "--depth", "fixed", "--fixed-depth", "2.0", "--focal-scale", "1.1"])
+    config = config_from_args(args)
+    assert config.estimation == Estimation(depth="fixed", fixed_depth_m=2.0, focal_scale=1.1)
+    f = tmp_path / "task.yaml"
+    f.write_text("initial_camera: [0.0, -1.7, 0.0, 0.0, 0.0, -1.57]\ndesired_camera: [0.0, -1.7, 0.0, 0.0, 0.78, "
+                 "-1.57]\nrun:\n  estimation: {depth: desired}\n")
+    args = build_parser().parse_args(["run", "--task", str(f)])
+    assert config_from_args(args).depth_model == "desired"
+
+
+def test_stability_map_files_and_outcomes(tmp_path):
+    # A 2 x 2 map of PBVS on seed1 over depth scale x hand-eye angle: PBVS does not read depths, and a mount rotation
+    # of 1.7 rad about the optical axis makes Ĵ⁺JM = Ad, min eig cos 1.7 < 0 (tests/test_stability.py).
+    import csv
+    from drakevs.stability_map import OUTCOMES, stability_map
+    out = stability_map(SEED1, RunConfig(method="pbvs", duration=3.0), "depth_scale", "hand_eye_angle",
+                        (0.5, 2.0), (0.0, 1.7), tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "map.csv")))
+    assert [float(r["hand_eye_angle"]) for r in rows] == [0.0, 0.0, 1.7, 1.7]
+    assert {r["outcome"] for r in rows[2:]} <= {OUTCOMES[1], OUTCOMES[3]}  # the condition fails
+    assert all(float(r["min_stability_eig"]) == pytest.approx(np.cos(1.7), abs=1e-9) for r in rows[2:])
+    assert all(float(r["min_stability_eig"]) == pytest.approx(1.0, abs=1e-9) for r in rows[:2])
+    assert out["summary"]["cells"] == 4 and (tmp_path / "map.png").stat().st_size > 0
+    assert "Stability map" in (tmp_path / "map.md").read_text()
