@@ -1,6 +1,7 @@
 """Vectorised batch evaluator: B free-camera tasks stepped together through drakevs.core's batch functions.
 
-Same discrete-time semantics as the Drake diagram (SPEC §7): at t_k the twist V_k is computed from the state at
+Same discrete-time semantics as the Drake diagram (docs/conventions.md, "Time"): at t_k the twist V_k is
+computed from the state at
 t_k and applied over [t_k, t_k + h): X_{k+1} = X_k · exp(h V_k). Step k is logged as the state at t_k with V_k; a
 run stops after logging the step at which the twist is non-finite (`diverged`) or too few points are visible
 (`features_lost`, same rule as drakevs.runner.min_visible_points), exactly where the diagram's monitor stops.
@@ -56,9 +57,9 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     noise_seeds: one Faults.seed per task (as if each ran with config.faults.seed replaced by it); None: every
     task uses config.faults.seed.
 
-    Results carry status, metrics (SPEC §5), sim_time_s and scale like drakevs.runner.run;
+    Results carry status, metrics (docs/metrics.md), sim_time_s and scale like drakevs.runner.run;
     wall_time_s is the task's share of its batch's wall time; `log` is set only with keep_logs.
-    stability=False leaves the two SPEC §6 metrics None and saves about a third of the time (a pinv per step).
+    stability=False leaves the stability metrics None and saves about a third of the time (a pinv per step).
     """
     check_batch_config(config)
     moving = [t.name for t in tasks if t.target_motion is not None]
@@ -90,7 +91,7 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
 
 @dataclass
 class _Accumulators:
-    """Running SPEC §5 quantities, one entry per task (see drakevs.core.metrics.compute_metrics)."""
+    """Running docs/metrics.md quantities, one entry per task (see drakevs.core.metrics.compute_metrics)."""
 
     path_length: np.ndarray
     max_deviation: np.ndarray

@@ -1,4 +1,4 @@
-"""Run parameters as dataclasses with defaults (SPEC §7); task files map onto them one to one.
+"""Run parameters as dataclasses with defaults (docs/conventions.md); task files map onto them one to one.
 
 This module is the one validator of run parameters: task files (drakevs.scenarios.files), the command line and
 the Python API all construct these dataclasses, whose checks raise drakevs.errors.BadInput naming the field and

@@ -1,4 +1,4 @@
-"""Simulate a closed loop and report it: status, SPEC §5 metrics and the SPEC §7 log."""
+"""Simulate a closed loop and report it: status, metrics (docs/metrics.md) and the log (docs/conventions.md)."""
 from __future__ import annotations
 
 import csv
@@ -95,7 +95,7 @@ class Result:
         return read_result(run_dir)
 
     def to_json(self) -> dict:
-        """The one JSON object of SPEC §7 (non-finite numbers become null)."""
+        """The one JSON object of docs/conventions.md (non-finite numbers become null)."""
         out = {"task": self.task, "method": self.method, "robot": self.robot, "status": self.status,
                "metrics": {k: _finite_or_none(v) for k, v in self.metrics.items()},
                "wall_time_s": self.wall_time_s, "sim_time_s": self.sim_time_s, "scale": self.scale}
@@ -129,7 +129,7 @@ def _finite_or_none(v):
 
 
 def min_visible_points(config: RunConfig) -> int:
-    """How many visible points the method needs to go on (issue 8): 4 for image-point laws and for PnP."""
+    """How many visible points the method needs to go on: 4 for image-point laws and for PnP."""
     method = get_method(config.method)
     needed = 0
     if method.points == Points.ALL and method.point_weight == PointWeight.ONE and not (
@@ -218,7 +218,7 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False, observer=None) -
     metrics = compute_run_metrics(task, config, log)
     metrics.update(stability_metrics(analyse_run(task, config, finite_prefix(log), keep_series=False)))
     metrics["max_tracking_error_rad"] = loop.max_tracking_error(context)  # iiwa, discrete plant: every 1 ms step
-    if "pose_fallbacks" in log.extra:  # PnP steps that reused the previous estimate (issue 8)
+    if "pose_fallbacks" in log.extra:  # PnP steps that reused the previous estimate
         metrics["pose_fallbacks"] = int(log.extra["pose_fallbacks"][-1]) if log.n_steps else 0
     if status is None:
         status = "converged" if metrics["converged"] else _unconverged_status(metrics)
@@ -262,7 +262,7 @@ HELD_SIGNALS = ("V_C", "error_norm", "twist_scale", "V_applied", "pose_fallbacks
 
 
 def collect_log(loop: ClosedLoop, context) -> RunLog:
-    """Read the log sinks into one row per control step (SPEC §7).
+    """Read the log sinks into one row per control step (docs/conventions.md).
 
     Sinks publish at t_k before that instant's updates: signals computed from the plant (pose, pixels,
     features, weights) are step k's, the controller's held states are step k-1's, so those shift by one.
@@ -289,7 +289,7 @@ def collect_log(loop: ClosedLoop, context) -> RunLog:
         joint_positions=data.get("joint_positions"), extra=extra)
 
 
-# Logged signals beyond SPEC §7's columns (issue 8), appended to log.csv under these names.
+# Logged signals beyond docs/conventions.md's columns, appended to log.csv under these names.
 EXTRA_SIGNALS = {"V_applied": ("vx_applied", "vy_applied", "vz_applied", "wx_applied", "wy_applied", "wz_applied"),
                  "pose_fallbacks": ("pose_fallbacks",)}
 
@@ -323,9 +323,8 @@ def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
 NOT_ESTIMATED_REASON = "Ĵ = J by construction"
 
 
-def estimated_settings(config: RunConfig) -> list[str]:
-    """Every setting of a run that makes the controller's Ĵ_h or the executed map M differ from the truth, in words
-    (empty: nothing is estimated, the stability condition is not applicable)."""
+def _image_side_settings(config: RunConfig) -> list[str]:
+    """The settings that change what the controller reads from the image: depths, intrinsics, detection, noise."""
     est, f = config.estimation, config.faults
     out = []
     model = config.depth_model
@@ -341,14 +340,27 @@ def estimated_settings(config: RunConfig) -> list[str]:
         out.append(f"focal length x {est.focal_scale:g}")
     if any(est.principal_offset_px):
         out.append(f"principal point offset {tuple(est.principal_offset_px)} px")
-    if config.interaction != "current":
-        out.append(f"interaction matrix `{config.interaction}`")
-    if config.pose != "ground-truth":
-        out.append(f"pose from {config.pose}")
     if config.vision != "ideal":
         out.append(f"{config.vision} vision (detected markers)")
     if f.pixel_noise_px:
         out.append(f"pixel noise σ = {f.pixel_noise_px:g} px (seed {f.seed})")
+    return out
+
+
+def _reaches_image_side(config: RunConfig) -> bool:
+    """Whether image-side settings reach Ĵ_h: not for a method without image rows that reads the true pose."""
+    return get_method(config.method).uses_points or config.pose != "ground-truth"
+
+
+def estimated_settings(config: RunConfig) -> list[str]:
+    """Every setting of a run that makes the controller's Ĵ_h or the executed map M differ from the truth, in words
+    (empty: nothing is estimated, the stability condition is not applicable)."""
+    f = config.faults
+    out = _image_side_settings(config) if _reaches_image_side(config) else []
+    if config.interaction != "current":
+        out.append(f"interaction matrix `{config.interaction}`")
+    if config.pose != "ground-truth":
+        out.append(f"pose from {config.pose}")
     if any(f.hand_eye):
         out.append(f"hand-eye error {tuple(f.hand_eye)} (M = Ad(X_CM))")
     if f.latency_steps:
@@ -362,6 +374,9 @@ def run_settings(config: RunConfig) -> list[str]:
     """Every fault and estimation setting of a run, in words, the estimated ones first (for reports)."""
     f = config.faults
     out = estimated_settings(config)
+    if not _reaches_image_side(config):
+        out += [f"{text} (does not reach Ĵ: {config.method} reads the true pose)"
+                for text in _image_side_settings(config)]
     for point, t0, t1 in f.occlusions:
         out.append(f"point {point} (from 0) occluded for {t0:g} <= t < {t1:g} s")
     if f.nan_from_s is not None:

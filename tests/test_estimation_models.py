@@ -90,8 +90,9 @@ def test_depth_model_from_the_command_line_and_a_task_file(tmp_path):
 
 
 def test_stability_map_files_and_outcomes(tmp_path):
-    # A 2 x 2 map of PBVS on seed1 over depth scale x hand-eye angle: PBVS does not read depths, and a mount rotation
-    # of 1.7 rad about the optical axis makes Ĵ⁺JM = Ad, min eig cos 1.7 < 0 (tests/test_stability.py).
+    # A 2 x 2 map of PBVS on seed1 over depth scale x hand-eye angle: PBVS with the true pose does not read depths
+    # (without a mount error nothing reaches Ĵ: not applicable), and a mount rotation of 1.7 rad about the optical
+    # axis makes Ĵ⁺JM = Ad, min eig cos 1.7 < 0 (tests/test_stability.py).
     import csv
     from drakevs.stability_map import OUTCOMES, stability_map
     out = stability_map(SEED1, RunConfig(method="pbvs", duration=3.0), "depth_scale", "hand_eye_angle",
@@ -100,6 +101,6 @@ def test_stability_map_files_and_outcomes(tmp_path):
     assert [float(r["hand_eye_angle"]) for r in rows] == [0.0, 0.0, 1.7, 1.7]
     assert {r["outcome"] for r in rows[2:]} <= {OUTCOMES[1], OUTCOMES[3]}  # the condition fails
     assert all(float(r["min_stability_eig"]) == pytest.approx(np.cos(1.7), abs=1e-9) for r in rows[2:])
-    assert all(float(r["min_stability_eig"]) == pytest.approx(1.0, abs=1e-9) for r in rows[:2])
+    assert [r["outcome"] for r in rows[:2]] == ["not applicable"] * 2 and rows[0]["min_stability_eig"] == ""
     assert out["summary"]["cells"] == 4 and (tmp_path / "map.png").stat().st_size > 0
     assert "Stability map" in (tmp_path / "map.md").read_text()

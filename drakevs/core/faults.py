@@ -1,4 +1,4 @@
-"""Faults injected into a run (issue 8): pixel noise, occlusion, the border fade, and the hand-eye twist map.
+"""Faults injected into a run: pixel noise, occlusion, the border fade, and the hand-eye twist map.
 
 Pure functions of their arguments, so the LeafSystems that apply them stay deterministic: noise is a function of
 (seed, control step), never of a generator's hidden state.

@@ -1,4 +1,4 @@
-"""Feature rows of SPEC §2: the interaction rows of each feature, one compiled writer per feature.
+"""Feature rows of docs/law.md: the interaction rows of each feature, one compiled writer per feature.
 
 The full stack for N points has a fixed row layout (:class:`RowLayout`); a method is a choice of rows and row
 weights over it (``drakevs.core.law``); ``drakevs.core.step`` writes a method's errors and rows with these
@@ -19,7 +19,7 @@ import numpy as np
 
 from drakevs.core.jit import njit
 
-# The interaction matrix choice (SPEC §2), in the order the compiled step numbers them (0, 1, 2).
+# The interaction matrix choice (docs/law.md), in the order the compiled step numbers them (0, 1, 2).
 INTERACTION_CHOICES = ("current", "desired", "mean")
 
 
@@ -89,7 +89,7 @@ def rotation_rows_into(tu, J, r):
 
 @njit
 def theta_u_interaction_into(tu, L):
-    """L_θu (3, 3) with d(θu)/dt = L_θu · w for θu of R_C*C and w in C (SPEC §2: the '+' sign).
+    """L_θu (3, 3) with d(θu)/dt = L_θu · w for θu of R_C*C and w in C (docs/law.md: the '+' sign).
 
     L = I + ½[θu]x + c(θ)[θu]x², c = (1 − sinc θ / sinc²(θ/2)) / θ² = (1 − x·cot x)/θ² with x = θ/2, by its
     series below θ = 0.01 where the difference cancels; [θu]x² = θu·θuᵀ − θ²·I.

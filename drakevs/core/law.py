@@ -1,4 +1,4 @@
-"""The method table (SPEC §3): every method is the one weighted law V_C = −μ (ΛJ)⁺ Λe over a choice of rows and
+"""The method table of docs/law.md: every method is the one weighted law V_C = −μ (ΛJ)⁺ Λe over a choice of rows and
 row weights. A method is data: one `Method` row, read by Python as a dataclass and by the compiled step
 (``drakevs.core.step``) as an int64 vector (`Method.record`), field for field in the order of `METHOD_FIELDS`.
 
@@ -23,7 +23,7 @@ class Points(IntEnum):
 
 
 class PointWeight(IntEnum):
-    """The weight of the image-point rows (SPEC §4)."""
+    """The weight of the image-point rows (docs/law.md)."""
     ONE = 0
     LAMBDA1 = 1  # λ1 = ω2D / (ω2D + ω3D)
     VISIBILITY = 2  # ω2D
@@ -31,7 +31,7 @@ class PointWeight(IntEnum):
 
 
 class PoseWeight(IntEnum):
-    """The weight of the translation and θu rows (SPEC §4)."""
+    """The weight of the translation and θu rows (docs/law.md)."""
     ONE = 0
     LAMBDA2 = 1  # 1 − λ1
     JOINT_MARGIN = 2  # max_j G(q_margin_j; σ_q); 0 without joints (the free camera)
@@ -48,7 +48,7 @@ METHOD_FIELDS = ("points", "point_weight", "log_depth", "translation", "rotation
 
 @dataclass(frozen=True)
 class Method:
-    """Which rows a method uses and how each group is weighted (one row of the SPEC §3 table).
+    """Which rows a method uses and how each group is weighted (one row of the docs/law.md table).
 
     log_depth: the log-depth rows of the same points as the point rows (2.5D: the reference point's).
     `record` is the same row as the compiled step reads it (int64, one entry per name of METHOD_FIELDS).

@@ -1,4 +1,4 @@
-"""SPEC §5 metrics from a run's trajectory."""
+"""The metrics of docs/metrics.md from a run's trajectory."""
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,7 +16,7 @@ METRIC_NAMES = (
     "max_tracking_error_rad", "lyapunov_decrease_fraction", "min_stability_eig",
 )
 
-# SPEC §5 convergence thresholds.
+# The convergence thresholds of docs/metrics.md.
 POSITION_TOL_M = 1e-3
 ROTATION_TOL_RAD = 1e-3
 PIXEL_TOL_PX = 0.5
@@ -55,7 +55,7 @@ def settle_time(t: np.ndarray, signal: np.ndarray, threshold: float):
 
 def compute_metrics(traj: Trajectory, p_WCdes: np.ndarray, R_WCdes: np.ndarray, pixels_desired: np.ndarray,
                     intrinsics: Intrinsics, scale: float = 1.0, joint_lower=None, joint_upper=None) -> dict:
-    """Every SPEC §5 metric except the two stability ones (filled by drakevs.core.stability)."""
+    """Every metric of docs/metrics.md except the two stability ones (filled by drakevs.core.stability)."""
     px_err = pixel_errors(traj.pixels, pixels_desired)
     pos_err = np.linalg.norm(traj.p_WC - p_WCdes, axis=-1)
     rot_err = rotation_distance(traj.R_WC, R_WCdes)

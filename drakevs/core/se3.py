@@ -1,6 +1,6 @@
 """Rigid motions as 4x4 homogeneous numpy arrays (leading batch dimensions allowed).
 
-Twists are ``[v; w]`` (linear first) expressed in the moving frame, as in SPEC §1.
+Twists are ``[v; w]`` (linear first) expressed in the moving frame, as in docs/conventions.md.
 """
 from __future__ import annotations
 
@@ -49,7 +49,7 @@ def make_pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
 
 
 def pose_from_row(row) -> np.ndarray:
-    """SPEC §1 pose row (Tx, Ty, Tz, R, P, Y): p = (Tx, Ty, Tz), R = Rz(R)·Ry(P)·Rx(Y)."""
+    """docs/conventions.md pose row (Tx, Ty, Tz, R, P, Y): p = (Tx, Ty, Tz), R = Rz(R)·Ry(P)·Rx(Y)."""
     row = np.asarray(row, dtype=float)
     if row.shape != (6,):
         raise ValueError(f"a pose row has 6 numbers (Tx, Ty, Tz, R, P, Y), got shape {row.shape}")

@@ -21,7 +21,7 @@ Shapes (B tasks, N points; every per-task input has the leading axis B, also for
     error_norm (B,)                  ‖e‖ over the rows with a non-zero weight (weights not applied)
     status (B,) int                  SOLVED (normal equations), PSEUDO_INVERSE (ΛJ rank < 6), NOT_FINITE
 
-What the step computes (SPEC §2–§4), per task:
+What the step computes (docs/law.md), per task:
   - weights: d_i = max(0, border distance of the safe area) (0 for a point not seen), ω2D = G(min d_i; σ_d),
     ω3D = G(r; σ_r·s) with r the distance to the straight segment, λ1 = softmax, λ2 = 1 − λ1; kc2011's h per
     coordinate; λ2 = G(min joint margin; σ_q) for hybrid-ibvs (0 without joints); point rows times the
@@ -130,7 +130,7 @@ def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
             lam1 = lambda1_softmax(log_w2d, -r * r * task[_INV_2SR2])
             lam2 = 1.0 - lam1
     if m[_POSE_WEIGHT] == _Q_JOINT_MARGIN:
-        lam2 = 0.0  # no joints (free camera): SPEC §3
+        lam2 = 0.0  # no joints (free camera): docs/law.md
         if q.shape[0] > 0:
             margin = math.inf
             for j in range(q.shape[0]):

@@ -1,4 +1,4 @@
-"""Row weights of SPEC §4: the paper's visibility and path weights, joint-margin weights, and Kermorgant's h."""
+"""Row weights of docs/law.md: the paper's visibility and path weights, joint-margin weights, and Kermorgant's h."""
 from __future__ import annotations
 
 import math
@@ -49,7 +49,7 @@ class WeightParams:
             raise ValueError(f"weight parameter rho must be below 0.5, got {self.rho}")
 
 
-# The compiled pieces of SPEC §4 that core.step's weights are made of (scalars in, scalar out).
+# The compiled pieces of docs/law.md that core.step's weights are made of (scalars in, scalar out).
 
 @njit
 def segment_distance(p, a, b):

@@ -1,4 +1,5 @@
-"""The free-flying camera of ViSP's vpSimulatorCamera: it moves with exactly the commanded twist (SPEC §7)."""
+"""The free-flying camera of ViSP's vpSimulatorCamera: it moves with exactly the commanded
+twist (docs/conventions.md)."""
 from __future__ import annotations
 
 import numpy as np

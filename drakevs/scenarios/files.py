@@ -1,4 +1,4 @@
-"""YAML task files: a task's scene and, optionally, its run parameters (SPEC §1, §7).
+"""YAML task files: a task's scene and, optionally, its run parameters (docs/conventions.md).
 
 A file is read once (`read_yaml`: UTF-8, safe YAML, duplicate keys rejected, syntax errors with line and column),
 walked against the dataclasses below (the schema Drake's typed YAML loader reads, `yaml_load_typed`) and built
@@ -126,7 +126,8 @@ class RobotFile:
 
 @dataclass
 class TaskFile:
-    """The top level of a task file. Pose rows are SPEC §1 rows (Tx, Ty, Tz, R, P, Y), metres and radians."""
+    """The top level of a task file. Pose rows (docs/conventions.md): (Tx, Ty, Tz, R, P, Y), metres and
+    radians."""
 
     initial_camera: list[float] = _row(6, required=True)
     desired_camera: list[float] = _row(6, required=True)

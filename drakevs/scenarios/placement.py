@@ -1,4 +1,5 @@
-"""Where a task stands in front of a robot: the scene scaled by s and placed so the arm can do it (SPEC §1)."""
+"""Where a task stands in front of a robot: the scene scaled by s and placed so the arm can do it
+(docs/conventions.md, "Scaled scenes")."""
 from __future__ import annotations
 
 import numpy as np

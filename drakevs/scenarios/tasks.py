@@ -23,7 +23,7 @@ IMAGE_SIZE_RANGE_PX = (2, 100_000)  # intrinsics width, height
 # Object points closer than this fraction of the object's extent are taken to coincide.
 COINCIDENT_FRACTION = 1e-9
 
-# SPEC §1: the seed scene (paper Tables 1 and 2).
+# docs/conventions.md: the seed scene (paper Tables 1 and 2).
 SEED_OBJECT_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, -1.57)
 SEED_OBJECT_POINTS = (
     (0.0, 0.0, 0.0), (0.25, 0.25, 0.0), (-0.25, 0.25, 0.0),
@@ -79,7 +79,8 @@ class Task:
         return inverse(self.X_WC_desired) @ self.X_WC_initial
 
     def scaled(self, s: float, X_RW: np.ndarray | None = None) -> "Task":
-        """The same task on the scene scaled by s about the object origin (SPEC §1), optionally placed at X_RW."""
+        """The same task on the scene scaled by s about the object origin (docs/conventions.md), optionally
+        placed at X_RW."""
         s = check_scale("scale", s)
         o = self.X_WO[:3, 3]
 
@@ -163,7 +164,7 @@ def check_task(task: Task) -> None:
 def task_from_rows(name: str, initial_row, desired_row, object_row=SEED_OBJECT_POSE, points=SEED_OBJECT_POINTS,
                    intrinsics: Intrinsics | None = None, description: str = "", scale: float = 1.0,
                    placement_row=(0.0,) * 6, target_motion: TargetMotion | None = None) -> Task:
-    """A task from pose rows (SPEC §1); scale != 1 or a placement row scales and places the scene (Task.scaled)."""
+    """A task from pose rows (docs/conventions.md); scale != 1 or a placement row scales and places the scene (Task.scaled)."""
     rows = {where: check_pose_row(where, row) for where, row in
             (("initial_camera", initial_row), ("desired_camera", desired_row), ("object_pose", object_row),
              ("placement", placement_row))}

@@ -1,4 +1,4 @@
-"""fault_injector: what the vision front end reports, between camera_model and feature_extractor (issue 8).
+"""fault_injector: what the vision front end reports, between camera_model and feature_extractor.
 
 Pixels and visibility in, measured pixels and visibility out (visibility in [0, 1]: the border fade and the
 occlusions of drakevs.core.faults). `add_faults` / `add_twist_faults` wire it and the actuation faults (latency,

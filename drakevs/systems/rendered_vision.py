@@ -3,7 +3,7 @@
     rendered: marker object in SceneGraph → RgbdSensor on the camera frame → image_feature_extractor
     pnp:      measured pixels → pose_estimator (PnP, seeded with its last estimate) → X̂_CO, X̂_C*C, depths
 
-The desired features and the desired object pose X̂_C*O come from the same front end at the desired pose (SPEC §1:
+The desired features and the desired object pose X̂_C*O come from the same front end at the desired pose (docs/conventions.md:
 "what the camera sees, and estimates, at the desired pose"): the desired view is rendered and searched once at
 build time in rendered mode, projected analytically in ideal mode.
 """

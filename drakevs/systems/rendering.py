@@ -7,7 +7,7 @@ this process already renders with, else gl when a display or Xvfb is at hand, el
 one engine: RenderEngineGl's GLX context fails (X error, the process exits) once a RenderEngineVtk has rendered,
 so asking for the other engine later raises a RuntimeError instead.
 
-Camera frame C (Drake's RgbdSensor convention and SPEC.md §1): z along the optical axis, x right, y down.
+Camera frame C (Drake's RgbdSensor convention and docs/conventions.md): z along the optical axis, x right, y down.
 Drake puts pixel centres at u = fx·X/Z + center_x − 0.5, so CameraInfo gets cx + 0.5, cy + 0.5: the
 rendered image then follows u = fx·X/Z + cx with pixel (0, 0) centred at u = 0, as detect_markers assumes.
 """
@@ -292,7 +292,8 @@ def add_marker_object(
 
 
 def make_camera_models(intrinsics, renderer_name: str = DEFAULT_RENDERER, near: float = DEFAULT_NEAR, far: float = DEFAULT_FAR):
-    """(ColorRenderCamera, DepthRenderCamera) for intrinsics (fx, fy, cx, cy, width, height) in the SPEC convention."""
+    """(ColorRenderCamera, DepthRenderCamera) for intrinsics (fx, fy, cx, cy, width, height),
+    pixels as docs/conventions.md defines them."""
     fx, fy, cx, cy, width, height = intrinsics
     info = CameraInfo(int(width), int(height), float(fx), float(fy), float(cx) + 0.5, float(cy) + 0.5)
     core = RenderCameraCore(renderer_name, info, ClippingRange(near, far), RigidTransform())

@@ -1,6 +1,6 @@
 """Coloured-marker detection: RGB image -> marker centroids in pixels.
 
-Pixel convention (SPEC.md §1): u = fx·X/Z + cx, v = fy·Y/Z + cy, with the centre of pixel
+Pixel convention (docs/conventions.md): u = fx·X/Z + cx, v = fy·Y/Z + cy, with the centre of pixel
 (row 0, column 0) at (u, v) = (0, 0). A blob's pixel-index centroid is therefore directly (u, v).
 No pydrake here: this runs on any RGB array (rendered or from a real camera).
 """

@@ -1,6 +1,6 @@
 """Object pose from marker pixels (PnP): pixels + object points -> X_CO, the object pose in the camera frame.
 
-Pixels follow SPEC.md §1 (u = fx·X/Z + cx, pixel (0, 0) centred at u = 0), which is OpenCV's convention,
+Pixels follow docs/conventions.md (u = fx·X/Z + cx, pixel (0, 0) centred at u = 0), which is OpenCV's convention,
 so K goes to cv2.solvePnP unchanged. All poses are 4x4 homogeneous numpy matrices.
 """
 
