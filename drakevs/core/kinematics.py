@@ -6,7 +6,7 @@ frame, ``links[i]`` from joint i-1's moving frame to joint i's frame, ``links[n]
 the camera frame C. So X_RC(q) = links[0] · Rot(axes[0], q_0) · links[1] · … · Rot(axes[n-1], q_{n-1}) · links[n].
 ``drakevs.robots.iiwa.model.ArmModel.chain()`` reads it off a Drake plant.
 
-The Jacobian maps q̇ to the camera twist V_C = [v; ω] in C (this project's order, SPEC §1), the one
+The Jacobian maps q̇ to the camera twist V_C = [v; ω] in C (this project's order, docs/conventions.md), the one
 ``drakevs.robots.twist_to_joints.TwistToJoints`` uses: column i is [R_CR (z_i × (p_C − p_i)); R_CR z_i] with z_i,
 p_i joint i's axis and origin in R.
 """
