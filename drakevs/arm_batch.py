@@ -12,8 +12,8 @@ q = q_d = Cq s. At each control instant t_k, as the diagram's blocks do:
    X_RC(q_k) · exp(h V)). Its numerics are TwistToJoints' own compiled kernels;
 4. the reference over the period: one plant step with the held command, then N - 1 with the new one.
 
-Statuses and metrics are the diagram's: `joint_limit` when an unconverged run ends within 1e-2 rad of a limit
-(drakevs.runner's rule), min_joint_margin_rad over the control steps; max_tracking_error_rad is not simulated
+Statuses, stop rule and metrics are the diagram's (drakevs.core.status, drakevs.core.metrics): `joint_limit` when an
+unconverged run ends within 1e-2 rad of a limit, min_joint_margin_rad over the control steps; max_tracking_error_rad is not simulated
 (None). Ideal vision, ground-truth poses, every fault of the free-camera batch engine; the 1 ms (or any discrete)
 plant's reference, not the continuous plant.
 """
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drakevs.batch import _BatchLoop
+from drakevs.batch import _FreeCameraBatch
 from drakevs.config import RunConfig
 from drakevs.core.jit import njit
 from drakevs.core.kinematics import camera_kinematics, camera_kinematics_one
@@ -29,7 +29,7 @@ from drakevs.core.se3 import exp_twist_into, inverse
 from drakevs.errors import BadInput
 from drakevs.robots.twist_to_joints import (TwistToJoints, _between, _cholesky_jjt, _min_norm_solve,
                                             _pose_residual, _within_limits)
-from drakevs.runner import JOINT_LIMIT_MARGIN_RAD, Result
+from drakevs.runner import Result
 from drakevs.scenarios.placement import place_for_iiwa
 from drakevs.scenarios.tasks import Task
 
@@ -193,24 +193,25 @@ def _commands(links, axes, q, q_free, V, h, G, v_limit, q_lower, q_upper, inner_
             v_out[b, j] = v[j]
 
 
-class _ArmBatchLoop(_BatchLoop):
+class _ArmBatchLoop(_FreeCameraBatch):
+    move = False  # the arm moves the camera: _advance
+
     def __init__(self, tasks: list[Task], config: RunConfig, stability: bool, seeds=None, trace: bool = False):
         from drakevs.robots.iiwa import IIWA14, Q_LOWER, Q_UPPER, V_LIMIT, joint_reference
 
-        super().__init__(tasks, config.replace(robot="free"), False, stability, seeds)
-        self.config = config
         h = config.period
         self.chain = IIWA14.chain()
+        q0 = np.array([initial_joints(t)[0] for t in tasks])
+        X_WR = inverse(np.stack([t.X_RW for t in tasks]))
+        X_RC, _ = camera_kinematics(self.chain, q0)
+        super().__init__(tasks, config, False, stability, seeds, 1, joint_limits=(Q_LOWER, Q_UPPER),
+                         X_WC_initial=X_WR @ X_RC)
+        self.X_WR = X_WR
+        self.joints[:] = q0
         self.ref = ref = joint_reference(config.plant_time_step, h)
         n = IIWA14.num_joints
         self.q_lower, self.q_upper, self.v_limit = Q_LOWER, Q_UPPER, V_LIMIT
         self.inner_lower, self.inner_upper = Q_LOWER + h * V_LIMIT, Q_UPPER - h * V_LIMIT
-        # Weights: hybrid-ibvs' joint rows (the diagram's WeightComputer gets joint_limits on the robot).
-        from drakevs.core.step import ControlStep
-        self.step = ControlStep(self.method, self.xy_des, self.Z_des, intrinsics=self.intrinsics_estimate,
-                                params=config.weights, gain=config.gain, interaction=config.interaction,
-                                reference_point=config.reference_point, segment_start=self.segment_start,
-                                length_scale=self.scale, joint_limits=(Q_LOWER, Q_UPPER))
         # The reference over one period, per joint: s' = P s + Ph u_held + Pn u_new (u: commands).
         N = max(2, int(round(h / config.plant_time_step)))
         A, Bm = ref.A, ref.B[:, 0]
@@ -221,57 +222,32 @@ class _ArmBatchLoop(_BatchLoop):
         self.free_C, self.free_D = ref.free_C[0], ref.free_D[0, 0]
         self.G = ref.command_gain
         self.Cq = ref.Cq[0]
-        q0 = np.array([initial_joints(t)[0] for t in tasks])
         self.s = np.einsum("m,bj->bjm", ref.rest_state(1.0), q0)  # (B, joints, states): at rest at q0
         self.u_held = np.zeros((len(tasks), n))
-        self.X_WR = inverse(np.stack([t.X_RW for t in tasks]))
-        self.q = q0
-        self.min_margin = np.full(len(tasks), np.inf)
-        X_RC, _ = camera_kinematics(self.chain, q0)
-        self.X = self.X_WR @ X_RC
-        self.p0 = self.X[:, :3, 3].copy()
-        self.z0 = self.X[:, :3, 2].copy()
         self.qp_steps = 0
         self._work = np.empty((n + 3, 4, 4))
         self._diffik = None
         # trace=True: each task's true pixels and q at every control step (tests compare them with the diagram).
         self.traces = [dict(pixels=[], q=[]) for _ in tasks] if trace else None
 
-    def _joint_positions(self):
-        return np.ascontiguousarray(self.q)
-
-    def _unconverged_status(self, metrics: dict) -> str:
-        margin = metrics.get("min_joint_margin_rad")
-        return "joint_limit" if margin is not None and margin < JOINT_LIMIT_MARGIN_RAD else "timeout"
-
-    def _accumulate(self, acc, ids, k, p, R, q):
-        super()._accumulate(acc, ids, k, p, R, q)
+    def _advance(self, stepped: np.ndarray) -> None:
+        """The stepped arms one period on: TwistToJoints' command from the applied twist, the joint reference
+        over the period, the camera pose from the new q."""
+        rows = np.flatnonzero(stepped)
         if self.traces is not None:
-            for j, i in enumerate(ids):
-                self.traces[i]["pixels"].append(q["pixels"][j].copy())
-                self.traces[i]["q"].append(self.q[j].copy())
-        margin = np.minimum(self.q - self.q_lower, self.q_upper - self.q).min(axis=-1)
-        self.min_margin[ids] = np.minimum(self.min_margin[ids], margin)
-
-    def _metrics(self, acc, i, steps, final_errors):
-        m = super()._metrics(acc, i, steps, final_errors)
-        m["min_joint_margin_rad"] = float(self.min_margin[i])
-        return m
-
-    def _compact(self, keep: np.ndarray) -> None:
-        super()._compact(keep)
-        for name in ("s", "u_held", "X_WR", "q"):
-            setattr(self, name, getattr(self, name)[keep])
-
-    def _advance(self, V_applied: np.ndarray, h: float) -> None:
-        B, n = self.q.shape
-        q = np.ascontiguousarray(self.q)
-        q_free = np.ascontiguousarray(np.einsum("m,bjm->bj", self.free_C, self.s) + self.free_D * self.u_held)
+            for i in rows:
+                self.traces[i]["pixels"].append(self.out["pixels"][i].copy())
+                self.traces[i]["q"].append(self.joints[i].copy())
+        h = self.config.period
+        q = np.ascontiguousarray(self.joints[rows])
+        s, u_held = self.s[rows], self.u_held[rows]
+        B, n = q.shape
+        q_free = np.ascontiguousarray(np.einsum("m,bjm->bj", self.free_C, s) + self.free_D * u_held)
         v = np.zeros((B, n))
         scale = np.zeros(B)
         needs_qp = np.zeros(B, dtype=np.bool_)
-        V = np.ascontiguousarray(V_applied, dtype=float)
-        finite = np.all(np.isfinite(V), axis=-1)
+        V = np.ascontiguousarray(self.out["applied"][rows], dtype=float)
+        finite = np.all(np.isfinite(V), axis=-1)  # a non-finite twist ends the run at the next instant
         V = np.where(finite[:, None], V, 0.0)
         tt = TwistToJoints
         X_RC = np.empty((B, 4, 4))
@@ -283,12 +259,13 @@ class _ArmBatchLoop(_BatchLoop):
         for b in np.flatnonzero(needs_qp):
             v[b], scale[b] = self._diffik_command(q[b], q_free[b], V[b], h, X_RC[b], bool(inner[b]))
         # Over the period: the held command for one plant step, the new one for the N - 1 after it.
-        self.s = (np.einsum("lm,bjm->bjl", self.P, self.s) + self.Ph[None, None, :] * self.u_held[..., None]
-                  + self.Pn[None, None, :] * v[..., None])
-        self.u_held = v
-        self.q = np.einsum("m,bjm->bj", self.Cq, self.s)
-        X_RC, _ = camera_kinematics(self.chain, self.q)
-        self.X = self.X_WR @ X_RC
+        s = (np.einsum("lm,bjm->bjl", self.P, s) + self.Ph[None, None, :] * u_held[..., None]
+             + self.Pn[None, None, :] * v[..., None])
+        self.s[rows], self.u_held[rows] = s, v
+        q_next = np.einsum("m,bjm->bj", self.Cq, s)
+        self.joints[rows] = q_next
+        X_RC, _ = camera_kinematics(self.chain, q_next)
+        self.X[rows] = self.X_WR[rows] @ X_RC
 
     def _diffik_command(self, q, q_free, V, h, X_RC, inner):
         """Drake's DiffIK with TwistToJoints' parameters, then the exact step if nothing binds (as the diagram)."""

@@ -1,40 +1,39 @@
-"""Vectorised batch evaluator: B free-camera tasks stepped together through drakevs.core's batch functions.
+"""The batch engine: B free-camera tasks stepped together by one compiled loop over the same control step as the
+diagram (drakevs.core.step), with the diagram's measurement, stop rule and metrics (core.faults, core.status,
+core.metrics). What is left here is the free camera itself: X ← X·exp(hV), the latency buffer and the hand-eye map.
+drakevs.arm_batch steps the kinematic iiwa through the same loop (it moves the camera itself: `_advance`).
 
-Same discrete-time semantics as the Drake diagram (docs/conventions.md, "Time"): at t_k the twist V_k is
-computed from the state at
-t_k and applied over [t_k, t_k + h): X_{k+1} = X_k · exp(h V_k). Step k is logged as the state at t_k with V_k; a
-run stops after logging the step at which the twist is non-finite (`diverged`) or too few points are visible
-(`features_lost`, same rule as drakevs.runner.min_visible_points), exactly where the diagram's monitor stops.
-
-Only the diagram's free camera with ideal vision and ground-truth poses is reproduced, with its estimation
-errors and every fault of drakevs.config.Faults, applied by the functions the diagram's blocks call
-(core.faults.measured_view: noise of (seed, step), border fade, occlusions, NaN; latency as the
-DiscreteTimeDelay does it; hand-eye error as core.faults.twist_adjoint). Tasks with the same number of points and intrinsics share a batch; within a batch, a task that stops is
-dropped from the working arrays so the others go on at full width.
+Same discrete-time semantics as the Drake diagram (docs/conventions.md, "Time"): at t_k the stop rule looks at the state (core.status),
+then the twist V_k is computed from the state at t_k and applied over [t_k, t_k + h): X_{k+1} = X_k · exp(h V_k);
+step k is logged as the state at t_k with V_k. Only the diagram's free camera with ideal vision and ground-truth
+poses is reproduced, with its estimation errors and every fault of drakevs.config.Faults (noise of (seed, step),
+border fade, occlusions, NaN; latency as the DiscreteTimeDelay does it; hand-eye error as core.faults.twist_adjoint),
+and the depth models true, desired and fixed (estimation.depth). Tasks with the same number of points and intrinsics share a batch.
 
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
 each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.
+`threads=2` splits each batch between two threads (the compiled loop releases the GIL).
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from drakevs.config import RunConfig
 from drakevs.errors import BadInput
-from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
-from drakevs.core.faults import measured_view, twist_adjoint
-from drakevs.core.law import Points, get_method
-from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
-                                  pixel_errors)
-from drakevs.core.se3 import exp_twist, inverse, pose_from_row, rotation_distance
+from drakevs.core.camera import in_image_one, view, view_into
+from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, occlusion_mask, twist_adjoint
+from drakevs.core.jit import njit
+from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, MetricsAccumulator, accumulate_one
+from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_row
 from drakevs.core.stability import STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains, true_stack
-from drakevs.core.step import ControlStep, stack
-from drakevs.core.weights import distance_to_segment
+from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message, \
+    stop_reason
+from drakevs.core.step import ControlStep, _law_one, _weights_one, stack, work_size
 from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, compute_run_metrics,
-                            estimated_settings, finite_prefix, min_visible_points, stability_metrics)
+                            estimated_settings, finite_prefix, stability_metrics)
 from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
@@ -51,7 +50,7 @@ def check_batch_config(config: RunConfig) -> None:
 
 
 def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False, stability: bool = True,
-                   max_batch: int = DEFAULT_MAX_BATCH, noise_seeds=None) -> list[Result]:
+                   max_batch: int = DEFAULT_MAX_BATCH, noise_seeds=None, threads: int = 1) -> list[Result]:
     """Run every task under `config` on the free camera; one Result per task, in the order of `tasks`.
 
     noise_seeds: one Faults.seed per task (as if each ran with config.faults.seed replaced by it); None: every
@@ -59,7 +58,8 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
 
     Results carry status, metrics (docs/metrics.md), sim_time_s and scale like drakevs.runner.run;
     wall_time_s is the task's share of its batch's wall time; `log` is set only with keep_logs.
-    stability=False leaves the stability metrics None and saves about a third of the time (a pinv per step).
+    stability=False leaves the stability metrics None (they cost a pseudo-inverse and an eigen-decomposition per
+    task and step). threads: how many threads share each batch's compiled loop.
     """
     check_batch_config(config)
     moving = [t.name for t in tasks if t.target_motion is not None]
@@ -83,298 +83,273 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
         for start in range(0, len(indices), max_batch):
             chunk = indices[start:start + max_batch]
             seeds = None if noise_seeds is None else noise_seeds[chunk]
-            for i, result in zip(chunk, _BatchLoop([tasks[i] for i in chunk], config, keep_logs, stability,
-                                                   seeds).run()):
+            loop = _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds, threads)
+            for i, result in zip(chunk, loop.run()):
                 results[i] = result
     return results
 
 
-@dataclass
-class _Accumulators:
-    """Running docs/metrics.md quantities, one entry per task (see drakevs.core.metrics.compute_metrics)."""
+@njit
+def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W, X, X_CdesW, V_previous, V_history,
+                       hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints, joint_limits, move,
+                       work, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z, out_X_CdesC,
+                       out_weights, out_law, out_applied):
+    """Control instant k of tasks lo..hi-1 still running (stop[b, 0] == RUNNING): the stop rule, then the step
+    and, with `move`, the camera's motion (else out_applied holds the twist for the caller to apply).
+    camera = [fx, fy, cx, cy, W, H, needed, needs_reference, reference, h, band]; estimate = [f̂x, f̂y, ĉx, ĉy,
+    depth scale, constant depths (1: Z_des, the goal's, as the diagram's constant depth source)]; joints (B, nq)
+    and joint_limits (2, nq) on a robot (nq = 0 on the free camera). stop[b] = [reason, step, points seen]."""
+    fx, fy, cx, cy, width, height = camera[0], camera[1], camera[2], camera[3], camera[4], camera[5]
+    needed, needs_reference, reference, h, band = int(camera[6]), camera[7] > 0, int(camera[8]), camera[9], camera[10]
+    n = points_W.shape[1]
+    size = out_weights.shape[1] - 2
+    latency = V_history.shape[1]
+    seen_in = np.empty(n)
+    mapped = np.empty(6)
+    E = np.empty((4, 4))
+    X_next = np.empty((4, 4))
+    constant_depth = estimate[5] > 0.0
+    shared_noise = noise.shape[0] == 1
+    for b in range(lo, hi):
+        if stop[b, 0] != RUNNING:
+            continue
+        pixels, Z = out_pixels[b], out_depths[b]
+        view_into(X[b], points_W[b], fx, fy, cx, cy, pixels, Z)
+        for i in range(n):
+            seen_in[i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], Z[i], width, height) else 0.0
+        measured, visibility = out_measured[b], out_visibility[b]
+        measured_view_into(pixels, seen_in, noise[0] if shared_noise else noise[b], hidden, nan_now, width, height,
+                           band, measured, visibility)
+        reason, seen = stop_reason(V_previous[b], X[b], pixels, Z, visibility, needed, needs_reference, reference)
+        if reason != RUNNING or k < 0:  # k < 0: the check after the last step only
+            if reason != RUNNING:
+                stop[b, 0], stop[b, 1], stop[b, 2] = reason, abs(k) if k < 0 else k, seen
+            continue
+        xy, Z_hat = out_xy[b], out_Z[b]
+        for i in range(n):  # the feature extractor: normalised with the estimated intrinsics, scaled depths
+            xy[i, 0] = (measured[i, 0] - estimate[2]) / estimate[0]
+            xy[i, 1] = (measured[i, 1] - estimate[3]) / estimate[1]
+            Z_hat[i] = Z_des[b, i] if constant_depth else estimate[4] * Z[i]
+        X_CdesC = out_X_CdesC[b]
+        compose_into(X_CdesW[b], X[b], X_CdesC)
+        w = out_weights[b]
+        w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3], joints[b],
+                                            joint_limits, w[:size])
+        law = out_law[b]
+        status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6])
+        law[7] = status
+        V = law[:6]
+        accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
+        applied = out_applied[b]
+        for c in range(6):
+            V_previous[b, c] = V[c]
+            applied[c] = V[c]
+        if latency:  # slot k % latency holds V_(k - latency): zero before the start, as the delay's initial state
+            slot = k % latency
+            for c in range(6):
+                applied[c] = V_history[b, slot, c]
+                V_history[b, slot, c] = V[c]
+        if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
+            for r in range(6):
+                mapped[r] = 0.0
+                for c in range(6):
+                    mapped[r] += hand_eye[r, c] * applied[c]
+            for r in range(6):
+                applied[r] = mapped[r]
+        if not move:
+            continue
+        exp_twist_into(applied, E, h)
+        compose_into(X[b], E, X_next)
+        X[b] = X_next
 
-    path_length: np.ndarray
-    max_deviation: np.ndarray
-    max_retreat: np.ndarray
-    max_abs_vz: np.ndarray
-    min_border: np.ndarray
-    last_unsettled: np.ndarray  # last step whose mean pixel error was not below 1 px (-1: none)
-    last_px_error: np.ndarray
-    last_p: np.ndarray
-    last_R: np.ndarray
 
+class _FreeCameraBatch:
+    """One batch of tasks sharing N and the intrinsics. A robot's batch (drakevs.arm_batch) passes its joint
+    limits and initial camera poses, sets `move = False` and moves the camera in `_advance`."""
 
-class _BatchLoop:
-    def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool, seeds=None):
-        self.tasks = tasks
-        self.stability = stability
-        self.config = config
-        self.keep_logs = keep_logs
-        self.method = get_method(config.method)
-        self.needed = min_visible_points(config)
-        self.n = tasks[0].n_points
-        self.intrinsics = tasks[0].intrinsics
+    move = True  # the compiled loop applies X ← X·exp(hV) itself
+
+    def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool, seeds, threads: int,
+                 joint_limits=None, X_WC_initial=None):
+        self.tasks, self.config, self.keep_logs, self.stability = tasks, config, keep_logs, stability
+        self.threads = max(1, int(threads))
+        B, n = len(tasks), tasks[0].n_points
+        self.B, self.n = B, n
+        intr = tasks[0].intrinsics
+        self.intrinsics = intr
         est = config.estimation
-        self.intrinsics_estimate = self.intrinsics.with_errors(est.focal_scale, est.principal_offset_px)
-        B = len(tasks)
-        self.X = np.stack([t.X_WC_initial for t in tasks]).astype(float)
-        self.points_W = np.stack([t.points_W for t in tasks])
-        X_WCdes = np.stack([t.X_WC_desired for t in tasks])
-        self.X_WCdes = X_WCdes
-        self.X_CdesW = inverse(X_WCdes)
-        self.p_des, self.R_des = X_WCdes[:, :3, 3], X_WCdes[:, :3, :3]
-        self.segment_start = (self.X_CdesW @ self.X)[:, :3, 3]  # each task's X_CdesC_initial, batched
+        self.intrinsics_estimate = intr.with_errors(est.focal_scale, est.principal_offset_px)
+        self.X = np.stack([t.X_WC_initial for t in tasks]).astype(float) if X_WC_initial is None else \
+            np.array(X_WC_initial, dtype=float)
+        self.points_W = np.ascontiguousarray(np.stack([t.points_W for t in tasks]), dtype=float)
+        self.X_WCdes = np.stack([t.X_WC_desired for t in tasks]).astype(float)
+        self.X_CdesW = np.ascontiguousarray(inverse(self.X_WCdes))
         self.scale = np.array([t.scale for t in tasks], dtype=float)
-        # loop.desired_features of ideal vision for the whole batch: the desired view through the estimated model.
-        self.pixels_des, depths_des = project(points_in_camera(X_WCdes, self.points_W), self.intrinsics)
-        self.xy_des = normalize(self.pixels_des, self.intrinsics_estimate)
+        # builders.desired_features of ideal vision for the whole batch: the desired view through the estimated
+        # model.
+        self.pixels_des, depths_des = view(self.X_WCdes, self.points_W, intr)
+        self.xy_des = (self.pixels_des - self.intrinsics_estimate.center) / self.intrinsics_estimate.focal
         if config.depth_model == "fixed":
             depths_des = np.full_like(depths_des, est.fixed_depth_m)
+        # The depth estimates: the true ones, or the goal's (desired Z*, or fixed) as the diagram's constant depth
+        # source gives them; every one times depth_scale.
         self.Z_des = est.depth_scale * depths_des
-        self.p0 = self.X[:, :3, 3].copy()
-        self.z0 = self.X[:, :3, 2].copy()
-        self.ids = np.arange(B)  # task index of each working row
-        self.gains = measurement_gains(self.n, self.intrinsics, self.intrinsics_estimate)
-        self.step = ControlStep(self.method, self.xy_des, self.Z_des, intrinsics=self.intrinsics_estimate,
+        self.joint_limits = np.zeros((2, 0)) if joint_limits is None else np.array(joint_limits, dtype=float)
+        self.joints = np.zeros((B, self.joint_limits.shape[1]))  # a robot's q at the current instant
+        self.step = ControlStep(config.method, self.xy_des, self.Z_des, intrinsics=self.intrinsics_estimate,
                                 params=config.weights, gain=config.gain, interaction=config.interaction,
-                                reference_point=config.reference_point, segment_start=self.segment_start,
-                                length_scale=self.scale)
+                                reference_point=config.reference_point,
+                                segment_start=(self.X_CdesW @ self.X)[:, :3, 3], length_scale=self.scale,
+                                joint_limits=joint_limits)
+        needed, needs_reference = required_points(config.method, config.robot, config.pose)
+        self.camera = np.array([intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height, needed,
+                                float(needs_reference), config.reference_point, config.period, FADE_BAND_PX])
+        e = self.intrinsics_estimate
+        self.estimate = np.array([e.fx, e.fy, e.cx, e.cy, est.depth_scale, float(config.depth_model != "true")])
         f = config.faults
         self.faults = f
         self.seeds = f.seed if seeds is None else np.asarray(seeds)
-        self.latency = f.latency_steps
-        # Ring buffer of the last `latency` commands: slot k % latency holds V_(k - latency), zero before the start.
-        self.V_hist = np.zeros((B, self.latency, 6)) if self.latency else None
-        self.hand_eye = twist_adjoint(pose_from_row(f.hand_eye)).T if any(f.hand_eye) else None
+        self.V_previous = np.zeros((B, 6))
+        self.V_history = np.zeros((B, f.latency_steps, 6))
+        self.hand_eye = (twist_adjoint(pose_from_row(f.hand_eye)) if any(f.hand_eye) else np.zeros((0, 6)))
+        self.stop = np.zeros((B, 3), dtype=np.int64)
+        self.metrics = MetricsAccumulator(self.X_WCdes[:, :3, 3], self.X_WCdes[:, :3, :3], self.pixels_des, intr,
+                                          self.scale, config.period, joint_limits=joint_limits)
+        self.gains = measurement_gains(n, intr, self.intrinsics_estimate)
+        size = self.step.size
+        self.out = dict(pixels=np.zeros((B, n, 2)), depths=np.zeros((B, n)), measured=np.zeros((B, n, 2)),
+                        visibility=np.zeros((B, n)), xy=np.zeros((B, n, 2)), Z=np.zeros((B, n)),
+                        X_CdesC=np.zeros((B, 4, 4)), weights=np.zeros((B, size + 2)), law=np.zeros((B, 8)),
+                        applied=np.zeros((B, 6)))
+        self.works = [np.zeros(work_size(len(self.step.rows))) for _ in range(self.threads)]
+        bounds = np.linspace(0, B, self.threads + 1).astype(int)
+        self.ranges = list(zip(bounds[:-1], bounds[1:]))
         estimated = estimated_settings(config)
         # The stability analysis streamed with the runner's definitions (runner.analyse_run): O(B·rows) memory.
         self.stability_acc = StabilityAccumulator(
-            B, config.gain, config.period, self.latency, keep_series=False, applicable=bool(estimated),
+            B, config.gain, config.period, f.latency_steps, keep_series=False, applicable=bool(estimated),
             reason=None if estimated else NOT_ESTIMATED_REASON) if stability else None
 
-    def _view(self, k: int):
-        """True pixels and depths of the working rows at step k, and what the fault injector reports:
-        measured pixels and visibility in [0, 1] (a point counts as seen while above 0)."""
-        pixels, Z = project(points_in_camera(self.X, self.points_W), self.intrinsics)
-        f = self.faults
-        measured, visibility = measured_view(pixels, in_image(pixels, Z, self.intrinsics), self.intrinsics,
-                                             k * self.config.period, k, self.seeds, f.pixel_noise_px, f.occlusions,
-                                             f.nan_from_s)
-        return pixels, Z, measured, visibility
+    def _instant(self, k: int, pool) -> None:
+        """Control instant k for every running task (k = -n_steps: the stop rule after the last step only)."""
+        cfg, f = self.config, self.faults
+        t = abs(k) * cfg.period
+        noise = fault_noise(self.seeds, abs(k), self.B, self.n, f.pixel_noise_px)
+        hidden = occlusion_mask(self.n, f.occlusions, t)
+        nan_now = f.nan_from_s is not None and t >= f.nan_from_s
+        o = self.out
+        s = self.step
 
-    def _step_quantities(self, pixels, Z, measured, visibility):
-        """Everything the diagram computes at one control instant, for the working rows: the compiled step."""
-        cfg = self.config
-        xy = normalize(measured, self.intrinsics_estimate)
-        # Depth estimates (config.depth_model): the true ones, or the goal's (desired Z*, or fixed) as the diagram's
-        # constant depth source gives them; every one times depth_scale, as self.Z_des.
-        Z_hat = cfg.estimation.depth_scale * Z if cfg.depth_model == "true" else self.Z_des
-        X_CdesC = self.X_CdesW @ self.X
-        w, lambdas = self.step.weights(measured, visibility, np.ascontiguousarray(X_CdesC[:, :3, 3]),
-                                       self._joint_positions())
-        V, error_norm, _ = self.step.law(xy, Z_hat, X_CdesC, w)
-        return dict(pixels=pixels, Z_hat=Z_hat, visible=visibility > 0.0, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
-                    lambdas=lambdas, error_norm=error_norm)
-
-    def _stability(self, ids, k, q, V_applied, finite):
-        """Step k of the tasks with a finite twist into the stability accumulator (the runner analyses the log's
-        finite prefix): the controller's stack, the true one, the executed twist and map (runner.analyse_run)."""
-        keep = slice(None) if np.all(finite) else finite
-        if not np.all(finite):
-            ids, V_applied = ids[finite], V_applied[finite]
-            q = {key: q[key][finite] for key in ("w", "xy", "Z_hat", "X_CdesC", "pixels")}
-        if ids.size == 0:
-            return
-        scale = self.scale[keep]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e_hat, J_hat = stack(q["xy"], q["Z_hat"], self.xy_des[keep], self.Z_des[keep], q["X_CdesC"],
-                                 self.config.interaction, scale)
-            e_true, J_true = true_stack(self.X[keep], self.points_W[keep], self.X_WCdes[keep], self.intrinsics,
-                                        scale)
-        M = None if self.hand_eye is None else np.broadcast_to(self.hand_eye.T, (ids.size, 6, 6))
-        unsettled = ~(pixel_errors(q["pixels"], self.pixels_des[ids]) < SETTLED_PIXEL_ERROR_PX)
-        self.stability_acc.add(ids, np.full(ids.size, k * self.config.period), e_hat, J_hat,
-                               J_true * self.gains[:, None], q["w"], V_applied, M, e_true, unsettled)
+        def part(index):
+            lo, hi = self.ranges[index]
+            _free_camera_steps(lo, hi, k, s.plan, s.shared, s.task, self.camera, self.estimate, self.points_W,
+                               self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye, noise, hidden,
+                               nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des, self.joints,
+                               self.joint_limits, self.move, self.works[index], o["pixels"],
+                               o["depths"], o["measured"], o["visibility"], o["xy"], o["Z"], o["X_CdesC"],
+                               o["weights"], o["law"], o["applied"])
+        if pool is None:
+            part(0)
+        else:
+            list(pool.map(part, range(self.threads)))
 
     def run(self) -> list[Result]:
         wall0 = time.perf_counter()
         cfg = self.config
         h = cfg.period
         n_steps = int(round(cfg.duration / h)) + 1
-        B = len(self.tasks)
-        acc = _Accumulators(path_length=np.zeros(B), max_deviation=np.zeros(B), max_retreat=np.zeros(B),
-                            max_abs_vz=np.zeros(B), min_border=np.full(B, np.inf), last_unsettled=np.full(B, -1),
-                            last_px_error=np.zeros(B), last_p=self.p0.copy(), last_R=self.X[:, :3, :3].copy())
-        steps = np.full(B, n_steps)
-        status = np.array([""] * B, dtype=object)
-        message = [""] * B
-        logs = [dict(t=[], p=[], R=[], pixels=[], V=[], lambdas=[], error_norm=[], features=[], depths=[],
-                     visible=[], w=[], X_CdesC=[], V_applied=[]) for _ in range(B)] if self.keep_logs else None
-        reference = cfg.reference_point
-
-        # The diagram's monitor runs at each t_k before that instant's update: it stops on too few visible
-        # points at X_k (step k not logged, clock at t_k) or on a non-finite V_{k-1} (step k-1 logged, clock at
-        # t_k); the last check sees X at t = n_steps·h, one period after the last logged step.
-        for k in range(n_steps + 1):
-            view = self._view(k)
-            seen = view[3] > 0.0
-            n_visible = np.count_nonzero(seen, axis=-1)
-            lost = n_visible < self.needed
-            if self.method.points == Points.REFERENCE:
-                lost |= ~seen[:, reference]
-            if np.any(lost):
-                for j in np.flatnonzero(lost):
-                    i = self.ids[j]
-                    steps[i], status[i] = k, "features_lost"
-                    message[i] = f"{int(n_visible[j])} points visible at t = {k * h:.2f} s"
-                view = tuple(a[~lost] for a in view)
-                self._compact(~lost)
-            if self.ids.size == 0 or k == n_steps:
-                break
-            q = self._step_quantities(*view)
-            ids = self.ids
-            p = self.X[:, :3, 3]
-            R = self.X[:, :3, :3]
-            self._accumulate(acc, ids, k, p, R, q)
-            finite = np.all(np.isfinite(q["V"]), axis=-1)
-            V_applied = self._applied(q["V"], k)
-            if self.stability:
-                self._stability(ids, k, q, V_applied, finite)
-            if logs is not None:
-                self._log(logs, ids, k * h, p, R, q, V_applied)
-            if not np.all(finite):
-                for j in np.flatnonzero(~finite):
-                    i = ids[j]
-                    steps[i], status[i] = k + 1, "diverged"
-                    message[i] = f"non-finite twist at t = {(k + 1) * h:.2f} s"
-                self._compact(finite)
-                V_applied = V_applied[finite]
-            self._advance(V_applied, h)
-
+        logs = [[] for _ in range(self.B)] if self.keep_logs else None
+        pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        try:
+            # The check at each t_k, then the step; the last check sees X at t = n_steps·h, one period after the
+            # last logged step (as the runner's loop: one AdvanceTo per period, the monitor before each).
+            for k in range(n_steps):
+                running = self.stop[:, 0] == RUNNING
+                if not np.any(running):
+                    break
+                X_before = self.X[running].copy() if (logs is not None or self.stability) else None
+                self._instant(k, pool)
+                stepped = running & (self.stop[:, 0] == RUNNING)
+                if logs is not None:
+                    self._log(logs, k * h, stepped, X_before[stepped[running]])
+                if self.stability and np.any(stepped):
+                    self._accumulate_stability(k, stepped, X_before[stepped[running]])
+                if not self.move and np.any(stepped):
+                    self._advance(stepped)
+            self._instant(-n_steps, pool)
+        finally:
+            if pool is not None:
+                pool.shutdown()
         wall = time.perf_counter() - wall0
         results = []
-        final_errors = (np.linalg.norm(acc.last_p - self.p_des, axis=-1), rotation_distance(acc.last_R, self.R_des))
         for i, task in enumerate(self.tasks):
+            reason, stop_step, seen = (int(x) for x in self.stop[i])
+            steps = stop_step if reason != RUNNING else n_steps
             if logs is not None:
-                log = _to_run_log(logs[i], self.n, bool(self.latency) or self.hand_eye is not None)
+                log = _to_run_log(logs[i], self.n, cfg.faults.latency_steps > 0 or self.hand_eye.shape[0] > 0)
                 metrics = compute_run_metrics(task, cfg, log)
                 if self.stability:
                     metrics.update(stability_metrics(analyse_run(task, cfg, finite_prefix(log), keep_series=False)))
             else:
                 log = None
-                metrics = self._metrics(acc, i, steps[i], final_errors)
-            st = status[i] or ("converged" if metrics["converged"] else self._unconverged_status(metrics))
-            sim_time = min(steps[i] * h, cfg.duration)  # where the diagram's clock stops (see above)
-            results.append(Result(task=task.name, method=cfg.method, robot=cfg.robot, status=st, metrics=metrics,
-                                  wall_time_s=wall / B, sim_time_s=float(sim_time), scale=task.scale,
-                                  message=message[i], log=log))
-            if cfg.method == "hybrid-ibvs" and cfg.robot == "free":
-                results[-1].notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 "
-                                         "(pure IBVS)")
+                metrics = self.metrics.metrics(i)
+                metrics.update(self.stability_acc.metrics(i) if self.stability else
+                               dict.fromkeys(STABILITY_METRIC_NAMES))
+            if reason != RUNNING:
+                status, message = REASON_STATUS[reason], stop_message(reason, seen, steps * h)
+            else:
+                status, message = final_status(metrics), ""
+            results.append(Result(task=task.name, method=cfg.method, robot=cfg.robot, status=status,
+                                  metrics=metrics, wall_time_s=wall / self.B,
+                                  sim_time_s=float(min(steps * h, cfg.duration)), scale=task.scale,
+                                  message=message, log=log, notes=run_notes(cfg.method, cfg.robot)))
         return results
 
-    # Hooks of a robot's batch loop (drakevs.robots.iiwa.batch): the camera moves by the twist; no joints.
-    def _advance(self, V_applied: np.ndarray, h: float) -> None:
-        """The working rows' camera poses one period on: X_{k+1} = X_k · exp(h V_k)."""
-        self.X = self.X @ exp_twist(V_applied, h)
+    def _advance(self, stepped: np.ndarray) -> None:
+        """A robot's hook (move = False): the tasks `stepped` one period on under out["applied"] (their camera
+        poses self.X and their joints self.joints at the next instant)."""
+        raise NotImplementedError
 
-    def _joint_positions(self):
-        return None
+    def _log(self, logs, t, stepped, X_before):
+        o = self.out
+        for j, i in enumerate(np.flatnonzero(stepped)):
+            X = o["X_CdesC"][i]
+            logs[i].append(dict(t=t, p=X_before[j, :3, 3].copy(), R=X_before[j, :3, :3].copy(),
+                                pixels=o["pixels"][i].copy(), V=o["law"][i, :6].copy(),
+                                lambdas=o["weights"][i, -2:].copy(), error_norm=o["law"][i, 6],
+                                features=o["xy"][i].copy(), depths=o["Z"][i].copy(),
+                                visible=o["visibility"][i] > 0.0, w=o["weights"][i, :-2].copy(),
+                                X_CdesC=np.concatenate([X[:3, 3], X[:3, :3].ravel()]),
+                                V_applied=o["applied"][i].copy()))
 
-    def _unconverged_status(self, metrics: dict) -> str:
-        return "timeout"
-
-    def _compact(self, keep: np.ndarray) -> None:
-        for name in ("X", "points_W", "X_WCdes", "X_CdesW", "segment_start", "scale", "xy_des", "Z_des", "ids"):
-            setattr(self, name, getattr(self, name)[keep])
-        self.step.select(keep)
-        if self.V_hist is not None:
-            self.V_hist = self.V_hist[keep]
-        if np.ndim(self.seeds):
-            self.seeds = self.seeds[keep]
-
-    def _applied(self, V: np.ndarray, k: int) -> np.ndarray:
-        """The twist the camera executes over [t_k, t_k+1): the command of step k - latency (zero before the
-        start, as the delay's initial state), mapped by the hand-eye adjoint as the diagram's MatrixGain does."""
-        if self.latency:
-            slot = k % self.latency
-            V_applied = self.V_hist[:, slot].copy()
-            self.V_hist[:, slot] = V
-        else:
-            V_applied = V
-        return V_applied if self.hand_eye is None else V_applied @ self.hand_eye
-
-    def _accumulate(self, acc: _Accumulators, ids, k, p, R, q):
-        if k > 0:
-            acc.path_length[ids] += np.linalg.norm(p - acc.last_p[ids], axis=-1)
-        acc.last_p[ids] = p
-        acc.last_R[ids] = R
-        p0, z0 = self.p0[ids], self.z0[ids]
-        acc.max_deviation[ids] = np.maximum(acc.max_deviation[ids],
-                                            distance_to_segment(p, p0, self.p_des[ids]))
-        acc.max_retreat[ids] = np.maximum(acc.max_retreat[ids],
-                                          np.maximum(0.0, -np.einsum("bi,bi->b", p - p0, z0)))
-        acc.max_abs_vz[ids] = np.maximum(acc.max_abs_vz[ids], np.abs(q["V"][:, 2]))
-        acc.min_border[ids] = np.minimum(acc.min_border[ids],
-                                         border_distance(q["pixels"], self.intrinsics).min(axis=-1))
-        px_err = pixel_errors(q["pixels"], self.pixels_des[ids])
-        acc.last_px_error[ids] = px_err
-        unsettled = ~(px_err < SETTLED_PIXEL_ERROR_PX)
-        acc.last_unsettled[ids[unsettled]] = k
-
-    def _metrics(self, acc: _Accumulators, i: int, steps: int, final_errors) -> dict:
-        """compute_metrics of drakevs.core.metrics from the accumulators (same definitions)."""
-        h = self.config.period
-        pos_err, rot_err = float(final_errors[0][i]), float(final_errors[1][i])
-        final_px = float(acc.last_px_error[i])
-        last = int(acc.last_unsettled[i])
-        settle = None if last == steps - 1 else float(0.0 if last < 0 else (last + 1) * h)
-        return {
-            "converged": bool(pos_err < POSITION_TOL_M * self.tasks[i].scale and rot_err < ROTATION_TOL_RAD
-                              and final_px < PIXEL_TOL_PX),
-            "convergence_time_s": settle,
-            "final_position_error_m": pos_err,
-            "final_rotation_error_rad": rot_err,
-            "final_pixel_error_px": final_px,
-            "path_length_m": float(acc.path_length[i]),
-            "straight_line_distance_m": float(np.linalg.norm(self.p_des[i] - self.p0[i])),
-            "max_path_deviation_m": float(acc.max_deviation[i]),
-            "camera_retreat_m": float(acc.max_retreat[i]),
-            "max_abs_vz": float(acc.max_abs_vz[i]),
-            "min_border_distance_px": float(acc.min_border[i]),
-            "features_left_image": bool(acc.min_border[i] < 0),
-            "min_joint_margin_rad": None,
-            "max_tracking_error_rad": None,
-            **(self.stability_acc.metrics(i) if self.stability else
-               dict.fromkeys(STABILITY_METRIC_NAMES)),
-        }
-
-    def _log(self, logs, ids, t, p, R, q, V_applied):
-        for j, i in enumerate(ids):
-            L = logs[i]
-            L["t"].append(t)
-            L["p"].append(p[j].copy())
-            L["R"].append(R[j].copy())
-            L["pixels"].append(q["pixels"][j])
-            L["V"].append(q["V"][j])
-            L["lambdas"].append(q["lambdas"][j])
-            L["error_norm"].append(q["error_norm"][j])
-            L["features"].append(q["xy"][j])
-            L["depths"].append(q["Z_hat"][j])
-            L["visible"].append(q["visible"][j])
-            L["w"].append(q["w"][j])
-            X = q["X_CdesC"][j]
-            L["X_CdesC"].append(np.concatenate([X[:3, 3], X[:3, :3].ravel()]))
-            L["V_applied"].append(V_applied[j])
+    def _accumulate_stability(self, k: int, stepped, X_before):
+        """Step k of the tasks stepped with a finite twist into the stability accumulator (the runner analyses
+        the log's finite prefix): the controller's stack, the true one, the executed twist and map."""
+        o = self.out
+        finite = np.all(np.isfinite(o["law"][stepped, :6]), axis=-1)
+        ids = np.flatnonzero(stepped)[finite]
+        if ids.size == 0:
+            return
+        scale = self.scale[ids]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            e_hat, J_hat = stack(o["xy"][ids], o["Z"][ids], self.xy_des[ids], self.Z_des[ids], o["X_CdesC"][ids],
+                                 self.config.interaction, scale)
+            e_true, J_true = true_stack(X_before[finite], self.points_W[ids], self.X_WCdes[ids], self.intrinsics,
+                                        scale)
+        M = None if self.hand_eye.shape[0] == 0 else np.broadcast_to(self.hand_eye, (ids.size, 6, 6))
+        unsettled = ~(self.metrics.pixel_error(ids) < SETTLED_PIXEL_ERROR_PX)
+        self.stability_acc.add(ids, np.full(ids.size, k * self.config.period), e_hat, J_hat,
+                               J_true * self.gains[:, None], o["weights"][ids, :-2], o["applied"][ids], M, e_true,
+                               unsettled)
 
 
-def _to_run_log(L: dict, n: int, applied: bool) -> RunLog:
+def _to_run_log(rows: list, n: int, applied: bool) -> RunLog:
     # With latency or hand-eye error the diagram logs what the robot got (runner.EXTRA_SIGNALS).
-    V = np.array(L["V_applied"]).reshape(-1, 6)
+    col = lambda name, shape: np.array([r[name] for r in rows], dtype=float).reshape((len(rows),) + shape)
+    V = col("V_applied", (6,))
     extra = {f"{c}_applied": V[:, j] for j, c in enumerate(("vx", "vy", "vz", "wx", "wy", "wz"))} if applied else {}
-    return RunLog(extra=extra, t=np.array(L["t"]), p_WC=np.array(L["p"]), R_WC=np.array(L["R"]),
-                  pixels=np.array(L["pixels"]).reshape(-1, n, 2), V_C=np.array(L["V"]),
-                  lambdas=np.array(L["lambdas"]), error_norm=np.array(L["error_norm"]),
-                  features=np.array(L["features"]).reshape(-1, n, 2), depth_estimates=np.array(L["depths"]),
-                  visible=np.array(L["visible"]), row_weights=np.array(L["w"]),
-                  X_CdesC_estimate=np.array(L["X_CdesC"]))
+    return RunLog(extra=extra, t=col("t", ()), p_WC=col("p", (3,)), R_WC=col("R", (3, 3)), pixels=col("pixels", (n, 2)),
+                  V_C=col("V", (6,)), lambdas=col("lambdas", (2,)), error_norm=col("error_norm", ()),
+                  features=col("features", (n, 2)), depth_estimates=col("depths", (n,)),
+                  visible=np.array([r["visible"] for r in rows], dtype=bool).reshape(len(rows), n),
+                  row_weights=col("w", (3 * n + 6,)), X_CdesC_estimate=col("X_CdesC", (12,)))

@@ -140,8 +140,10 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     builder.ExportOutput(X_WC_port, "X_WC")
     for name in ("V_C", "pixels", "lambdas", "error_norm"):
         builder.ExportOutput(servo.V_C_commanded if name == "V_C" else getattr(servo, name), name)
-    return ClosedLoop(builder.Build(), task, config, loggers, monitored={
-        "V_C": servo.V_C_commanded, "visible": servo.visible},
+    # What the stop rule reads at each control instant (drakevs.core.status).
+    monitored = {"V_C": servo.V_C_commanded, "visible": servo.visible, "X_WC": X_WC_port, "pixels": servo.pixels,
+                 "depths": servo.systems["camera_model"].GetOutputPort("depths")}
+    return ClosedLoop(builder.Build(), task, config, loggers, monitored=monitored,
         station=station, q_initial=q_initial,
         held_signals=RENDERED_HELD_SIGNALS if config.vision == "rendered" else (), tracking_log=tracking_log)
 

@@ -12,16 +12,15 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from drakevs.config import RunConfig, check_run
-from drakevs.core.law import Points, PointWeight, get_method
-from drakevs.core.metrics import Trajectory, compute_metrics
+from drakevs.core.metrics import compute_metrics
 from drakevs.core.se3 import theta_u
+from drakevs.core.status import (REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message,
+                                 stop_reason)
 from drakevs.loop import ClosedLoop, build_closed_loop
 from drakevs.scenarios.target_motion import desired_camera_at, tracking_metrics
 from drakevs.scenarios.tasks import Task
 from drakevs.systems.pose_vector import poses_from_vectors
 
-STATUSES = ("converged", "timeout", "features_lost", "joint_limit", "diverged", "error")
-MIN_IMAGE_POINTS = 4
 
 
 @dataclass
@@ -128,16 +127,9 @@ def _finite_or_none(v):
     return v
 
 
-def min_visible_points(config: RunConfig) -> int:
-    """How many visible points the method needs to go on: 4 for image-point laws and for PnP."""
-    method = get_method(config.method)
-    needed = 0
-    if method.points == Points.ALL and method.point_weight == PointWeight.ONE and not (
-            method.translation and config.robot != "free"):
-        needed = MIN_IMAGE_POINTS
-    if config.pose == "pnp":
-        needed = MIN_IMAGE_POINTS
-    return needed
+def _as_matrix(X_WC) -> np.ndarray:
+    """A pose port's value as a 4x4 array (a RigidTransform's, or the array itself)."""
+    return X_WC.GetAsMatrix4() if hasattr(X_WC, "GetAsMatrix4") else np.asarray(X_WC, dtype=float)
 
 
 def make_simulator(loop: ClosedLoop) -> Simulator:
@@ -164,33 +156,19 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False, observer=None) -
     context = simulator.get_mutable_context()
     period = config.period
     n_steps = int(round(config.duration / period)) + 1
-    needed = min_visible_points(config)
-    method = get_method(config.method)
+    needed, needs_reference = required_points(config.method, config.robot, config.pose)
     reference = config.reference_point
-    stop = {"status": None, "message": ""}
-    V_port, visible_port = loop.monitored["V_C"], loop.monitored["visible"]
-    V_context = _port_context(loop, V_port, context)
-    visible_context = _port_context(loop, visible_port, context)
-
-    X_WC_port = loop.diagram.GetOutputPort("X_WC")
+    stop = {"reason": RUNNING, "seen": 0}
+    ports = {name: (port, _port_context(loop, port, context))
+             for name, port in loop.monitored.items() if name in ("V_C", "visible", "X_WC", "pixels", "depths")}
 
     def stopped(root_context) -> bool:
-        """The check at a control instant: records why the run stops, if it does (scalar maths: every step)."""
-        if not all(map(math.isfinite, V_port.Eval(V_context).tolist())):
-            stop.update(status="diverged", message=f"non-finite twist at t = {root_context.get_time():.2f} s")
-            return True
-        X_WC = X_WC_port.Eval(root_context)
-        X_WC = X_WC.GetAsMatrix4() if hasattr(X_WC, "GetAsMatrix4") else np.asarray(X_WC)
-        if not np.all(np.isfinite(X_WC)):  # a pose that over- or underflowed: the twist alone misses it
-            stop.update(status="diverged", message=f"non-finite camera pose at t = {root_context.get_time():.2f} s")
-            return True
-        visible = [v > 0.0 for v in visible_port.Eval(visible_context).tolist()]  # fading: still seen
-        seen = sum(visible)
-        if seen < needed or (method.points == Points.REFERENCE and not visible[reference]):
-            stop.update(status="features_lost",
-                        message=f"{seen} points visible at t = {root_context.get_time():.2f} s")
-            return True
-        return False
+        """The stop rule at a control instant (core.status); records why the run stops, if it does."""
+        value = {name: port.Eval(port_context) for name, (port, port_context) in ports.items()}
+        reason, seen = stop_reason(value["V_C"], _as_matrix(value["X_WC"]), value["pixels"].reshape(-1, 2),
+                                   value["depths"], value["visible"], needed, needs_reference, reference)
+        stop.update(reason=reason, seen=seen, t=root_context.get_time())
+        return reason != RUNNING
 
     simulation0 = time.perf_counter()
     simulator.Initialize()
@@ -213,33 +191,24 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False, observer=None) -
     simulation_wall = time.perf_counter() - simulation0
     log = collect_log(loop, context)
     sim_time = float(context.get_time())
-    if stop["status"] is not None:
-        status, message = stop["status"], stop["message"]
+    if stop["reason"] != RUNNING:
+        status, message = REASON_STATUS[stop["reason"]], stop_message(stop["reason"], stop["seen"], stop["t"])
     metrics = compute_run_metrics(task, config, log)
     metrics.update(stability_metrics(analyse_run(task, config, finite_prefix(log), keep_series=False)))
     metrics["max_tracking_error_rad"] = loop.max_tracking_error(context)  # iiwa, discrete plant: every 1 ms step
     if "pose_fallbacks" in log.extra:  # PnP steps that reused the previous estimate
         metrics["pose_fallbacks"] = int(log.extra["pose_fallbacks"][-1]) if log.n_steps else 0
     if status is None:
-        status = "converged" if metrics["converged"] else _unconverged_status(metrics)
+        status = final_status(metrics)
     result = Result(task=task.name, method=config.method, robot=config.robot, status=status, metrics=metrics,
                     wall_time_s=time.perf_counter() - wall0, sim_time_s=min(sim_time, config.duration),
                     scale=task.scale, message=message, log=log, loop=loop if keep_loop else None,
-                    simulation_wall_s=simulation_wall, scene=task, config=config)
-    if config.method == "hybrid-ibvs" and config.robot == "free":
-        result.notes.append("hybrid-ibvs on the free camera: no joint limits, so lambda2 = 0 (pure IBVS)")
+                    simulation_wall_s=simulation_wall, scene=task, config=config,
+                    notes=run_notes(config.method, config.robot))
     if metrics.get("stability_applicable") is False:
         result.notes.append(f"min_stability_eig: not applicable, {NOT_ESTIMATED_REASON} (nothing is estimated "
                             "and the camera executes the commanded twist; docs/stability.md)")
     return result
-
-
-JOINT_LIMIT_MARGIN_RAD = 1e-2
-
-
-def _unconverged_status(metrics: dict) -> str:
-    margin = metrics.get("min_joint_margin_rad")
-    return "joint_limit" if margin is not None and margin < JOINT_LIMIT_MARGIN_RAD else "timeout"
 
 
 def finite_prefix(log: RunLog) -> RunLog:
@@ -300,18 +269,18 @@ def _extra_columns(data: dict) -> dict:
 
 
 def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
+    """The metrics (docs/metrics.md) of a logged run (core.metrics's accumulator fed its steps)."""
     pixels_desired, _ = task.view(task.X_WC_desired)
-    traj = Trajectory(t=log.t, p_WC=log.p_WC, R_WC=log.R_WC, pixels=log.pixels, twists=log.V_C,
-                      joint_positions=log.joint_positions)
-    limits = {}
+    limits = None
     if log.joint_positions is not None:
         from drakevs.robots.arms import get_arm
         arm = get_arm(config.robot).model
-        limits = {"joint_lower": arm.q_lower, "joint_upper": arm.q_upper}
+        limits = (arm.q_lower, arm.q_upper)
     # A moving target carries the goal with it: the final errors are against the goal at the end.
     X_WCdes = task.X_WC_desired if task.target_motion is None else desired_camera_at(task, log.t[-1])
-    metrics = compute_metrics(traj, X_WCdes[:3, 3], X_WCdes[:3, :3], pixels_desired, task.intrinsics,
-                              scale=task.scale, **limits)
+    metrics = compute_metrics(config.period, log.p_WC, log.R_WC, log.pixels, log.V_C, X_WCdes[:3, 3],
+                              X_WCdes[:3, :3], pixels_desired, task.intrinsics, scale=task.scale,
+                              joint_positions=log.joint_positions, joint_limits=limits)
     if task.target_motion is not None:
         metrics.update(tracking_metrics(task, log.t, log.p_WC, log.pixels))
     return metrics

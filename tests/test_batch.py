@@ -1,4 +1,4 @@
-"""The batch evaluator reproduces the Drake diagram step for step (SPEC §7 semantics)."""
+"""The batch evaluator reproduces the Drake diagram step for step (docs/conventions.md, "Time")."""
 import numpy as np
 import pytest
 
@@ -171,3 +171,40 @@ def test_batch_fades_points_near_the_border_like_the_diagram():
         assert np.any((fade > 0) & (fade < 1))  # the run does reach the band
         _assert_same_run(d, b)
         np.testing.assert_array_equal(b.log.visible, d.log.visible)
+
+
+SCALES = (0.2, 0.5, 3.0)
+
+
+@pytest.mark.parametrize("scale", SCALES)
+@pytest.mark.parametrize("method", list(METHODS))
+def test_batch_equals_the_diagram_on_scaled_tasks_with_faults_and_estimation_errors(method, scale):
+    """The scaled seed tasks, nominal and with every fault and estimation error at once: the same trajectories
+    (≤ 1e-9 px), statuses and metrics, the stability metrics included (the translation rows are t/s in both)."""
+    tasks = [seed_task("seed1").scaled(scale), seed_task("seed2").scaled(scale)]
+    for config in (RunConfig(method=method, duration=4.0),
+                   RunConfig(method=method, duration=2.6, **FAULT_CASES["all-at-once"])):
+        logged = evaluate_batch(tasks, config, keep_logs=True)
+        streamed = evaluate_batch(tasks, config)
+        for task, b, s in zip(tasks, logged, streamed):
+            d = run(task, config)
+            _assert_same_run(d, b)
+            np.testing.assert_array_equal(b.log.visible, d.log.visible)
+            assert s.status == d.status and s.message == d.message
+            assert d.metrics["min_stability_eig"] is not None
+            _assert_same_metrics_nan_ok(d.metrics, b.metrics)
+            _assert_same_metrics_nan_ok(d.metrics, s.metrics)
+
+
+def test_a_nan_state_ends_the_run_diverged_in_both_engines():
+    """A twist so large that exp(hV) overflows: the pose is NaN at the next instant, where both engines stop
+    (`diverged`, the log kept up to the step before), never `timeout` with a NaN state."""
+    task, config = seed_task("seed2"), RunConfig(method="pbvs", gain=1e300, duration=1.0)
+    d = run(task, config)
+    b = evaluate_batch([task], config, keep_logs=True)[0]
+    s = evaluate_batch([task], config)[0]
+    for result in (d, b, s):
+        assert result.status == "diverged" and "non-finite camera state" in result.message
+        assert result.sim_time_s == pytest.approx(config.period)
+    assert d.log.n_steps == b.log.n_steps == 1 and np.all(np.isfinite(d.log.p_WC))
+    _assert_same_metrics_nan_ok(d.metrics, s.metrics)

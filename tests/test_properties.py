@@ -24,10 +24,7 @@ from hypothesis import strategies as st  # noqa: E402
 from drakevs.cli import main  # noqa: E402
 from drakevs.core.law import METHODS  # noqa: E402
 from drakevs.errors import BadInput  # noqa: E402
-try:
-    from drakevs.core.status import STATUSES  # noqa: E402
-except ImportError:  # before the statuses module
-    from drakevs.runner import STATUSES  # noqa: E402
+from drakevs.core.status import STATUSES  # noqa: E402
 
 SCALE = int(os.environ.get("DRAKEVS_HYPOTHESIS_SCALE", "1"))
 EXAMPLES = {"task_files": 40 * SCALE, "options": 40 * SCALE, "yaml_fuzz": 300 * SCALE, "task_lists": 150 * SCALE}

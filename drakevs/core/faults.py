@@ -5,6 +5,8 @@ Pure functions of their arguments, so the LeafSystems that apply them stay deter
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from drakevs.core.camera import Intrinsics, border_distance_one
@@ -59,31 +61,51 @@ def occlusion_mask(n_points: int, occlusions, t: float) -> np.ndarray:
 
 def measured_view(pixels: np.ndarray, visibility: np.ndarray, intrinsics: Intrinsics, t: float, step: int,
                   seed, sigma_px: float, occlusions=(), nan_from_s: float | None = None):
-    """What the vision front end reports: (pixels (..., N, 2), visibility (..., N) in [0, 1]).
+    """What the vision front end reports: (pixels (..., N, 2), visibility (..., N) in [0, 1]) (measured_view_into
+    for each camera, with the noise of (seed, step) and the occlusions and NaN fault of time t).
 
-    Noise is added to every point; visibility is the camera's times the border fade of the *measured* pixel,
-    0 while a point is occluded. From nan_from_s on, point 1's pixel is NaN while still reported visible: a
-    corrupted measurement, which the run must stop on (status `diverged`), not silently drop.
     A batch of cameras (leading axes) takes either one int seed (every camera gets the same draw) or an array of
     seeds of the batch's shape (camera j gets the draw of seed[j], as a single run with that seed would).
     """
+    pixels = np.asarray(pixels, dtype=float)
     n = pixels.shape[-2]
-    if np.ndim(seed) == 0:
-        noise = pixel_noise(seed, step, (n, 2), sigma_px)
-    elif sigma_px == 0.0:
-        noise = np.zeros((n, 2))
-    else:
-        noise = np.stack([pixel_noise(s, step, (n, 2), sigma_px) for s in np.ravel(seed)]).reshape(pixels.shape)
-    measured = pixels + noise
-    vis = np.asarray(visibility, dtype=float) * border_fade(measured, intrinsics)
-    if occlusions:
-        vis = np.where(occlusion_mask(n, occlusions, t), 0.0, vis)
-    if nan_from_s is not None and t >= nan_from_s:
-        measured = measured.copy()
-        measured[..., 0, :] = np.nan
-        vis = vis.copy()
-        vis[..., 0] = 1.0
-    return measured, vis
+    flat = np.ascontiguousarray(pixels.reshape(-1, n, 2))
+    noise = fault_noise(seed, step, flat.shape[0], n, sigma_px)
+    measured, vis = np.empty(flat.shape), np.empty(flat.shape[:2])
+    _measured_views(flat, np.ascontiguousarray(np.broadcast_to(visibility, pixels.shape[:-1]), dtype=float).reshape(
+        -1, n), noise, occlusion_mask(n, occlusions, t), nan_from_s is not None and t >= nan_from_s,
+        float(intrinsics.width), float(intrinsics.height), FADE_BAND_PX, measured, vis)
+    return measured.reshape(pixels.shape), vis.reshape(pixels.shape[:-1])
+
+
+def fault_noise(seed, step: int, batch: int, n: int, sigma_px: float) -> np.ndarray:
+    """The pixel noise of one step: (1, N, 2) shared by every camera for one int seed (zeros without noise), or
+    (B, N, 2), camera j's from seed[j]."""
+    if np.ndim(seed) == 0 or sigma_px == 0.0:
+        return pixel_noise(int(np.ravel(seed)[0]) if np.ndim(seed) else seed, step, (1, n, 2), sigma_px)
+    return np.stack([pixel_noise(s, step, (n, 2), sigma_px) for s in np.ravel(seed)]).reshape(batch, n, 2)
+
+
+@njit
+def _measured_views(pixels, visibility, noise, hidden, nan_now, width, height, band_px, measured, vis):
+    shared = noise.shape[0] == 1
+    for b in range(pixels.shape[0]):
+        measured_view_into(pixels[b], visibility[b], noise[0] if shared else noise[b], hidden, nan_now, width,
+                           height, band_px, measured[b], vis[b])
+
+
+@njit
+def measured_view_into(pixels, visibility, noise, hidden, nan_now, width, height, band_px, measured, vis):
+    """One camera's measurement: noise added to every pixel; visibility = the camera's (0 or 1) times the border
+    fade of the *measured* pixel, 0 while a point is `hidden` (occluded). With `nan_now` point 1's pixel is NaN
+    while still reported visible: a corrupted measurement, which the run must stop on (`diverged`), not drop."""
+    for i in range(pixels.shape[0]):
+        u, v = pixels[i, 0] + noise[i, 0], pixels[i, 1] + noise[i, 1]
+        measured[i, 0], measured[i, 1] = u, v
+        vis[i] = 0.0 if hidden[i] else visibility[i] * border_fade_one(u, v, width, height, band_px)
+    if nan_now:
+        measured[0, 0] = measured[0, 1] = math.nan
+        vis[0] = 1.0
 
 
 def twist_adjoint(X_CM: np.ndarray) -> np.ndarray:

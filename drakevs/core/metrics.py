@@ -1,13 +1,24 @@
-"""The metrics of docs/metrics.md from a run's trajectory."""
+"""The metrics of docs/metrics.md, once: an accumulator fed one control step at a time (the batch engine feeds it B tasks per
+step; a logged run's trajectory is fed step by step by `compute_metrics`).
+
+    acc = MetricsAccumulator(p_WCdes (B, 3), R_WCdes (B, 3, 3), pixels_desired (B, N, 2), intrinsics,
+                             scale (B,), period, joint_limits=None)
+    acc.update(k, X_WC (B, 4, 4), pixels (B, N, 2), V (B, 6), q=None, active=None)   # step k of each task
+    acc.metrics(b) -> dict of METRIC_NAMES (the two stability metrics None: core.stability fills them)
+
+A step holds the state before its twist is applied (the true pose and pixels, NaN pixels behind the camera) and
+the commanded twist. A NaN along the run propagates into the max/sum metrics, as it would over the whole log.
+"""
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
 import numpy as np
 
-from drakevs.core.camera import Intrinsics, border_distance
+from drakevs.core.camera import Intrinsics, border_distance_one
+from drakevs.core.jit import njit
 from drakevs.core.se3 import rotation_distance
-from drakevs.core.weights import distance_to_segment
+from drakevs.core.weights import segment_distance
 
 METRIC_NAMES = (
     "converged", "convergence_time_s", "final_position_error_m", "final_rotation_error_rad",
@@ -22,67 +33,152 @@ ROTATION_TOL_RAD = 1e-3
 PIXEL_TOL_PX = 0.5
 SETTLED_PIXEL_ERROR_PX = 1.0
 
-
-@dataclass
-class Trajectory:
-    """What the metrics need, one entry per control step (the state before that step's twist is applied).
-
-    p_WC (T, 3), R_WC (T, 3, 3) in the task's scene frame; pixels (T, N, 2) true projections (NaN behind the
-    camera); twists (T, 6) the commanded V_C; joint_positions (T, 7) on a robot.
-    """
-
-    t: np.ndarray
-    p_WC: np.ndarray
-    R_WC: np.ndarray
-    pixels: np.ndarray
-    twists: np.ndarray
-    joint_positions: np.ndarray | None = None
+# The accumulator's columns (one row per task).
+(_STEPS, _PATH, _DEVIATION, _RETREAT, _VZ, _BORDER, _UNSETTLED, _PX_ERROR, _MARGIN) = range(9)
+_P0, _Z0, _P, _R, _P_DES = 9, 12, 15, 18, 27
+_COLUMNS = 30
 
 
-def pixel_errors(pixels: np.ndarray, pixels_desired: np.ndarray) -> np.ndarray:
-    """Mean over points of the pixel distance to the desired pixel, per step (NaN if a point is behind)."""
-    return np.mean(np.linalg.norm(pixels - pixels_desired, axis=-1), axis=-1)
+@njit
+def _max(a, b):
+    """max propagating NaN (np.max's rule)."""
+    return math.nan if (a != a or b != b) else max(a, b)
 
 
-def settle_time(t: np.ndarray, signal: np.ndarray, threshold: float):
-    """First time after which `signal` stays below `threshold`, or None if it does not settle."""
-    above = ~(signal < threshold)
-    if above[-1]:
-        return None
-    idx = np.flatnonzero(above)
-    return float(t[0] if idx.size == 0 else t[idx[-1] + 1])
+@njit
+def _min(a, b):
+    return math.nan if (a != a or b != b) else min(a, b)
 
 
-def compute_metrics(traj: Trajectory, p_WCdes: np.ndarray, R_WCdes: np.ndarray, pixels_desired: np.ndarray,
-                    intrinsics: Intrinsics, scale: float = 1.0, joint_lower=None, joint_upper=None) -> dict:
-    """Every metric of docs/metrics.md except the two stability ones (filled by drakevs.core.stability)."""
-    px_err = pixel_errors(traj.pixels, pixels_desired)
-    pos_err = np.linalg.norm(traj.p_WC - p_WCdes, axis=-1)
-    rot_err = rotation_distance(traj.R_WC, R_WCdes)
-    p0 = traj.p_WC[0]
-    z0 = traj.R_WC[0][:, 2]
-    border = border_distance(traj.pixels, intrinsics)
-    final_px = float(px_err[-1])
-    m = {
-        "converged": bool(pos_err[-1] < POSITION_TOL_M * scale and rot_err[-1] < ROTATION_TOL_RAD
-                          and final_px < PIXEL_TOL_PX),
-        "convergence_time_s": settle_time(traj.t, px_err, SETTLED_PIXEL_ERROR_PX),
-        "final_position_error_m": float(pos_err[-1]),
-        "final_rotation_error_rad": float(rot_err[-1]),
-        "final_pixel_error_px": final_px,
-        "path_length_m": float(np.sum(np.linalg.norm(np.diff(traj.p_WC, axis=0), axis=-1))),
-        "straight_line_distance_m": float(np.linalg.norm(p_WCdes - p0)),
-        "max_path_deviation_m": float(np.max(distance_to_segment(traj.p_WC, p0, p_WCdes))),
-        "camera_retreat_m": float(np.max(np.maximum(0.0, -(traj.p_WC - p0) @ z0))),
-        "max_abs_vz": float(np.max(np.abs(traj.twists[:, 2]))),
-        "min_border_distance_px": float(np.min(border)),
-        "features_left_image": bool(np.any(border < 0)),
-        "min_joint_margin_rad": None,
-        "max_tracking_error_rad": None,  # the robot's joint loop, max |q − q_d| (filled by the runner)
-        "lyapunov_decrease_fraction": None,
-        "min_stability_eig": None,
-    }
-    if traj.joint_positions is not None and joint_lower is not None:
-        q = traj.joint_positions
-        m["min_joint_margin_rad"] = float(np.min(np.minimum(q - joint_lower, joint_upper - q)))
-    return m
+@njit
+def accumulate_one(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height):
+    """Step k of one task into its accumulator row acc (_COLUMNS,): X = X_WC (the top 3x4 is read)."""
+    if acc[_STEPS] == 0:
+        for i in range(3):
+            acc[_P0 + i], acc[_Z0 + i] = X[i, 3], X[i, 2]
+            acc[_P + i] = X[i, 3]
+    path = 0.0
+    for i in range(3):
+        d = X[i, 3] - acc[_P + i]
+        path += d * d
+    acc[_PATH] += math.sqrt(path)
+    retreat = 0.0
+    for i in range(3):
+        retreat -= (X[i, 3] - acc[_P0 + i]) * acc[_Z0 + i]
+        acc[_P + i] = X[i, 3]
+        for j in range(3):
+            acc[_R + 3 * i + j] = X[i, j]
+    acc[_RETREAT] = _max(acc[_RETREAT], _max(0.0, retreat))
+    acc[_DEVIATION] = _max(acc[_DEVIATION], segment_distance(acc[_P:_P + 3], acc[_P0:_P0 + 3],
+                                                             acc[_P_DES:_P_DES + 3]))
+    acc[_VZ] = _max(acc[_VZ], abs(V[2]))
+    n = pixels.shape[0]
+    error = 0.0
+    for i in range(n):
+        u, v = pixels[i, 0], pixels[i, 1]
+        acc[_BORDER] = min(acc[_BORDER], border_distance_one(u, v, width, height, 0.0, 0.0))
+        du, dv = u - pixels_des[i, 0], v - pixels_des[i, 1]
+        error += math.sqrt(du * du + dv * dv)
+    error /= n
+    acc[_PX_ERROR] = error
+    if not error < SETTLED_PIXEL_ERROR_PX:
+        acc[_UNSETTLED] = k
+    for j in range(q.shape[0]):
+        acc[_MARGIN] = _min(acc[_MARGIN], min(q[j] - q_limits[0, j], q_limits[1, j] - q[j]))
+    acc[_STEPS] += 1
+
+
+@njit
+def _accumulate(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height, active):
+    for b in range(acc.shape[0]):
+        if active[b]:
+            accumulate_one(acc[b], k, X[b], pixels[b], pixels_des[b], V[b], q[b], q_limits, width, height)
+
+
+@njit
+def _accumulate_steps(acc, X, pixels, pixels_des, V, q, q_limits, width, height):
+    for k in range(X.shape[0]):
+        accumulate_one(acc, k, X[k], pixels[k], pixels_des, V[k], q[k], q_limits, width, height)
+
+
+class MetricsAccumulator:
+    """Running docs/metrics.md quantities of B tasks (see the module docstring)."""
+
+    def __init__(self, p_WCdes, R_WCdes, pixels_desired, intrinsics: Intrinsics, scale, period: float,
+                 joint_limits=None):
+        self.p_des = np.asarray(p_WCdes, dtype=float)
+        self.R_des = np.asarray(R_WCdes, dtype=float)
+        self.pixels_des = np.ascontiguousarray(pixels_desired, dtype=float)
+        B = self.p_des.shape[0]
+        self.scale = np.broadcast_to(np.asarray(scale, dtype=float), (B,))
+        self.period = float(period)
+        self.size = (float(intrinsics.width), float(intrinsics.height))
+        self.q_limits = np.zeros((2, 0)) if joint_limits is None else np.asarray(joint_limits, dtype=float)
+        self.acc = np.zeros((B, _COLUMNS))
+        self.acc[:, _BORDER] = math.inf
+        self.acc[:, _UNSETTLED] = -1.0
+        self.acc[:, _MARGIN] = math.inf
+        self.acc[:, _P_DES:_P_DES + 3] = self.p_des
+        self._no_q = np.zeros((B, 0))
+        self._all = np.ones(B, dtype=np.bool_)
+
+    def update(self, k: int, X_WC, pixels, V, q=None, active=None) -> None:
+        """Step k of every task (or of those where `active`)."""
+        _accumulate(self.acc, k, X_WC, pixels, self.pixels_des, V, self._no_q if q is None else q, self.q_limits,
+                    *self.size, self._all if active is None else active)
+
+    def update_trajectory(self, b: int, X_WC, pixels, V, q=None) -> None:
+        """Every step of task b's trajectory, in order: X_WC (T, 4, 4), pixels (T, N, 2), V (T, 6), q (T, nq)."""
+        T = X_WC.shape[0]
+        _accumulate_steps(self.acc[b], np.ascontiguousarray(X_WC), np.ascontiguousarray(pixels, dtype=float),
+                          self.pixels_des[b], np.ascontiguousarray(V, dtype=float),
+                          np.zeros((T, 0)) if q is None else np.ascontiguousarray(q, dtype=float), self.q_limits,
+                          *self.size)
+
+    def pixel_error(self, b) -> np.ndarray:
+        """The mean pixel error of the last step accumulated of task(s) b."""
+        return self.acc[b, _PX_ERROR]
+
+    def metrics(self, b: int) -> dict:
+        a = self.acc[b]
+        if a[_STEPS] == 0:  # stopped before its first step: nothing to measure
+            return {name: (False if name in ("converged", "features_left_image") else None) for name in METRIC_NAMES}
+        p, R = a[_P:_P + 3], a[_R:_R + 9].reshape(3, 3)
+        pos_err = float(np.linalg.norm(p - self.p_des[b]))
+        rot_err = float(rotation_distance(R, self.R_des[b]))
+        final_px = float(a[_PX_ERROR])
+        last_unsettled, steps = int(a[_UNSETTLED]), int(a[_STEPS])
+        settle = None if last_unsettled == steps - 1 else (last_unsettled + 1) * self.period
+        return {
+            "converged": bool(pos_err < POSITION_TOL_M * self.scale[b] and rot_err < ROTATION_TOL_RAD
+                              and final_px < PIXEL_TOL_PX),
+            "convergence_time_s": None if settle is None else float(settle),
+            "final_position_error_m": pos_err,
+            "final_rotation_error_rad": rot_err,
+            "final_pixel_error_px": final_px,
+            "path_length_m": float(a[_PATH]),
+            "straight_line_distance_m": float(np.linalg.norm(self.p_des[b] - a[_P0:_P0 + 3])),
+            "max_path_deviation_m": float(a[_DEVIATION]),
+            "camera_retreat_m": float(a[_RETREAT]),
+            "max_abs_vz": float(a[_VZ]),
+            "min_border_distance_px": float(a[_BORDER]),
+            "features_left_image": bool(a[_BORDER] < 0),
+            "min_joint_margin_rad": float(a[_MARGIN]) if self.q_limits.shape[1] else None,
+            "max_tracking_error_rad": None,  # the robot's joint loop, max |q − q_d| (filled by the runner)
+            "lyapunov_decrease_fraction": None,
+            "min_stability_eig": None,
+        }
+
+
+def compute_metrics(period, p_WC, R_WC, pixels, twists, p_WCdes, R_WCdes, pixels_desired, intrinsics: Intrinsics,
+                    scale: float = 1.0, joint_positions=None, joint_limits=None) -> dict:
+    """The metrics of one logged run: its steps (one per control period, s) fed to a MetricsAccumulator in order.
+    p_WC (T, 3), R_WC (T, 3, 3), pixels (T, N, 2) true projections, twists (T, 6) commanded, joint_positions
+    (T, nq) with joint_limits (lower, upper) on a robot."""
+    T = len(p_WC)
+    X = np.zeros((T, 4, 4))
+    X[:, :3, :3], X[:, :3, 3], X[:, 3, 3] = R_WC, p_WC, 1.0
+    acc = MetricsAccumulator(np.asarray(p_WCdes)[None], np.asarray(R_WCdes)[None], np.asarray(pixels_desired)[None],
+                             intrinsics, scale, period, joint_limits if joint_positions is not None else None)
+    acc.update_trajectory(0, X, pixels, twists, joint_positions)
+    return acc.metrics(0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drakevs.core.se3 import exp_twist
+from drakevs.core.se3 import compose_into, exp_twist
 from drakevs.systems.ports import as_pose_matrix, pose_value, to_rigid_transform
 
 
@@ -40,7 +40,11 @@ class FreeFlyingCamera(LeafSystem):
     def _pose_now(self, context) -> np.ndarray:
         X = context.get_discrete_state(self._pose).value().reshape(4, 4)
         dt = context.get_time() - context.get_discrete_state(self._t_last).value()[0]
-        return X if dt == 0.0 else X @ exp_twist(self._V.Eval(context), dt)
+        if dt == 0.0:
+            return X
+        X_now = np.empty((4, 4))
+        compose_into(X, exp_twist(self._V.Eval(context), dt), X_now)  # the batch engine's X·exp(hV), to the bit
+        return X_now
 
     def _advance(self, context, discrete_state):
         # The output is cached: the controller already evaluated the pose at this instant.
