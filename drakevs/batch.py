@@ -31,7 +31,7 @@ from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_ro
 from drakevs.core.stability import STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains, true_stack
 from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message, \
     stop_reason
-from drakevs.core.step import ControlStep, _law_one, _weights_one, stack, work_size
+from drakevs.core.step import _ROWS, ControlStep, _law_one, _weights_one, law_scratch, stack
 from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, compute_run_metrics,
                             estimated_settings, finite_prefix, stability_metrics)
 from drakevs.scenarios.tasks import Task
@@ -92,7 +92,7 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
 @njit
 def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W, X, X_CdesW, V_previous, V_history,
                        hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints, joint_limits, move,
-                       work, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z, out_X_CdesC,
+                       out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z, out_X_CdesC,
                        out_weights, out_law, out_applied):
     """Control instant k of tasks lo..hi-1 still running (stop[b, 0] == RUNNING): the stop rule, then the step
     and, with `move`, the camera's motion (else out_applied holds the twist for the caller to apply).
@@ -110,6 +110,7 @@ def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W
     X_next = np.empty((4, 4))
     constant_depth = estimate[5] > 0.0
     shared_noise = noise.shape[0] == 1
+    scratch = law_scratch(plan.shape[0] - _ROWS)
     for b in range(lo, hi):
         if stop[b, 0] != RUNNING:
             continue
@@ -136,7 +137,7 @@ def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W
         w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3], joints[b],
                                             joint_limits, w[:size])
         law = out_law[b]
-        status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6])
+        status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], scratch, law[:6])
         law[7] = status
         V = law[:6]
         accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
@@ -221,7 +222,6 @@ class _FreeCameraBatch:
                         visibility=np.zeros((B, n)), xy=np.zeros((B, n, 2)), Z=np.zeros((B, n)),
                         X_CdesC=np.zeros((B, 4, 4)), weights=np.zeros((B, size + 2)), law=np.zeros((B, 8)),
                         applied=np.zeros((B, 6)))
-        self.works = [np.zeros(work_size(len(self.step.rows))) for _ in range(self.threads)]
         bounds = np.linspace(0, B, self.threads + 1).astype(int)
         self.ranges = list(zip(bounds[:-1], bounds[1:]))
         estimated = estimated_settings(config)
@@ -245,7 +245,7 @@ class _FreeCameraBatch:
             _free_camera_steps(lo, hi, k, s.plan, s.shared, s.task, self.camera, self.estimate, self.points_W,
                                self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye, noise, hidden,
                                nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des, self.joints,
-                               self.joint_limits, self.move, self.works[index], o["pixels"],
+                               self.joint_limits, self.move, o["pixels"],
                                o["depths"], o["measured"], o["visibility"], o["xy"], o["Z"], o["X_CdesC"],
                                o["weights"], o["law"], o["applied"])
         if pool is None:

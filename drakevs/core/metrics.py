@@ -51,6 +51,31 @@ def _min(a, b):
 
 
 @njit
+def pixel_error_one(pixels, pixels_des):
+    """Mean over the points of the distance (px) to the desired pixel (NaN if a point is behind the camera)."""
+    error = 0.0
+    for i in range(pixels.shape[0]):
+        du, dv = pixels[i, 0] - pixels_des[i, 0], pixels[i, 1] - pixels_des[i, 1]
+        error += math.sqrt(du * du + dv * dv)
+    return error / pixels.shape[0]
+
+
+def pixel_errors(pixels: np.ndarray, pixels_desired: np.ndarray) -> np.ndarray:
+    """pixel_error_one of each step: pixels (..., N, 2) against pixels_desired (N, 2) -> (...)."""
+    pixels = np.asarray(pixels, dtype=float)
+    flat = np.ascontiguousarray(pixels.reshape((-1,) + pixels.shape[-2:]))
+    out = np.empty(flat.shape[0])
+    _pixel_errors(flat, np.ascontiguousarray(pixels_desired, dtype=float), out)
+    return out.reshape(pixels.shape[:-2])
+
+
+@njit
+def _pixel_errors(pixels, pixels_des, out):
+    for k in range(pixels.shape[0]):
+        out[k] = pixel_error_one(pixels[k], pixels_des)
+
+
+@njit
 def accumulate_one(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height):
     """Step k of one task into its accumulator row acc (_COLUMNS,): X = X_WC (the top 3x4 is read)."""
     if acc[_STEPS] == 0:
@@ -72,14 +97,9 @@ def accumulate_one(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height)
     acc[_DEVIATION] = _max(acc[_DEVIATION], segment_distance(acc[_P:_P + 3], acc[_P0:_P0 + 3],
                                                              acc[_P_DES:_P_DES + 3]))
     acc[_VZ] = _max(acc[_VZ], abs(V[2]))
-    n = pixels.shape[0]
-    error = 0.0
-    for i in range(n):
-        u, v = pixels[i, 0], pixels[i, 1]
-        acc[_BORDER] = min(acc[_BORDER], border_distance_one(u, v, width, height, 0.0, 0.0))
-        du, dv = u - pixels_des[i, 0], v - pixels_des[i, 1]
-        error += math.sqrt(du * du + dv * dv)
-    error /= n
+    for i in range(pixels.shape[0]):
+        acc[_BORDER] = min(acc[_BORDER], border_distance_one(pixels[i, 0], pixels[i, 1], width, height, 0.0, 0.0))
+    error = pixel_error_one(pixels, pixels_des)
     acc[_PX_ERROR] = error
     if not error < SETTLED_PIXEL_ERROR_PX:
         acc[_UNSETTLED] = k

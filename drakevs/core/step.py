@@ -220,19 +220,21 @@ def _mixed_stack_into(m, k, interaction, xy, Z, X, xy_des, Z_des, s, e, J, e_des
 
 
 @njit
-def _law_one(plan, shared, task, xy, Z, X, w, work, V):
+def law_scratch(n_rows):
+    """The law's scratch arrays for a method of n_rows rows (separate arrays: the compiler may assume they do
+    not overlap): e, J, e*, J*, A, L, b."""
+    return (np.empty(n_rows), np.empty((n_rows, 6)), np.empty(n_rows), np.empty((n_rows, 6)), np.empty((6, 6)),
+            np.empty((6, 6)), np.empty(6))
+
+
+@njit
+def _law_one(plan, shared, task, xy, Z, X, w, scratch, V):
     """V = −μ (ΛJ)⁺ Λe of one task into V (6,); returns (status, ‖e‖ over the rows in use)."""
     m, rows = plan, plan[_ROWS:]
     n = xy.shape[0]
     xy_des = task[_GOAL:_GOAL + 2 * n].reshape((n, 2))
     Z_des = task[_GOAL + 2 * n:_GOAL + 3 * n]
-    R = rows.shape[0]
-    e, e_des = work[0:R], work[R:2 * R]
-    J = work[2 * R:8 * R].reshape((R, 6))
-    J_des = work[8 * R:14 * R].reshape((R, 6))
-    A = work[14 * R:14 * R + 36].reshape((6, 6))
-    L = work[14 * R + 36:14 * R + 72].reshape((6, 6))
-    b = work[14 * R + 72:14 * R + 78]
+    e, J, e_des, J_des, A, L, b = scratch
     r = _mixed_stack_into(m, int(shared[_REFERENCE]), int(shared[_INTERACTION]), xy, Z, X, xy_des, Z_des,
                           task[_SCALE], e, J, e_des, J_des)
     A[:] = 0.0
@@ -291,11 +293,6 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V):
     return status, error_norm
 
 
-def work_size(n_rows: int) -> int:
-    """Floats of scratch `_law_one` needs for a method with n_rows rows."""
-    return 14 * n_rows + 78
-
-
 # ---------------------------------------------------------------- the batch entry points (B tasks)
 
 @njit
@@ -308,10 +305,11 @@ def weights_batch(plan, shared, task, pixels, visibility, p, q, q_limits, out):
 
 
 @njit
-def law_batch(plan, shared, task, xy, Z, X, w, work, out):
+def law_batch(plan, shared, task, xy, Z, X, w, out):
     """out (B, 8): V (6), ‖e‖, status."""
+    scratch = law_scratch(plan.shape[0] - _ROWS)
     for b in range(xy.shape[0]):
-        status, out[b, 6] = _law_one(plan, shared, task[b], xy[b], Z[b], X[b], w[b], work, out[b, :6])
+        status, out[b, 6] = _law_one(plan, shared, task[b], xy[b], Z[b], X[b], w[b], scratch, out[b, :6])
         out[b, 7] = status
 
 
@@ -337,7 +335,6 @@ class ControlStep:
         self.task = task_parameters(xy_des, Z_des, segment_start, length_scale, self.params)
         self.rows = method_rows(self.method, self.n, reference_point)
         self.plan = np.concatenate([self.method.record, self.rows])
-        self.work = np.zeros(work_size(len(self.rows)))
         self.q_limits = np.zeros((2, 0)) if joint_limits is None else np.array(joint_limits, dtype=float)
         self._no_q = np.zeros((self.batch, 0))
         self.size = RowLayout(self.n).size
@@ -380,7 +377,7 @@ class ControlStep:
             shared = self._shared_tuned
             shared[:] = self.shared
             shared[_GAIN] = float(gain)
-        law_batch(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out)
+        law_batch(self.plan, shared, self.task, features, depths, X_CdesC, w, out)
 
     def law(self, features, depths, X_CdesC, w):
         """(V (B, 6), error_norm (B,), status (B,)) from the measured features, depth estimates and pose."""
