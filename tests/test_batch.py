@@ -191,7 +191,8 @@ def test_batch_equals_the_diagram_on_scaled_tasks_with_faults_and_estimation_err
             _assert_same_run(d, b)
             np.testing.assert_array_equal(b.log.visible, d.log.visible)
             assert s.status == d.status and s.message == d.message
-            assert d.metrics["min_stability_eig"] is not None
+            # Stability: not applicable when nothing is estimated (docs/stability.md), evaluated with the errors.
+            assert (d.metrics["min_stability_eig"] is None) == (config.estimation == Estimation())
             _assert_same_metrics_nan_ok(d.metrics, b.metrics)
             _assert_same_metrics_nan_ok(d.metrics, s.metrics)
 
