@@ -36,9 +36,12 @@ def law_evaluation_us(repeats: int = 7, number: int = 2000):
     step = ControlStep("hybrid", xy_d[None], Z_d[None], intrinsics=intr, segment_start=start[None])
     visible_b, p_b = np.ones((1, task.n_points)), X_CdesC[None, :3, 3]
 
-    def per_step():
-        w, _ = step.weights(pixels.reshape(1, -1, 2), visible_b, p_b)
-        return step.law(xy.reshape(1, -1, 2), Z.reshape(1, -1), X_CdesC[None], w)
+    w_out, law_out = np.zeros((1, 3 * task.n_points + 8)), np.zeros((1, 8))
+
+    def per_step():  # as weight_computer and hybrid_controller call the step: into their own arrays
+        step.weights_into(pixels.reshape(1, -1, 2), visible_b, p_b, None, w_out)
+        step.law_into(xy.reshape(1, -1, 2), Z.reshape(1, -1), X_CdesC[None], w_out[:, :-2], law_out)
+        return law_out
 
     per_step()  # the first call loads the compiled kernels
     per_call = []
