@@ -1,8 +1,37 @@
-"""`njit`: numba's compiler for the scalar loops of one control step (core.step), cached beside the source.
+"""`njit`: numba's compiler for the compiled functions of drakevs (core's formulas, the step, the batch loop),
+cached beside the source.
+
+numba's cache of a function is keyed on its own file only, yet a compiled caller carries its compiled callees
+(from other files) inside it: after an edit of, say, core/features.py, core/step.py's cached code would still run
+the old rows. So the caches of every file that compiles with `njit` are dropped together whenever any of those
+files changes (a hash of their sources, checked at import).
 
 Without numba the functions run as plain Python: the same numbers, ~50x slower.
 """
 from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+
+def _drop_stale_caches() -> None:
+    root = Path(__file__).resolve().parents[1]  # the drakevs package
+    sources = sorted(p for p in root.rglob("*.py") if "njit" in p.read_text(encoding="utf-8", errors="ignore"))
+    digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
+    stamp = root / "core" / "__pycache__" / "njit-sources.sha1"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        for source in sources:
+            for cached in (source.parent / "__pycache__").glob(source.stem + ".*.nb[ic]"):
+                cached.unlink(missing_ok=True)
+        stamp.parent.mkdir(exist_ok=True)
+        stamp.write_text(digest)
+    except OSError:  # a read-only install: numba then caches elsewhere or not at all
+        pass
+
+
+_drop_stale_caches()
 
 try:
     from numba import njit as _numba_njit

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drakevs.core.se3 import compose_into, exp_twist
+from drakevs.core.se3 import compose_into, exp_twist_into
 from drakevs.systems.ports import as_pose_matrix, pose_value, to_rigid_transform
 
 
@@ -42,8 +42,9 @@ class FreeFlyingCamera(LeafSystem):
         dt = context.get_time() - context.get_discrete_state(self._t_last).value()[0]
         if dt == 0.0:
             return X
-        X_now = np.empty((4, 4))
-        compose_into(X, exp_twist(self._V.Eval(context), dt), X_now)  # the batch engine's X·exp(hV), to the bit
+        E, X_now = np.empty((4, 4)), np.empty((4, 4))
+        exp_twist_into(self._V.Eval(context), E, dt)
+        compose_into(X, E, X_now)  # the batch engine's X·exp(hV), to the bit
         return X_now
 
     def _advance(self, context, discrete_state):
