@@ -12,6 +12,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from drakevs.config import RunConfig, check_run
+from drakevs.core.law import get_method
 from drakevs.core.metrics import compute_metrics
 from drakevs.core.se3 import theta_u
 from drakevs.core.status import (REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message,
