@@ -39,11 +39,18 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps a pl
     _numba_njit = None
 
 
-def njit(function):
-    """Compiles `function` in nopython mode on its first call (then cached on disk), if numba is there."""
+def njit(function=None, *, inline: bool = False):
+    """Compiles `function` in nopython mode on its first call (then cached on disk), if numba is there.
+
+    Division by zero follows numpy (inf or NaN, which the callers test for), not Python (an exception).
+    `inline=True` (`@njit(inline=True)`) is for the small leaf formulas of the step: numba then compiles them
+    into their callers, without a call and the reference counting of its array arguments.
+    """
+    if function is None:
+        return lambda f: njit(f, inline=inline)
     if _numba_njit is None:  # pragma: no cover
         return function
-    return _numba_njit(cache=True, nogil=True)(function)
+    return _numba_njit(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")(function)
 
 
 @njit

@@ -14,7 +14,7 @@ import math
 from drakevs.core.jit import njit
 
 
-@njit
+@njit(inline=True)
 def cholesky_factor(A, L):
     """L Lᵀ = A for symmetric A (n, n) (lower triangle read); returns False at a non-positive pivot."""
     n = A.shape[0]
@@ -32,7 +32,7 @@ def cholesky_factor(A, L):
     return True
 
 
-@njit
+@njit(inline=True)
 def cholesky_solve(L, b, x):
     """x = (L Lᵀ)⁻¹ b: forward then back substitution (x may be b)."""
     n = L.shape[0]
@@ -48,7 +48,7 @@ def cholesky_solve(L, b, x):
         x[i] = acc / L[i, i]
 
 
-@njit
+@njit(inline=True)
 def spd_rank_ok(L, tolerance):
     """Whether the factored matrix is far from singular: min pivot² > tolerance · max pivot² (pivots = diag L,
     so the ratio is that of the extreme eigenvalue bounds of A, independent of A's scale)."""

@@ -92,7 +92,7 @@ def _exp_twists(V, h, X):
         exp_twist_into(V[b], X[b], h)
 
 
-@njit
+@njit(inline=True)
 def exp_twist_into(V, X, h=1.0):
     """exp(h·V^) of one twist V = [v; w] into the 4x4 X (a 3x4 will do: the last row is then not written).
 
@@ -123,7 +123,7 @@ def exp_twist_into(V, X, h=1.0):
         X[3, 3] = 1.0
 
 
-@njit
+@njit(inline=True)
 def compose_into(A, B, out):
     """out = A·B for 4x4 poses (out must not be A or B)."""
     for i in range(3):
@@ -149,7 +149,7 @@ def _theta_us(R, tu):
         theta_u_into(R[b], tu[b])
 
 
-@njit
+@njit(inline=True)
 def theta_u_into(R, tu):
     """θu of one rotation R (the top-left 3x3 of R: a 4x4 pose will do) into tu (3,), robust near 0 and π.
 
