@@ -1,0 +1,170 @@
+"""core.constraints: the rows of the constrained laws, against finite differences and one period of motion."""
+import numpy as np
+import pytest
+
+from drakevs.core.camera import normalize
+from drakevs.core.constraints import (ConstraintParams, constrained_twist, constraint_rows, n_constraint_rows,
+                                      visibility_bounds)
+from drakevs.core.features import RowLayout, feature_stack
+from drakevs.core.qp import QP_RELAXED
+from drakevs.core.se3 import exp_twist, inverse
+from drakevs.scenarios import seed_task
+
+PERIOD = 0.02
+
+
+def _state(task, X_WC):
+    pixels, Z = task.view(X_WC)
+    xy = normalize(pixels, task.intrinsics)
+    return pixels, Z, xy
+
+
+def _rows(task, X_WC, params, twist_max=None, P=None, q=None, q_lo=None, q_hi=None, qd_max=None):
+    pixels, Z, xy = _state(task, X_WC)
+    pixels_des, _ = task.view(task.X_WC_desired)
+    bounds = visibility_bounds(pixels_des, task.intrinsics, params.margin_px)
+    nq = 0 if q is None else len(q)
+    k = n_constraint_rows(task.n_points, nq)
+    G, h, soft = np.empty((k, 6)), np.empty(k), np.empty(k)
+    none = np.zeros(0)
+    constraint_rows(pixels, np.ones(task.n_points), xy, Z, np.array([task.intrinsics.fx, task.intrinsics.fy]),
+                    bounds, PERIOD, params.visibility_rate,
+                    params.twist_limits() if twist_max is None else twist_max,
+                    np.zeros((0, 6)) if P is None else P, none if q is None else q, none if q_lo is None else q_lo,
+                    none if q_hi is None else q_hi, none if qd_max is None else qd_max, params.joint_rate, G, h, soft)
+    return G, h, soft, bounds, pixels
+
+
+def _pbvs_objective(task, X_WC):
+    """e, J, w of the pose rows (the qp objective)."""
+    pixels, Z, xy = _state(task, X_WC)
+    pixels_des, Z_des = task.view(task.X_WC_desired)
+    e, J = feature_stack(xy, Z, normalize(pixels_des, task.intrinsics), Z_des, inverse(task.X_WC_desired) @ X_WC)
+    pose = RowLayout(task.n_points).pose
+    return np.ascontiguousarray(e[pose]), np.ascontiguousarray(J[pose]), np.ones(6)
+
+
+def _solve(e, J, w, G, h, soft, gain=0.5, penalty=1e6):
+    k = G.shape[0]
+    warm = np.zeros(k, dtype=np.int64)
+    V, lam = np.empty(6), np.empty(k)
+    A, b = np.empty((e.size, 6)), np.empty(e.size)
+    status, relaxation, active = constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b)
+    return V, status, relaxation, active, warm
+
+
+def test_visibility_rows_are_the_pixel_rates_times_the_period():
+    task = seed_task("seed2")
+    G, h, _, bounds, pixels = _rows(task, task.X_WC_initial, ConstraintParams(visibility_rate=1.0))
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        V = rng.normal(size=6) * 0.1
+        eps = 1e-6
+        plus, _ = task.view(task.X_WC_initial @ exp_twist(eps * V))
+        minus, _ = task.view(task.X_WC_initial @ exp_twist(-eps * V))
+        rate = (plus - minus) / (2 * eps)  # (N, 2) px/s
+        predicted = G @ V  # row 4i: −h du/dt, 4i+1: h du/dt, 4i+2: −h dv/dt, 4i+3: h dv/dt
+        n = task.n_points
+        assert np.allclose(predicted[:4 * n].reshape(n, 4)[:, 1], PERIOD * rate[:, 0], rtol=1e-6, atol=1e-8)
+        assert np.allclose(predicted[:4 * n].reshape(n, 4)[:, 3], PERIOD * rate[:, 1], rtol=1e-6, atol=1e-8)
+    # With γ = 1 the bounds are the distances to the margin (the goal's border distance where it is smaller).
+    n = task.n_points
+    d = np.column_stack([pixels[:, 0] - bounds[:, 0], bounds[:, 1] - pixels[:, 0],
+                         pixels[:, 1] - bounds[:, 2], bounds[:, 3] - pixels[:, 1]])
+    assert np.allclose(h[:4 * n], d.ravel())
+    assert np.all(np.isinf(h[4 * n:]))  # no twist bounds by default
+
+
+def test_every_goal_satisfies_its_bounds():
+    task = seed_task("seed1")  # its goal has P5 3.4 px from the border, inside the 40 px margin
+    pixels_des, _ = task.view(task.X_WC_desired)
+    bounds = visibility_bounds(pixels_des, task.intrinsics, 40.0)
+    assert np.all(pixels_des[:, 0] >= bounds[:, 0]) and np.all(pixels_des[:, 0] <= bounds[:, 1])
+    assert np.all(pixels_des[:, 1] >= bounds[:, 2]) and np.all(pixels_des[:, 1] <= bounds[:, 3])
+    tight = np.min(np.column_stack([pixels_des[:, 0], 640 - pixels_des[:, 0], pixels_des[:, 1],
+                                    480 - pixels_des[:, 1]]), axis=1) < 40
+    assert tight.any()  # the seed has such a point: bounded by its own border distance (0 slack at the goal)
+    G, h, _, _, _ = _rows(task, task.X_WC_desired, ConstraintParams())
+    assert np.all(h[np.isfinite(h)] >= -1e-9)  # V = 0 is feasible at the goal
+
+
+def test_no_active_constraint_gives_the_unconstrained_law():
+    task = seed_task("seed2")
+    e, J, w = _pbvs_objective(task, task.X_WC_initial)
+    G, h, soft, _, _ = _rows(task, task.X_WC_initial, ConstraintParams())
+    V, status, _, active, _ = _solve(e, J, w, G, h, soft)
+    assert status == 0 and active == 0
+    V_pbvs = -0.5 * np.linalg.solve(J, e)
+    assert np.abs(V - V_pbvs).max() <= 1e-12 * np.abs(V_pbvs).max()
+
+
+@pytest.mark.parametrize("rate", [1.0, 0.2])
+def test_an_active_visibility_constraint_holds_at_the_next_step(rate):
+    """Push a point toward the border with a twist PBVS would take; the constrained twist stops it at its bound."""
+    task = seed_task("seed2")
+    params = ConstraintParams(visibility_rate=rate)
+    # Along seed 2's PBVS path, P5 leaves the image: walk PBVS until the constraint binds.
+    X = task.X_WC_initial.copy()
+    for _ in range(2000):
+        e, J, w = _pbvs_objective(task, X)
+        G, h, soft, bounds, pixels = _rows(task, X, params)
+        V, status, _, active, warm = _solve(e, J, w, G, h, soft)
+        if active:
+            break
+        X = X @ exp_twist(V, PERIOD)
+    assert active and status == 0
+    V_pbvs = -0.5 * np.linalg.solve(J, e)
+    assert np.any(G @ V_pbvs > h + 1e-9)  # PBVS itself would violate it
+    rows = np.flatnonzero(warm)
+    assert np.allclose(G[rows] @ V, h[rows], atol=1e-9)  # the QP's twist meets the active rows with equality
+    nxt, _ = task.view(X @ exp_twist(V, PERIOD))
+    # The distances to the bounds after one period of the constrained twist: the linear prediction, exact to
+    # second order in h (measured over the whole seed-2 run: ≥ −2.4e-4 px), keeps them ≥ (1 − γ) times the
+    # current distance.
+    d_now = np.column_stack([pixels[:, 0] - bounds[:, 0], bounds[:, 1] - pixels[:, 0],
+                             pixels[:, 1] - bounds[:, 2], bounds[:, 3] - pixels[:, 1]])
+    d_next = np.column_stack([nxt[:, 0] - bounds[:, 0], bounds[:, 1] - nxt[:, 0],
+                              nxt[:, 1] - bounds[:, 2], bounds[:, 3] - nxt[:, 1]])
+    assert np.all(d_next >= (1 - rate) * d_now - 1e-3)
+    assert np.all(d_next >= -1e-3)
+
+
+def test_infeasible_constraints_are_relaxed_and_reported():
+    """A point 10 px past its bound must come back within one period (γ = 1) under a twist bound that forbids
+    it: infeasible, so the visibility rows are relaxed; the twist bound (hard) is not."""
+    task = seed_task("seed2")
+    params = ConstraintParams(visibility_rate=1.0, max_linear_speed=0.01, max_angular_speed=0.01)
+    X = task.X_WC_initial.copy()
+    for _ in range(2000):  # unconstrained PBVS until a point is 10 px past its bound
+        e, J, w = _pbvs_objective(task, X)
+        G, h, soft, _, _ = _rows(task, X, params)
+        if np.min(h[:4 * task.n_points]) < -10.0:
+            break
+        X = X @ exp_twist(-0.5 * np.linalg.solve(J, e), PERIOD)
+    assert np.min(h[:4 * task.n_points]) < -10.0
+    V, status, relaxation, _, _ = _solve(e, J, w, G, h, soft)
+    assert status & QP_RELAXED and relaxation > 0
+    assert np.all(np.abs(V) <= 0.01 + 1e-12)  # the hard rows hold
+    finite = np.isfinite(h)
+    assert np.all(G[finite] @ V <= h[finite] + soft[finite] * relaxation + 1e-9)
+    # Without the twist bounds the same instant is feasible (a large twist brings the point back at once).
+    G, h, soft, _, _ = _rows(task, X, ConstraintParams(visibility_rate=1.0))
+    V, status, relaxation, _, _ = _solve(e, J, w, G, h, soft)
+    assert status == 0 and relaxation == 0
+
+
+def test_joint_rows_bound_position_and_velocity():
+    rng = np.random.default_rng(1)
+    task = seed_task("seed2")
+    P = rng.normal(size=(7, 6))
+    q = np.zeros(7)
+    q_lo, q_hi = -np.full(7, 0.01), np.full(7, 0.01)  # 0.01 rad from both limits
+    qd_max = np.full(7, 0.3)
+    params = ConstraintParams(joint_rate=1.0)
+    G, h, soft, _, _ = _rows(task, task.X_WC_initial, params, P=P, q=q, q_lo=q_lo, q_hi=q_hi, qd_max=qd_max)
+    e, J, w = _pbvs_objective(task, task.X_WC_initial)
+    V, status, _, active, _ = _solve(e, J, w, G, h, soft)
+    assert status == 0 and active > 0
+    qd = P @ V
+    assert np.all(np.abs(qd) <= 0.3 + 1e-9)
+    assert np.all(q + PERIOD * qd <= q_hi + 1e-9) and np.all(q + PERIOD * qd >= q_lo - 1e-9)
