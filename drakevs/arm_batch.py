@@ -210,7 +210,8 @@ class _ArmBatchLoop(_BatchLoop):
         self.step = ControlStep(self.method, self.xy_des, self.Z_des, intrinsics=self.intrinsics_estimate,
                                 params=config.weights, gain=config.gain, interaction=config.interaction,
                                 reference_point=config.reference_point, segment_start=self.segment_start,
-                                length_scale=self.scale, joint_limits=(Q_LOWER, Q_UPPER))
+                                length_scale=self.scale, joint_limits=(Q_LOWER, Q_UPPER),
+                                constraints=config.constraints, period=h, joint_velocity_limits=V_LIMIT)
         # The reference over one period, per joint: s' = P s + Ph u_held + Pn u_new (u: commands).
         N = max(2, int(round(h / config.plant_time_step)))
         A, Bm = ref.A, ref.B[:, 0]
@@ -227,7 +228,7 @@ class _ArmBatchLoop(_BatchLoop):
         self.X_WR = inverse(np.stack([t.X_RW for t in tasks]))
         self.q = q0
         self.min_margin = np.full(len(tasks), np.inf)
-        X_RC, _ = camera_kinematics(self.chain, q0)
+        X_RC, self.J = camera_kinematics(self.chain, q0)
         self.X = self.X_WR @ X_RC
         self.p0 = self.X[:, :3, 3].copy()
         self.z0 = self.X[:, :3, 2].copy()
@@ -239,6 +240,14 @@ class _ArmBatchLoop(_BatchLoop):
 
     def _joint_positions(self):
         return np.ascontiguousarray(self.q)
+
+    def _joint_constraint_inputs(self) -> dict:
+        """q and P(q) = J⁺ (systems.JointVelocityMap's map, from the compiled camera Jacobian) for qp/hybrid-qp."""
+        if not self.step.constrained:
+            return {}
+        J = self.J
+        P = np.swapaxes(J, 1, 2) @ np.linalg.inv(J @ np.swapaxes(J, 1, 2))
+        return dict(joint_positions=np.ascontiguousarray(self.q), joint_velocity_map=np.ascontiguousarray(P))
 
     def _unconverged_status(self, metrics: dict) -> str:
         margin = metrics.get("min_joint_margin_rad")
@@ -260,7 +269,7 @@ class _ArmBatchLoop(_BatchLoop):
 
     def _compact(self, keep: np.ndarray) -> None:
         super()._compact(keep)
-        for name in ("s", "u_held", "X_WR", "q"):
+        for name in ("s", "u_held", "X_WR", "q", "J"):
             setattr(self, name, getattr(self, name)[keep])
 
     def _advance(self, V_applied: np.ndarray, h: float) -> None:
@@ -287,7 +296,7 @@ class _ArmBatchLoop(_BatchLoop):
                   + self.Pn[None, None, :] * v[..., None])
         self.u_held = v
         self.q = np.einsum("m,bjm->bj", self.Cq, self.s)
-        X_RC, _ = camera_kinematics(self.chain, self.q)
+        X_RC, self.J = camera_kinematics(self.chain, self.q)
         self.X = self.X_WR @ X_RC
 
     def _diffik_command(self, q, q_free, V, h, X_RC, inner):

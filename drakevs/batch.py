@@ -25,6 +25,7 @@ import numpy as np
 from drakevs.config import RunConfig
 from drakevs.errors import BadInput
 from drakevs.core.camera import border_distance, in_image, normalize, points_in_camera, project
+from drakevs.core.constraints import report_columns
 from drakevs.core.faults import measured_view, twist_adjoint
 from drakevs.core.law import Points, get_method
 from drakevs.core.metrics import (PIXEL_TOL_PX, POSITION_TOL_M, ROTATION_TOL_RAD, SETTLED_PIXEL_ERROR_PX,
@@ -102,6 +103,9 @@ class _Accumulators:
     last_px_error: np.ndarray
     last_p: np.ndarray
     last_R: np.ndarray
+    # The constrained laws: steps with a constraint active, and with the constraints relaxed.
+    constraint_active_steps: np.ndarray
+    constraint_relaxed_steps: np.ndarray
 
 
 class _BatchLoop:
@@ -138,7 +142,7 @@ class _BatchLoop:
         self.step = ControlStep(self.method, self.xy_des, self.Z_des, intrinsics=self.intrinsics_estimate,
                                 params=config.weights, gain=config.gain, interaction=config.interaction,
                                 reference_point=config.reference_point, segment_start=self.segment_start,
-                                length_scale=self.scale)
+                                length_scale=self.scale, constraints=config.constraints, period=config.period)
         f = config.faults
         self.faults = f
         self.seeds = f.seed if seeds is None else np.asarray(seeds)
@@ -172,9 +176,12 @@ class _BatchLoop:
         X_CdesC = self.X_CdesW @ self.X
         w, lambdas = self.step.weights(measured, visibility, np.ascontiguousarray(X_CdesC[:, :3, 3]),
                                        self._joint_positions())
-        V, error_norm, _ = self.step.law(xy, Z_hat, X_CdesC, w)
+        V, error_norm, _ = self.step.law(xy, Z_hat, X_CdesC, w, visibility=visibility,
+                                         **self._joint_constraint_inputs())
+        # The constrained laws' report per task: [active constraint rows, relaxation, core.qp bits].
+        report = self.step.report if self.step.constrained else None
         return dict(pixels=pixels, Z_hat=Z_hat, visible=visibility > 0.0, xy=xy, X_CdesC=X_CdesC, w=w, V=V,
-                    lambdas=lambdas, error_norm=error_norm)
+                    lambdas=lambdas, error_norm=error_norm, report=report)
 
     def _stability(self, ids, k, q, V_applied, finite):
         """Step k of the tasks with a finite twist into the stability accumulator (the runner analyses the log's
@@ -204,7 +211,9 @@ class _BatchLoop:
         B = len(self.tasks)
         acc = _Accumulators(path_length=np.zeros(B), max_deviation=np.zeros(B), max_retreat=np.zeros(B),
                             max_abs_vz=np.zeros(B), min_border=np.full(B, np.inf), last_unsettled=np.full(B, -1),
-                            last_px_error=np.zeros(B), last_p=self.p0.copy(), last_R=self.X[:, :3, :3].copy())
+                            last_px_error=np.zeros(B), last_p=self.p0.copy(), last_R=self.X[:, :3, :3].copy(),
+                            constraint_active_steps=np.zeros(B, dtype=int),
+                            constraint_relaxed_steps=np.zeros(B, dtype=int))
         steps = np.full(B, n_steps)
         status = np.array([""] * B, dtype=object)
         message = [""] * B
@@ -281,6 +290,10 @@ class _BatchLoop:
     def _joint_positions(self):
         return None
 
+    def _joint_constraint_inputs(self) -> dict:
+        """The constrained laws' joint inputs (ControlStep.law's joint_positions, joint_velocity_map): none here."""
+        return {}
+
     def _unconverged_status(self, metrics: dict) -> str:
         return "timeout"
 
@@ -321,6 +334,11 @@ class _BatchLoop:
         acc.last_px_error[ids] = px_err
         unsettled = ~(px_err < SETTLED_PIXEL_ERROR_PX)
         acc.last_unsettled[ids[unsettled]] = k
+        if q["report"] is not None:
+            columns = report_columns(q["report"])
+            relaxed = columns["constraint_relaxed"] > 0
+            acc.constraint_active_steps[ids] += (columns["constraint_active_rows"] > 0) | relaxed
+            acc.constraint_relaxed_steps[ids] += relaxed
 
     def _metrics(self, acc: _Accumulators, i: int, steps: int, final_errors) -> dict:
         """compute_metrics of drakevs.core.metrics from the accumulators (same definitions)."""
@@ -347,6 +365,8 @@ class _BatchLoop:
             "max_tracking_error_rad": None,
             **(self.stability_acc.metrics(i) if self.stability else
                dict.fromkeys(STABILITY_METRIC_NAMES)),
+            "constraint_active_steps": int(acc.constraint_active_steps[i]) if self.step.constrained else None,
+            "constraint_relaxed_steps": int(acc.constraint_relaxed_steps[i]) if self.step.constrained else None,
         }
 
     def _log(self, logs, ids, t, p, R, q, V_applied):
@@ -366,12 +386,16 @@ class _BatchLoop:
             X = q["X_CdesC"][j]
             L["X_CdesC"].append(np.concatenate([X[:3, 3], X[:3, :3].ravel()]))
             L["V_applied"].append(V_applied[j])
+            if q["report"] is not None:
+                L.setdefault("report", []).append(q["report"][j].copy())
 
 
 def _to_run_log(L: dict, n: int, applied: bool) -> RunLog:
     # With latency or hand-eye error the diagram logs what the robot got (runner.EXTRA_SIGNALS).
     V = np.array(L["V_applied"]).reshape(-1, 6)
     extra = {f"{c}_applied": V[:, j] for j, c in enumerate(("vx", "vy", "vz", "wx", "wy", "wz"))} if applied else {}
+    if "report" in L:  # the constrained laws' per-step report, as the diagram logs it
+        extra.update(report_columns(np.array(L["report"])))
     return RunLog(extra=extra, t=np.array(L["t"]), p_WC=np.array(L["p"]), R_WC=np.array(L["R"]),
                   pixels=np.array(L["pixels"]).reshape(-1, n, 2), V_C=np.array(L["V"]),
                   lambdas=np.array(L["lambdas"]), error_norm=np.array(L["error_norm"]),

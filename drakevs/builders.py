@@ -36,7 +36,10 @@ class VisualServoPorts:
       X_WC             AbstractValue[RigidTransform]: the true camera pose in the task's scene frame W (m).
       X_WO             AbstractValue[RigidTransform]: the object's pose in W (m). Optional: unconnected, the object
                        stands at the task's `X_WO`; connected, it may move (the goal moves with it).
-      joint_positions  n_joints (rad): the arm's q, for the joint-limit weights; None unless `joint_limits` given.
+      joint_positions  n_joints (rad): the arm's q, for the joint-limit weights (and the constrained laws' joint
+                       rows); None unless `joint_limits` given.
+      joint_velocity_map  6 n_joints: P row-major, q̇ = P V_C (systems.JointVelocityMap); the constrained laws
+                       (`qp`, `hybrid-qp`) with `joint_limits` only, else None.
     Outputs:
       V_C              6: the twist to apply to the camera, [v; ω] in C (m/s, rad/s), held over each control
                        period; after the command faults (latency, hand-eye error) when a run configures them.
@@ -47,6 +50,7 @@ class VisualServoPorts:
       features, depth_estimates, visible, row_weights, X_CdesC: what the controller used (2N, N, N, 3N+6,
                        RigidTransform), for analyses.
       pose_fallbacks   1 with the PnP estimator (steps that reused the previous estimate), else None.
+      constraint_report  3 with the constrained laws (hybrid_controller's), else None.
     `systems` maps each block's name to the system added.
     """
 
@@ -64,6 +68,8 @@ class VisualServoPorts:
     X_CdesC: OutputPort
     joint_positions: InputPort | None = None
     pose_fallbacks: OutputPort | None = None
+    joint_velocity_map: InputPort | None = None
+    constraint_report: OutputPort | None = None
     systems: dict = field(default_factory=dict)
 
 
@@ -83,7 +89,7 @@ def desired_features(task, config: RunConfig):
 
 
 def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_limits=None, station=None,
-                     **run_parameters) -> VisualServoPorts:
+                     joint_velocity_limits=None, **run_parameters) -> VisualServoPorts:
     """Adds the five blocks of the vision chain to `builder`, wires them, and returns their ports.
 
     Args:
@@ -97,6 +103,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         `joint_positions` input (the joint-limit weight of hybrid-ibvs).
       station: rendered vision on a robot only: the object holding the robot's `scene_graph`, `plant` and
         `camera_frame` (drakevs.robots.iiwa.IiwaStation), which renders the image.
+      joint_velocity_limits: (rad/s) the arm's, for the joint-velocity rows of the constrained laws.
       run_parameters: RunConfig fields that override `config`'s (method="pbvs", gain=0.8, ...).
 
     Returns: VisualServoPorts. The block names are VISION_CHAIN (plus fault_injector, and the rendering blocks in
@@ -135,7 +142,18 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     xy_des, Z_des = desired_features(task, config)
     controller = systems["hybrid_controller"] = builder.AddNamedSystem("hybrid_controller", HybridController(
         config.method, xy_des, Z_des, config.gain, config.period, config.interaction, length_scale=task.scale,
-        reference_point=config.reference_point))
+        reference_point=config.reference_point, intrinsics=intrinsics_estimate, constraints=config.constraints,
+        joint_limits=joint_limits, joint_velocity_limits=joint_velocity_limits))
+    constrained = controller.HasInputPort("visible")
+    joint_positions = weights.GetInputPort("joint_positions") if joint_limits is not None else None
+    if constrained:  # the constrained laws (docs/qp.md): seen points, and on a robot q and q̇ = P V
+        builder.Connect(extractor.GetOutputPort("visible"), controller.GetInputPort("visible"))
+        if joint_limits is not None:  # q for both the weights and the joint rows
+            from pydrake.systems.primitives import PassThrough
+            fan_out = builder.AddNamedSystem("joint_positions", PassThrough(len(joint_limits[0])))
+            builder.Connect(fan_out.get_output_port(), weights.GetInputPort("joint_positions"))
+            builder.Connect(fan_out.get_output_port(), controller.GetInputPort("joint_positions"))
+            joint_positions = fan_out.get_input_port()
 
     builder.Connect(extractor.GetOutputPort("pixels"), weights.GetInputPort("pixels"))
     builder.Connect(extractor.GetOutputPort("visible"), weights.GetInputPort("visible"))
@@ -153,8 +171,11 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         error_norm=controller.GetOutputPort("error_norm"), features=extractor.GetOutputPort("features"),
         depth_estimates=extractor.GetOutputPort("depth_estimates"), visible=extractor.GetOutputPort("visible"),
         row_weights=weights.GetOutputPort("row_weights"), X_CdesC=estimator.GetOutputPort("X_CdesC"),
-        joint_positions=weights.GetInputPort("joint_positions") if joint_limits is not None else None,
+        joint_positions=joint_positions,
         pose_fallbacks=estimator.GetOutputPort("pose_fallbacks") if config.pose == "pnp" else None,
+        joint_velocity_map=(controller.GetInputPort("joint_velocity_map")
+                            if constrained and joint_limits is not None else None),
+        constraint_report=controller.GetOutputPort("constraint_report") if constrained else None,
         systems=systems)
 
 

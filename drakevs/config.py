@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, fields
 
+from drakevs.core.constraints import ConstraintParams
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.core.weights import WeightParams
@@ -202,6 +203,7 @@ class RunConfig:
     estimation: Estimation = field(default_factory=Estimation)
     faults: Faults = field(default_factory=Faults)
     max_control_steps: int = DEFAULT_MAX_CONTROL_STEPS  # duration / period may not exceed it (bounded work)
+    constraints: ConstraintParams = field(default_factory=ConstraintParams)  # qp, hybrid-qp (docs/qp.md)
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -235,7 +237,8 @@ class RunConfig:
             raise BadInput(f"duration {self.duration:g} s at period {self.period:g} s is {steps:.3g} control steps, "
                            f"more than max_control_steps = {self.max_control_steps}; raise max_control_steps "
                            "for a longer run")
-        for name, cls in (("weights", WeightParams), ("estimation", Estimation), ("faults", Faults)):
+        for name, cls in (("weights", WeightParams), ("estimation", Estimation), ("faults", Faults),
+                          ("constraints", ConstraintParams)):
             if not isinstance(getattr(self, name), cls):
                 raise BadInput(f"{name} must be a {cls.__module__}.{cls.__name__}, "
                                f"got {type(getattr(self, name)).__name__}")

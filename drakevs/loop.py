@@ -97,11 +97,18 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         twist_input = twist.GetInputPort("V_C")
         joint_limits = (arm.q_lower, arm.q_upper)
 
-    servo = add_visual_servo(builder, task, config, joint_limits=joint_limits, station=station)
+    servo = add_visual_servo(builder, task, config, joint_limits=joint_limits, station=station,
+                             joint_velocity_limits=None if station is None else station.arm.v_limit)
     builder.Connect(X_WC_port, servo.X_WC)
     builder.Connect(servo.V_C, twist_input)
     if servo.joint_positions is not None:
         builder.Connect(station.joint_positions, servo.joint_positions)
+    if servo.joint_velocity_map is not None:  # the constrained laws' joint rows: q̇ = P(q) V_C
+        from drakevs.systems.joint_velocity_map import JointVelocityMap
+        velocity_map = builder.AddNamedSystem("joint_velocity_map", JointVelocityMap(station.plant,
+                                                                                     station.camera_frame))
+        builder.Connect(station.joint_positions, velocity_map.get_input_port())
+        builder.Connect(velocity_map.get_output_port(), servo.joint_velocity_map)
 
     signals = {
         "pose": station.X_WC_vector if station is not None else _as_vector(builder, "camera_pose_vector", X_WC_port),
@@ -120,6 +127,8 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         signals["V_applied"] = servo.V_C
     if servo.pose_fallbacks is not None:
         signals["pose_fallbacks"] = servo.pose_fallbacks
+    if servo.constraint_report is not None:
+        signals["constraint_report"] = servo.constraint_report
     if station is not None:
         signals["joint_positions"] = station.joint_positions
         signals["twist_scale"] = twist.GetOutputPort("twist_scale")

@@ -12,6 +12,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from drakevs.config import RunConfig, check_run
+from drakevs.core.constraints import constraint_step_counts, report_columns
 from drakevs.core.law import Points, PointWeight, get_method
 from drakevs.core.metrics import Trajectory, compute_metrics
 from drakevs.core.se3 import theta_u
@@ -258,7 +259,7 @@ def _port_context(loop: ClosedLoop, port, root_context):
 
 
 # Controller states: the sink at t_k holds the value computed at t_k-1 (sinks publish before the updates at t_k).
-HELD_SIGNALS = ("V_C", "error_norm", "twist_scale", "V_applied", "pose_fallbacks")
+HELD_SIGNALS = ("V_C", "error_norm", "twist_scale", "V_applied", "pose_fallbacks", "constraint_report")
 
 
 def collect_log(loop: ClosedLoop, context) -> RunLog:
@@ -295,8 +296,11 @@ EXTRA_SIGNALS = {"V_applied": ("vx_applied", "vy_applied", "vz_applied", "wx_app
 
 
 def _extra_columns(data: dict) -> dict:
-    return {name: data[signal][:, k] for signal, names in EXTRA_SIGNALS.items() if signal in data
-            for k, name in enumerate(names)}
+    columns = {name: data[signal][:, k] for signal, names in EXTRA_SIGNALS.items() if signal in data
+               for k, name in enumerate(names)}
+    if "constraint_report" in data:  # the constrained laws (core.constraints.REPORT_COLUMNS)
+        columns.update(report_columns(data["constraint_report"]))
+    return columns
 
 
 def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
@@ -314,6 +318,7 @@ def compute_run_metrics(task: Task, config: RunConfig, log: RunLog) -> dict:
                               scale=task.scale, **limits)
     if task.target_motion is not None:
         metrics.update(tracking_metrics(task, log.t, log.p_WC, log.pixels))
+    metrics.update(constraint_step_counts(log.extra))  # the constrained laws' active and relaxed steps
     return metrics
 
 

@@ -5,7 +5,8 @@ import pytest
 from drakevs.core.camera import normalize
 from drakevs.core.constraints import (ConstraintParams, constrained_twist, constraint_rows, n_constraint_rows,
                                       visibility_bounds)
-from drakevs.core.features import RowLayout, feature_stack
+from drakevs.core.features import RowLayout
+from drakevs.core.step import stack
 from drakevs.core.qp import QP_RELAXED
 from drakevs.core.se3 import exp_twist, inverse
 from drakevs.scenarios import seed_task
@@ -39,7 +40,7 @@ def _pbvs_objective(task, X_WC):
     """e, J, w of the pose rows (the qp objective)."""
     pixels, Z, xy = _state(task, X_WC)
     pixels_des, Z_des = task.view(task.X_WC_desired)
-    e, J = feature_stack(xy, Z, normalize(pixels_des, task.intrinsics), Z_des, inverse(task.X_WC_desired) @ X_WC)
+    e, J = stack(xy, Z, normalize(pixels_des, task.intrinsics), Z_des, inverse(task.X_WC_desired) @ X_WC)
     pose = RowLayout(task.n_points).pose
     return np.ascontiguousarray(e[pose]), np.ascontiguousarray(J[pose]), np.ones(6)
 
@@ -168,3 +169,57 @@ def test_joint_rows_bound_position_and_velocity():
     qd = P @ V
     assert np.all(np.abs(qd) <= 0.3 + 1e-9)
     assert np.all(q + PERIOD * qd <= q_hi + 1e-9) and np.all(q + PERIOD * qd >= q_lo - 1e-9)
+
+
+# ---------------------------------------------------------------- the methods qp and hybrid-qp in whole runs
+
+def _batch(task, method, **config):
+    from drakevs.batch import evaluate_batch
+    from drakevs.config import RunConfig
+    return evaluate_batch([task], RunConfig(method=method, **config), keep_logs=True, stability=False)[0]
+
+
+@pytest.mark.parametrize("constrained, plain, task_name", [("qp", "pbvs", "seed1"), ("hybrid-qp", "hybrid", "seed2"),
+                                                          ("hybrid-qp", "hybrid", "seed1")])
+def test_without_an_active_constraint_the_constrained_law_is_the_plain_one(constrained, plain, task_name):
+    """On these runs no constraint ever binds (the hybrid keeps its points 47 px inside on seed 2; seed 1 is a
+    rotation about the optical axis): the whole trajectory is the unconstrained method's."""
+    task = seed_task(task_name)
+    a, b = _batch(task, constrained), _batch(task, plain)
+    assert a.metrics["constraint_active_steps"] == 0 and a.metrics["constraint_relaxed_steps"] == 0
+    assert b.metrics["constraint_active_steps"] is None  # not a constrained method
+    assert a.log.V_C.shape == b.log.V_C.shape
+    assert np.abs(a.log.V_C - b.log.V_C).max() <= 1e-9 * np.abs(b.log.V_C).max()
+
+
+def test_qp_keeps_every_point_inside_the_margin_on_seed2():
+    task = seed_task("seed2")
+    result = _batch(task, "qp")
+    assert result.status == "converged"
+    assert result.metrics["constraint_active_steps"] > 0 and result.metrics["constraint_relaxed_steps"] == 0
+    pixels_des, _ = task.view(task.X_WC_desired)
+    bounds = visibility_bounds(pixels_des, task.intrinsics, ConstraintParams().margin_px)
+    px = result.log.pixels
+    slack = np.minimum(np.minimum(px[..., 0] - bounds[:, 0], bounds[:, 1] - px[..., 0]),
+                       np.minimum(px[..., 1] - bounds[:, 2], bounds[:, 3] - px[..., 1]))
+    assert slack.min() >= 0.0  # measured: +0.02 px (PBVS: 79 px past the margin)
+    assert result.metrics["path_length_m"] <= 1.01 * result.metrics["straight_line_distance_m"]
+
+
+def test_infeasible_instants_are_relaxed_and_counted():
+    """Seed 2's goal seen after a 0.1 rad pan: P5 starts 21.6 px from the border, inside the 40 px margin. With
+    γ = 1 it must be back within one period, which the twist bounds (0.05) forbid: relaxed, counted, logged."""
+    from dataclasses import replace
+    from drakevs.core.se3 import make_pose, rot_y
+    task = seed_task("seed2")
+    task = replace(task, name="pan", X_WC_initial=task.X_WC_desired @ make_pose(rot_y(0.1), np.zeros(3)))
+    tight = ConstraintParams(visibility_rate=1.0, max_linear_speed=0.05, max_angular_speed=0.05)
+    result = _batch(task, "qp", constraints=tight)
+    relaxed = result.metrics["constraint_relaxed_steps"]
+    assert result.status == "converged"
+    assert relaxed > 0 and result.metrics["constraint_active_steps"] >= relaxed  # measured: 7 and 8
+    assert np.count_nonzero(result.log.extra["constraint_relaxed"]) == relaxed
+    assert np.all(result.log.extra["constraint_relaxation"][result.log.extra["constraint_relaxed"] > 0] > 0)
+    assert np.all(np.abs(result.log.V_C) <= 0.05 + 1e-9)  # the hard twist bounds hold throughout
+    # The default barrier rate brings the point back gradually: nothing to relax.
+    assert _batch(task, "qp").metrics["constraint_relaxed_steps"] == 0

@@ -186,5 +186,86 @@ def constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b):
     return status, relaxation, active
 
 
+# The constrained solve's shared parameters, one float array (index: meaning): the estimated focal lengths and
+# principal point (px), the control period (s), the two rates, the slack penalty, then the 6 twist bounds.
+_FX, _FY, _CX, _CY, _PERIOD, _RATE, _JOINT_RATE, _PENALTY, _TWIST = range(9)
+QP_SHARED_SIZE = _TWIST + 6
+
+
+def qp_shared_parameters(params: ConstraintParams, fx: float, fy: float, cx: float, cy: float,
+                         period: float) -> np.ndarray:
+    shared = np.zeros(QP_SHARED_SIZE)
+    shared[_FX], shared[_FY], shared[_CX], shared[_CY] = fx, fy, cx, cy
+    shared[_PERIOD], shared[_RATE], shared[_JOINT_RATE] = period, params.visibility_rate, params.joint_rate
+    shared[_PENALTY] = params.slack_penalty
+    shared[_TWIST:] = params.twist_limits()
+    return shared
+
+
+def qp_work_size(n_points: int, n_rows: int, n_constraints: int) -> int:
+    """Floats of scratch `constrained_solve` needs."""
+    return 9 * n_constraints + 7 * n_rows + 2 * n_points
+
+
+@njit
+def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, qp_work,
+                      V, report):
+    """The constrained laws' solve for one camera: V = argmin ‖Λ(J V + μ e)‖² under the rows of
+    `constraint_rows`, from the first r rows of e, J (the method's rows; their weights are w[rows]).
+
+    xy (N, 2), Z (N,): normalised points and depth estimates; visibility (N,) > 0 where seen; bounds (N, 4);
+    q (nq,), P (nq, 6) and q_limits (3, nq) = [lower + margin, upper − margin, velocity limit] on a robot (nq = 0
+    elsewhere); warm (k,) the last active set (updated). report (3,): active rows, relaxation, core.qp status bits.
+    Returns core.qp's status bits.
+    """
+    k = warm.shape[0]
+    n = xy.shape[0]
+    G = qp_work[0:6 * k].reshape((k, 6))
+    h = qp_work[6 * k:7 * k]
+    soft = qp_work[7 * k:8 * k]
+    lam = qp_work[8 * k:9 * k]
+    o = 9 * k
+    A = qp_work[o:o + 6 * r].reshape((r, 6))
+    b = qp_work[o + 6 * r:o + 7 * r]
+    # Per point: its pixel (the measured one: u = fx x + cx through the estimated model).
+    pixels = qp_work[o + 7 * r:o + 7 * r + 2 * n].reshape((n, 2))
+    wr = np.empty(r)
+    for i in range(r):
+        wr[i] = w[rows[i]]
+    for i in range(n):
+        pixels[i, 0] = qp_shared[_FX] * xy[i, 0] + qp_shared[_CX]
+        pixels[i, 1] = qp_shared[_FY] * xy[i, 1] + qp_shared[_CY]
+    constraint_rows(pixels, visibility, xy, Z, qp_shared[_FX:_FY + 1], bounds, qp_shared[_PERIOD],
+                    qp_shared[_RATE], qp_shared[_TWIST:_TWIST + 6], P, q, q_limits[0], q_limits[1], q_limits[2],
+                    qp_shared[_JOINT_RATE], G, h, soft)
+    status, relaxation, active = constrained_twist(e[:r], J[:r], wr, gain, G, h, soft, qp_shared[_PENALTY], warm,
+                                                   V, lam, A, b)
+    report[0], report[1], report[2] = active, relaxation, status
+    return status
+
+
 def is_relaxed(status: int) -> bool:
     return bool(status & QP_RELAXED)
+
+
+# The per-step report of a constrained law as the run log keeps it (log.csv columns).
+REPORT_COLUMNS = ("constraint_active_rows", "constraint_relaxation", "constraint_relaxed")
+
+
+def report_columns(report: np.ndarray) -> dict:
+    """The log columns of REPORT_COLUMNS from ControlStep's report rows (T, 3) [active rows, relaxation, bits]."""
+    report = np.asarray(report, dtype=float).reshape(-1, 3)
+    bits = np.nan_to_num(report[:, 2]).astype(np.int64)
+    return {REPORT_COLUMNS[0]: report[:, 0], REPORT_COLUMNS[1]: report[:, 1],
+            REPORT_COLUMNS[2]: ((bits & QP_RELAXED) != 0).astype(float)}
+
+
+def constraint_step_counts(columns: dict) -> dict:
+    """constraint_active_steps (a constraint active, relaxed or not) and constraint_relaxed_steps from the log
+    columns of REPORT_COLUMNS; both None when the run has none (an unconstrained method)."""
+    if REPORT_COLUMNS[0] not in columns:
+        return {"constraint_active_steps": None, "constraint_relaxed_steps": None}
+    active = np.asarray(columns[REPORT_COLUMNS[0]]) > 0
+    relaxed = np.asarray(columns[REPORT_COLUMNS[2]]) > 0
+    return {"constraint_active_steps": int(np.count_nonzero(active | relaxed)),
+            "constraint_relaxed_steps": int(np.count_nonzero(relaxed))}

@@ -40,6 +40,7 @@ class PoseWeight(IntEnum):
 class Solve(IntEnum):
     """How V is obtained from the weighted stack."""
     LEAST_SQUARES = 0  # V = −μ (ΛJ)⁺ Λe
+    CONSTRAINED_QP = 1  # V = argmin ‖Λ(J V + μ e)‖² under visibility, twist and joint constraints (docs/qp.md)
 
 
 # The fields of a method as the compiled step reads them: `Method.record[METHOD_FIELDS.index(name)]`.
@@ -78,6 +79,11 @@ class Method:
     def uses_pose(self) -> bool:
         return self.translation or self.rotation
 
+    @property
+    def constrained(self) -> bool:
+        """Whether the twist is a QP's under the constraints of core.constraints (docs/qp.md)."""
+        return self.solve == Solve.CONSTRAINED_QP
+
 
 METHODS: dict[str, Method] = {m.name: m for m in (
     Method("ibvs", "image-based: every image point, weight 1",
@@ -94,6 +100,10 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            Points.ALL, PointWeight.ONE, False, True, True, PoseWeight.JOINT_MARGIN),
     Method("hybrid-pbvs", "paper case 2: pose at 1, points rising near the image border",
            Points.ALL, PointWeight.VISIBILITY, False, True, True, PoseWeight.ONE),
+    Method("qp", "PBVS's objective under hard visibility, twist and joint constraints (a QP per instant)",
+           Points.NONE, PointWeight.ONE, False, True, True, PoseWeight.ONE, Solve.CONSTRAINED_QP),
+    Method("hybrid-qp", "the hybrid's weighted objective under the same constraints (a QP per instant)",
+           Points.ALL, PointWeight.LAMBDA1, False, True, True, PoseWeight.LAMBDA2, Solve.CONSTRAINED_QP),
 )}
 
 # Every row of the stack (points, log depth of every point, translation, θu; RowLayout's order), weight 1: the

@@ -14,6 +14,7 @@ METRIC_NAMES = (
     "final_pixel_error_px", "path_length_m", "straight_line_distance_m", "max_path_deviation_m",
     "camera_retreat_m", "max_abs_vz", "min_border_distance_px", "features_left_image", "min_joint_margin_rad",
     "max_tracking_error_rad", "lyapunov_decrease_fraction", "min_stability_eig",
+    "constraint_active_steps", "constraint_relaxed_steps",
 )
 
 # The convergence thresholds of docs/metrics.md.
@@ -81,6 +82,10 @@ def compute_metrics(traj: Trajectory, p_WCdes: np.ndarray, R_WCdes: np.ndarray, 
         "max_tracking_error_rad": None,  # the robot's joint loop, max |q − q_d| (filled by the runner)
         "lyapunov_decrease_fraction": None,
         "min_stability_eig": None,
+        # The constrained laws (qp, hybrid-qp): control steps with a constraint active, and with the constraints
+        # relaxed (infeasible); None for the other methods (core.constraints.constraint_step_counts).
+        "constraint_active_steps": None,
+        "constraint_relaxed_steps": None,
     }
     if traj.joint_positions is not None and joint_lower is not None:
         q = traj.joint_positions

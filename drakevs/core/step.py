@@ -36,7 +36,10 @@ What the step computes (docs/law.md), per task:
 stability analysis evaluates the truth and the estimates with it.
 
 A new method that chooses weights differently is a new enum member in core.law and a branch in
-`_weights_one`; one that solves differently (e.g. a QP) a `Solve` member and a branch in `_law_one`.
+`_weights_one`; one that solves differently a `Solve` member and a branch in `_law_one`, as the constrained laws
+`qp` and `hybrid-qp` are (Solve.CONSTRAINED_QP: core.constraints.constrained_solve on the rows written, docs/qp.md;
+ControlStep keeps their per-task bounds and warm-start active sets, `law` takes the visibility and, on a robot,
+the joint positions and the joint velocity map).
 """
 from __future__ import annotations
 
@@ -45,17 +48,24 @@ import math
 import numpy as np
 
 from drakevs.core.camera import Intrinsics, border_distance_one
+from drakevs.core.constraints import (ConstraintParams, QP_SHARED_SIZE, constrained_solve, n_constraint_rows,
+                                      qp_shared_parameters, qp_work_size, visibility_bounds)
+from drakevs.core.qp import QP_FAILED, QP_RELAXED, QP_RIDGE
 from drakevs.core.features import (RowLayout, interaction_code, log_depth_row_into, point_rows_into,
                                    rotation_rows_into, translation_rows_into)
 from drakevs.core.jit import njit
-from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWeight, PoseWeight, get_method,
-                              method_rows)
+from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWeight, PoseWeight, Solve,
+                              get_method, method_rows)
 from drakevs.core.linalg import cholesky_factor, cholesky_solve, spd_rank_ok
 from drakevs.core.se3 import theta_u_into
 from drakevs.core.weights import WeightParams, kc2011_h, lambda1_softmax, segment_distance
 
-# The law's statuses.
-SOLVED, PSEUDO_INVERSE, NOT_FINITE = 0, 1, 2
+# The law's statuses. The constrained laws (Solve.CONSTRAINED_QP) add CONSTRAINED (the QP's optimum with at least
+# one constraint active: there V is not −μ (ΛJ)⁺ Λe) and RELAXED (infeasible: the soft rows were relaxed).
+SOLVED, PSEUDO_INVERSE, NOT_FINITE, CONSTRAINED, RELAXED = 0, 1, 2, 3, 4
+STATUS_NAMES = ("solved", "pseudo_inverse", "not_finite", "constrained", "relaxed")
+# law_into's out columns: V (6), ‖e‖, status, then (constrained laws) active rows, relaxation, core.qp bits.
+LAW_COLUMNS, LAW_COLUMNS_CONSTRAINED = 8, 11
 RANK_TOLERANCE = 1e-12  # min pivot² / max pivot² of the Cholesky factor below which ΛJ counts as rank < 6
 
 # Where each field of a method's record is, and the enum members as plain ints, for the compiled code (numba
@@ -66,6 +76,7 @@ RANK_TOLERANCE = 1e-12  # min pivot² / max pivot² of the Cholesky factor below
 _P_ALL, _P_REFERENCE = int(Points.ALL), int(Points.REFERENCE)
 _W_LAMBDA1, _W_VISIBILITY, _W_KC2011 = int(PointWeight.LAMBDA1), int(PointWeight.VISIBILITY), int(PointWeight.KC2011)
 _Q_ONE, _Q_LAMBDA2, _Q_JOINT_MARGIN = int(PoseWeight.ONE), int(PoseWeight.LAMBDA2), int(PoseWeight.JOINT_MARGIN)
+_S_QP = int(Solve.CONSTRAINED_QP)
 _CURRENT, _DESIRED = 0, 1
 _ORIGIN = np.zeros(3)
 _IDENTITY = np.eye(4)
@@ -220,8 +231,10 @@ def _mixed_stack_into(m, k, interaction, xy, Z, X, xy_des, Z_des, s, e, J, e_des
 
 
 @njit
-def _law_one(plan, shared, task, xy, Z, X, w, work, V):
-    """V = −μ (ΛJ)⁺ Λe of one task into V (6,); returns (status, ‖e‖ over the rows in use)."""
+def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bounds, q, P, q_limits, warm, qp_work,
+             report):
+    """V = −μ (ΛJ)⁺ Λe of one task into V (6,), or for Solve.CONSTRAINED_QP the constrained twist
+    (core.constraints.constrained_solve, from qp_shared .. report); returns (status, ‖e‖ over the rows in use)."""
     m, rows = plan, plan[_ROWS:]
     n = xy.shape[0]
     xy_des = task[_GOAL:_GOAL + 2 * n].reshape((n, 2))
@@ -262,6 +275,17 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V):
     status = SOLVED
     if not math.isfinite(total):
         status = NOT_FINITE
+    elif m[_SOLVE] == _S_QP:
+        bits = constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
+                                 qp_work, V, report)
+        if bits & QP_FAILED:
+            status = NOT_FINITE
+        elif bits & QP_RELAXED:
+            status = RELAXED
+        elif report[0] > 0:
+            status = CONSTRAINED
+        elif bits & QP_RIDGE:
+            status = PSEUDO_INVERSE
     elif cholesky_factor(A, L) and spd_rank_ok(L, RANK_TOLERANCE):
         cholesky_solve(L, b, b)
         for c in range(6):
@@ -308,11 +332,19 @@ def weights_batch(plan, shared, task, pixels, visibility, p, q, q_limits, out):
 
 
 @njit
-def law_batch(plan, shared, task, xy, Z, X, w, work, out):
-    """out (B, 8): V (6), ‖e‖, status."""
+def law_batch(plan, shared, task, xy, Z, X, w, work, out, qp_shared, visibility, bounds, q, P, q_limits, warm,
+              qp_work):
+    """out (B, 8): V (6), ‖e‖, status; (B, 11) for the constrained laws: then active rows, relaxation, core.qp
+    bits. The qp_* arguments are the constrained solve's (ControlStep keeps them; empty for the others)."""
+    report = np.zeros(3)
+    extra = out.shape[1] >= LAW_COLUMNS_CONSTRAINED
     for b in range(xy.shape[0]):
-        status, out[b, 6] = _law_one(plan, shared, task[b], xy[b], Z[b], X[b], w[b], work, out[b, :6])
+        report[:] = 0.0
+        status, out[b, 6] = _law_one(plan, shared, task[b], xy[b], Z[b], X[b], w[b], work, out[b, :6], qp_shared,
+                                     visibility[b], bounds[b], q[b], P[b], q_limits, warm[b], qp_work, report)
         out[b, 7] = status
+        if extra:
+            out[b, 8], out[b, 9], out[b, 10] = report[0], report[1], report[2]
 
 
 class ControlStep:
@@ -322,7 +354,8 @@ class ControlStep:
     def __init__(self, method: Method | str, features_desired: np.ndarray, depths_desired: np.ndarray, *,
                  intrinsics: Intrinsics | None = None, params: WeightParams | None = None, gain: float = 0.5,
                  interaction: str = "current", reference_point: int = 0, segment_start=None, length_scale=1.0,
-                 joint_limits: tuple | None = None):
+                 joint_limits: tuple | None = None, constraints: ConstraintParams | None = None,
+                 period: float = 0.02, joint_velocity_limits=None):
         self.method = get_method(method) if isinstance(method, str) else method
         self.params = WeightParams() if params is None else params
         xy_des, Z_des = np.asarray(features_desired, dtype=float), np.asarray(depths_desired, dtype=float)
@@ -343,6 +376,35 @@ class ControlStep:
         self.size = RowLayout(self.n).size
         # Scratch copies for a call with other gain or weight parameters (overwritten by every such call).
         self._shared_tuned, self._task_tuned = self.shared.copy(), self.task.copy()
+        self._setup_constraints(intrinsics or Intrinsics(), xy_des, constraints, period, joint_velocity_limits)
+
+    def _setup_constraints(self, intrinsics: Intrinsics, xy_des, constraints, period, joint_velocity_limits):
+        """The constrained laws' state (docs/qp.md): per-task bounds and warm-start active sets, the shared
+        parameters, the scratch; empty arrays for the other methods."""
+        B, n = self.batch, self.n
+        self.constrained = self.method.constrained
+        self.constraints = (constraints or ConstraintParams()) if self.constrained else constraints
+        nq = self.q_limits.shape[1] if self.constrained else 0
+        k = n_constraint_rows(n, nq) if self.constrained else 0
+        self.qp_shared = np.zeros(QP_SHARED_SIZE)
+        self.bounds = np.zeros((B, n, 4))
+        self.warm = np.zeros((B, k), dtype=np.int64)
+        self.qp_work = np.zeros(qp_work_size(n, len(self.rows), k) if self.constrained else 0)
+        self.qp_q_limits = np.zeros((3, nq))
+        self._all_seen = np.ones((B, n))
+        self._no_P = np.zeros((B, nq if self.constrained else 0, 6))
+        self._no_qp_q = np.zeros((B, 0))
+        if not self.constrained:
+            return
+        c = self.constraints
+        self.qp_shared[:] = qp_shared_parameters(c, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
+                                                 period)
+        # The goal's pixels through the controller's own camera model: their bounds (every goal is feasible).
+        self.bounds[:] = visibility_bounds(xy_des * intrinsics.focal + intrinsics.center, intrinsics, c.margin_px)
+        if nq:
+            self.qp_q_limits[0] = self.q_limits[0] + c.joint_margin_rad
+            self.qp_q_limits[1] = self.q_limits[1] - c.joint_margin_rad
+            self.qp_q_limits[2] = np.inf if joint_velocity_limits is None else joint_velocity_limits
 
     def select(self, keep) -> None:
         """Keep only the tasks `keep` (a boolean mask or indices over the current B)."""
@@ -350,6 +412,8 @@ class ControlStep:
         self._no_q = self._no_q[keep]
         self._task_tuned = self.task.copy()
         self.batch = self.task.shape[0]
+        for name in ("bounds", "warm", "_all_seen", "_no_P", "_no_qp_q"):
+            setattr(self, name, getattr(self, name)[keep])
 
     def weights_into(self, pixels, visibility, camera_position, joint_positions, out, *, sigma_d=None,
                      sigma_r=None) -> None:
@@ -373,19 +437,39 @@ class ControlStep:
         self.weights_into(pixels, visibility, camera_position, joint_positions, out)
         return out[:, :self.size], out[:, self.size:]
 
-    def law_into(self, features, depths, X_CdesC, w, out, *, gain=None) -> None:
-        """The law into out (B, 8): V (6), ‖e‖, status; `gain` (μ, 1/s) replaces the step's for this call."""
+    def law_into(self, features, depths, X_CdesC, w, out, visibility=None, joint_positions=None,
+                 joint_velocity_map=None, *, gain=None) -> None:
+        """The law into out (B, 8): V (6), ‖e‖, status; out (B, 11) also takes the constrained laws' report
+        (active constraint rows, relaxation, core.qp status bits). `gain` (μ, 1/s) replaces the step's for
+        this call.
+
+        The constrained laws also read visibility (B, N) (> 0: seen; None: every point) and on a robot
+        joint_positions (B, nq) with joint_velocity_map (B, nq, 6): P with q̇ = P V (systems.JointVelocityMap).
+        """
+        if self.constrained:
+            visibility = self._all_seen if visibility is None else visibility
+            if joint_positions is None or self.qp_q_limits.shape[1] == 0:
+                q, P = np.zeros((self.batch, self.qp_q_limits.shape[1])), self._no_P
+                if self.qp_q_limits.shape[1]:
+                    raise ValueError("the constrained law on a robot needs joint_positions and joint_velocity_map")
+            else:
+                q, P = joint_positions, joint_velocity_map
+        else:
+            visibility, q, P = self._all_seen, self._no_qp_q, self._no_P
         shared = self.shared
         if gain is not None:
             shared = self._shared_tuned
             shared[:] = self.shared
             shared[_GAIN] = float(gain)
-        law_batch(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out)
+        law_batch(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out, self.qp_shared,
+                  visibility, self.bounds, q, P, self.qp_q_limits, self.warm, self.qp_work)
 
-    def law(self, features, depths, X_CdesC, w):
-        """(V (B, 6), error_norm (B,), status (B,)) from the measured features, depth estimates and pose."""
-        out = np.empty((features.shape[0], 8))
-        self.law_into(features, depths, X_CdesC, w, out)
+    def law(self, features, depths, X_CdesC, w, visibility=None, joint_positions=None, joint_velocity_map=None):
+        """(V (B, 6), error_norm (B,), status (B,)) from the measured features, depth estimates and pose. The
+        constrained laws' report (B, 3) [active rows, relaxation, core.qp bits] is left in `self.report`."""
+        out = np.empty((features.shape[0], LAW_COLUMNS_CONSTRAINED if self.constrained else LAW_COLUMNS))
+        self.law_into(features, depths, X_CdesC, w, out, visibility, joint_positions, joint_velocity_map)
+        self.report = out[:, LAW_COLUMNS:]
         return out[:, :6], out[:, 6], out[:, 7].astype(np.int64)
 
 

@@ -5,7 +5,7 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drakevs.core.law import METHODS, Method
-from drakevs.core.step import ControlStep
+from drakevs.core.step import LAW_COLUMNS, LAW_COLUMNS_CONSTRAINED, ControlStep
 from drakevs.systems.ports import as_method, pose_value, to_matrix
 
 
@@ -20,48 +20,71 @@ class HybridController(LeafSystem):
         - depth_estimates
         - X_CdesC
         - row_weights
+        - visible
+        - joint_positions
+        - joint_velocity_map
         output_ports:
         - V_C
         - error_norm
+        - constraint_report
+
+    (visible, constraint_report: the constrained laws only; joint_positions, joint_velocity_map: those on a robot.)
 
     Inputs:
       features         2N: normalised (x, y) of each point (feature_extractor's).
       depth_estimates  N: estimated depth Z of each point in the camera frame (m).
       X_CdesC          AbstractValue[RigidTransform]: the camera C in the desired camera frame C* (m).
       row_weights      3N+6: Λ, one weight per row (weight_computer's layout).
+      The constrained laws (`qp`, `hybrid-qp`, docs/qp.md) also read:
+      visible          N: > 0 where the point is seen (feature_extractor's): only seen points are constrained.
+      joint_positions  nq (rad), robot runs (joint_limits given): the arm's q.
+      joint_velocity_map  6 nq: P row-major, q̇ = P V_C (systems.JointVelocityMap), robot runs.
     Outputs (discrete state, updated every `period` s and held in between: zero-order hold):
       V_C              6: the commanded camera twist [v; ω] in C (m/s, rad/s).
       error_norm       1: ‖e‖ over the rows with a non-zero weight, weights not applied (normalised image units
                        and metres / length_scale, radians).
+      constraint_report  3 (constrained laws only): [active constraint rows, relaxation (px, or 0.01 rad on joint
+                       rows), core.qp status bits (1: relaxed)].
 
     Args:
       method: a method name or a drakevs.core.law.Method. features_desired (N, 2) and depths_desired (N,): the
         goal as the controller's own camera model sees it. gain: μ (1/s). period: control period (s).
       interaction: "current", "desired" or "mean" interaction matrix. length_scale: the task's scale s (the
         translation rows are t/s). reference_point: the point of 2.5d (0-based).
+      Constrained laws: intrinsics (the controller's camera model, for the pixel bounds), constraints
+        (core.constraints.ConstraintParams), joint_limits (lower, upper) and joint_velocity_limits (rad, rad/s)
+        on a robot.
 
     The law is the compiled control step's (drakevs.core.step.ControlStep.law, B = 1).
 
     Parameters (numeric, in the context; the next update reads them): `gain` (1: μ, 1/s, default the
     constructor's) and `method` (1: an index into `method_names()`, 0 = the constructor's method; the other
-    methods of drakevs.core.law.METHODS follow). `set_gain`, `set_method` write them into a context: a live
+    methods of drakevs.core.law.METHODS follow, the constrained ones only on a constrained controller). `set_gain`, `set_method` write them into a context: a live
     view tunes a running loop so (the weight computer has the matching `method` parameter).
     """
 
     def __init__(self, method: Method | str, features_desired: np.ndarray, depths_desired: np.ndarray,
                  gain: float, period: float, interaction: str = "current", length_scale: float = 1.0,
-                 reference_point: int = 0):
+                 reference_point: int = 0, intrinsics=None, constraints=None, joint_limits=None,
+                 joint_velocity_limits=None):
         super().__init__()
         method = as_method(method)
         xy_des = np.asarray(features_desired, dtype=float).reshape(1, -1, 2)
         n = xy_des.shape[1]
-        self._out = np.zeros((1, 8))
+        self._constrained = method.constrained
+        self._out = np.zeros((1, LAW_COLUMNS_CONSTRAINED if self._constrained else LAW_COLUMNS))
         # The law half of the compiled control step, B = 1 (the weights come in on row_weights): one step per
-        # method the `method` parameter can select, the constructor's first.
-        self._methods = (method,) + tuple(m for m in METHODS.values() if m.name != method.name)
+        # method the `method` parameter can select, the constructor's first. A constrained law needs the
+        # `visible` (and on a robot the joint) ports, which only a constrained controller declares: an
+        # unconstrained one selects among the unconstrained methods.
+        self._methods = (method,) + tuple(m for m in METHODS.values() if m.name != method.name
+                                          and (self._constrained or not m.constrained))
         Z_des = np.asarray(depths_desired, dtype=float).reshape(1, n)
         self._steps = [ControlStep(m, xy_des, Z_des, gain=gain, interaction=interaction,
-                                   reference_point=reference_point, length_scale=length_scale)
+                                   reference_point=reference_point, length_scale=length_scale,
+                                   intrinsics=intrinsics, constraints=constraints if m.constrained else None,
+                                   period=period, joint_limits=joint_limits if m.constrained else None,
+                                   joint_velocity_limits=joint_velocity_limits)
                        for m in self._methods]
         self._default_gain = float(gain)
         self._gain = self.DeclareNumericParameter(BasicVector([float(gain)]))
@@ -74,6 +97,15 @@ class HybridController(LeafSystem):
         self._error = self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("V_C", self._V)
         self.DeclareStateOutputPort("error_norm", self._error)
+        self._visible = self._q = self._P = None
+        if self._constrained:
+            self._visible = self.DeclareVectorInputPort("visible", n)
+            if joint_limits is not None:
+                nq = len(joint_limits[0])
+                self._q = self.DeclareVectorInputPort("joint_positions", nq)
+                self._P = self.DeclareVectorInputPort("joint_velocity_map", 6 * nq)
+            self._report = self.DeclareDiscreteState(3)
+            self.DeclareStateOutputPort("constraint_report", self._report)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def method_names(self) -> list[str]:
@@ -95,12 +127,21 @@ class HybridController(LeafSystem):
         return context.get_numeric_parameter(self._gain).GetAtIndex(0)
 
     def _update(self, context, discrete_state):
-        out = self._out  # V, ‖e‖, status; copied into the state at once
+        out = self._out  # V, ‖e‖, status (and the constrained laws' report); copied into the state at once
         gain = context.get_numeric_parameter(self._gain).GetAtIndex(0)
         step = self._steps[int(context.get_numeric_parameter(self._method).GetAtIndex(0))]
+        extra = {}
+        if step.constrained:
+            extra["visibility"] = self._visible.Eval(context).reshape(1, -1)
+            if self._q is not None:
+                q = self._q.Eval(context)
+                extra["joint_positions"] = q.reshape(1, -1)
+                extra["joint_velocity_map"] = self._P.Eval(context).reshape(1, q.size, 6)
         step.law_into(self._features.Eval(context).reshape(1, -1, 2),
                       self._depths.Eval(context).reshape(1, -1),
                       to_matrix(self._X_CdesC.Eval(context))[None], self._weights.Eval(context).reshape(1, -1),
-                      out, gain=None if gain == self._default_gain else gain)
+                      out, gain=None if gain == self._default_gain else gain, **extra)
         discrete_state.set_value(self._V, out[0, :6])
         discrete_state.set_value(self._error, out[0, 6:7])
+        if self._constrained:
+            discrete_state.set_value(self._report, out[0, LAW_COLUMNS:LAW_COLUMNS_CONSTRAINED])
