@@ -7,7 +7,9 @@ from scipy.spatial.transform import Rotation
 METHODS = {"ibvs": ("all", "1", False, False, "1"), "pbvs": ("none", "1", False, True, "1"),
            "2.5d": ("ref", "1", True, "rot", "1"), "kc2011": ("all", "h", False, True, "1"),
            "hybrid": ("all", "l1", False, True, "l2"), "hybrid-ibvs": ("all", "1", False, True, "q"),
-           "hybrid-pbvs": ("all", "w2d", False, True, "1")}
+           "hybrid-pbvs": ("all", "w2d", False, True, "1"),
+           # The constrained laws weigh their rows as pbvs and hybrid do (their V is the QP's, docs/qp.md).
+           "qp": ("none", "1", False, True, "1"), "hybrid-qp": ("all", "l1", False, True, "l2")}
 
 
 def skew(a):

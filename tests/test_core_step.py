@@ -8,7 +8,7 @@ from drakevs.core.camera import normalize
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.core.se3 import exp_twist, inverse
-from drakevs.core.step import NOT_FINITE, PSEUDO_INVERSE, SOLVED, ControlStep, stack
+from drakevs.core.step import CONSTRAINED, NOT_FINITE, PSEUDO_INVERSE, RELAXED, SOLVED, ControlStep, stack
 from drakevs.core.weights import WeightParams
 from drakevs.scenarios import seed_task
 
@@ -51,7 +51,13 @@ def oracle(task, method, interaction, X, pixels, Z, visibility, q=None):
 def run_step(step, task, X, pixels, Z, visibility, q=None):
     X_CdesC = inverse(task.X_WC_desired) @ X
     w, lambdas = step.weights(pixels[None], visibility[None], X_CdesC[None, :3, 3], None if q is None else q[None])
-    V, error_norm, status = step.law(normalize(pixels, task.intrinsics)[None], Z[None], X_CdesC[None], w)
+    extra = {}
+    if step.constrained:  # the constrained laws read the visibility and, on a robot, q and q̇ = P V
+        extra["visibility"] = visibility[None]
+        if q is not None:
+            extra["joint_positions"] = q[None]
+            extra["joint_velocity_map"] = np.random.default_rng(0).normal(size=(1, q.size, 6))
+    V, error_norm, status = step.law(normalize(pixels, task.intrinsics)[None], Z[None], X_CdesC[None], w, **extra)
     return w[0], lambdas[0], V[0], error_norm[0], status[0]
 
 
@@ -67,6 +73,10 @@ def test_step_equals_the_textbook_oracle(method, interaction, scale):
             w_ref, e, _, V_ref = oracle(task, method, interaction, X, pixels, Z, visibility, q)
             w, lambdas, V, error_norm, status = run_step(step, task, X, pixels, Z, visibility, q)
             np.testing.assert_allclose(w, w_ref, rtol=1e-12, atol=1e-15)  # λ2 = 1 − λ1 near λ1 = 1
+            if step.constrained and status in (CONSTRAINED, RELAXED):
+                # A constraint binds: V is the QP's optimum (tests/test_qp.py, tests/test_constraints.py).
+                assert np.all(np.isfinite(V))
+                continue
             np.testing.assert_allclose(V, V_ref, rtol=1e-9, atol=1e-12 * max(1.0, np.abs(V_ref).max()))
             assert status == SOLVED
             assert error_norm == pytest.approx(np.linalg.norm(e[w_ref != 0]), rel=1e-12)

@@ -124,3 +124,18 @@ def test_cli_reports_a_bad_task_file_in_one_line_with_exit_2(tmp_path, capsys):
 def test_cli_runs_a_task_file_like_a_seed_name(capsys):
     assert main(["run", "--task", str(EXAMPLES / "seed1.yaml"), "--duration", "0.2", "--json"]) == 0
     assert '"task": "seed1"' in capsys.readouterr().out
+
+
+def test_run_constraints_section_maps_onto_constraint_params(tmp_path):
+    from drakevs.core.constraints import ConstraintParams
+    from drakevs.scenarios.files import ConstraintsFile
+    assert {f.name for f in fields(ConstraintsFile)} == {f.name for f in fields(ConstraintParams)}
+    path = tmp_path / "qp.yaml"
+    path.write_text(MINIMAL + "run: {method: hybrid-qp, constraints: {margin_px: 25.0, max_linear_speed: 0.3}}\n")
+    _, overrides = load_run_file(path)
+    config = RunConfig().replace(**overrides)
+    assert config.method == "hybrid-qp"
+    assert config.constraints == ConstraintParams(margin_px=25.0, max_linear_speed=0.3)
+    path.write_text(MINIMAL + "run: {constraints: {visibility_rate: 1.5}}\n")
+    with pytest.raises(ValueError, match="run.constraints: constraints: visibility_rate must be in"):
+        load_run_file(path)

@@ -17,6 +17,7 @@ import yaml
 
 from drakevs.config import Estimation, Faults, RunConfig
 from drakevs.core.camera import Intrinsics
+from drakevs.core.constraints import ConstraintParams
 from drakevs.core.weights import WeightParams
 from drakevs.errors import BadInput, shown, shown_path
 from drakevs.scenarios.target_motion import TargetMotion
@@ -81,6 +82,20 @@ class FaultsFile:
 
 
 @dataclass
+class ConstraintsFile:
+    """drakevs.core.constraints.ConstraintParams (the constrained laws qp, hybrid-qp), field for field; twist
+    bounds are off unless given (YAML: .inf is none)."""
+
+    margin_px: Optional[float] = None
+    visibility_rate: Optional[float] = None
+    max_linear_speed: Optional[float] = None
+    max_angular_speed: Optional[float] = None
+    joint_margin_rad: Optional[float] = None
+    joint_rate: Optional[float] = None
+    slack_penalty: Optional[float] = None
+
+
+@dataclass
 class RunFile:
     """drakevs.config.RunConfig, field for field; the CLI's options override what the file gives."""
 
@@ -99,6 +114,7 @@ class RunFile:
     estimation: Optional[EstimationFile] = None
     faults: Optional[FaultsFile] = None
     max_control_steps: Optional[int] = None
+    constraints: Optional[ConstraintsFile] = None
 
 
 @dataclass
@@ -198,7 +214,8 @@ def task_from_spec(spec: TaskFile, default_name: str = "task") -> Task:
 def run_overrides(run: RunFile) -> dict:
     """The fields the file gives, as RunConfig.replace keyword arguments; RunConfig checks their values."""
     changes = {f.name: getattr(run, f.name) for f in fields(RunFile)
-               if getattr(run, f.name) is not None and f.name not in ("weights", "estimation", "faults")}
+               if getattr(run, f.name) is not None
+               and f.name not in ("weights", "estimation", "faults", "constraints")}
     if run.weights is not None:
         given = {f.name: getattr(run.weights, f.name) for f in fields(WeightsFile)
                  if getattr(run.weights, f.name) is not None}
@@ -215,6 +232,10 @@ def run_overrides(run: RunFile) -> dict:
         if "occlusions" in given:
             given["occlusions"] = tuple(tuple(o) for o in given["occlusions"])
         changes["faults"] = _section("run.faults", Faults, given)
+    if run.constraints is not None:
+        given = {f.name: getattr(run.constraints, f.name) for f in fields(ConstraintsFile)
+                 if getattr(run.constraints, f.name) is not None}
+        changes["constraints"] = _section("run.constraints", ConstraintParams, given)
     try:
         RunConfig().replace(**changes)
     except BadInput as err:
