@@ -1,0 +1,157 @@
+"""The measurements behind examples/measurements/qp.md: the constrained laws qp and hybrid-qp against pbvs, kc2011
+and hybrid. Plain script:
+
+    python examples/qp_campaign.py seeds            # seed tasks on the free camera (margins, path, retreat)
+    python examples/qp_campaign.py sweep N OUT       # N random tasks x 5 methods, the sweep's batch engine
+    python examples/qp_campaign.py canonical OUT     # the canonical tasks (rotz-180 included), batch engine
+    python examples/qp_campaign.py speed [N]         # batch-engine task-steps/s per method (CPU time)
+    python examples/qp_campaign.py iiwa              # seed tasks and rotz-180 on the iiwa (joint constraints)
+    python examples/qp_campaign.py rates             # visibility_rate 1 vs 0.2 on 200 random tasks
+"""
+from __future__ import annotations
+
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drakevs.batch import evaluate_batch
+from drakevs.config import RunConfig
+from drakevs.core.constraints import ConstraintParams, visibility_bounds
+from drakevs.scenarios import get_task
+from drakevs.scenarios.benchmarks import get_task_set, random_tasks
+
+METHODS = ("pbvs", "kc2011", "hybrid", "qp", "hybrid-qp")
+
+
+def bound_slack(task, log, margin_px: float) -> float:
+    """Smallest distance of any point to its own visibility bound over the run (px; < 0: inside the margin)."""
+    pixels_des, _ = task.view(task.X_WC_desired)
+    b = visibility_bounds(pixels_des, task.intrinsics, margin_px)
+    px = log.pixels
+    return float(np.nanmin(np.minimum(np.minimum(px[..., 0] - b[:, 0], b[:, 1] - px[..., 0]),
+                                      np.minimum(px[..., 1] - b[:, 2], b[:, 3] - px[..., 1]))))
+
+
+def seeds():
+    margin = ConstraintParams().margin_px
+    print(f"| task | method | status | path ratio | max deviation (m) | retreat (mm) | min border (px) | "
+          f"min slack to the {margin:g} px bounds (px) | conv. time (s) | active steps | relaxed steps |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    for name in ("seed2", "seed1"):
+        task = get_task(name)
+        for method in METHODS:
+            r = evaluate_batch([task], RunConfig(method=method), keep_logs=True, stability=False)[0]
+            m = r.metrics
+            straight = m["straight_line_distance_m"]
+            ratio = f"{m['path_length_m'] / straight:.5f}" if straight > 1e-6 else "— (rotation)"
+            print(f"| {name} | {method} | {r.status} | {ratio} | {m['max_path_deviation_m']:.4f} | "
+                  f"{1e3 * m['camera_retreat_m']:.2f} | {m['min_border_distance_px']:.2f} | "
+                  f"{bound_slack(task, r.log, margin):.3f} | {m['convergence_time_s']} | "
+                  f"{m['constraint_active_steps']} | {m['constraint_relaxed_steps']} |")
+
+
+def _sweep(tasks, out: str):
+    from drakevs.sweep import run_sweep
+    t0 = time.perf_counter()
+    run_sweep(tasks, list(METHODS), robot="free", out_dir=out, engine="batch", progress=False)
+    wall = time.perf_counter() - t0
+    rows = list(csv.DictReader(open(Path(out) / "runs.csv")))
+    print(f"sweep of {len(tasks)} tasks x {len(METHODS)} methods: {wall:.0f} s wall\n")
+    print("| method | converged % | features left image % | median path ratio | median conv. time (s) | "
+          "relaxed steps (tasks) | active steps (median per task) | min border (px) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for method in METHODS:
+        mine = [r for r in rows if r["method"] == method]
+        conv = np.mean([r["status"] == "converged" or r["converged"] == "True" for r in mine]) * 100
+        left = np.mean([r["features_left_image"] == "True" for r in mine]) * 100
+        ratios = [float(r["path_length_ratio"]) for r in mine if r["path_length_ratio"] not in ("", "None")]
+        times = [float(r["convergence_time_s"]) for r in mine if r["convergence_time_s"] not in ("", "None")]
+        relaxed = [int(r["constraint_relaxed_steps"]) for r in mine if r["constraint_relaxed_steps"] not in ("", "None")]
+        active = [int(r["constraint_active_steps"]) for r in mine if r["constraint_active_steps"] not in ("", "None")]
+        border = min(float(r["min_border_distance_px"]) for r in mine)
+        rel = f"{sum(relaxed)} ({sum(x > 0 for x in relaxed)})" if relaxed else "—"
+        act = f"{np.median(active):.0f}" if active else "—"
+        print(f"| {method} | {conv:.1f} | {left:.1f} | {np.median(ratios):.4f} | {np.median(times):.2f} | {rel} | "
+              f"{act} | {border:.2f} |")
+    statuses = {}
+    for r in rows:
+        statuses.setdefault(r["method"], {}).setdefault(r["status"], 0)
+        statuses[r["method"]][r["status"]] += 1
+    print("\nstatuses:", statuses)
+
+
+def speed(n: int = 200):
+    tasks = random_tasks(n)
+    print("| method | task-steps/s (CPU) | CPU s for the batch |")
+    print("|---|---|---|")
+    for method in ("pbvs", "hybrid", "qp", "hybrid-qp"):
+        config = RunConfig(method=method)
+        evaluate_batch(tasks[:2], config, stability=False)  # compiled code loaded
+        best = None
+        for _ in range(3):
+            cpu0 = time.process_time()
+            results = evaluate_batch(tasks, config, stability=False)
+            cpu = time.process_time() - cpu0
+            best = cpu if best is None else min(best, cpu)
+        steps = sum(int(round(r.sim_time_s / config.period)) for r in results)
+        print(f"| {method} | {steps / best:,.0f} | {best:.2f} |")
+
+
+def iiwa():
+    from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
+    from drakevs.runner import run
+    margin = ConstraintParams().joint_margin_rad
+    print(f"| task | method | status | min joint margin (rad; configured {margin}) | final position error (m) | "
+          "active steps | relaxed steps | max deviation (m) | min border (px) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for name, methods in (("seed1", ("hybrid", "qp", "hybrid-qp")), ("seed2", ("hybrid", "qp", "hybrid-qp")),
+                          ("rotz-180", ("hybrid", "qp", "hybrid-qp"))):
+        task = get_task(name) if name.startswith("seed") else next(t for t in get_task_set("canonical")
+                                                                   if t.name == name)
+        for method in methods:
+            r = run(task, RunConfig(method=method, robot="iiwa"))
+            m = r.metrics
+            q = r.log.joint_positions
+            worst = int(np.argmin(np.min(np.minimum(q - Q_LOWER, Q_UPPER - q), axis=0)))
+            print(f"| {name} | {method} | {r.status} | {m['min_joint_margin_rad']:.4f} (joint {worst + 1}) | "
+                  f"{m['final_position_error_m']:.2e} | {m['constraint_active_steps']} | "
+                  f"{m['constraint_relaxed_steps']} | {m['max_path_deviation_m']:.4f} | "
+                  f"{m['min_border_distance_px']:.2f} |", flush=True)
+
+
+def rates(n: int = 200):
+    tasks = random_tasks(n)
+    print("| visibility_rate | method | converged % | left image % | median path ratio | median conv. time (s) | "
+          "relaxed steps |")
+    print("|---|---|---|---|---|---|---|")
+    for rate in (1.0, 0.2):
+        for method in ("qp", "hybrid-qp"):
+            res = evaluate_batch(tasks, RunConfig(method=method, constraints=ConstraintParams(visibility_rate=rate)),
+                                 stability=False)
+            m = [r.metrics for r in res]
+            ratios = [x["path_length_m"] / x["straight_line_distance_m"] for x in m]
+            times = [x["convergence_time_s"] for x in m if x["convergence_time_s"] is not None]
+            print(f"| {rate} | {method} | {100 * np.mean([r.status == 'converged' for r in res]):.1f} | "
+                  f"{100 * np.mean([x['features_left_image'] for x in m]):.1f} | {np.median(ratios):.4f} | "
+                  f"{np.median(times):.2f} | {sum(x['constraint_relaxed_steps'] for x in m)} |")
+
+
+if __name__ == "__main__":
+    what = sys.argv[1] if len(sys.argv) > 1 else "seeds"
+    if what == "seeds":
+        seeds()
+    elif what == "sweep":
+        _sweep(random_tasks(int(sys.argv[2])), sys.argv[3])
+    elif what == "canonical":
+        _sweep(get_task_set("canonical"), sys.argv[2])
+    elif what == "speed":
+        speed(int(sys.argv[2]) if len(sys.argv) > 2 else 200)
+    elif what == "iiwa":
+        iiwa()
+    elif what == "rates":
+        rates()
+    else:
+        raise SystemExit(__doc__)
