@@ -41,6 +41,9 @@ def write_stability_report(result, analysis: StabilityAnalysis, out_dir, config=
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     s = analysis.summary
+    constrained = _constraint_instants(result, analysis)
+    if constrained is not None:
+        s = analysis.summary = {**s, **constrained}
     figures = {name: _png(fig) for name, fig in _figures(result, analysis).items()}
 
     payload = {"task": result.task, "method": result.method, "robot": result.robot, "status": result.status,
@@ -77,6 +80,31 @@ def write_stability_report(result, analysis: StabilityAnalysis, out_dir, config=
                              "table{border-collapse:collapse}td,th{border:1px solid #999;padding:2px 8px}"
                              "img{max-width:100%}</style></head><body>" + "\n".join(body) + "</body></html>\n")
     return paths
+
+
+def _constraint_instants(result, a: StabilityAnalysis):
+    """core.stability.constraint_instants of a constrained law's run (None for the other methods)."""
+    from drakevs.core.constraints import REPORT_COLUMNS
+    from drakevs.core.stability import constraint_instants
+    log = result.log
+    if log is None or REPORT_COLUMNS[0] not in log.extra:
+        return None
+    T = a.t.shape[0]  # the analysed (finite) prefix of the log
+    return constraint_instants(a.t, log.extra[REPORT_COLUMNS[0]][:T], log.extra[REPORT_COLUMNS[2]][:T])
+
+
+def _constraint_lines(s: dict) -> list:
+    def spans(intervals):
+        shown = ", ".join(f"{a:.2f}–{b:.2f} s" for a, b in intervals[:8])
+        return shown + (f", … ({len(intervals)} intervals)" if len(intervals) > 8 else "")
+    lines = [f"- A constraint was active at {s['constraint_active_steps']} of {s['n_steps']} control steps"
+             + (f": {spans(s['constraint_active_intervals_s'])}." if s["constraint_active_intervals_s"] else ".")]
+    lines.append("- There the twist is the QP's optimum, not −μ (ΛJ)⁺ Λe: the condition above is that of the "
+                 "weighted law and does not describe those instants (docs/qp.md).")
+    lines.append(f"- Relaxed (the constraints could not all hold): {s['constraint_relaxed_steps']} steps"
+                 + (f", {spans(s['constraint_relaxed_intervals_s'])}." if s["constraint_relaxed_intervals_s"]
+                    else "."))
+    return lines
 
 
 def _sections(result, a: StabilityAnalysis, config):
@@ -132,6 +160,8 @@ def _sections(result, a: StabilityAnalysis, config):
         cond.append(f"- Along the executed twist, êᵀΛ²J V_exec < 0 (L decreasing to first order) at "
                     f"{100 * s['executed_descent_fraction']:.1f} % of the steps before the run settles.")
     out.append(("Sufficient condition (docs/stability.md)", cond))
+    if "constraint_active_steps" in s:  # the constrained laws (qp, hybrid-qp)
+        out.append(("Active constraints (qp, hybrid-qp)", _constraint_lines(s)))
 
     rows = [f"- active rows: {s['min_active_rows']}–{s['max_active_rows']}; rank(Ĵ_h) ≥ {s['min_rank']} "
             f"({s['rank_deficient_steps']} rank-deficient steps); largest condition number "
@@ -282,8 +312,9 @@ def _config_dict(config):
 
     from drakevs.runner import run_settings
     out = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)
-           if f.name not in ("weights", "estimation", "faults")}
+           if f.name not in ("weights", "estimation", "faults", "constraints")}
     out["weights"] = dataclasses.asdict(config.weights)
+    out["constraints"] = dataclasses.asdict(config.constraints)
     out["estimation"] = dataclasses.asdict(config.estimation)
     out["faults"] = dataclasses.asdict(config.faults)
     out["settings"] = run_settings(config)

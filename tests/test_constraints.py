@@ -223,3 +223,17 @@ def test_infeasible_instants_are_relaxed_and_counted():
     assert np.all(np.abs(result.log.V_C) <= 0.05 + 1e-9)  # the hard twist bounds hold throughout
     # The default barrier rate brings the point back gradually: nothing to relax.
     assert _batch(task, "qp").metrics["constraint_relaxed_steps"] == 0
+
+
+def test_stability_report_lists_the_active_constraint_instants(tmp_path):
+    import json
+    from drakevs.config import RunConfig
+    from drakevs.report import make_report
+    result, _ = make_report(seed_task("seed2"), RunConfig(method="qp"), tmp_path)
+    summary = json.loads((tmp_path / "stability.json").read_text())["summary"]
+    assert summary["constraint_active_steps"] == result.metrics["constraint_active_steps"] > 0
+    assert summary["constraint_relaxed_steps"] == 0
+    intervals = summary["constraint_active_intervals_s"]
+    steps = sum(round((b - a) / 0.02) + 1 for a, b in intervals)
+    assert steps == summary["constraint_active_steps"]
+    assert "Active constraints (qp, hybrid-qp)" in (tmp_path / "report.md").read_text()

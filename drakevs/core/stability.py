@@ -509,6 +509,19 @@ def _intervals(t: np.ndarray, mask: np.ndarray) -> list:
     return [[float(t[a]), float(t[b])] for a, b in zip(starts, ends)]
 
 
+def constraint_instants(t: np.ndarray, active_rows: np.ndarray, relaxed: np.ndarray) -> dict:
+    """The control instants where a constrained law (qp, hybrid-qp; docs/qp.md) had a constraint active: there the
+    twist is the QP's and not −μ (ΛJ)⁺ Λe, so the weighted law's stability condition does not describe it.
+    Counts and [t_start, t_end] intervals (s) of active and of relaxed instants."""
+    t = np.asarray(t, dtype=float)
+    relaxed = np.asarray(relaxed) > 0
+    active = (np.asarray(active_rows) > 0) | relaxed
+    return {"constraint_active_steps": int(np.count_nonzero(active)),
+            "constraint_relaxed_steps": int(np.count_nonzero(relaxed)),
+            "constraint_active_intervals_s": _intervals(t, active),
+            "constraint_relaxed_intervals_s": _intervals(t, relaxed)}
+
+
 def summarise(a: StabilityAnalysis, running: dict) -> dict:
     """The running statistics completed by what needs the series: failure intervals, Eq. 35 literally, L's
     extremes, percentiles of the neglected-term ratio, the verdict."""
