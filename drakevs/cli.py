@@ -139,6 +139,9 @@ RUN_OPTION_FIELDS = {
     "fixed_depth": "estimation.fixed_depth_m",
     "pixel_noise": "faults.pixel_noise_px", "latency": "faults.latency_steps", "occlude": "faults.occlusions",
     "hand_eye": "faults.hand_eye", "nan_from": "faults.nan_from_s", "seed": "faults.seed",
+    "margin_px": "constraints.margin_px", "visibility_rate": "constraints.visibility_rate",
+    "max_linear_speed": "constraints.max_linear_speed", "max_angular_speed": "constraints.max_angular_speed",
+    "joint_margin": "constraints.joint_margin_rad",
 }
 
 
@@ -213,13 +216,27 @@ def add_fault_options(p) -> None:
     g.add_argument("--seed", type=int, help="seed of the injected noise (default 0)")
 
 
+def add_constraint_options(p) -> None:
+    g = p.add_argument_group("constraints of the qp and hybrid-qp methods (docs/qp.md)")
+    g.add_argument("--margin-px", type=float, metavar="PX",
+                   help="every point stays PX inside each image border, or as far as its goal is (default 40)")
+    g.add_argument("--visibility-rate", type=float, metavar="G",
+                   help="barrier rate in (0, 1]: the distance to a bound shrinks by at most G per period; "
+                        "1: one-step prediction (default 0.2)")
+    g.add_argument("--max-linear-speed", type=float, metavar="V", help="bound on each |v_i| in m/s (default none)")
+    g.add_argument("--max-angular-speed", type=float, metavar="W", help="bound on each |ω_i| in rad/s (default none)")
+    g.add_argument("--joint-margin", type=float, metavar="RAD",
+                   help="robot runs: joints stay RAD inside their limits (default 0.2)")
+
+
 def add_run_options(p) -> None:
-    """Every option of a run beyond task, method and robot: vision, law, estimation errors, faults."""
+    """Every option of a run beyond task, method and robot: vision, law, estimation errors, faults, constraints."""
     add_vision_options(p)
     add_robot_plant_option(p)
     add_law_options(p)
     add_estimation_options(p)
     add_fault_options(p)
+    add_constraint_options(p)
 
 
 def _add_common(p) -> None:

@@ -7,6 +7,7 @@ and hybrid. Plain script:
     python examples/qp_campaign.py speed [N]         # batch-engine task-steps/s per method (CPU time)
     python examples/qp_campaign.py iiwa              # seed tasks and rotz-180 on the iiwa (joint constraints)
     python examples/qp_campaign.py rates             # visibility_rate 1 vs 0.2 on 200 random tasks
+    python examples/qp_campaign.py margins [N]       # task by task: slack to the bounds over N random tasks
 """
 from __future__ import annotations
 
@@ -139,6 +140,34 @@ def rates(n: int = 200):
                   f"{np.median(times):.2f} | {sum(x['constraint_relaxed_steps'] for x in m)} |")
 
 
+def margins(n: int = 1000, chunk: int = 100):
+    """Per task, the smallest slack of any point to its own bound over the run: never negative for tasks that
+    start outside the margin band; for the others, how long the barrier takes to bring the point back."""
+    margin = ConstraintParams().margin_px
+    tasks = random_tasks(n)
+    for method in ("qp", "hybrid-qp"):
+        worst_outside, got_worse, recovery, n_outside = np.inf, 0, [], 0
+        for c in range(0, n, chunk):
+            part = tasks[c:c + chunk]
+            for task, r in zip(part, evaluate_batch(part, RunConfig(method=method), keep_logs=True,
+                                                    stability=False)):
+                b = visibility_bounds(task.view(task.X_WC_desired)[0], task.intrinsics, margin)
+                px = r.log.pixels
+                slack = np.minimum(np.minimum(px[..., 0] - b[:, 0], b[:, 1] - px[..., 0]),
+                                   np.minimum(px[..., 1] - b[:, 2], b[:, 3] - px[..., 1])).min(axis=1)
+                if slack[0] >= 0:
+                    n_outside += 1
+                    worst_outside = min(worst_outside, slack.min())
+                else:
+                    got_worse += slack.min() < slack[0] - 1e-9
+                    back = np.flatnonzero(slack >= 0)
+                    recovery.append(back[0] * r.log.t[1] if back.size else np.inf)
+        print(f"{method}: {n_outside} tasks start outside the {margin:g} px band, min slack over their runs "
+              f"{worst_outside:.4f} px; {n - n_outside} start inside: slack ever below its start value in "
+              f"{got_worse}, back at the bounds after {np.median(recovery):.2f} s (median), {np.max(recovery):.2f} s "
+              "(max)", flush=True)
+
+
 if __name__ == "__main__":
     what = sys.argv[1] if len(sys.argv) > 1 else "seeds"
     if what == "seeds":
@@ -153,5 +182,7 @@ if __name__ == "__main__":
         iiwa()
     elif what == "rates":
         rates()
+    elif what == "margins":
+        margins(int(sys.argv[2]) if len(sys.argv) > 2 else 1000)
     else:
         raise SystemExit(__doc__)

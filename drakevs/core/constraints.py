@@ -29,6 +29,7 @@ import numpy as np
 from drakevs.core.camera import Intrinsics
 from drakevs.core.jit import njit
 from drakevs.core.qp import QP_FAILED, QP_RELAXED, solve_least_squares_qp
+from drakevs.errors import BadInput  # a ValueError: a parameter the user can fix
 
 JOINT_SLACK_RAD = 0.01  # a joint-position row relaxed by 1 unit of slack moves its bound by this much
 ROWS_PER_POINT = 4
@@ -62,15 +63,15 @@ class ConstraintParams:
         for name in ("margin_px", "joint_margin_rad"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
-                raise ValueError(f"constraints: {name} must be a non-negative finite number, got {value}")
+                raise BadInput(f"constraints: {name} must be a non-negative finite number, got {value!r}")
         for name in ("visibility_rate", "joint_rate"):
             value = getattr(self, name)
             if not (math.isfinite(value) and 0 < value <= 1):
-                raise ValueError(f"constraints: {name} must be in (0, 1], got {value}")
+                raise BadInput(f"constraints: {name} must be in (0, 1], got {value!r}")
         for name in ("max_linear_speed", "max_angular_speed", "slack_penalty"):
             value = getattr(self, name)
             if math.isnan(value) or not value > 0:
-                raise ValueError(f"constraints: {name} must be positive, got {value}")
+                raise BadInput(f"constraints: {name} must be positive, got {value!r}")
 
     def twist_limits(self) -> np.ndarray:
         return np.array([self.max_linear_speed] * 3 + [self.max_angular_speed] * 3, dtype=float)
