@@ -237,3 +237,56 @@ def test_stability_report_lists_the_active_constraint_instants(tmp_path):
     steps = sum(round((b - a) / 0.02) + 1 for a, b in intervals)
     assert steps == summary["constraint_active_steps"]
     assert "Active constraints (qp, hybrid-qp)" in (tmp_path / "report.md").read_text()
+
+
+class _SwitchTo:
+    """A runner observer that selects another method through the controller's and weight computer's `method`
+    parameters before the first step (as the live view's buttons do)."""
+
+    def __init__(self, name):
+        self.name = name
+
+    def started(self, loop, context):
+        for block in ("hybrid_controller", "weight_computer"):
+            system = loop.diagram.GetSubsystemByName(block)
+            system.set_method(system.GetMyMutableContextFromRoot(context), self.name)
+
+    def step(self, context):
+        return False
+
+
+def test_live_method_switching_reaches_the_constrained_laws_only_on_a_constrained_controller():
+    """A qp controller switched to pbvs runs pbvs (its constraint report then zero); a hybrid-qp one switched to
+    qp runs qp. An unconstrained controller lacks the visible port, so it offers no constrained method."""
+    from drakevs.config import RunConfig
+    from drakevs.core.law import METHODS
+    from drakevs.runner import run
+    from drakevs.systems.hybrid_controller import HybridController
+    task = seed_task("seed2")
+    xy, Z = np.zeros((4, 2)), np.ones(4)
+    assert HybridController("qp", xy, Z, 0.5, 0.02).method_names() == ["qp"] + [m for m in METHODS if m != "qp"]
+    assert not {"qp", "hybrid-qp"} & set(HybridController("pbvs", xy, Z, 0.5, 0.02).method_names())
+    config = RunConfig(method="qp", duration=1.0)
+    qp, plain = run(task, config), run(task, config.replace(method="pbvs"))
+    assert qp.metrics["constraint_active_steps"] > 0  # measured: 22 in the first second, |ΔV| 0.09
+    switched = run(task, config, observer=_SwitchTo("pbvs"))
+    assert np.abs(switched.log.V_C - plain.log.V_C).max() <= 1e-12 * np.abs(plain.log.V_C).max()
+    assert np.all(switched.log.extra["constraint_active_rows"] == 0)
+    to_qp = run(task, config.replace(method="hybrid-qp"), observer=_SwitchTo("qp"))
+    assert np.abs(to_qp.log.V_C - qp.log.V_C).max() <= 1e-12 * np.abs(qp.log.V_C).max()
+
+
+def test_the_iiwa_batch_engine_runs_qp_as_the_diagram_does():
+    """qp on the iiwa: the batch engine's joint rows (P = J⁺ from the compiled camera Jacobian) and the diagram's
+    (systems.JointVelocityMap from Drake's) give the same image trajectory and the same active instants."""
+    from drakevs.arm_batch import evaluate_arm_batch
+    from drakevs.config import RunConfig
+    from drakevs.runner import run
+    task, config = seed_task("seed2"), RunConfig(method="qp", robot="iiwa", duration=4.0)
+    traces = []
+    batch = evaluate_arm_batch([task], config, stability=False, traces=traces)[0]
+    diagram = run(task, config)
+    pb, pd = traces[0]["pixels"], diagram.log.pixels
+    steps = min(len(pb), len(pd))
+    assert batch.metrics["constraint_active_steps"] == diagram.metrics["constraint_active_steps"] > 0
+    assert np.abs(pb[:steps] - pd[:steps]).max() <= 1e-3  # px
