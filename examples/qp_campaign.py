@@ -5,7 +5,9 @@ and hybrid. Plain script:
     python examples/qp_campaign.py sweep N OUT       # N random tasks x 5 methods, the sweep's batch engine
     python examples/qp_campaign.py canonical OUT     # the canonical tasks (rotz-180 included), batch engine
     python examples/qp_campaign.py speed [N]         # batch-engine task-steps/s per method (CPU time)
-    python examples/qp_campaign.py iiwa              # seed tasks and rotz-180 on the iiwa (joint constraints)
+    python examples/qp_campaign.py iiwa              # seed tasks, rotz-180 and two random tasks on the iiwa (diagram)
+    python examples/qp_campaign.py iiwa-search [N]   # N random tasks on the iiwa, batch engine: hybrid vs qp
+    python examples/qp_campaign.py iiwa-figure OUT.png  # joint margins over time on random-0-00093 (diagram)
     python examples/qp_campaign.py rates             # visibility_rate 1 vs 0.2 on 200 random tasks
     python examples/qp_campaign.py margins [N]       # task by task: slack to the bounds over N random tasks
 """
@@ -108,11 +110,11 @@ def iiwa():
     print(f"| task | method | status | min joint margin (rad; configured {margin}) | final position error (m) | "
           "active steps | relaxed steps | max deviation (m) | min border (px) |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for name, methods in (("seed1", ("hybrid", "qp", "hybrid-qp")), ("seed2", ("hybrid", "qp", "hybrid-qp")),
-                          ("rotz-180", ("hybrid", "qp", "hybrid-qp"))):
-        task = get_task(name) if name.startswith("seed") else next(t for t in get_task_set("canonical")
-                                                                   if t.name == name)
-        for method in methods:
+    # random-0-00032 and -00093: two of the random tasks where the hybrid ends at a joint limit (iiwa_search)
+    named = {t.name: t for t in list(get_task_set("canonical")) + random_tasks(100)}
+    for name in ("seed1", "seed2", "rotz-180", "random-0-00032", "random-0-00093"):
+        task = get_task(name) if name.startswith("seed") else named[name]
+        for method in ("hybrid", "qp", "hybrid-qp"):
             r = run(task, RunConfig(method=method, robot="iiwa"))
             m = r.metrics
             q = r.log.joint_positions
@@ -121,6 +123,58 @@ def iiwa():
                   f"{m['final_position_error_m']:.2e} | {m['constraint_active_steps']} | "
                   f"{m['constraint_relaxed_steps']} | {m['max_path_deviation_m']:.4f} | "
                   f"{m['min_border_distance_px']:.2f} |", flush=True)
+
+
+def iiwa_search(n: int = 200):
+    """The batch engine on the iiwa over n random tasks: where the hybrid ends at a joint limit, what qp and
+    hybrid-qp do (status, min joint margin)."""
+    from drakevs.arm_batch import evaluate_arm_batch
+    tasks = random_tasks(n)
+    res = {}
+    for method in ("hybrid", "qp", "hybrid-qp"):
+        cpu0 = time.process_time()
+        res[method] = evaluate_arm_batch(tasks, RunConfig(method=method, robot="iiwa"), stability=False)
+        statuses = [r.status for r in res[method]]
+        print(f"{method}: {dict((s, statuses.count(s)) for s in sorted(set(statuses)))} "
+              f"({time.process_time() - cpu0:.0f} s CPU)", flush=True)
+    print("\n| task | hybrid | qp | hybrid-qp |\n|---|---|---|---|")
+    for i, task in enumerate(tasks):
+        if res["hybrid"][i].status == "joint_limit":
+            cell = [f"{res[m][i].status}, {res[m][i].metrics['min_joint_margin_rad']:.4f} rad" for m in res]
+            print(f"| {task.name} | " + " | ".join(cell) + " |")
+
+
+def iiwa_figure(out: str, name: str = "random-0-00093"):
+    """Each method's smallest joint margin over time on a task where the hybrid ends at a joint limit."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from drakevs.plots import METHOD_COLORS
+    from drakevs.robots.iiwa import Q_LOWER, Q_UPPER
+    from drakevs.runner import run
+    task = random_tasks(int(name.rsplit("-", 1)[1]) + 1)[-1]
+    margin = ConstraintParams().joint_margin_rad
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4))
+    for method in ("hybrid", "qp", "hybrid-qp"):
+        r = run(task, RunConfig(method=method, robot="iiwa"))
+        q = r.log.joint_positions
+        per_joint = np.minimum(q - Q_LOWER, Q_UPPER - q)
+        label = f"{method}: {r.status}, min {r.metrics['min_joint_margin_rad']:.3f} rad"
+        ax.plot(r.log.t, per_joint.min(axis=1), color=METHOD_COLORS[method], label=label)
+        bx.semilogy(r.log.t, np.maximum(r.log.error_norm, 1e-12), color=METHOD_COLORS[method], label=method)
+    ax.axhline(margin, color="k", ls="--", lw=1, label=f"configured margin {margin} rad")
+    ax.axhline(0.0, color="r", lw=1, label="joint limit")
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("smallest joint margin (rad)")
+    ax.set_title(f"{name} on the iiwa: distance of the nearest joint to its limit")
+    ax.legend(fontsize=8)
+    bx.set_xlabel("t (s)")
+    bx.set_ylabel("‖e‖ (the law's error norm)")
+    bx.set_title("error norm")
+    bx.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out, dpi=120)
+    print(f"wrote {out}")
 
 
 def rates(n: int = 200):
@@ -180,6 +234,10 @@ if __name__ == "__main__":
         speed(int(sys.argv[2]) if len(sys.argv) > 2 else 200)
     elif what == "iiwa":
         iiwa()
+    elif what == "iiwa-search":
+        iiwa_search(int(sys.argv[2]) if len(sys.argv) > 2 else 200)
+    elif what == "iiwa-figure":
+        iiwa_figure(sys.argv[2])
     elif what == "rates":
         rates()
     elif what == "margins":
