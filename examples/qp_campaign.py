@@ -8,6 +8,7 @@ and hybrid. Plain script:
     python examples/qp_campaign.py iiwa              # seed tasks, rotz-180 and two random tasks on the iiwa (diagram)
     python examples/qp_campaign.py iiwa-search [N]   # N random tasks on the iiwa, batch engine: hybrid vs qp
     python examples/qp_campaign.py iiwa-figure OUT.png  # joint margins over time on random-0-00093 (diagram)
+    python examples/qp_campaign.py nullspace TASK...  # probe: qp with the arm's self-motion as a 7th variable
     python examples/qp_campaign.py rates             # visibility_rate 1 vs 0.2 on 200 random tasks
     python examples/qp_campaign.py margins [N]       # task by task: slack to the bounds over N random tasks
 """
@@ -177,6 +178,76 @@ def iiwa_figure(out: str, name: str = "random-0-00093"):
     print(f"wrote {out}")
 
 
+def nullspace(names, eps: float = 1e-4, duration: float = 20.0):
+    """A probe of a joint-space formulation (not a method of the package): qp on a kinematic iiwa (q ← q + h q̇,
+    no joint loop), the decision variables [V; ζ] with q̇ = P V + n ζ, n the unit null vector of the camera
+    Jacobian (the arm's self-motion, which leaves the camera still), ζ costing eps·ζ² and entering the joint rows.
+    Without an active joint row ζ = 0 and V is qp's. Prints, per task, the outcome with and without ζ."""
+    from drakevs.arm_batch import initial_joints
+    from drakevs.core.camera import normalize
+    from drakevs.core.constraints import constraint_rows, n_constraint_rows
+    from drakevs.core.kinematics import camera_kinematics
+    from drakevs.core.qp import solve_qp
+    from drakevs.core.se3 import inverse
+    from drakevs.core.step import ControlStep, stack
+    from drakevs.robots.iiwa import IIWA14, Q_LOWER, Q_UPPER, V_LIMIT
+    from drakevs.scenarios.placement import place_for_iiwa
+    named = {t.name: t for t in list(get_task_set("canonical")) + random_tasks(200)}
+    c, h, mu = ConstraintParams(), 0.02, 0.5
+    chain = IIWA14.chain()
+    for name in names:
+        task = place_for_iiwa(named[name])
+        K = task.intrinsics
+        pix_des, Z_des = task.view(task.X_WC_desired)
+        xy_des = normalize(pix_des, K)
+        n = len(xy_des)
+        step = ControlStep("qp", xy_des[None], Z_des[None], intrinsics=K, gain=mu, length_scale=task.scale)
+        bounds = visibility_bounds(pix_des, K, c.margin_px)
+        lo, hi = Q_LOWER + c.joint_margin_rad, Q_UPPER - c.joint_margin_rad
+        k = n_constraint_rows(n, 7)
+        X_WR, X_CdesW = inverse(task.X_RW), inverse(task.X_WC_desired)
+        for self_motion in (False, True):
+            q = initial_joints(task)[0].copy()
+            warm = np.zeros(k, dtype=np.int64)
+            outcome = "timeout"
+            for it in range(int(round(duration / h))):
+                X_RC, J = camera_kinematics(chain, q)
+                X = X_WR @ X_RC
+                pix, Z = task.view(X)
+                xy = normalize(pix, K)
+                X_CdesC = X_CdesW @ X
+                if np.linalg.norm(X_CdesC[:3, 3]) < 1e-3 and np.abs(pix - pix_des).max() < 0.5:
+                    outcome = f"converged at {it * h:.2f} s"
+                    break
+                w, _ = step.weights(pix[None], np.ones((1, n)), np.ascontiguousarray(X_CdesC[None, :3, 3]))
+                e, Js = stack(xy, Z, xy_des, Z_des, X_CdesC, length_scale=task.scale)
+                sel = w[0] != 0
+                A, b = w[0][sel][:, None] * Js[sel], mu * w[0][sel] * e[sel]
+                P = J.T @ np.linalg.inv(J @ J.T)
+                G, hh, soft = np.zeros((k, 6)), np.zeros(k), np.zeros(k)
+                constraint_rows(pix, np.ones(n), xy, Z, np.array([K.fx, K.fy]), bounds, h, c.visibility_rate,
+                                c.twist_limits(), P, q, lo, hi, V_LIMIT.astype(float), c.joint_rate, G, hh, soft)
+                if self_motion:
+                    null = np.linalg.svd(J)[2][-1]
+                    G7 = np.zeros((k, 7))
+                    G7[:, :6] = G
+                    r0 = 4 * n + 12
+                    G7[r0::4, 6], G7[r0 + 1::4, 6] = h * null, -h * null
+                    G7[r0 + 2::4, 6], G7[r0 + 3::4, 6] = null, -null
+                    A7 = np.zeros((A.shape[0] + 1, 7))
+                    A7[:-1, :6], A7[-1, 6] = A, np.sqrt(eps)
+                    res = solve_qp(A7, np.append(b, 0.0), G7, hh, soft, warm=warm)
+                    qd = P @ res.V[:6] + null * res.V[6]
+                else:
+                    res = solve_qp(A, b, G, hh, soft, warm=warm)
+                    qd = P @ res.V
+                warm = res.active
+                q = q + h * qd
+            margins = np.minimum(q - Q_LOWER, Q_UPPER - q)
+            print(f"{name} {'[V; ζ]' if self_motion else 'V'}: {outcome}, {1e2 * np.linalg.norm(X_CdesC[:3, 3]):.1f} "
+                  f"cm from the goal, final joint margins {np.round(margins, 3)} rad", flush=True)
+
+
 def rates(n: int = 200):
     tasks = random_tasks(n)
     print("| visibility_rate | method | converged % | left image % | median path ratio | median conv. time (s) | "
@@ -238,6 +309,8 @@ if __name__ == "__main__":
         iiwa_search(int(sys.argv[2]) if len(sys.argv) > 2 else 200)
     elif what == "iiwa-figure":
         iiwa_figure(sys.argv[2])
+    elif what == "nullspace":
+        nullspace(sys.argv[2:])
     elif what == "rates":
         rates()
     elif what == "margins":
