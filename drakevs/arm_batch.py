@@ -203,11 +203,12 @@ class _ArmBatchLoop(_FreeCameraBatch):
         self.chain = IIWA14.chain()
         q0 = np.array([initial_joints(t)[0] for t in tasks])
         X_WR = inverse(np.stack([t.X_RW for t in tasks]))
-        X_RC, _ = camera_kinematics(self.chain, q0)
+        X_RC, J = camera_kinematics(self.chain, q0)
         super().__init__(tasks, config, False, stability, seeds, 1, joint_limits=(Q_LOWER, Q_UPPER),
-                         X_WC_initial=X_WR @ X_RC)
+                         X_WC_initial=X_WR @ X_RC, joint_velocity_limits=V_LIMIT)
         self.X_WR = X_WR
         self.joints[:] = q0
+        self._update_joint_velocity_map(np.arange(len(tasks)), J)
         self.ref = ref = joint_reference(config.plant_time_step, h)
         n = IIWA14.num_joints
         self.q_lower, self.q_upper, self.v_limit = Q_LOWER, Q_UPPER, V_LIMIT
@@ -264,8 +265,16 @@ class _ArmBatchLoop(_FreeCameraBatch):
         self.s[rows], self.u_held[rows] = s, v
         q_next = np.einsum("m,bjm->bj", self.Cq, s)
         self.joints[rows] = q_next
-        X_RC, _ = camera_kinematics(self.chain, q_next)
+        X_RC, J = camera_kinematics(self.chain, q_next)
         self.X[rows] = self.X_WR[rows] @ X_RC
+        self._update_joint_velocity_map(rows, J)
+
+    def _update_joint_velocity_map(self, rows, J) -> None:
+        """P(q) = J⁺ of the camera twist at the rows' q (systems.JointVelocityMap's map, from the compiled camera
+        Jacobian J (rows, 6, 7)): what the constrained laws read; nothing for the other methods."""
+        if self.joint_velocity_map.shape[1]:
+            Jt = np.swapaxes(J, 1, 2)
+            self.joint_velocity_map[rows] = Jt @ np.linalg.inv(J @ Jt)
 
     def _diffik_command(self, q, q_free, V, h, X_RC, inner):
         """Drake's DiffIK with TwistToJoints' parameters, then the exact step if nothing binds (as the diagram)."""

@@ -31,7 +31,9 @@ from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_ro
 from drakevs.core.stability import STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains, true_stack
 from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message, \
     stop_reason
-from drakevs.core.step import _ROWS, ControlStep, _law_one, _weights_one, law_scratch, stack
+from drakevs.core.constraints import report_columns
+from drakevs.core.qp import QP_RELAXED
+from drakevs.core.step import ControlStep, _law_one, _weights_one, stack, work_size
 from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, compute_run_metrics,
                             estimated_settings, finite_prefix, stability_metrics)
 from drakevs.scenarios.tasks import Task
@@ -92,13 +94,16 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
 @njit
 def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W, X, X_CdesW, V_previous, V_history,
                        hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints, joint_limits, move,
+                       work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work, constraint_steps,
                        out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z, out_X_CdesC,
-                       out_weights, out_law, out_applied):
+                       out_weights, out_law, out_report, out_applied):
     """Control instant k of tasks lo..hi-1 still running (stop[b, 0] == RUNNING): the stop rule, then the step
     and, with `move`, the camera's motion (else out_applied holds the twist for the caller to apply).
     camera = [fx, fy, cx, cy, W, H, needed, needs_reference, reference, h, band]; estimate = [f̂x, f̂y, ĉx, ĉy,
     depth scale, constant depths (1: Z_des, the goal's, as the diagram's constant depth source)]; joints (B, nq)
-    and joint_limits (2, nq) on a robot (nq = 0 on the free camera). stop[b] = [reason, step, points seen]."""
+    and joint_limits (2, nq) on a robot (nq = 0 on the free camera). stop[b] = [reason, step, points seen].
+    work, qp_*: the step's scratch and the constrained laws' arguments (ControlStep's; qp_joints and P (B, nq, 6)
+    empty off a robot); constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step."""
     fx, fy, cx, cy, width, height = camera[0], camera[1], camera[2], camera[3], camera[4], camera[5]
     needed, needs_reference, reference, h, band = int(camera[6]), camera[7] > 0, int(camera[8]), camera[9], camera[10]
     n = points_W.shape[1]
@@ -110,7 +115,6 @@ def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W
     X_next = np.empty((4, 4))
     constant_depth = estimate[5] > 0.0
     shared_noise = noise.shape[0] == 1
-    scratch = law_scratch(plan.shape[0] - _ROWS)
     for b in range(lo, hi):
         if stop[b, 0] != RUNNING:
             continue
@@ -137,8 +141,16 @@ def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W
         w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3], joints[b],
                                             joint_limits, w[:size])
         law = out_law[b]
-        status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], scratch, law[:6])
+        report = out_report[b]
+        report[:] = 0.0
+        status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6], qp_shared,
+                                  visibility, bounds[b], qp_joints[b], P[b], qp_joint_limits, warm[b], qp_work,
+                                  report)
         law[7] = status
+        if report[2] == report[2]:  # the constrained laws' report (core.constraints.constraint_step_counts)
+            relaxed = (int(report[2]) & QP_RELAXED) != 0
+            constraint_steps[b, 0] += 1.0 if (report[0] > 0 or relaxed) else 0.0
+            constraint_steps[b, 1] += 1.0 if relaxed else 0.0
         V = law[:6]
         accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
         applied = out_applied[b]
@@ -171,7 +183,7 @@ class _FreeCameraBatch:
     move = True  # the compiled loop applies X ← X·exp(hV) itself
 
     def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool, seeds, threads: int,
-                 joint_limits=None, X_WC_initial=None):
+                 joint_limits=None, X_WC_initial=None, joint_velocity_limits=None):
         self.tasks, self.config, self.keep_logs, self.stability = tasks, config, keep_logs, stability
         self.threads = max(1, int(threads))
         B, n = len(tasks), tasks[0].n_points
@@ -201,7 +213,14 @@ class _FreeCameraBatch:
                                 params=config.weights, gain=config.gain, interaction=config.interaction,
                                 reference_point=config.reference_point,
                                 segment_start=(self.X_CdesW @ self.X)[:, :3, 3], length_scale=self.scale,
-                                joint_limits=joint_limits)
+                                joint_limits=joint_limits, constraints=config.constraints, period=config.period,
+                                joint_velocity_limits=joint_velocity_limits)
+        # The constrained laws on a robot read q and P(q) = J⁺ (systems.JointVelocityMap's map; the robot's
+        # _advance keeps self.P); elsewhere both are empty.
+        nq_qp = self.step.qp_q_limits.shape[1]
+        self.qp_joints = self.joints if nq_qp else np.zeros((B, 0))
+        self.joint_velocity_map = np.zeros((B, nq_qp, 6))
+        self.constraint_steps = np.zeros((B, 2))
         needed, needs_reference = required_points(config.method, config.robot, config.pose)
         self.camera = np.array([intr.fx, intr.fy, intr.cx, intr.cy, intr.width, intr.height, needed,
                                 float(needs_reference), config.reference_point, config.period, FADE_BAND_PX])
@@ -221,7 +240,10 @@ class _FreeCameraBatch:
         self.out = dict(pixels=np.zeros((B, n, 2)), depths=np.zeros((B, n)), measured=np.zeros((B, n, 2)),
                         visibility=np.zeros((B, n)), xy=np.zeros((B, n, 2)), Z=np.zeros((B, n)),
                         X_CdesC=np.zeros((B, 4, 4)), weights=np.zeros((B, size + 2)), law=np.zeros((B, 8)),
-                        applied=np.zeros((B, 6)))
+                        report=np.zeros((B, 3)), applied=np.zeros((B, 6)))
+        # Per thread: the law's scratch and the constrained solve's (the per-task state is in the step).
+        self.works = [(np.zeros(work_size(len(self.step.rows))), self.step.qp_work.copy())
+                      for _ in range(self.threads)]
         bounds = np.linspace(0, B, self.threads + 1).astype(int)
         self.ranges = list(zip(bounds[:-1], bounds[1:]))
         estimated = estimated_settings(config)
@@ -245,9 +267,11 @@ class _FreeCameraBatch:
             _free_camera_steps(lo, hi, k, s.plan, s.shared, s.task, self.camera, self.estimate, self.points_W,
                                self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye, noise, hidden,
                                nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des, self.joints,
-                               self.joint_limits, self.move, o["pixels"],
-                               o["depths"], o["measured"], o["visibility"], o["xy"], o["Z"], o["X_CdesC"],
-                               o["weights"], o["law"], o["applied"])
+                               self.joint_limits, self.move, self.works[index][0], s.qp_shared, s.bounds,
+                               self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
+                               self.works[index][1],
+                               self.constraint_steps, o["pixels"], o["depths"], o["measured"], o["visibility"],
+                               o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"], o["applied"])
         if pool is None:
             part(0)
         else:
@@ -286,7 +310,8 @@ class _FreeCameraBatch:
             reason, stop_step, seen = (int(x) for x in self.stop[i])
             steps = stop_step if reason != RUNNING else n_steps
             if logs is not None:
-                log = _to_run_log(logs[i], self.n, cfg.faults.latency_steps > 0 or self.hand_eye.shape[0] > 0)
+                log = _to_run_log(logs[i], self.n, cfg.faults.latency_steps > 0 or self.hand_eye.shape[0] > 0,
+                                  self.step.constrained)
                 metrics = compute_run_metrics(task, cfg, log)
                 if self.stability:
                     metrics.update(stability_metrics(analyse_run(task, cfg, finite_prefix(log), keep_series=False)))
@@ -295,6 +320,9 @@ class _FreeCameraBatch:
                 metrics = self.metrics.metrics(i)
                 metrics.update(self.stability_acc.metrics(i) if self.stability else
                                dict.fromkeys(STABILITY_METRIC_NAMES))
+                if self.step.constrained:
+                    metrics["constraint_active_steps"] = int(self.constraint_steps[i, 0])
+                    metrics["constraint_relaxed_steps"] = int(self.constraint_steps[i, 1])
             if reason != RUNNING:
                 status, message = REASON_STATUS[reason], stop_message(reason, seen, steps * h)
             else:
@@ -320,7 +348,8 @@ class _FreeCameraBatch:
                                 features=o["xy"][i].copy(), depths=o["Z"][i].copy(),
                                 visible=o["visibility"][i] > 0.0, w=o["weights"][i, :-2].copy(),
                                 X_CdesC=np.concatenate([X[:3, 3], X[:3, :3].ravel()]),
-                                V_applied=o["applied"][i].copy()))
+                                V_applied=o["applied"][i].copy(),
+                                report=o["report"][i].copy() if self.step.constrained else None))
 
     def _accumulate_stability(self, k: int, stepped, X_before):
         """Step k of the tasks stepped with a finite twist into the stability accumulator (the runner analyses
@@ -343,11 +372,13 @@ class _FreeCameraBatch:
                                unsettled)
 
 
-def _to_run_log(rows: list, n: int, applied: bool) -> RunLog:
+def _to_run_log(rows: list, n: int, applied: bool, constrained: bool) -> RunLog:
     # With latency or hand-eye error the diagram logs what the robot got (runner.EXTRA_SIGNALS).
     col = lambda name, shape: np.array([r[name] for r in rows], dtype=float).reshape((len(rows),) + shape)
     V = col("V_applied", (6,))
     extra = {f"{c}_applied": V[:, j] for j, c in enumerate(("vx", "vy", "vz", "wx", "wy", "wz"))} if applied else {}
+    if constrained:  # the constrained laws' per-step report, as the diagram logs it
+        extra.update(report_columns(col("report", (3,))))
     return RunLog(extra=extra, t=col("t", ()), p_WC=col("p", (3,)), R_WC=col("R", (3, 3)), pixels=col("pixels", (n, 2)),
                   V_C=col("V", (6,)), lambdas=col("lambdas", (2,)), error_norm=col("error_norm", ()),
                   features=col("features", (n, 2)), depth_estimates=col("depths", (n,)),
