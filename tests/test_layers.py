@@ -45,13 +45,15 @@ def _drakevs_imports(name: str, top_level_only: bool) -> set[str]:
 
 def test_the_package_has_the_layers_it_describes():
     assert {"drakevs.core.step", "drakevs.core.status", "drakevs.core.metrics", "drakevs.batch"} <= set(MODULES)
+    assert not {m for m in _imports(MODULES["drakevs.errors"], top_level_only=False) if m.startswith("drakevs")}
 
 
 @pytest.mark.parametrize("name", sorted(n for n in MODULES if n.startswith("drakevs.core")))
 def test_core_is_mathematics_without_drake(name):
     imported = _imports(MODULES[name], top_level_only=False)
     assert not any(m == "pydrake" or m.startswith("pydrake.") for m in imported), name
-    outside = {m for m in imported if m.startswith("drakevs") and not m.startswith("drakevs.core")}
+    # drakevs.errors (the error types, importing nothing of drakevs) is below every layer.
+    outside = {m for m in imported if m.startswith("drakevs") and not m.startswith(("drakevs.core", "drakevs.errors"))}
     assert not outside, f"{name} imports {outside}"
 
 
