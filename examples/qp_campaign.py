@@ -8,7 +8,7 @@ and hybrid. Plain script:
     python examples/qp_campaign.py iiwa              # seed tasks, rotz-180 and two random tasks on the iiwa (diagram)
     python examples/qp_campaign.py iiwa-search [N]   # N random tasks on the iiwa, batch engine: hybrid vs qp
     python examples/qp_campaign.py iiwa-figure OUT.png  # joint margins over time on random-0-00093 (diagram)
-    python examples/qp_campaign.py nullspace TASK...  # probe: qp with the arm's self-motion as a 7th variable
+    python examples/qp_campaign.py nullspace [--method=M] TASK...  # probe: the arm's self-motion as a 7th variable
     python examples/qp_campaign.py rates             # visibility_rate 1 vs 0.2 on 200 random tasks
     python examples/qp_campaign.py margins [N]       # task by task: slack to the bounds over N random tasks
 """
@@ -178,11 +178,12 @@ def iiwa_figure(out: str, name: str = "random-0-00093"):
     print(f"wrote {out}")
 
 
-def nullspace(names, eps: float = 1e-4, duration: float = 20.0):
+def nullspace(names, method: str = "qp", eps: float = 1e-4, duration: float = 20.0):
     """A probe of a joint-space formulation (not a method of the package): qp on a kinematic iiwa (q ← q + h q̇,
     no joint loop), the decision variables [V; ζ] with q̇ = P V + n ζ, n the unit null vector of the camera
     Jacobian (the arm's self-motion, which leaves the camera still), ζ costing eps·ζ² and entering the joint rows.
-    Without an active joint row ζ = 0 and V is qp's. Prints, per task, the outcome with and without ζ."""
+    Without an active joint row ζ = 0 and V is the method's (qp or hybrid-qp). Prints, per task, the outcome with
+    and without ζ, and the smallest joint margin over the run."""
     from drakevs.arm_batch import initial_joints
     from drakevs.core.camera import normalize
     from drakevs.core.constraints import constraint_rows, n_constraint_rows
@@ -201,13 +202,14 @@ def nullspace(names, eps: float = 1e-4, duration: float = 20.0):
         pix_des, Z_des = task.view(task.X_WC_desired)
         xy_des = normalize(pix_des, K)
         n = len(xy_des)
-        step = ControlStep("qp", xy_des[None], Z_des[None], intrinsics=K, gain=mu, length_scale=task.scale)
+        step = ControlStep(method, xy_des[None], Z_des[None], intrinsics=K, gain=mu, length_scale=task.scale)
         bounds = visibility_bounds(pix_des, K, c.margin_px)
         lo, hi = Q_LOWER + c.joint_margin_rad, Q_UPPER - c.joint_margin_rad
         k = n_constraint_rows(n, 7)
         X_WR, X_CdesW = inverse(task.X_RW), inverse(task.X_WC_desired)
         for self_motion in (False, True):
             q = initial_joints(task)[0].copy()
+            smallest = np.inf
             warm = np.zeros(k, dtype=np.int64)
             outcome = "timeout"
             for it in range(int(round(duration / h))):
@@ -243,9 +245,11 @@ def nullspace(names, eps: float = 1e-4, duration: float = 20.0):
                     qd = P @ res.V
                 warm = res.active
                 q = q + h * qd
+                smallest = min(smallest, float(np.min(np.minimum(q - Q_LOWER, Q_UPPER - q))))
             margins = np.minimum(q - Q_LOWER, Q_UPPER - q)
-            print(f"{name} {'[V; ζ]' if self_motion else 'V'}: {outcome}, {1e2 * np.linalg.norm(X_CdesC[:3, 3]):.1f} "
-                  f"cm from the goal, final joint margins {np.round(margins, 3)} rad", flush=True)
+            print(f"{name} {method} {'[V; ζ]' if self_motion else 'V'}: {outcome}, "
+                  f"{1e2 * np.linalg.norm(X_CdesC[:3, 3]):.1f} cm from the goal, smallest joint margin {smallest:.7f} "
+                  f"rad, final joint margins {np.round(margins, 3)} rad", flush=True)
 
 
 def rates(n: int = 200):
@@ -310,7 +314,9 @@ if __name__ == "__main__":
     elif what == "iiwa-figure":
         iiwa_figure(sys.argv[2])
     elif what == "nullspace":
-        nullspace(sys.argv[2:])
+        args = sys.argv[2:]
+        method = next((a.split("=", 1)[1] for a in args if a.startswith("--method=")), "qp")
+        nullspace([a for a in args if not a.startswith("--method=")], method)
     elif what == "rates":
         rates()
     elif what == "margins":
