@@ -128,3 +128,26 @@ def test_one_pnp_solve_per_control_period(monkeypatch):
         simulator.AdvanceTo(k * config.period)
     # One solve at each control instant (its update) and none for the outputs read between instants.
     assert len(solves) == steps
+
+
+def test_compiled_hsv_equals_opencv_on_every_colour():
+    import cv2
+    from drakevs.vision import markers
+    c = np.arange(1 << 24, dtype=np.uint32)
+    rgb = np.stack([(c >> 16) & 255, (c >> 8) & 255, c & 255], -1).astype(np.uint8).reshape(4096, 4096, 3)
+    ours = markers.rgb_to_hsv_image(rgb, markers._SDIV, markers._HDIV180)
+    assert np.array_equal(ours, cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV))
+
+
+@pytest.mark.parametrize("name", sorted(tv.VIEWS))
+def test_compiled_whole_blob_measurement_equals_the_numpy_one(scene, name, monkeypatch):
+    # The kernel measures whole blobs; forcing every marker through the numpy path (masks, connected components,
+    # soft centroid, partial fit) gives the same centres and boxes, on views with cut and touching markers.
+    from drakevs.vision import markers
+    for _, image in _moving_views(scene, name, 4):
+        fast = track_markers(image, COLORS, None)
+        with monkeypatch.context() as m:
+            m.setattr(markers, "_whole_blob", lambda *a: 2)
+            slow = track_markers(image, COLORS, None)
+        assert np.array_equal(fast[1], slow[1]) and np.array_equal(fast[2], slow[2])
+        np.testing.assert_allclose(fast[0][fast[1]], slow[0][slow[1]], rtol=0, atol=1e-9)

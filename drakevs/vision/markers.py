@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from drakevs.core.jit import njit
+
 # RenderEngineVtk's default background (Drake 1.51).
 DRAKE_BACKGROUND_RGB = (204, 229, 255)
 
@@ -181,6 +183,15 @@ def _measure_marker(img, i, hue_i, color, ox, oy, ex, ey, width, height, options
     """The centre (u, v) and blob box (x0, y0, x1, y1, image pixels) of colour `hue_i` in img[oy:ey, ox:ex]; None if
     no blob of at least min_area is there (or a cut blob's free outline is too short)."""
     sat_lo, sat_hi, hue_tolerance, min_area, fit_partial, contact_radius, background_rgb = options
+    if background_rgb is not None:  # a whole blob, measured by the compiled kernel (the same numbers)
+        out = np.empty(6)
+        col = 255.0 * np.asarray(color.rgb, dtype=float)
+        code = _whole_blob(img, ox, oy, ex, ey, hue_i, float(hue_tolerance), sat_lo[1], sat_lo[2], min_area, col,
+                           _disc(contact_radius), fit_partial, _SDIV, _HDIV180, out)
+        if code == 0:
+            return None
+        if code == 1:
+            return (float(out[0]), float(out[1])), tuple(int(b) for b in out[2:])
     crop_hsv = cv2.cvtColor(np.ascontiguousarray(img[oy:ey, ox:ex, :3]), cv2.COLOR_RGB2HSV)
     sat = cv2.inRange(crop_hsv, sat_lo, sat_hi)
     nzc = cv2.findNonZero(sat)
@@ -332,3 +343,147 @@ def _disc(r):
     if r not in _DISCS:
         _DISCS[r] = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
     return _DISCS[r]
+
+
+# --- The compiled measurement of one marker in one region (the common case: a whole blob) -----------------------
+
+_HSV_SHIFT = 12
+
+
+def _hsv_tables():
+    """OpenCV's 8-bit RGB -> HSV division tables (imgproc color_hsv: saturate_cast rounds half to even)."""
+    i = np.arange(1, 256, dtype=float)
+    sdiv = np.zeros(256, np.int64)
+    hdiv = np.zeros(256, np.int64)
+    sdiv[1:] = np.rint((255 << _HSV_SHIFT) / i)
+    hdiv[1:] = np.rint((180 << _HSV_SHIFT) / (6.0 * i))
+    return sdiv, hdiv
+
+
+_SDIV, _HDIV180 = _hsv_tables()
+
+
+@njit
+def _rgb_to_hsv(r, g, b, sdiv, hdiv):
+    """(h 0..180, s, v) of one 8-bit RGB pixel, the integers of cv2.cvtColor(COLOR_RGB2HSV)."""
+    v = max(r, g, b)
+    vmin = min(r, g, b)
+    diff = v - vmin
+    s = (diff * sdiv[v] + (1 << (12 - 1))) >> 12
+    if v == r:
+        h = g - b
+    elif v == g:
+        h = b - r + 2 * diff
+    else:
+        h = r - g + 4 * diff
+    h = (h * hdiv[diff] + (1 << (12 - 1))) >> 12
+    if h < 0:
+        h += 180
+    return h, s, v
+
+
+@njit
+def rgb_to_hsv_image(img, sdiv, hdiv):
+    """(H, W, 3) uint8 HSV of an (H, W, 3|4) RGB(A) image (for the tests: equal to OpenCV's)."""
+    height, width = img.shape[0], img.shape[1]
+    out = np.empty((height, width, 3), np.uint8)
+    for y in range(height):
+        for x in range(width):
+            h, s, v = _rgb_to_hsv(np.int64(img[y, x, 0]), np.int64(img[y, x, 1]), np.int64(img[y, x, 2]), sdiv, hdiv)
+            out[y, x, 0], out[y, x, 1], out[y, x, 2] = h, s, v
+    return out
+
+
+@njit
+def _whole_blob(img, ox, oy, ex, ey, hue, hue_tolerance, min_saturation, min_value, min_area, col, disc,
+                check_partial, sdiv, hdiv, out):
+    """The marker of hue `hue` in img[oy:ey, ox:ex] (image coordinates throughout), as `_measure_marker` measures a
+    blob that is whole.
+
+    0: no blob of min_area pixels there. 1: found, out = (u, v, x0, y0, x1, y1): the brightness-weighted centroid
+    (`_soft_centroid`) of the largest 8-connected blob of the colour and its box. 2: the blob touches an image border
+    or lies within the contact radius (the `disc`) of another saturated pixel (with check_partial): the caller
+    measures it with the partial-blob fit.
+    """
+    height, width = img.shape[0], img.shape[1]
+    h, w = ey - oy, ex - ox
+    mask = np.zeros((h, w), np.int32)  # 0 background, -1 saturated other colour, -2 this colour, then labels > 0
+    n_colour = 0
+    for y in range(h):
+        for x in range(w):
+            hh, s, v = _rgb_to_hsv(np.int64(img[oy + y, ox + x, 0]), np.int64(img[oy + y, ox + x, 1]),
+                                   np.int64(img[oy + y, ox + x, 2]), sdiv, hdiv)
+            if s >= min_saturation and v >= min_value:
+                d = abs((hh - hue + 90) % 180 - 90)
+                if d <= hue_tolerance:
+                    mask[y, x] = -2
+                    n_colour += 1
+                else:
+                    mask[y, x] = -1
+    if n_colour < min_area:
+        return 0
+    # 8-connected components of the colour, labelled in raster order of their first pixel; the first largest wins.
+    stack = np.empty((n_colour, 2), np.int64)
+    best, best_area, label = 0, 0, 0
+    for y0 in range(h):
+        for x0 in range(w):
+            if mask[y0, x0] != -2:
+                continue
+            label += 1
+            mask[y0, x0] = label
+            stack[0, 0], stack[0, 1] = y0, x0
+            top, area = 1, 0
+            while top > 0:
+                top -= 1
+                cy, cx = stack[top, 0], stack[top, 1]
+                area += 1
+                for dy in range(-1, 2):
+                    for dx in range(-1, 2):
+                        ny, nx = cy + dy, cx + dx
+                        if 0 <= ny < h and 0 <= nx < w and mask[ny, nx] == -2:
+                            mask[ny, nx] = label
+                            stack[top, 0], stack[top, 1] = ny, nx
+                            top += 1
+            if area > best_area:
+                best, best_area = label, area
+    if best_area < min_area:
+        return 0
+    c0, c1, c2 = col[0], col[1], col[2]
+    cc = c0 * c0 + c1 * c1 + c2 * c2
+    total, su, sv = 0.0, 0.0, 0.0
+    bx0, by0, bx1, by1 = w, h, -1, -1
+    bad = False
+    r = disc.shape[0] // 2
+    for y in range(h):
+        for x in range(w):
+            if mask[y, x] != best:
+                continue
+            bx0, by0, bx1, by1 = min(bx0, x), min(by0, y), max(bx1, x), max(by1, y)
+            b = (img[oy + y, ox + x, 0] * c0 + img[oy + y, ox + x, 1] * c1 + img[oy + y, ox + x, 2] * c2) / cc
+            b = min(max(b, 0.0), 1.0)
+            wt = b * b * b * b
+            total += wt
+            su += wt * (ox + x)
+            sv += wt * (oy + y)
+            if not check_partial or bad:
+                continue
+            # An outline pixel: a 4-neighbour inside the region that is not the blob.
+            edge = ((x > 0 and mask[y, x - 1] != best) or (x + 1 < w and mask[y, x + 1] != best)
+                    or (y > 0 and mask[y - 1, x] != best) or (y + 1 < h and mask[y + 1, x] != best))
+            if not edge:
+                continue
+            if ((x == 0 and ox == 0) or (y == 0 and oy == 0) or (x == w - 1 and ex == width)
+                    or (y == h - 1 and ey == height)):
+                bad = True
+                continue
+            for dy in range(-r, r + 1):
+                for dx in range(-r, r + 1):
+                    ny, nx = y + dy, x + dx
+                    if (disc[dy + r, dx + r] and 0 <= ny < h and 0 <= nx < w and mask[ny, nx] != 0
+                            and mask[ny, nx] != best):
+                        bad = True
+    if bad:
+        return 2
+    out[0], out[1] = su / total, sv / total
+    out[2], out[3], out[4], out[5] = ox + bx0, oy + by0, ox + bx1, oy + by1
+    return 1
