@@ -57,7 +57,7 @@ def render_view(task, X_WC: np.ndarray, renderer: str = "auto"):
         builder = DiagramBuilder()
         scene_graph = builder.AddSystem(SceneGraph())
         add_marker_object(scene_graph, scene_graph.RegisterSource("marker_object"), task.X_WO, task.points_O,
-                          radius=marker_radius(task))
+                          radius=marker_radius(task), renderer=renderer)
         pose = builder.AddSystem(ConstantValueSource(AbstractValue.Make(RigidTransform(np.asarray(X_WC)))))
         color, sensor = add_rendered_camera(builder, scene_graph, intrinsics_tuple(task.intrinsics),
                                             pose.get_output_port(0), renderer=renderer)
@@ -117,12 +117,12 @@ def add_rendered_vision(builder, task, config, X_WC_port=None, station=None):
         from pydrake.geometry import SceneGraph
         scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
         add_marker_object(scene_graph, scene_graph.RegisterSource("marker_object"), task.X_WO, task.points_O,
-                          radius=marker_radius(task))
+                          radius=marker_radius(task), renderer=config.renderer)
         color, _ = add_rendered_camera(builder, scene_graph, intrinsics, X_WC_port, renderer=config.renderer)
     else:
         scene_graph = station.scene_graph
         add_marker_object(scene_graph, scene_graph.RegisterSource("marker_object"), task.X_RW @ task.X_WO,
-                          task.points_O, radius=marker_radius(task))
+                          task.points_O, radius=marker_radius(task), renderer=config.renderer)
         frame = station.camera_frame
         color, _ = add_plant_camera(builder, scene_graph, station.plant, frame.body(),
                                     frame.GetFixedPoseInBodyFrame(), intrinsics, renderer=config.renderer)

@@ -73,6 +73,11 @@ def as_rigid_transform(X) -> RigidTransform:
 # dark rim; RenderEngineGl at 1 (seed views: centroid rms 0.058 px, jitter 0.001-0.002 px between poses 0.1 mm
 # apart, against 0.048 px and 0.017 px for VTK at 2; GL at 2 gave 0.091 px and 0.006 px).
 LIGHT_INTENSITY = {"vtk": 2.0, "gl": 1.0}
+# The camera's marker mesh per engine (add_marker_object). gl: the level-1 geodesic sphere (80 triangles): a frame
+# 2.6 against 3.7 ms CPU for the 24 x 16 UV sphere (720 triangles; 1.7 ms with no geometry), centroid rms over the
+# four seed views 0.031 px against 0.058 px, the same jitter between poses 0.1 mm apart. vtk: the UV sphere (its
+# cost is per pixel, and its centroids were tuned on it).
+MARKER_MESH = {"gl": 1, "vtk": (24, 16)}
 _BACKGROUND = Rgba(*(c / 255.0 for c in DRAKE_BACKGROUND_RGB), 1.0)
 
 
@@ -225,9 +230,45 @@ def uv_sphere_obj(radius: float, n_lon: int = 24, n_lat: int = 16) -> str:
     return "\n".join(lines) + "\n"
 
 
+@functools.lru_cache(maxsize=16)
+def ico_sphere_obj(radius: float, level: int = 2) -> str:
+    """OBJ text of a geodesic sphere with smooth normals: an icosahedron whose faces are split in four `level`
+    times, the new vertices pushed onto the sphere (20·4^level triangles, spread evenly over the sphere)."""
+    t = (1.0 + 5.0 ** 0.5) / 2.0
+    verts = [np.array(v, float) / np.linalg.norm(v) for v in (
+        (-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
+        (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1))]
+    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
+             (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5), (2, 4, 11),
+             (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    for _ in range(int(level)):
+        middle: dict = {}
+
+        def mid(a, b):
+            key = (min(a, b), max(a, b))
+            if key not in middle:
+                m = verts[a] + verts[b]
+                verts.append(m / np.linalg.norm(m))
+                middle[key] = len(verts) - 1
+            return middle[key]
+
+        split = []
+        for a, b, c in faces:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            split += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        faces = split
+    lines = [f"v {radius * x:.7f} {radius * y:.7f} {radius * z:.7f}" for x, y, z in verts]
+    lines += [f"vn {x:.7f} {y:.7f} {z:.7f}" for x, y, z in verts]
+    lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in faces]
+    return "\n".join(lines) + "\n"
+
+
 def _perception_sphere(radius, resolution):
     if resolution is None:
         return Sphere(float(radius))
+    if isinstance(resolution, int):
+        text = ico_sphere_obj(float(radius), resolution)
+        return Mesh(InMemoryMesh(mesh_file=MemoryFile(text, ".obj", f"marker_sphere_ico{resolution}.obj")))
     n_lon, n_lat = resolution
     text = uv_sphere_obj(float(radius), int(n_lon), int(n_lat))
     return Mesh(InMemoryMesh(mesh_file=MemoryFile(text, ".obj", f"marker_sphere_{n_lon}x{n_lat}.obj")))
@@ -246,7 +287,8 @@ def add_marker_object(
     plate_size=(0.7, 0.7, 0.01),
     name: str = "marker_object",
     first_label: int = 1,
-    perception_sphere_resolution=(24, 16),
+    perception_sphere_resolution="auto",
+    renderer: str = "auto",
 ):
     """Register the object as anchored geometry: one coloured sphere per object point (and optionally a grey plate).
 
@@ -257,12 +299,15 @@ def add_marker_object(
     renderer. Every geometry gets illustration (Meshcat) and/or perception (RgbdSensor) roles; marker i
     has render label first_label + i.
     Rendering speed: Drake's own Sphere is finely tessellated and costs ~2 ms per sphere per frame in the
-    software renderer; the camera therefore sees a 24 x 16 UV-sphere mesh of the same radius (same centroid
-    accuracy, measured) while Meshcat gets the exact Sphere: two geometries per marker.
-    perception_sphere_resolution=None renders Drake's Sphere instead.
+    software renderer; the camera therefore sees a coarser mesh of the same radius while Meshcat gets the exact
+    Sphere: two geometries per marker. perception_sphere_resolution: (n_lon, n_lat) for a UV sphere, an int for
+    a geodesic sphere of that level (ico_sphere_obj), None for Drake's Sphere, "auto" for MARKER_MESH of the
+    engine `renderer` resolves to (RenderEngineGl's cost grows with the triangles, VTK's with the pixels).
     Returns (list of per-marker (illustration id, perception id), plate GeometryId or None).
     """
     X_WO = as_rigid_transform(X_WO)
+    if isinstance(perception_sphere_resolution, str):
+        perception_sphere_resolution = MARKER_MESH[resolve_renderer(renderer)]
     pts = np.asarray(object_points_O, dtype=float).reshape(-1, 3)
     if colors is None:
         colors = default_colors(len(pts))
