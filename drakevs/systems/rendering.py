@@ -73,11 +73,12 @@ def as_rigid_transform(X) -> RigidTransform:
 # dark rim; RenderEngineGl at 1 (seed views: centroid rms 0.058 px, jitter 0.001-0.002 px between poses 0.1 mm
 # apart, against 0.048 px and 0.017 px for VTK at 2; GL at 2 gave 0.091 px and 0.006 px).
 LIGHT_INTENSITY = {"vtk": 2.0, "gl": 1.0}
-# The camera's marker mesh per engine (add_marker_object). gl: the level-1 geodesic sphere (80 triangles): a frame
-# 2.6 against 3.7 ms CPU for the 24 x 16 UV sphere (720 triangles; 1.7 ms with no geometry), centroid rms over the
-# four seed views 0.031 px against 0.058 px, the same jitter between poses 0.1 mm apart. vtk: the UV sphere (its
+# The camera's marker mesh per engine (add_marker_object). gl: the level-2 geodesic sphere (320 triangles): a frame
+# ~3.4 against ~3.7 ms CPU for the 24 x 16 UV sphere (720 triangles; 1.7 ms with no geometry, 2.6 ms for level 1),
+# centroid rms over the four seed views 0.044 px against 0.058 px, seed1 ibvs ending 0.13 mm from the goal against
+# 0.51 mm. Level 1 (80 triangles) left every method on seed1 at timeout (0.03-0.08 px). vtk: the UV sphere (its
 # cost is per pixel, and its centroids were tuned on it).
-MARKER_MESH = {"gl": 1, "vtk": (24, 16)}
+MARKER_MESH = {"gl": 2, "vtk": (24, 16)}
 _BACKGROUND = Rgba(*(c / 255.0 for c in DRAKE_BACKGROUND_RGB), 1.0)
 
 
