@@ -77,7 +77,7 @@ def test_tracked_search_skips_the_whole_image_pass_when_every_marker_is_near_its
 def test_centroids_on_the_seed_views_with_the_process_renderer():
     # The engine this process renders with ('auto': gl where an X display or Xvfb is at hand, else vtk; one engine
     # a process), with its light (rendering.LIGHT_INTENSITY): centroid rms <= 0.1 px over the four seed views
-    # (measured: gl 0.058 px, vtk 0.048 px), and every marker found.
+    # (measured: gl 0.044 px with its level-2 geodesic marker mesh, vtk 0.048 px), and every marker found.
     from pydrake.geometry import SceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
