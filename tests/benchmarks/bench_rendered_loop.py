@@ -9,7 +9,7 @@ wall-clock RTF, the CPU RTF (sim time / CPU time of the process, all threads: on
 figure depends on the load, the CPU one much less), and the period's profile in CPU ms per control period:
 render (evaluating the camera's colour image), detection (marker search + fault model), PnP (every solve), the
 rest of the simulation (Python blocks, Drake), then build and post-run analysis spread over the periods.
-Run with LP_NUM_THREADS=1 to keep Mesa's llvmpipe on one thread.
+drakevs renders in the calling thread (LP_NUM_THREADS=0) unless LP_NUM_THREADS is set; older trees used Mesa's default.
 """
 from __future__ import annotations
 
