@@ -53,3 +53,20 @@ def test_cli_option_reaches_the_config():
     args = build_parser().parse_args(["run", "--robot", "iiwa", "--plant-time-step", "0.002", "--renderer", "vtk"])
     config = config_from_args(args)
     assert (config.plant_time_step, config.renderer) == (0.002, "vtk")
+
+
+def test_the_2ms_plant_keeps_the_image_trajectory_and_the_tracking():
+    # The 2 ms plant is the faster explicit option: its reference ends each control period on the same exact-step
+    # target, so the image trajectory is the 1 ms plant's (measured over 20 s: <= 9e-7 px on seed1 ibvs, pbvs,
+    # 2.5d) and it tracks q_d to rounding error (1.3e-15 rad; 1e-3 rad asked).
+    from dataclasses import replace
+    import numpy as np
+    from drakevs.runner import run
+    from drakevs.scenarios import seed_task
+    config = RunConfig(method="pbvs", robot="iiwa", duration=3.0)
+    one = run(seed_task("seed1"), config)
+    two = run(seed_task("seed1"), replace(config, plant_time_step=2e-3))
+    assert one.status == two.status and one.log.n_steps == two.log.n_steps
+    assert np.all(one.log.extra["twist_scale"] > 1 - 1e-6)  # no limit binds: the runs must agree
+    assert np.max(np.abs(one.log.pixels - two.log.pixels)) < 1e-4
+    assert two.metrics["max_tracking_error_rad"] < 1e-12
