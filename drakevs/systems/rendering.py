@@ -167,12 +167,12 @@ def make_render_engine(renderer: str = "auto"):
     camera ('auto': see resolve_renderer)."""
     renderer = resolve_renderer(renderer)
     _claim(renderer)
-    # Mesa's software rasteriser (llvmpipe) in the calling thread unless the user chose: one marker frame is small,
-    # and handing it to worker threads cost more than it saved (seed2, 50 Hz, gl: 8.5-8.9 ms CPU a period against
-    # 10.0-10.1 with one worker; wall 15-19 ms against 21-26 with Mesa's default, a worker per core, on a shared
-    # machine). Mesa reads it when its first context is made.
-    os.environ.setdefault("LP_NUM_THREADS", "0")
     if renderer == "gl":
+        # Mesa's software rasteriser (llvmpipe) in the calling thread unless the user chose: one marker frame is
+        # small, and handing it to worker threads cost more than it saved (seed2, 50 Hz: 8.5-8.9 ms CPU a period
+        # against 10.0-10.1 with one worker; wall 15-19 ms against 21-26 with Mesa's default, a worker per core,
+        # on a shared machine). Mesa reads it when its first context is made. Not measured with vtk: left alone.
+        os.environ.setdefault("LP_NUM_THREADS", "0")
         ensure_x_display()
         return MakeRenderEngineGl(RenderEngineGlParams(lights=[_camera_light(LIGHT_INTENSITY["gl"])],
                                                        default_clear_color=_BACKGROUND))
