@@ -290,3 +290,23 @@ def test_the_iiwa_batch_engine_runs_qp_as_the_diagram_does():
     steps = min(len(pb), len(pd))
     assert batch.metrics["constraint_active_steps"] == diagram.metrics["constraint_active_steps"] > 0
     assert np.abs(pb[:steps] - pd[:steps]).max() <= 1e-3  # px
+
+
+def test_on_the_iiwa_qp_keeps_the_joint_margin_where_the_hybrid_hits_a_limit():
+    """iiwa batch engine (= the diagram, see above). random-0-00093: the hybrid ends at a joint limit (measured
+    −0.0046 rad), qp converges 0.92 rad from any limit; rotz-180: qp holds joint 7 on the 0.2 rad margin (it then
+    times out, examples/measurements/qp.md). Both seed tasks converge with the margin kept."""
+    from drakevs.arm_batch import evaluate_arm_batch
+    from drakevs.config import RunConfig
+    from drakevs.scenarios.benchmarks import get_task_set, random_tasks
+    margin = ConstraintParams().joint_margin_rad
+    hard = random_tasks(94)[93]
+    rotz = next(t for t in get_task_set("canonical") if t.name == "rotz-180")
+    tasks = [hard, rotz, seed_task("seed1"), seed_task("seed2")]
+    hybrid = evaluate_arm_batch(tasks[:2], RunConfig(method="hybrid", robot="iiwa"), stability=False)
+    assert [r.status for r in hybrid] == ["joint_limit", "joint_limit"]
+    assert all(r.metrics["min_joint_margin_rad"] < 0 for r in hybrid)
+    qp = evaluate_arm_batch(tasks, RunConfig(method="qp", robot="iiwa"), stability=False)
+    assert [qp[i].status for i in (0, 2, 3)] == ["converged"] * 3
+    assert all(r.metrics["min_joint_margin_rad"] >= margin - 1e-8 for r in qp)  # rotz-180: 0.2 + 7e-12
+    assert qp[0].metrics["min_joint_margin_rad"] > 0.9 and qp[1].metrics["constraint_relaxed_steps"] == 0
