@@ -399,8 +399,15 @@ def analyse_run(task: Task, config: RunConfig, log: RunLog, keep_series: bool = 
     pixels_desired, _ = task.view(task.X_WC_desired)
     unsettled = ~(pixel_errors(log.pixels, pixels_desired) < SETTLED_PIXEL_ERROR_PX)
     estimated = estimated_settings(config)
+    p_WC, R_WC = log.p_WC, log.R_WC
+    if task.target_motion is not None:  # the truth relative to the object: the camera in its frame at t = 0
+        X_WC = np.zeros((log.n_steps, 4, 4))
+        X_WC[:, :3, :3], X_WC[:, :3, 3], X_WC[:, 3, 3] = R_WC, p_WC, 1.0
+        X_WO = task.target_motion.object_pose(task.X_WO, log.t)
+        X_WC = task.X_WO @ np.linalg.inv(X_WO) @ X_WC
+        p_WC, R_WC = X_WC[:, :3, 3], X_WC[:, :3, :3]
     return analyse_trajectory(
-        log.t, log.p_WC, log.R_WC, task.points_W, task.X_WC_desired, task.intrinsics, log.features,
+        log.t, p_WC, R_WC, task.points_W, task.X_WC_desired, task.intrinsics, log.features,
         log.depth_estimates, X_CdesC, log.row_weights, V_exec, xy_des, Z_des, config.interaction,
         task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px), length_scale=task.scale, M=M,
         gain=config.gain, period=config.period, latency_steps=config.faults.latency_steps, unsettled=unsettled,

@@ -86,6 +86,19 @@ def test_the_moving_target_example_converges_once_the_target_stops():
     assert 40.0 < result.metrics["tracking_error_px"] < 70.0  # measured 54.8 px (examples/measurements/library.md)
 
 
+@pytest.mark.parametrize("method", ["ibvs", "hybrid"])
+def test_the_stability_truth_of_a_moving_target_is_relative_to_the_object(method):
+    """With every estimate true but for a 1e-9 depth scale, Ĵ_h equals the true J_h at every step, so the
+    condition's eigenvalues are 1 (to ~1e-9): the truth must be taken relative to the moving object, not the
+    object's initial pose (which put min_stability_eig at 0.19 for ibvs on this task, measured)."""
+    task = get_task(str(EXAMPLES / "moving_target.yaml"))
+    config = replace(RunConfig(method=method, duration=10.0), estimation=replace(RunConfig().estimation,
+                                                                                 depth_scale=1.0 + 1e-9))
+    result = run(task, config)
+    assert result.metrics["stability_applicable"] is True
+    assert result.metrics["min_stability_eig"] == pytest.approx(1.0, abs=1e-6)
+
+
 def test_target_motion_rows_are_checked():
     with pytest.raises(ValueError, match="target_motion.linear_velocity must be 3 finite numbers"):
         TargetMotion(linear_velocity=(0.0, float("nan"), 0.0))
