@@ -79,14 +79,26 @@ def configure(config: RunConfig, name: str, value) -> RunConfig:
 
 
 def evaluate_cell(task, config: RunConfig, engine: str = "diagram") -> dict:
-    """One cell: the run's status, convergence, and the stability condition along it."""
-    if engine == "batch":
-        from drakevs.batch import evaluate_batch
-        result = evaluate_batch([task], config)[0]
-    else:
-        from drakevs.runner import run
-        result = run(task, config)
+    """One cell: the run's status, convergence, and the stability condition along it. A cell whose run fails
+    (an exception in the simulation or the vision, e.g. PnP on a degenerate view) is an `error` cell with its
+    message; the map goes on."""
+    try:
+        if engine == "batch":
+            from drakevs.batch import evaluate_batch
+            result = evaluate_batch([task], config)[0]
+        else:
+            from drakevs.runner import run
+            result = run(task, config)
+    except BadInput:
+        raise
+    except Exception as err:  # noqa: BLE001 - one cell's failure is that cell's result, as a sweep's row
+        return {"status": "error", "converged": False, "min_stability_eig": None, "condition_holds": None,
+                "final_pixel_error_px": None, "lyapunov_decrease_fraction": None,
+                "message": f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"}
     m = result.metrics
+    if result.status == "error" or "converged" not in m:
+        return {"status": "error", "converged": False, "min_stability_eig": None, "condition_holds": None,
+                "final_pixel_error_px": None, "lyapunov_decrease_fraction": None, "message": result.message}
     eig = m.get("min_stability_eig")
     applicable = m.get("stability_applicable", True)
     return {"status": result.status, "converged": bool(m["converged"]), "min_stability_eig": eig,
@@ -131,16 +143,19 @@ def stability_map(task, config: RunConfig, name1: str, name2: str, values1=None,
 
 def summarise_map(cells: list) -> dict:
     counts = [0] * len(OUTCOMES)
-    not_applicable = 0
+    not_applicable = errors = 0
     for c in cells:
         k = outcome(c)
-        if k is None:
+        if c["status"] == "error":
+            errors += 1
+        elif k is None:
             not_applicable += 1
         else:
             counts[k] += 1
     holds = counts[0] + counts[2]
     converges = counts[0] + counts[1]
     return {"cells": len(cells), "outcomes": dict(zip(OUTCOMES, counts)), "not_applicable": not_applicable,
+            "errors": errors,
             "condition_holds": holds, "converged": sum(c["converged"] for c in cells),
             "converged_where_applicable": converges,
             # Sufficient: holding implies converging. Conservative: converging cells where it fails.
@@ -150,13 +165,14 @@ def summarise_map(cells: list) -> dict:
 
 def _write_csv(cells, name1, name2, path: Path) -> None:
     cols = [name1, name2, "status", "converged", "min_stability_eig", "condition_holds", "outcome",
-            "final_pixel_error_px", "lyapunov_decrease_fraction"]
+            "final_pixel_error_px", "lyapunov_decrease_fraction", "message"]
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for c in cells:
             k = outcome(c)
-            row = {**c, "outcome": "not applicable" if k is None else OUTCOMES[k]}
+            label = "run failed" if c["status"] == "error" else "not applicable" if k is None else OUTCOMES[k]
+            row = {"message": None, **c, "outcome": label}
             w.writerow(["" if row[k2] is None else row[k2] for k2 in cols])
 
 
@@ -168,6 +184,8 @@ def _markdown(s: dict, name1: str, name2: str) -> str:
     lines += [f"| {k} | {v} |" for k, v in s["outcomes"].items()]
     if s["not_applicable"]:
         lines.append(f"| not applicable (nothing estimated) | {s['not_applicable']} |")
+    if s.get("errors"):
+        lines.append(f"| run failed (error; its message in map.csv) | {s['errors']} |")
     lines.append("")
     if s["holds_but_not_converged"] == 0:
         lines.append("Sufficient on this grid: wherever the condition held, the run converged.")
@@ -199,7 +217,7 @@ def _write_png(cells, name1, name2, values1, values2, summary, path: Path) -> No
     for idx, c in enumerate(cells):
         e = c["min_stability_eig"]
         letter = STATUS_LETTERS.get(c["status"], "?")
-        text = f"n/a {letter}" if c["condition_holds"] is None else (f"– {letter}" if e is None else
+        text = "error E" if c["status"] == "error" else f"n/a {letter}" if c["condition_holds"] is None else (f"– {letter}" if e is None else
                                                                         f"{e:.2f} {letter}")
         ax.text(idx % len(values1), idx // len(values1), text, ha="center", va="center", fontsize=7,
                 color="black" if outcome(c) in (0, None) else "white")
@@ -208,10 +226,11 @@ def _write_png(cells, name1, name2, values1, values2, summary, path: Path) -> No
     ax.set_xlabel(name1)
     ax.set_ylabel(name2)
     ax.set_title(f"{summary['task']} / {summary['method']} (depths {summary['depth_model']}): condition vs "
-                 "convergence\ncell: min eig of sym(Ĵ_h⁺J_hM) along the run, status (C converged, T timeout, "
-                 "L features lost, D diverged)", fontsize=8)
+                 "convergence\ncell: min eig of sym(Ĵ_h⁺J_hM) along the run, and the status:\nC converged, T timeout, "
+                 "L features lost, D diverged, J joint limit, E run failed", fontsize=8)
     handles = [Patch(color=col, label=lab) for col, lab in zip(OUTCOME_COLORS, OUTCOMES)]
-    handles.append(Patch(color="#dddddd", label="not applicable (nothing estimated)"))
-    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=7, frameon=False)
+    handles.append(Patch(color="#dddddd", label="not applicable (nothing estimated), or run failed (E)"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=3 if len(values1) >= 6 else 2, fontsize=7,
+               frameon=False)
     fig.savefig(path, dpi=110)
     plt.close(fig)

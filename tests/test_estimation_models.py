@@ -104,3 +104,29 @@ def test_stability_map_files_and_outcomes(tmp_path):
     assert [r["outcome"] for r in rows[:2]] == ["not applicable"] * 2 and rows[0]["min_stability_eig"] == ""
     assert out["summary"]["cells"] == 4 and (tmp_path / "map.png").stat().st_size > 0
     assert "Stability map" in (tmp_path / "map.md").read_text()
+
+
+def test_a_failing_cell_is_an_error_cell_and_the_map_goes_on(tmp_path, monkeypatch):
+    # One cell's run raises (as PnP may on a degenerate view): that cell is `error` with its message, the others
+    # are evaluated, and the three files are written.
+    import csv
+    import drakevs.runner
+    from drakevs.stability_map import stability_map
+    real_run = drakevs.runner.run
+
+    def run(task, config, **kwargs):
+        if config.estimation.depth_scale == 2.0 and any(config.faults.hand_eye):
+            raise np.linalg.LinAlgError("SVD did not converge")
+        return real_run(task, config, **kwargs)
+
+    monkeypatch.setattr(drakevs.runner, "run", run)
+    out = stability_map(SEED1, RunConfig(method="pbvs", duration=1.0), "depth_scale", "hand_eye_angle",
+                        (0.5, 2.0), (0.0, 1.7), tmp_path)
+    rows = list(csv.DictReader(open(tmp_path / "map.csv")))
+    assert [r["status"] for r in rows].count("error") == 1
+    failed = next(r for r in rows if r["status"] == "error")
+    assert (float(failed["depth_scale"]), float(failed["hand_eye_angle"])) == (2.0, 1.7)
+    assert failed["outcome"] == "run failed" and failed["message"] == "LinAlgError: SVD did not converge"
+    assert all(r["status"] != "error" and r["message"] == "" for r in rows if r is not failed)
+    assert out["summary"]["errors"] == 1 and "run failed" in (tmp_path / "map.md").read_text()
+    assert (tmp_path / "map.png").stat().st_size > 0
