@@ -13,9 +13,9 @@ q = q_d = Cq s. At each control instant t_k, as the diagram's blocks do:
 4. the reference over the period: one plant step with the held command, then N - 1 with the new one.
 
 Statuses, stop rule and metrics are the diagram's (drakevs.core.status, drakevs.core.metrics): `joint_limit` when an
-unconverged run ends within 1e-2 rad of a limit, min_joint_margin_rad over the control steps; max_tracking_error_rad is not simulated
-(None). Ideal vision, ground-truth poses, every fault of the free-camera batch engine; the 1 ms (or any discrete)
-plant's reference, not the continuous plant.
+unconverged run ends within 1e-2 rad of a limit, min_joint_margin_rad over the control steps; max_tracking_error_rad
+is not simulated (None). Ideal vision, ground-truth poses, every fault of the free-camera batch engine; the 1 ms (or
+any discrete) plant's reference, not the continuous plant.
 """
 from __future__ import annotations
 

@@ -3,12 +3,13 @@ diagram (drakevs.core.step), with the diagram's measurement, stop rule and metri
 core.metrics). What is left here is the free camera itself: X ← X·exp(hV), the latency buffer and the hand-eye map.
 drakevs.arm_batch steps the kinematic iiwa through the same loop (it moves the camera itself: `_advance`).
 
-Same discrete-time semantics as the Drake diagram (docs/conventions.md, "Time"): at t_k the stop rule looks at the state (core.status),
-then the twist V_k is computed from the state at t_k and applied over [t_k, t_k + h): X_{k+1} = X_k · exp(h V_k);
-step k is logged as the state at t_k with V_k. Only the diagram's free camera with ideal vision and ground-truth
-poses is reproduced, with its estimation errors and every fault of drakevs.config.Faults (noise of (seed, step),
-border fade, occlusions, NaN; latency as the DiscreteTimeDelay does it; hand-eye error as core.faults.twist_adjoint),
-and the depth models true, desired and fixed (estimation.depth). Tasks with the same number of points and intrinsics share a batch.
+Same discrete-time semantics as the Drake diagram (docs/conventions.md, "Time"): at t_k the stop rule looks at the
+state (core.status), then the twist V_k is computed from the state at t_k and applied over [t_k, t_k + h): X_{k+1} =
+X_k · exp(h V_k); step k is logged as the state at t_k with V_k. Only the diagram's free camera with ideal vision
+and ground-truth poses is reproduced, with its estimation errors and every fault of drakevs.config.Faults (noise of
+(seed, step), border fade, occlusions, NaN; latency as the DiscreteTimeDelay does it; hand-eye error as
+core.faults.twist_adjoint), and the depth models true, desired and fixed (estimation.depth). Tasks with the same
+number of points and intrinsics share a batch.
 
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
 each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.

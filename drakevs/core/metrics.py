@@ -1,5 +1,5 @@
-"""The metrics of docs/metrics.md, once: an accumulator fed one control step at a time (the batch engine feeds it B tasks per
-step; a logged run's trajectory is fed step by step by `compute_metrics`).
+"""The metrics of docs/metrics.md, once: an accumulator fed one control step at a time (the batch engine feeds it B
+tasks per step; a logged run's trajectory is fed step by step by `compute_metrics`).
 
     acc = MetricsAccumulator(p_WCdes (B, 3), R_WCdes (B, 3, 3), pixels_desired (B, N, 2), intrinsics,
                              scale (B,), period, joint_limits=None)
