@@ -347,6 +347,20 @@ def law_batch(plan, shared, task, xy, Z, X, w, work, out, qp_shared, visibility,
             out[b, 8], out[b, 9], out[b, 10] = report[0], report[1], report[2]
 
 
+@njit
+def law_batch_unconstrained(plan, shared, task, xy, Z, X, w, work, out):
+    """law_batch for a method without constraints: the constrained solve's arguments are empty here, not passed
+    (numba's dispatch costs ~0.2 µs per array argument, the most of a B = 1 call)."""
+    n = xy.shape[1]
+    no_qp_shared, seen, bounds = np.zeros(QP_SHARED_SIZE), np.ones(n), np.zeros((n, 4))
+    no_q, no_P, no_limits = np.zeros(0), np.zeros((0, 6)), np.zeros((3, 0))
+    no_warm, no_work, report = np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(3)
+    for b in range(xy.shape[0]):
+        status, out[b, 6] = _law_one(plan, shared, task[b], xy[b], Z[b], X[b], w[b], work, out[b, :6], no_qp_shared,
+                                     seen, bounds, no_q, no_P, no_limits, no_warm, no_work, report)
+        out[b, 7] = status
+
+
 class ControlStep:
     """The compiled control step of one method for B tasks sharing N, the intrinsics estimate, the weight
     parameters, gain, interaction and reference point (see the module docstring for shapes and meaning)."""
@@ -461,6 +475,9 @@ class ControlStep:
             shared = self._shared_tuned
             shared[:] = self.shared
             shared[_GAIN] = float(gain)
+        if not self.constrained:
+            law_batch_unconstrained(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out)
+            return
         law_batch(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out, self.qp_shared,
                   visibility, self.bounds, q, P, self.qp_q_limits, self.warm, self.qp_work)
 
