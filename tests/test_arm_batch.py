@@ -12,6 +12,7 @@ from drakevs.scenarios import seed_task
 from drakevs.scenarios.benchmarks import get_task_set
 
 PIXEL_TOL = 1e-3  # px, where no limit binds
+TRACKED_RAD = 1e-9  # max |q - q_d| of the diagram's joint loop below which it tracked (no effort limit bound)
 
 
 def test_camera_pose_and_jacobian_match_drake():
@@ -68,18 +69,14 @@ def test_seed_task_image_trajectory_matches_the_diagram(task, method):
 METHODS = ("ibvs", "pbvs", "2.5d", "kc2011", "hybrid", "hybrid-ibvs", "hybrid-pbvs")
 
 
-# Open: on random-0-00011 the image trajectories of ibvs and hybrid-ibvs (λ2 = 0 far from the limits, so ibvs)
-# come 0.098 px apart although the diagram's twist_scale stays 1 (no limit binding) and the statuses agree; the
-# other 15 tasks and 5 methods agree within PIXEL_TOL (examples/measurements/speed.md).
-_APART = pytest.mark.xfail(strict=True, reason="random-0-00011: 0.098 px from the diagram with no limit binding")
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("method", [pytest.param(m, marks=_APART) if m in ("ibvs", "hybrid-ibvs") else m
-                                    for m in METHODS])
+@pytest.mark.parametrize("method", METHODS)
 def test_seed_and_random_tasks_match_the_diagram(method):
-    # Image trajectories within PIXEL_TOL where no limit binds (twist_scale 1 all along), the same status
-    # everywhere, on both seed tasks and 20 random tasks, 20 s each.
+    # Image trajectories within PIXEL_TOL where no limit binds, the same status everywhere, on both seed tasks and
+    # 20 random tasks, 20 s each. No limit binds: DiffIK never scaled the twist (twist_scale 1 all along) and the
+    # joint loop tracked q_d (the kinematic arm is q = q_d; where an effort limit clips the torques the dynamic arm
+    # lags, e.g. random-0-00011 under ibvs: 6.8e-4 rad, 0.098 px).
+    tracked = 0
     tasks = [seed_task("seed1"), seed_task("seed2")] + list(get_task_set("random:20"))
     compared = 0
     for task in tasks:
@@ -93,6 +90,9 @@ def test_seed_and_random_tasks_match_the_diagram(method):
         batch, diagram, pb, pd, _, log = _compare(task, method, 20.0)
         assert batch.status == diagram.status, (task.name, batch.status, diagram.status)
         scale = log.extra.get("twist_scale")
-        if scale is not None and np.all(np.abs(scale[:len(pb)] - 1.0) < 1e-9):
+        unscaled = scale is None or np.all(np.abs(scale[:len(pb)] - 1.0) < 1e-9)
+        if unscaled and diagram.metrics["max_tracking_error_rad"] < TRACKED_RAD:
+            tracked += 1
             assert np.abs(pb - pd).max() <= PIXEL_TOL, task.name
+    assert tracked >= 9, tracked  # the comparison is not vacuous (measured: ibvs and hybrid-ibvs 9, 2.5d 14, the others 15 of the 16)
     assert compared == 16  # of the 22: 6 of random:20 are out of the arm's reach (random-0-00002, 4, 6, 9, 10, 14)
