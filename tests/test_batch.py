@@ -13,6 +13,21 @@ from drakevs.scenarios.tasks import seed_task
 LOGGED = ("p_WC", "R_WC", "pixels", "V_C", "lambdas", "error_norm", "row_weights", "X_CdesC_estimate")
 
 
+def _runs_in_both_engines(tasks, config):
+    """(diagram, batch with logs, streamed batch) of each task, checked equal in trajectory, visibility, status,
+    message and metrics; the caller checks the rest."""
+    logged = evaluate_batch(tasks, config, keep_logs=True)
+    streamed = evaluate_batch(tasks, config)
+    for task, b, s in zip(tasks, logged, streamed):
+        d = run(task, config)
+        _assert_same_run(d, b)
+        np.testing.assert_array_equal(b.log.visible, d.log.visible)
+        assert s.status == d.status and s.message == d.message
+        _assert_same_metrics_nan_ok(d.metrics, b.metrics)
+        _assert_same_metrics_nan_ok(d.metrics, s.metrics)
+        yield d, b, s
+
+
 def _assert_same_run(diagram, batch, atol=1e-9, rtol=0.0):
     assert batch.status == diagram.status
     assert batch.log.n_steps == diagram.log.n_steps
@@ -122,19 +137,11 @@ def _assert_same_metrics_nan_ok(a: dict, b: dict):
 def test_batch_applies_faults_and_estimation_errors_like_the_diagram(case, method):
     tasks = [seed_task("seed1"), seed_task("seed2")]
     config = RunConfig(method=method, duration=2.6, **FAULT_CASES[case])
-    logged = evaluate_batch(tasks, config, keep_logs=True)
-    streamed = evaluate_batch(tasks, config)
-    for task, b, s in zip(tasks, logged, streamed):
-        d = run(task, config)
-        _assert_same_run(d, b)
-        np.testing.assert_array_equal(b.log.visible, d.log.visible)
+    for d, b, s in _runs_in_both_engines(tasks, config):
         np.testing.assert_allclose(b.log.features, d.log.features, atol=1e-9, rtol=0.0)
         assert b.log.extra.keys() == d.log.extra.keys()
         for name in d.log.extra:
             np.testing.assert_allclose(b.log.extra[name], d.log.extra[name], atol=1e-9, rtol=0.0, err_msg=name)
-        assert s.status == d.status and s.message == d.message
-        _assert_same_metrics_nan_ok(d.metrics, b.metrics)
-        _assert_same_metrics_nan_ok(d.metrics, s.metrics)
 
 
 def test_fault_cases_reach_the_statuses_they_are_meant_to():
@@ -184,17 +191,9 @@ def test_batch_equals_the_diagram_on_scaled_tasks_with_faults_and_estimation_err
     tasks = [seed_task("seed1").scaled(scale), seed_task("seed2").scaled(scale)]
     for config in (RunConfig(method=method, duration=4.0),
                    RunConfig(method=method, duration=2.6, **FAULT_CASES["all-at-once"])):
-        logged = evaluate_batch(tasks, config, keep_logs=True)
-        streamed = evaluate_batch(tasks, config)
-        for task, b, s in zip(tasks, logged, streamed):
-            d = run(task, config)
-            _assert_same_run(d, b)
-            np.testing.assert_array_equal(b.log.visible, d.log.visible)
-            assert s.status == d.status and s.message == d.message
+        for d, b, s in _runs_in_both_engines(tasks, config):
             # Stability: not applicable when nothing is estimated (docs/stability.md), evaluated with the errors.
             assert (d.metrics["min_stability_eig"] is None) == (config.estimation == Estimation())
-            _assert_same_metrics_nan_ok(d.metrics, b.metrics)
-            _assert_same_metrics_nan_ok(d.metrics, s.metrics)
 
 
 def test_a_nan_state_ends_the_run_diverged_in_both_engines():
