@@ -93,88 +93,92 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
 
 
 @njit
-def _free_camera_steps(lo, hi, k, plan, shared, task, camera, estimate, points_W, X, X_CdesW, V_previous, V_history,
-                       hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints, joint_limits, move,
-                       work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work, constraint_steps,
-                       out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z, out_X_CdesC,
-                       out_weights, out_law, out_report, out_applied):
-    """Control instant k of tasks lo..hi-1 still running (stop[b, 0] == RUNNING): the stop rule, then the step
-    and, with `move`, the camera's motion (else out_applied holds the twist for the caller to apply).
+def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estimate, points_W, X, X_CdesW,
+                       V_previous, V_history, hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints,
+                       joint_limits, move, work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work,
+                       constraint_steps, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z,
+                       out_X_CdesC, out_weights, out_law, out_report, out_applied):
+    """Control instants k0..k1-1 of tasks lo..hi-1, task by task (each task's state stays in cache): at each
+    instant the stop rule, then, while the task runs (stop[b, 0] == RUNNING), the step and with `move` the
+    camera's motion (else out_applied holds the twist for the caller to apply, and k1 = k0 + 1). `final`: after
+    instant k1 - 1 the stop rule once more at t = k1·h, without a step (the end of the run).
     camera = [fx, fy, cx, cy, W, H, needed, needs_reference, reference, h, band]; estimate = [f̂x, f̂y, ĉx, ĉy,
-    depth scale, constant depths (1: Z_des, the goal's, as the diagram's constant depth source)]; joints (B, nq)
-    and joint_limits (2, nq) on a robot (nq = 0 on the free camera). stop[b] = [reason, step, points seen].
-    work, qp_*: the step's scratch and the constrained laws' arguments (ControlStep's; qp_joints and P (B, nq, 6)
-    empty off a robot); constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step."""
+    depth scale, constant depths (1: Z_des, the goal's, as the diagram's constant depth source)]; noise
+    (T or 1, B or 1, N, 2), hidden (T, N) and nan_now (T,) are the faults of instants k0.. (T = k1 - k0; one
+    noise row: the same at every instant or for every task); joints (B, nq) and joint_limits (2, nq) on a robot
+    (nq = 0 on the free camera). stop[b] = [reason, step, points seen]. work, qp_*: the step's scratch and the
+    constrained laws' arguments (ControlStep's; qp_joints and P (B, nq, 6) empty off a robot);
+    constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step."""
     fx, fy, cx, cy, width, height = camera[0], camera[1], camera[2], camera[3], camera[4], camera[5]
     needed, needs_reference, reference, h, band = int(camera[6]), camera[7] > 0, int(camera[8]), camera[9], camera[10]
     n = points_W.shape[1]
     size = out_weights.shape[1] - 2
     latency = V_history.shape[1]
-    seen_in = np.empty(n)
-    mapped = np.empty(6)
-    E = np.empty((4, 4))
-    X_next = np.empty((4, 4))
+    E, X_next = np.empty((4, 4)), np.empty((4, 4))
     constant_depth = estimate[5] > 0.0
-    shared_noise = noise.shape[0] == 1
     for b in range(lo, hi):
-        if stop[b, 0] != RUNNING:
-            continue
-        pixels, Z = out_pixels[b], out_depths[b]
-        view_into(X[b], points_W[b], fx, fy, cx, cy, pixels, Z)
-        for i in range(n):
-            seen_in[i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], Z[i], width, height) else 0.0
-        measured, visibility = out_measured[b], out_visibility[b]
-        measured_view_into(pixels, seen_in, noise[0] if shared_noise else noise[b], hidden, nan_now, width, height,
-                           band, measured, visibility)
-        reason, seen = stop_reason(V_previous[b], X[b], pixels, Z, visibility, needed, needs_reference, reference)
-        if reason != RUNNING or k < 0:  # k < 0: the check after the last step only
+        for k in range(k0, k1 + 1 if final else k1):
+            if stop[b, 0] != RUNNING:
+                break
+            j = k - k0
+            noise_k = noise[0 if noise.shape[0] == 1 else j]
+            pixels, Z = out_pixels[b], out_depths[b]
+            view_into(X[b], points_W[b], fx, fy, cx, cy, pixels, Z)
+            measured, visibility = out_measured[b], out_visibility[b]
+            for i in range(n):  # the camera's visibility, then the faults' measurement (in place)
+                visibility[i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], Z[i], width, height) else 0.0
+            measured_view_into(pixels, visibility, noise_k[0 if noise_k.shape[0] == 1 else b], hidden[j],
+                               nan_now[j], width, height, band, measured, visibility)
+            reason, seen = stop_reason(V_previous[b], X[b], pixels, Z, visibility, needed, needs_reference,
+                                       reference)
             if reason != RUNNING:
-                stop[b, 0], stop[b, 1], stop[b, 2] = reason, abs(k) if k < 0 else k, seen
-            continue
-        xy, Z_hat = out_xy[b], out_Z[b]
-        for i in range(n):  # the feature extractor: normalised with the estimated intrinsics, scaled depths
-            xy[i, 0] = (measured[i, 0] - estimate[2]) / estimate[0]
-            xy[i, 1] = (measured[i, 1] - estimate[3]) / estimate[1]
-            Z_hat[i] = Z_des[b, i] if constant_depth else estimate[4] * Z[i]
-        X_CdesC = out_X_CdesC[b]
-        compose_into(X_CdesW[b], X[b], X_CdesC)
-        w = out_weights[b]
-        w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3], joints[b],
-                                            joint_limits, w[:size])
-        law = out_law[b]
-        report = out_report[b]
-        report[:] = 0.0
-        status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6], qp_shared,
-                                  visibility, bounds[b], qp_joints[b], P[b], qp_joint_limits, warm[b], qp_work,
-                                  report)
-        law[7] = status
-        if report[2] == report[2]:  # the constrained laws' report (core.constraints.constraint_step_counts)
-            relaxed = (int(report[2]) & QP_RELAXED) != 0
-            constraint_steps[b, 0] += 1.0 if (report[0] > 0 or relaxed) else 0.0
-            constraint_steps[b, 1] += 1.0 if relaxed else 0.0
-        V = law[:6]
-        accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
-        applied = out_applied[b]
-        for c in range(6):
-            V_previous[b, c] = V[c]
-            applied[c] = V[c]
-        if latency:  # slot k % latency holds V_(k - latency): zero before the start, as the delay's initial state
-            slot = k % latency
+                stop[b, 0], stop[b, 1], stop[b, 2] = reason, k, seen
+                break
+            if k == k1:  # the stop rule alone
+                break
+            xy, Z_hat = out_xy[b], out_Z[b]
+            for i in range(n):  # the feature extractor: normalised with the estimated intrinsics, scaled depths
+                xy[i, 0] = (measured[i, 0] - estimate[2]) / estimate[0]
+                xy[i, 1] = (measured[i, 1] - estimate[3]) / estimate[1]
+                Z_hat[i] = Z_des[b, i] if constant_depth else estimate[4] * Z[i]
+            X_CdesC = out_X_CdesC[b]
+            compose_into(X_CdesW[b], X[b], X_CdesC)
+            w = out_weights[b]
+            w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3],
+                                                joints[b], joint_limits, w[:size])
+            law = out_law[b]
+            report = out_report[b]
+            report[:] = 0.0
+            status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6],
+                                      qp_shared, visibility, bounds[b], qp_joints[b], P[b], qp_joint_limits, warm[b],
+                                      qp_work, report)
+            law[7] = status
+            if report[2] == report[2]:  # the constrained laws' report (core.constraints.constraint_step_counts)
+                relaxed = (int(report[2]) & QP_RELAXED) != 0
+                constraint_steps[b, 0] += 1.0 if (report[0] > 0 or relaxed) else 0.0
+                constraint_steps[b, 1] += 1.0 if relaxed else 0.0
+            V = law[:6]
+            accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
+            applied = out_applied[b]
             for c in range(6):
-                applied[c] = V_history[b, slot, c]
-                V_history[b, slot, c] = V[c]
-        if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
-            for r in range(6):
-                mapped[r] = 0.0
+                V_previous[b, c] = V[c]
+                applied[c] = V[c]
+            if latency:  # slot k % latency holds V_(k - latency): zero before the start (the delay's initial state)
+                slot = k % latency
                 for c in range(6):
-                    mapped[r] += hand_eye[r, c] * applied[c]
-            for r in range(6):
-                applied[r] = mapped[r]
-        if not move:
-            continue
-        exp_twist_into(applied, E, h)
-        compose_into(X[b], E, X_next)
-        X[b] = X_next
+                    applied[c] = V_history[b, slot, c]
+                    V_history[b, slot, c] = V[c]
+            if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
+                for r in range(6):
+                    V[r] = 0.0  # scratch (V_previous keeps the twist)
+                    for c in range(6):
+                        V[r] += hand_eye[r, c] * applied[c]
+                for r in range(6):
+                    applied[r], V[r] = V[r], V_previous[b, r]
+            if move:
+                exp_twist_into(applied, E, h)
+                compose_into(X[b], E, X_next)
+                X[b] = X_next
 
 
 class _FreeCameraBatch:
@@ -253,26 +257,30 @@ class _FreeCameraBatch:
             B, config.gain, config.period, f.latency_steps, keep_series=False, applicable=bool(estimated),
             reason=None if estimated else NOT_ESTIMATED_REASON) if stability else None
 
-    def _instant(self, k: int, pool) -> None:
-        """Control instant k for every running task (k = -n_steps: the stop rule after the last step only)."""
-        cfg, f = self.config, self.faults
-        t = abs(k) * cfg.period
-        noise = fault_noise(self.seeds, abs(k), self.B, self.n, f.pixel_noise_px)
-        hidden = occlusion_mask(self.n, f.occlusions, t)
-        nan_now = f.nan_from_s is not None and t >= f.nan_from_s
+    def _instants(self, k0: int, k1: int, final: bool, pool) -> None:
+        """Control instants k0..k1-1 for every running task, then with `final` the stop rule at k1 alone."""
+        f, n = self.faults, self.n
+        instants = range(k0, k1 + final)
+        if f.pixel_noise_px == 0.0:
+            noise = np.zeros((1, 1, n, 2))
+        else:
+            noise = np.stack([fault_noise(self.seeds, k, self.B, n, f.pixel_noise_px) for k in instants])
+        times = [k * self.config.period for k in instants]
+        hidden = np.array([occlusion_mask(n, f.occlusions, t) for t in times]).reshape(len(times), n)
+        nan_now = np.array([f.nan_from_s is not None and t >= f.nan_from_s for t in times])
         o = self.out
         s = self.step
 
         def part(index):
             lo, hi = self.ranges[index]
-            _free_camera_steps(lo, hi, k, s.plan, s.shared, s.task, self.camera, self.estimate, self.points_W,
-                               self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye, noise, hidden,
-                               nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des, self.joints,
-                               self.joint_limits, self.move, self.works[index][0], s.qp_shared, s.bounds,
-                               self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
-                               self.works[index][1],
-                               self.constraint_steps, o["pixels"], o["depths"], o["measured"], o["visibility"],
-                               o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"], o["applied"])
+            _free_camera_steps(lo, hi, k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate,
+                               self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye,
+                               noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
+                               self.joints, self.joint_limits, self.move, self.works[index][0], s.qp_shared,
+                               s.bounds, self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
+                               self.works[index][1], self.constraint_steps, o["pixels"], o["depths"], o["measured"],
+                               o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"],
+                               o["applied"])
         if pool is None:
             part(0)
         else:
@@ -285,23 +293,34 @@ class _FreeCameraBatch:
         n_steps = int(round(cfg.duration / h)) + 1
         logs = [[] for _ in range(self.B)] if self.keep_logs else None
         pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
+        # Whatever Python does between instants (logs, stability, a robot's motion) needs one instant a call;
+        # otherwise the compiled loop runs whole chunks of instants, task by task (a chunk's noise held at once).
+        per_instant = logs is not None or self.stability or not self.move
+        noise_floats = 2 * self.n * (1 if np.ndim(self.seeds) == 0 else self.B)
+        chunk = 1 if per_instant else n_steps if self.faults.pixel_noise_px == 0.0 else \
+            max(1, min(n_steps, 4_000_000 // noise_floats))
         try:
             # The check at each t_k, then the step; the last check sees X at t = n_steps·h, one period after the
             # last logged step (as the runner's loop: one AdvanceTo per period, the monitor before each).
-            for k in range(n_steps):
+            for k0 in range(0, n_steps, chunk):
+                k1 = min(k0 + chunk, n_steps)
                 running = self.stop[:, 0] == RUNNING
                 if not np.any(running):
                     break
+                if not per_instant:
+                    self._instants(k0, k1, k1 == n_steps, pool)
+                    continue
                 X_before = self.X[running].copy() if (logs is not None or self.stability) else None
-                self._instant(k, pool)
+                self._instants(k0, k1, False, pool)
                 stepped = running & (self.stop[:, 0] == RUNNING)
                 if logs is not None:
-                    self._log(logs, k * h, stepped, X_before[stepped[running]])
+                    self._log(logs, k0 * h, stepped, X_before[stepped[running]])
                 if self.stability and np.any(stepped):
-                    self._accumulate_stability(k, stepped, X_before[stepped[running]])
+                    self._accumulate_stability(k0, stepped, X_before[stepped[running]])
                 if not self.move and np.any(stepped):
                     self._advance(stepped)
-            self._instant(-n_steps, pool)
+            if per_instant:
+                self._instants(n_steps, n_steps, True, pool)
         finally:
             if pool is not None:
                 pool.shutdown()
