@@ -34,7 +34,7 @@ from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_p
     stop_reason
 from drakevs.core.constraints import report_columns
 from drakevs.core.qp import QP_RELAXED
-from drakevs.core.step import ControlStep, _law_one, _weights_one, stack, work_size
+from drakevs.core.step import ControlStep, _law_one, _weights_one, stack, work_shape
 from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, compute_run_metrics,
                             estimated_settings, finite_prefix, stability_metrics)
 from drakevs.scenarios.tasks import Task
@@ -247,7 +247,7 @@ class _FreeCameraBatch:
                         X_CdesC=np.zeros((B, 4, 4)), weights=np.zeros((B, size + 2)), law=np.zeros((B, 8)),
                         report=np.zeros((B, 3)), applied=np.zeros((B, 6)))
         # Per thread: the law's scratch and the constrained solve's (the per-task state is in the step).
-        self.works = [(np.zeros(work_size(len(self.step.rows))), self.step.qp_work.copy())
+        self.works = [(np.zeros(work_shape(len(self.step.rows))), self.step.qp_work.copy())
                       for _ in range(self.threads)]
         bounds = np.linspace(0, B, self.threads + 1).astype(int)
         self.ranges = list(zip(bounds[:-1], bounds[1:]))
@@ -276,7 +276,8 @@ class _FreeCameraBatch:
             _free_camera_steps(lo, hi, k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate,
                                self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye,
                                noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
-                               self.joints, self.joint_limits, self.move, self.works[index][0], s.qp_shared,
+                               self.joints, self.joint_limits, self.move, self.works[index][0],
+                               s.qp_shared if s.constrained else None,
                                s.bounds, self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
                                self.works[index][1], self.constraint_steps, o["pixels"], o["depths"], o["measured"],
                                o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"],
@@ -326,8 +327,11 @@ class _FreeCameraBatch:
                 pool.shutdown()
         wall = time.perf_counter() - wall0
         results = []
+        accumulated = self.metrics.metrics_of(range(self.B)) if logs is None else None
+        stops = self.stop.tolist()
+        notes = run_notes(cfg.method, cfg.robot)
         for i, task in enumerate(self.tasks):
-            reason, stop_step, seen = (int(x) for x in self.stop[i])
+            reason, stop_step, seen = stops[i]
             steps = stop_step if reason != RUNNING else n_steps
             if logs is not None:
                 log = _to_run_log(logs[i], self.n, cfg.faults.latency_steps > 0 or self.hand_eye.shape[0] > 0,
@@ -337,7 +341,7 @@ class _FreeCameraBatch:
                     metrics.update(stability_metrics(analyse_run(task, cfg, finite_prefix(log), keep_series=False)))
             else:
                 log = None
-                metrics = self.metrics.metrics(i)
+                metrics = accumulated[i]
                 metrics.update(self.stability_acc.metrics(i) if self.stability else
                                dict.fromkeys(STABILITY_METRIC_NAMES))
                 if self.step.constrained:
@@ -350,7 +354,7 @@ class _FreeCameraBatch:
             results.append(Result(task=task.name, method=cfg.method, robot=cfg.robot, status=status,
                                   metrics=metrics, wall_time_s=wall / self.B,
                                   sim_time_s=float(min(steps * h, cfg.duration)), scale=task.scale,
-                                  message=message, log=log, notes=run_notes(cfg.method, cfg.robot)))
+                                  message=message, log=log, notes=list(notes)))
         return results
 
     def _advance(self, stepped: np.ndarray) -> None:

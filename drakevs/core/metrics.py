@@ -161,38 +161,54 @@ class MetricsAccumulator:
         return self.acc[b, _PX_ERROR]
 
     def metrics(self, b: int) -> dict:
-        a = self.acc[b]
-        if a[_STEPS] == 0:  # stopped before its first step: nothing to measure
-            return {name: (False if name in ("converged", "features_left_image") else None) for name in METRIC_NAMES}
-        p, R = a[_P:_P + 3], a[_R:_R + 9].reshape(3, 3)
-        pos_err = float(np.linalg.norm(p - self.p_des[b]))
-        rot_err = float(rotation_distance(R, self.R_des[b]))
-        final_px = float(a[_PX_ERROR])
-        last_unsettled, steps = int(a[_UNSETTLED]), int(a[_STEPS])
-        settle = None if last_unsettled == steps - 1 else (last_unsettled + 1) * self.period
-        return {
-            "converged": bool(pos_err < POSITION_TOL_M * self.scale[b] and rot_err < ROTATION_TOL_RAD
-                              and final_px < PIXEL_TOL_PX),
-            "convergence_time_s": None if settle is None else float(settle),
-            "final_position_error_m": pos_err,
-            "final_rotation_error_rad": rot_err,
-            "final_pixel_error_px": final_px,
-            "path_length_m": float(a[_PATH]),
-            "straight_line_distance_m": float(np.linalg.norm(self.p_des[b] - a[_P0:_P0 + 3])),
-            "max_path_deviation_m": float(a[_DEVIATION]),
-            "camera_retreat_m": float(a[_RETREAT]),
-            "max_abs_vz": float(a[_VZ]),
-            "min_border_distance_px": float(a[_BORDER]),
-            "features_left_image": bool(a[_BORDER] < 0),
-            "min_joint_margin_rad": float(a[_MARGIN]) if self.q_limits.shape[1] else None,
-            "max_tracking_error_rad": None,  # the robot's joint loop, max |q − q_d| (filled by the runner)
-            "lyapunov_decrease_fraction": None,
-            "min_stability_eig": None,
-            # The constrained laws (qp, hybrid-qp): control steps with a constraint active, and with the
-            # constraints relaxed (infeasible); None for the other methods (core.constraints.constraint_step_counts).
-            "constraint_active_steps": None,
-            "constraint_relaxed_steps": None,
-        }
+        """The metrics of task b (docs/metrics.md)."""
+        return self.metrics_of([b])[0]
+
+    def metrics_of(self, tasks) -> list[dict]:
+        """The metrics of each task of `tasks` (indices), computed together."""
+        tasks = np.asarray(tasks, dtype=np.int64)
+        a = self.acc[tasks]
+        p, R = a[:, _P:_P + 3], a[:, _R:_R + 9].reshape(-1, 3, 3)
+        pos_err = np.linalg.norm(p - self.p_des[tasks], axis=-1)
+        rot_err = rotation_distance(R, self.R_des[tasks]) if len(tasks) else np.zeros(0)
+        converged = ((pos_err < POSITION_TOL_M * self.scale[tasks]) & (rot_err < ROTATION_TOL_RAD)
+                     & (a[:, _PX_ERROR] < PIXEL_TOL_PX)).tolist()
+        straight = np.linalg.norm(self.p_des[tasks] - a[:, _P0:_P0 + 3], axis=-1).tolist()
+        steps, last_unsettled = a[:, _STEPS].astype(np.int64).tolist(), a[:, _UNSETTLED].astype(np.int64).tolist()
+        pos_err, rot_err, columns = pos_err.tolist(), rot_err.tolist(), a.tolist()
+        margins = self.q_limits.shape[1] > 0
+        out = []
+        for j in range(len(tasks)):
+            c = columns[j]
+            if steps[j] == 0:  # stopped before its first step: nothing to measure
+                out.append({name: (False if name in ("converged", "features_left_image") else None)
+                            for name in METRIC_NAMES})
+                continue
+            settled = last_unsettled[j] != steps[j] - 1
+            out.append({
+                "converged": converged[j],
+                "convergence_time_s": (last_unsettled[j] + 1) * self.period if settled else None,
+                "final_position_error_m": pos_err[j],
+                "final_rotation_error_rad": rot_err[j],
+                "final_pixel_error_px": c[_PX_ERROR],
+                "path_length_m": c[_PATH],
+                "straight_line_distance_m": straight[j],
+                "max_path_deviation_m": c[_DEVIATION],
+                "camera_retreat_m": c[_RETREAT],
+                "max_abs_vz": c[_VZ],
+                "min_border_distance_px": c[_BORDER],
+                "features_left_image": c[_BORDER] < 0,
+                "min_joint_margin_rad": c[_MARGIN] if margins else None,
+                "max_tracking_error_rad": None,  # the robot's joint loop, max |q − q_d| (filled by the runner)
+                "lyapunov_decrease_fraction": None,
+                "min_stability_eig": None,
+                # The constrained laws (qp, hybrid-qp): control steps with a constraint active, and with the
+                # constraints relaxed (infeasible); None for the other methods
+                # (core.constraints.constraint_step_counts).
+                "constraint_active_steps": None,
+                "constraint_relaxed_steps": None,
+            })
+        return out
 
 
 def compute_metrics(period, p_WC, R_WC, pixels, twists, p_WCdes, R_WCdes, pixels_desired, intrinsics: Intrinsics,

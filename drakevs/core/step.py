@@ -83,7 +83,8 @@ _IDENTITY = np.eye(4)
 
 # The shared parameters, one float array (index: meaning).
 _M0, _N0, _WIDTH, _HEIGHT, _INV_2SD2, _INV_2SQ2, _RHO, _H_MAX, _GAIN, _INTERACTION, _REFERENCE = range(11)
-# The per-task parameters, one float row per task: [s, 1/(2 (σ_r s)²), a (3), x*, y* (2N interleaved), Z* (N)].
+# The per-task parameters, one float row per task: [s, 1/(2 (σ_r s)²), a (3), x*, y* (2N interleaved), Z* (N)],
+# then for the desired and mean interactions the method's desired rows J* (R·6, row-major; ControlStep).
 _SCALE, _INV_2SR2, _A, _GOAL = 0, 1, 2, 5
 # A step's plan, one int vector: the method's record (core.law.METHOD_FIELDS), then its rows (method_rows).
 _ROWS = len(METHOD_FIELDS)
@@ -187,20 +188,20 @@ def _mean_nonzero(w, start, stop):
 
 
 @njit
-def _stack_into(m, k, xy, Z, X, xy_des, Z_des, s, e, J):
+def _stack_into(m, k, xy, Z, X, goal, s, e, J):
     """The method's errors e and current interaction rows J at the state (xy, Z, X = X_C*C), in the order point
-    rows, log depth, translation t/s, θu; returns the number of rows. Points behind the camera (Z ≤ 0, NaN)
-    give NaN rows (their weight is 0)."""
+    rows, log depth, translation t/s, θu; returns the number of rows. goal (3N,): [x*0, y*0, x*1, .., Z*0, ..].
+    Points behind the camera (Z ≤ 0, NaN) give NaN rows (their weight is 0)."""
     n = xy.shape[0]
     first, last = (0, n) if m[_POINTS] == _P_ALL else (k, k + 1) if m[_POINTS] == _P_REFERENCE else (0, 0)
     r = 0
     for i in range(first, last):
-        e[r], e[r + 1] = xy[i, 0] - xy_des[i, 0], xy[i, 1] - xy_des[i, 1]
+        e[r], e[r + 1] = xy[i, 0] - goal[2 * i], xy[i, 1] - goal[2 * i + 1]
         point_rows_into(xy[i, 0], xy[i, 1], Z[i], J, r)
         r += 2
     if m[_LOG_DEPTH]:
         for i in range(first, last):
-            ratio = Z[i] / Z_des[i]
+            ratio = Z[i] / goal[2 * n + i]
             e[r] = math.log(ratio) if ratio > 0 else math.nan
             log_depth_row_into(xy[i, 0], xy[i, 1], Z[i], J, r)
             r += 1
@@ -218,36 +219,37 @@ def _stack_into(m, k, xy, Z, X, xy_des, Z_des, s, e, J):
 
 
 @njit
-def _mixed_stack_into(m, k, interaction, xy, Z, X, xy_des, Z_des, s, e, J, e_des, J_des):
-    """_stack_into with the interaction choice applied to the whole stack: J at the current state, at the
-    desired one (xy*, Z*, X_C*C = I: the constant matrix), or the mean of the two."""
-    r = _stack_into(m, k, xy, Z, X, xy_des, Z_des, s, e, J)
+def _desired_stack_into(m, k, goal, s, xy, Z, e, J):
+    """_stack_into at the goal itself (x*, Z*, X_C*C = I): the desired interaction rows (xy (N, 2), Z (N,)
+    scratch); returns the number of rows."""
+    n = xy.shape[0]
+    for i in range(n):
+        xy[i, 0], xy[i, 1], Z[i] = goal[2 * i], goal[2 * i + 1], goal[2 * n + i]
+    return _stack_into(m, k, xy, Z, _IDENTITY, goal, s, e, J)
+
+
+@njit(inline=True)
+def _mix_into(interaction, r, J, J_des):
+    """The interaction choice on the stack's r rows: J stays (current), becomes J_des (desired) or their mean;
+    J_des (R·6,) row-major."""
     if interaction != _CURRENT:
-        _stack_into(m, k, xy_des, Z_des, _IDENTITY, xy_des, Z_des, s, e_des, J_des)
         for i in range(r):
             for c in range(6):
-                J[i, c] = J_des[i, c] if interaction == _DESIRED else 0.5 * (J[i, c] + J_des[i, c])
-    return r
+                J[i, c] = J_des[6 * i + c] if interaction == _DESIRED else 0.5 * (J[i, c] + J_des[6 * i + c])
 
 
 @njit
 def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bounds, q, P, q_limits, warm, qp_work,
              report):
     """V = −μ (ΛJ)⁺ Λe of one task into V (6,), or for Solve.CONSTRAINED_QP the constrained twist
-    (core.constraints.constrained_solve, from qp_shared .. report); returns (status, ‖e‖ over the rows in use)."""
+    (core.constraints.constrained_solve, from qp_shared .. report); returns (status, ‖e‖ over the rows in use).
+    qp_shared None (the others then unused): the unconstrained law alone, compiled without the constrained solve."""
     m, rows = plan, plan[_ROWS:]
     n = xy.shape[0]
-    xy_des = task[_GOAL:_GOAL + 2 * n].reshape((n, 2))
-    Z_des = task[_GOAL + 2 * n:_GOAL + 3 * n]
     R = rows.shape[0]
-    e, e_des = work[0:R], work[R:2 * R]
-    J = work[2 * R:8 * R].reshape((R, 6))
-    J_des = work[8 * R:14 * R].reshape((R, 6))
-    A = work[14 * R:14 * R + 36].reshape((6, 6))
-    L = work[14 * R + 36:14 * R + 72].reshape((6, 6))
-    b = work[14 * R + 72:14 * R + 78]
-    r = _mixed_stack_into(m, int(shared[_REFERENCE]), int(shared[_INTERACTION]), xy, Z, X, xy_des, Z_des,
-                          task[_SCALE], e, J, e_des, J_des)
+    J, A, L, b, e = work[0:R], work[R:R + 6], work[R + 6:R + 12], work[R + 12], work[R + 13:2 * R + 13, 0]
+    r = _stack_into(m, int(shared[_REFERENCE]), xy, Z, X, task[_GOAL:_GOAL + 3 * n], task[_SCALE], e, J)
+    _mix_into(int(shared[_INTERACTION]), r, J, task[_GOAL + 3 * n:])
     A[:] = 0.0
     b[:] = 0.0
     norm2 = 0.0
@@ -275,7 +277,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     status = SOLVED
     if not math.isfinite(total):
         status = NOT_FINITE
-    elif m[_SOLVE] == _S_QP:
+    elif qp_shared is not None and m[_SOLVE] == _S_QP:  # qp_shared None: compiled without the constrained solve
         bits = constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
                                  qp_work, V, report)
         if bits & QP_FAILED:
@@ -292,19 +294,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
             V[c] = -gain * b[c]
     else:  # rank < 6: the pseudo-inverse, as the law's definition says
         status = PSEUDO_INVERSE
-        M = np.empty((used, 6))
-        y = np.empty(used)
-        j = 0
-        for i in range(r):
-            wi = w[rows[i]]
-            if wi != 0:
-                for c in range(6):
-                    M[j, c] = wi * J[i, c]
-                y[j] = wi * e[i]
-                j += 1
-        x = np.linalg.pinv(M) @ y
-        for c in range(6):
-            V[c] = -gain * x[c]
+        _pseudo_inverse_twist(e, J, w, rows, r, used, gain, V)
     if status != NOT_FINITE:
         for c in range(6):
             if not math.isfinite(V[c]):
@@ -315,9 +305,28 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     return status, error_norm
 
 
-def work_size(n_rows: int) -> int:
-    """Floats of scratch `_law_one` needs for a method with n_rows rows."""
-    return 14 * n_rows + 78
+@njit
+def _pseudo_inverse_twist(e, J, w, rows, r, used, gain, V):
+    """V = −μ (ΛJ)⁺ Λe over the `used` rows of the r written that have a non-zero weight."""
+    M = np.empty((used, 6))
+    y = np.empty(used)
+    j = 0
+    for i in range(r):
+        wi = w[rows[i]]
+        if wi != 0:
+            for c in range(6):
+                M[j, c] = wi * J[i, c]
+            y[j] = wi * e[i]
+            j += 1
+    x = np.linalg.pinv(M) @ y
+    for c in range(6):
+        V[c] = -gain * x[c]
+
+
+def work_shape(n_rows: int) -> tuple:
+    """The shape of `_law_one`'s scratch for a method with n_rows rows R: rows J (R), A (6), L (6), b (1), then e
+    as a column (R) (2-D slices: numba's reshape costs ~70 ns a call)."""
+    return (2 * n_rows + 13, 6)
 
 
 # ---------------------------------------------------------------- the batch entry points (B tasks)
@@ -381,10 +390,14 @@ class ControlStep:
             raise ValueError(f"reference_point {reference_point} is not a point of the task (0..{self.n - 1})")
         self.shared = step_parameters(intrinsics or Intrinsics(), self.params, float(gain), interaction,
                                       int(reference_point))
-        self.task = task_parameters(xy_des, Z_des, segment_start, length_scale, self.params)
         self.rows = method_rows(self.method, self.n, reference_point)
         self.plan = np.concatenate([self.method.record, self.rows])
-        self.work = np.zeros(work_size(len(self.rows)))
+        self.task = task_parameters(xy_des, Z_des, segment_start, length_scale, self.params)
+        if interaction != "current":  # the desired interaction rows, constant: once per task (_mix_into)
+            J_des = np.zeros((self.batch, len(self.rows), 6))
+            _desired_stacks(self.plan, int(reference_point), self.task, J_des)
+            self.task = np.concatenate([self.task, J_des.reshape(self.batch, -1)], axis=1)
+        self.work = np.zeros(work_shape(len(self.rows)))
         self.q_limits = np.zeros((2, 0)) if joint_limits is None else np.array(joint_limits, dtype=float)
         self._no_q = np.zeros((self.batch, 0))
         self.size = RowLayout(self.n).size
@@ -493,10 +506,22 @@ class ControlStep:
 # ---------------------------------------------------------------- the whole stack (stability analysis)
 
 @njit
-def _stacks(m, interaction, xy, Z, X, xy_des, Z_des, s, e, J, e_des, J_des):
+def _stacks(m, interaction, xy, Z, X, goal, s, e, J, xy_des, Z_des, e_des, J_des):
+    n = xy.shape[1]
     for b in range(xy.shape[0]):
-        _mixed_stack_into(m, 0, interaction, xy[b], Z[b], X[b], xy_des[b], Z_des[b], s[b], e[b], J[b],
-                          e_des, J_des)
+        r = _stack_into(m, 0, xy[b], Z[b], X[b], goal[b], s[b], e[b], J[b])
+        if interaction != _CURRENT:
+            _desired_stack_into(m, 0, goal[b], s[b], xy_des, Z_des, e_des, J_des)
+            _mix_into(interaction, r, J[b], J_des.ravel())
+
+
+@njit
+def _desired_stacks(plan, k, task, J_des):
+    """J_des[b] = the method's desired interaction rows of task b (task: task_parameters' rows)."""
+    n = (task.shape[1] - _GOAL) // 3
+    xy, Z, e = np.empty((n, 2)), np.empty(n), np.empty(J_des.shape[1])
+    for b in range(task.shape[0]):
+        _desired_stack_into(plan, k, task[b, _GOAL:_GOAL + 3 * n], task[b, _SCALE], xy, Z, e, J_des[b])
 
 
 def stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.ndarray, X_CdesC: np.ndarray,
@@ -513,6 +538,8 @@ def stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.ndarray, 
     xy_b, Z_b = flat(xy, (n, 2)), flat(Z, (n,))
     B = xy_b.shape[0]
     e, J = np.empty((B, size)), np.empty((B, size, 6))
-    _stacks(FULL_STACK.record, code, xy_b, Z_b, flat(X_CdesC, (4, 4)), flat(xy_des, (n, 2)), flat(Z_des, (n,)),
-            flat(np.asarray(length_scale, dtype=float), ()), e, J, np.empty(size), np.empty((size, 6)))
+    goal = np.concatenate([flat(xy_des, (n, 2)).reshape(B, 2 * n), flat(Z_des, (n,))], axis=1)
+    _stacks(FULL_STACK.record, code, xy_b, Z_b, flat(X_CdesC, (4, 4)), goal,
+            flat(np.asarray(length_scale, dtype=float), ()), e, J, np.empty((n, 2)), np.empty(n), np.empty(size),
+            np.empty((size, 6)))
     return e.reshape(batch + (size,)), J.reshape(batch + (size, 6))
