@@ -76,7 +76,7 @@ def _pixel_errors(pixels, pixels_des, out):
         out[k] = pixel_error_one(pixels[k], pixels_des)
 
 
-@njit
+@njit(inline=True)
 def accumulate_one(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height):
     """Step k of one task into its accumulator row acc (_COLUMNS,): X = X_WC (the top 3x4 is read)."""
     if acc[_STEPS] == 0:

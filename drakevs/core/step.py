@@ -120,7 +120,7 @@ def task_parameters(features_desired, depths_desired, segment_start, length_scal
 
 # ---------------------------------------------------------------- the compiled step of one task
 
-@njit
+@njit(inline=True)
 def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
     """Row weights w (3N+6,) of one task; returns (λ1, λ2) as the log records them."""
     n = visibility.shape[0]
