@@ -178,7 +178,9 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
             if move:
                 exp_twist_into(applied, E, h)
                 compose_into(X[b], E, X_next)
-                X[b] = X_next
+                for r in range(3):
+                    for c in range(4):
+                        X[b, r, c] = X_next[r, c]
 
 
 class _FreeCameraBatch:

@@ -1,7 +1,8 @@
-"""The one small dense solver of the project: Cholesky factor and solve of a symmetric positive definite n x n
-matrix (n = 6 in practice: the law's normal equations (ΛJ)ᵀΛJ and TwistToJoints' J Jᵀ), compiled by numba.
+"""The one small dense solver of the project: Cholesky factor and solve of a symmetric positive definite 6 x 6
+matrix (the law's normal equations (ΛJ)ᵀΛJ and TwistToJoints' J Jᵀ), compiled by numba. The size is a constant so
+that the compiler unrolls the loops (~1.6x faster than the same loops over A.shape[0]).
 
-    ok = cholesky_factor(A, L)      # L Lᵀ = A (L lower, n x n); False if a pivot is not positive (A not SPD)
+    ok = cholesky_factor(A, L)      # L Lᵀ = A (L lower, 6 x 6); False if a pivot is not positive (A not SPD)
     cholesky_solve(L, b, x)         # x = A⁻¹ b from that L (b and x may be the same array)
     spd_rank_ok(L, tolerance)       # smallest pivot² > tolerance · largest pivot² (a scale-free rank test)
 
@@ -13,12 +14,13 @@ import math
 
 from drakevs.core.jit import njit
 
+SIZE = 6
+
 
 @njit(inline=True)
 def cholesky_factor(A, L):
-    """L Lᵀ = A for symmetric A (n, n) (lower triangle read); returns False at a non-positive pivot."""
-    n = A.shape[0]
-    for i in range(n):
+    """L Lᵀ = A for symmetric A (6, 6) (lower triangle read); returns False at a non-positive pivot."""
+    for i in range(SIZE):
         for j in range(i + 1):
             acc = A[i, j]
             for k in range(j):
@@ -35,15 +37,14 @@ def cholesky_factor(A, L):
 @njit(inline=True)
 def cholesky_solve(L, b, x):
     """x = (L Lᵀ)⁻¹ b: forward then back substitution (x may be b)."""
-    n = L.shape[0]
-    for i in range(n):  # L y = b
+    for i in range(SIZE):  # L y = b
         acc = b[i]
         for k in range(i):
             acc -= L[i, k] * x[k]
         x[i] = acc / L[i, i]
-    for i in range(n - 1, -1, -1):  # Lᵀ x = y
+    for i in range(SIZE - 1, -1, -1):  # Lᵀ x = y
         acc = x[i]
-        for k in range(i + 1, n):
+        for k in range(i + 1, SIZE):
             acc -= L[k, i] * x[k]
         x[i] = acc / L[i, i]
 
@@ -53,7 +54,7 @@ def spd_rank_ok(L, tolerance):
     """Whether the factored matrix is far from singular: min pivot² > tolerance · max pivot² (pivots = diag L,
     so the ratio is that of the extreme eigenvalue bounds of A, independent of A's scale)."""
     lo = hi = L[0, 0]
-    for i in range(1, L.shape[0]):
+    for i in range(1, SIZE):
         lo = min(lo, L[i, i])
         hi = max(hi, L[i, i])
     return lo * lo > tolerance * hi * hi

@@ -238,6 +238,46 @@ def _mix_into(interaction, r, J, J_des):
                 J[i, c] = J_des[6 * i + c] if interaction == _DESIRED else 0.5 * (J[i, c] + J_des[6 * i + c])
 
 
+@njit(inline=True)
+def _normal_equations_into(J, e, w, rows, r, A, b):
+    """A = (ΛJ)ᵀΛJ (lower triangle) and b = (ΛJ)ᵀΛe over the r rows with a non-zero weight w[rows[i]] (the
+    others may hold NaN: a lost point); returns (‖e‖² over those rows, their number, the sum of A's lower
+    triangle and b: finite iff both are). The 27 sums are scalars, so they stay in registers (~0.4 against
+    ~0.7 µs for 18 rows accumulated in A itself)."""
+    a00 = a10 = a11 = a20 = a21 = a22 = a30 = a31 = a32 = a33 = 0.0
+    a40 = a41 = a42 = a43 = a44 = a50 = a51 = a52 = a53 = a54 = a55 = 0.0
+    b0 = b1 = b2 = b3 = b4 = b5 = norm2 = 0.0
+    used = 0
+    for i in range(r):
+        wi = w[rows[i]]
+        if wi == 0:
+            continue
+        used += 1
+        ei = e[i]
+        norm2 += ei * ei
+        w2 = wi * wi
+        j0, j1, j2, j3, j4, j5 = J[i, 0], J[i, 1], J[i, 2], J[i, 3], J[i, 4], J[i, 5]
+        k0, k1, k2, k3, k4, k5 = w2 * j0, w2 * j1, w2 * j2, w2 * j3, w2 * j4, w2 * j5
+        b0, b1, b2, b3, b4, b5 = b0 + k0 * ei, b1 + k1 * ei, b2 + k2 * ei, b3 + k3 * ei, b4 + k4 * ei, b5 + k5 * ei
+        a00 += k0 * j0
+        a10, a11 = a10 + k1 * j0, a11 + k1 * j1
+        a20, a21, a22 = a20 + k2 * j0, a21 + k2 * j1, a22 + k2 * j2
+        a30, a31, a32, a33 = a30 + k3 * j0, a31 + k3 * j1, a32 + k3 * j2, a33 + k3 * j3
+        a40, a41, a42, a43, a44 = a40 + k4 * j0, a41 + k4 * j1, a42 + k4 * j2, a43 + k4 * j3, a44 + k4 * j4
+        a50, a51, a52, a53, a54, a55 = (a50 + k5 * j0, a51 + k5 * j1, a52 + k5 * j2, a53 + k5 * j3, a54 + k5 * j4,
+                                        a55 + k5 * j5)
+    A[0, 0] = a00
+    A[1, 0], A[1, 1] = a10, a11
+    A[2, 0], A[2, 1], A[2, 2] = a20, a21, a22
+    A[3, 0], A[3, 1], A[3, 2], A[3, 3] = a30, a31, a32, a33
+    A[4, 0], A[4, 1], A[4, 2], A[4, 3], A[4, 4] = a40, a41, a42, a43, a44
+    A[5, 0], A[5, 1], A[5, 2], A[5, 3], A[5, 4], A[5, 5] = a50, a51, a52, a53, a54, a55
+    b[0], b[1], b[2], b[3], b[4], b[5] = b0, b1, b2, b3, b4, b5
+    total = (a00 + a10 + a11 + a20 + a21 + a22 + a30 + a31 + a32 + a33 + a40 + a41 + a42 + a43 + a44 + a50 + a51
+             + a52 + a53 + a54 + a55 + b0 + b1 + b2 + b3 + b4 + b5)
+    return norm2, used, total
+
+
 @njit
 def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bounds, q, P, q_limits, warm, qp_work,
              report):
@@ -250,29 +290,8 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     J, A, L, b, e = work[0:R], work[R:R + 6], work[R + 6:R + 12], work[R + 12], work[R + 13:2 * R + 13, 0]
     r = _stack_into(m, int(shared[_REFERENCE]), xy, Z, X, task[_GOAL:_GOAL + 3 * n], task[_SCALE], e, J)
     _mix_into(int(shared[_INTERACTION]), r, J, task[_GOAL + 3 * n:])
-    A[:] = 0.0
-    b[:] = 0.0
-    norm2 = 0.0
-    used = 0
-    for i in range(r):  # the rows with a non-zero weight (the others may hold NaN: a lost point)
-        wi = w[rows[i]]
-        if wi == 0:
-            continue
-        used += 1
-        ei = e[i]
-        norm2 += ei * ei
-        w2 = wi * wi
-        for c in range(6):
-            jc = w2 * J[i, c]
-            b[c] += jc * ei
-            for c2 in range(c + 1):
-                A[c, c2] += jc * J[i, c2]
+    norm2, used, total = _normal_equations_into(J, e, w, rows, r, A, b)
     error_norm = math.sqrt(norm2)
-    total = 0.0
-    for c in range(6):
-        total += b[c]
-        for c2 in range(c + 1):
-            total += A[c, c2]
     gain = shared[_GAIN]
     status = SOLVED
     if not math.isfinite(total):
