@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drakevs.core.jit import njit
+from drakevs.core.se3 import compose_into
 
 
 @dataclass(frozen=True, eq=False)
@@ -49,21 +50,6 @@ def _rotation_into(axis, angle, out):
 
 
 @njit
-def _compose_into(A, B, out):
-    """out = A · B for 4x4 rigid transforms (out may not alias A or B)."""
-    for r in range(3):
-        for c in range(4):
-            acc = A[r, 0] * B[0, c] + A[r, 1] * B[1, c] + A[r, 2] * B[2, c]
-            if c == 3:
-                acc += A[r, 3]
-            out[r, c] = acc
-    out[3, 0] = 0.0
-    out[3, 1] = 0.0
-    out[3, 2] = 0.0
-    out[3, 3] = 1.0
-
-
-@njit
 def camera_kinematics_one(links, axes, q, X_out, J_out, work):
     """One arm at q: X_RC into X_out (4x4) and the 6 x n camera Jacobian ([v; ω] in C) into J_out.
 
@@ -84,11 +70,11 @@ def camera_kinematics_one(links, axes, q, X_out, J_out, work):
         R[1, 3] = 0.0
         R[2, 3] = 0.0
         _rotation_into(axes[i], q[i], R)
-        _compose_into(X, R, tmp)
+        compose_into(X, R, tmp)
         for r in range(4):
             for c in range(4):
                 work[i, r, c] = tmp[r, c]
-        _compose_into(tmp, links[i + 1], X)
+        compose_into(tmp, links[i + 1], X)
     for r in range(4):
         for c in range(4):
             X_out[r, c] = X[r, c]
