@@ -46,9 +46,9 @@ def main():
           f"duration={args.duration} s, stability={args.stability}, threads={args.threads}, "
           f"best of {args.repeats}; load average {os.getloadavg()[0]:.1f}")
     tasks = random_tasks(args.tasks, seed=0)
-    evaluate_batch(tasks[:2], RunConfig(duration=0.1))  # loads the compiled code
     for method in args.methods.split(","):
         cfg = RunConfig(method=method, duration=args.duration)
+        evaluate_batch(tasks[:2], cfg, stability=args.stability, threads=args.threads)  # compiles / loads the code
         cpu, wall, steps = measure(tasks, cfg, args.stability, args.threads, args.repeats)
         print(f"{method:12s} {steps:9d} task-steps: {cpu:11.0f} task-steps per CPU s, {wall:11.0f} per wall s")
 
