@@ -3,7 +3,8 @@ tasks per step; a logged run's trajectory is fed step by step by `compute_metric
 
     acc = MetricsAccumulator(p_WCdes (B, 3), R_WCdes (B, 3, 3), pixels_desired (B, N, 2), intrinsics,
                              scale (B,), period, joint_limits=None)
-    acc.update(k, X_WC (B, 4, 4), pixels (B, N, 2), V (B, 6), q=None, active=None)   # step k of each task
+    accumulate_one(acc.acc[b], k, X_WC, pixels, pixels_des, V, q, q_limits, W, H)  # compiled: step k of task b
+    acc.update_trajectory(b, X_WC (T, 4, 4), pixels (T, N, 2), V (T, 6), q=None)   # a logged run, step by step
     acc.metrics(b) -> dict of METRIC_NAMES (the two stability metrics None: core.stability fills them)
 
 A step holds the state before its twist is applied (the true pose and pixels, NaN pixels behind the camera) and
@@ -110,13 +111,6 @@ def accumulate_one(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height)
 
 
 @njit
-def _accumulate(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height, active):
-    for b in range(acc.shape[0]):
-        if active[b]:
-            accumulate_one(acc[b], k, X[b], pixels[b], pixels_des[b], V[b], q[b], q_limits, width, height)
-
-
-@njit
 def _accumulate_steps(acc, X, pixels, pixels_des, V, q, q_limits, width, height):
     for k in range(X.shape[0]):
         accumulate_one(acc, k, X[k], pixels[k], pixels_des, V[k], q[k], q_limits, width, height)
@@ -140,13 +134,6 @@ class MetricsAccumulator:
         self.acc[:, _UNSETTLED] = -1.0
         self.acc[:, _MARGIN] = math.inf
         self.acc[:, _P_DES:_P_DES + 3] = self.p_des
-        self._no_q = np.zeros((B, 0))
-        self._all = np.ones(B, dtype=np.bool_)
-
-    def update(self, k: int, X_WC, pixels, V, q=None, active=None) -> None:
-        """Step k of every task (or of those where `active`)."""
-        _accumulate(self.acc, k, X_WC, pixels, self.pixels_des, V, self._no_q if q is None else q, self.q_limits,
-                    *self.size, self._all if active is None else active)
 
     def update_trajectory(self, b: int, X_WC, pixels, V, q=None) -> None:
         """Every step of task b's trajectory, in order: X_WC (T, 4, 4), pixels (T, N, 2), V (T, 6), q (T, nq)."""
