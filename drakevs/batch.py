@@ -29,12 +29,12 @@ from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, o
 from drakevs.core.jit import njit
 from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, MetricsAccumulator, accumulate_one
 from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_row
-from drakevs.core.stability import STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains, true_stack
+from drakevs.core.stability import STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains, stability_goal
 from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message, \
     stop_reason
 from drakevs.core.constraints import report_columns
 from drakevs.core.qp import QP_RELAXED
-from drakevs.core.step import ControlStep, _law_one, _weights_one, stack, work_size
+from drakevs.core.step import ControlStep, _law_one, _weights_one, work_size
 from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, compute_run_metrics,
                             estimated_settings, finite_prefix, stability_metrics)
 from drakevs.scenarios.tasks import Task
@@ -236,7 +236,6 @@ class _FreeCameraBatch:
         self.stop = np.zeros((B, 3), dtype=np.int64)
         self.metrics = MetricsAccumulator(self.X_WCdes[:, :3, 3], self.X_WCdes[:, :3, :3], self.pixels_des, intr,
                                           self.scale, config.period, joint_limits=joint_limits)
-        self.gains = measurement_gains(n, intr, self.intrinsics_estimate)
         size = self.step.size
         self.out = dict(pixels=np.zeros((B, n, 2)), depths=np.zeros((B, n)), measured=np.zeros((B, n, 2)),
                         visibility=np.zeros((B, n)), xy=np.zeros((B, n, 2)), Z=np.zeros((B, n)),
@@ -248,10 +247,16 @@ class _FreeCameraBatch:
         bounds = np.linspace(0, B, self.threads + 1).astype(int)
         self.ranges = list(zip(bounds[:-1], bounds[1:]))
         estimated = estimated_settings(config)
-        # The stability analysis streamed with the runner's definitions (runner.analyse_run): O(B·rows) memory.
+        # The stability analysis streamed with the runner's definitions (runner.analyse_run), its metrics only
+        # (full=False: not the summary's rows range and loop radius): O(B·rows) memory.
         self.stability_acc = StabilityAccumulator(
             B, config.gain, config.period, f.latency_steps, keep_series=False, applicable=bool(estimated),
-            reason=None if estimated else NOT_ESTIMATED_REASON) if stability else None
+            reason=None if estimated else NOT_ESTIMATED_REASON, full=False) if stability else None
+        if stability:
+            self.stability_goal = stability_goal(self.xy_des, self.Z_des, self.points_W, self.X_WCdes)
+            self.stability_gains = measurement_gains(n, intr, self.intrinsics_estimate)
+            self.stability_M = np.broadcast_to(np.eye(6) if self.hand_eye.shape[0] == 0 else self.hand_eye,
+                                               (B, 6, 6)).copy()
 
     def _instant(self, k: int, pool) -> None:
         """Control instant k for every running task (k = -n_steps: the stop rule after the last step only)."""
@@ -354,23 +359,18 @@ class _FreeCameraBatch:
 
     def _accumulate_stability(self, k: int, stepped, X_before):
         """Step k of the tasks stepped with a finite twist into the stability accumulator (the runner analyses
-        the log's finite prefix): the controller's stack, the true one, the executed twist and map."""
+        the log's finite prefix): what the controller used, the true pose X_before, the executed twist and map."""
         o = self.out
         finite = np.all(np.isfinite(o["law"][stepped, :6]), axis=-1)
         ids = np.flatnonzero(stepped)[finite]
         if ids.size == 0:
             return
-        scale = self.scale[ids]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e_hat, J_hat = stack(o["xy"][ids], o["Z"][ids], self.xy_des[ids], self.Z_des[ids], o["X_CdesC"][ids],
-                                 self.config.interaction, scale)
-            e_true, J_true = true_stack(X_before[finite], self.points_W[ids], self.X_WCdes[ids], self.intrinsics,
-                                        scale)
-        M = None if self.hand_eye.shape[0] == 0 else np.broadcast_to(self.hand_eye, (ids.size, 6, 6))
         unsettled = ~(self.metrics.pixel_error(ids) < SETTLED_PIXEL_ERROR_PX)
-        self.stability_acc.add(ids, np.full(ids.size, k * self.config.period), e_hat, J_hat,
-                               J_true * self.gains[:, None], o["weights"][ids, :-2], o["applied"][ids], M, e_true,
-                               unsettled)
+        self.stability_acc.add_views(ids, np.full(ids.size, k * self.config.period), unsettled,
+                                     self.config.interaction, o["xy"][ids], o["Z"][ids], o["X_CdesC"][ids],
+                                     o["weights"][ids, :-2], o["applied"][ids], X_before[finite],
+                                     self.stability_M[:ids.size], self.stability_goal, self.scale,
+                                     self.stability_gains)
 
 
 def _to_run_log(rows: list, n: int, applied: bool, constrained: bool) -> RunLog:

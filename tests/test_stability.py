@@ -3,13 +3,13 @@ numbers a wrong analysis would miss."""
 import numpy as np
 import pytest
 
+import reference
+
 from drakevs.core.camera import Intrinsics, points_in_camera
 from drakevs.core.features import RowLayout, theta_u_interaction
-from drakevs.core.step import stack as feature_stack
 from drakevs.core.se3 import exp_twist, rot_z
 from drakevs.core.stability import (StabilityAccumulator, analyse_stacks, analyse_trajectory,
-                                    closed_loop_matrices, loop_spectral_radius, measurement_gains, robot_map,
-                                    step_quantities, true_stack)
+                                    loop_spectral_radius, measurement_gains, robot_map, step_quantities)
 from drakevs.scenarios import seed_task
 
 TASK = seed_task("seed2")
@@ -42,6 +42,12 @@ def _analyse(X_WC, weights, depth_scale=1.0, V=None):
                               Z_des).analysis(0)
 
 
+def _textbook_stacks(estimates):
+    """J (T, 3N+6, 6) of tests/reference.py at each step of _estimates(...) (the truth with depth_scale 1)."""
+    xy, Z, X_CdesC, xy_des, Z_des = estimates
+    return np.stack([reference.stack(xy[k], Z[k], xy_des, Z_des, X_CdesC[k], 1.0)[1] for k in range(len(xy))])
+
+
 def _weights(T, points=True, pose=False, value=1.0):
     layout = RowLayout(N)
     w = np.zeros((T, layout.size))
@@ -66,11 +72,10 @@ def test_rows_matrix_has_rank_at_most_six_and_is_not_positive_definite():
     layout = RowLayout(N)
     w = _weights(len(X), True, True)
     a = _analyse(X, w, depth_scale=0.7)
-    xy, Z, X_CdesC, xy_des, Z_des = _estimates(X, 0.7)
-    _, J_hat = feature_stack(xy, Z, xy_des, Z_des, X_CdesC)
-    _, J = true_stack(X, TASK.points_W, TASK.X_WC_desired, TASK.intrinsics)
+    J_hat, J = _textbook_stacks(_estimates(X, 0.7)), _textbook_stacks(_estimates(X))
     active = w[0] != 0
-    _, P_rows = closed_loop_matrices(J_hat[:, active] * w[:, active, None], J[:, active] * w[:, active, None])
+    Jh_hat, Jh = J_hat[:, active] * w[:, active, None], J[:, active] * w[:, active, None]
+    P_rows = Jh @ np.linalg.pinv(Jh_hat, rcond=1e-10)
     assert P_rows.shape[-1] == np.count_nonzero(active) > 6
     assert np.all(np.linalg.matrix_rank(P_rows) <= 6)
     # Eq. 35 cannot hold literally: its symmetric part has non-positive eigenvalues at every step; the streamed
@@ -369,8 +374,8 @@ def test_depth_errors_on_mixed_stacks_regression(method, depth_scale, expected):
     X = np.eye(4)
     X[:3, :3], X[:3, 3] = r.log.R_WC[k], r.log.p_WC[k]
     X_CdesC = np.linalg.inv(TASK.X_WC_desired) @ X
-    _, J_hat = feature_stack(r.log.features[k], r.log.depth_estimates[k], xy_des, Z_des, X_CdesC)
-    _, J = true_stack(X, TASK.points_W, TASK.X_WC_desired, TASK.intrinsics)
+    _, J_hat = reference.stack(r.log.features[k], r.log.depth_estimates[k], xy_des, Z_des, X_CdesC, 1.0)
+    J = _textbook_stacks(_estimates(X[None]))[0]
     w = r.log.row_weights[k]
     P = np.linalg.pinv(J_hat * w[:, None]) @ (J * w[:, None])
     assert np.linalg.eigvalsh(0.5 * (P + P.T))[0] == pytest.approx(expected, abs=2e-5)

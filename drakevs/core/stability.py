@@ -14,26 +14,32 @@ The delay-aware check is the frozen-time discrete loop: for every eigenvalue λ 
 x_k+1 = x_k − μ h λ x_k−d, stable iff every root of z^(d+1) − z^d + μhλ = 0 lies inside the unit circle;
 `loop_spectral_radius` is the largest root modulus (< 1: the frozen loop decays; d = 0 includes the sampling).
 
-Memory: `StabilityAccumulator` folds each step into running statistics and, optionally, a few scalars per step
-(the 6 eigenvalues, L, ...): O(rows) work memory per step, never the (T, rows, rows) matrices. The 3N+6 x 3N+6
-matrix J_h M Ĵ_h⁺ is never formed for large stacks either: the non-zero eigenvalues of its symmetric part are
-those of a 12x12 matrix (`_rows_eig_range`).
+One compiled step per task (`stability_step_one`: the controller's and the true stack written by the control
+step's own writers, core.step; then `quantities_one` and `fold_one`) serves the runner (a log's steps, in order)
+and the batch engine (B tasks a step): each quantity has one definition. Memory: `StabilityAccumulator` keeps
+one state row per run (running statistics, O(rows)) and, optionally, QUANTITIES floats per step; the m x m matrix
+J_h M Ĵ_h⁺ is never formed: its symmetric part is evaluated on the span of 12 columns (`_rows_range_and_radius`).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from drakevs.core.camera import Intrinsics, points_in_camera
-from drakevs.core.features import RowLayout
-from drakevs.core.se3 import inverse, log_twist, make_pose
-from drakevs.core.step import stack as feature_stack
+from drakevs.core.camera import Intrinsics, view_into
+from drakevs.core.features import RowLayout, interaction_code
+from drakevs.core.jit import njit
+from drakevs.core.law import FULL_STACK
+from drakevs.core.linalg import cholesky_factor, cholesky_solve, spd_rank_ok
+from drakevs.core.se3 import compose_into, inverse, log_twist, make_pose
+from drakevs.core.step import _mixed_stack_into, _stack_into
 
 STABILITY_METRIC_NAMES = ("lyapunov_decrease_fraction", "min_stability_eig", "stability_applicable")
 RANK_RCOND = 1e-10  # singular values below this fraction of the largest count as zero
-_DIRECT_ROWS_MAX = 64  # stacks up to this many rows: sym(J_h M Ĵ_h⁺) by a direct eigendecomposition
+NORMAL_TOLERANCE = 1e-6  # Ĵ_h⁺ by the normal equations when min pivot² > this · max pivot², else by the SVD
 _STILL_DISPLACEMENT = 1e-9  # robot_map: a commanded displacement below this (× scale) per period is no motion
+_FULL_RECORD = FULL_STACK.record  # every row of RowLayout (the compiled code reads it as a constant)
 
 
 @dataclass
@@ -77,27 +83,28 @@ class StabilityAnalysis:
                                               "weight_rate_ratio", "loop_spectral_radius", "unsettled")}
 
 
-# ---------------------------------------------------------------- stacks from the truth, gains, executed maps
+# ---------------------------------------------------------------- the truth, gains, executed maps
 
-def true_stack(X_WC: np.ndarray, points_W: np.ndarray, X_WC_desired: np.ndarray, intrinsics: Intrinsics,
-               length_scale: float = 1.0):
-    """True error e (..., 3N+6) and interaction matrix J (..., 3N+6, 6) at camera poses X_WC (..., 4, 4).
-
-    The truth is always the `current` matrix: it is the actual rate of the features, whatever matrix the
-    controller chose. Points behind the camera give NaN rows (they are dropped by their zero weight).
-    """
-    del intrinsics  # normalised coordinates of the truth do not depend on the intrinsics
-    xy, Z = _normalised(points_in_camera(X_WC, points_W))
-    xy_des, Z_des = _normalised(points_in_camera(X_WC_desired, points_W))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return feature_stack(xy, Z, np.broadcast_to(xy_des, xy.shape), np.broadcast_to(Z_des, Z.shape),
-                             inverse(X_WC_desired) @ X_WC, "current", length_scale)
+def stability_goal(xy_des, Z_des, points_W, X_WC_desired):
+    """The per-task arrays stability_step_one reads, leading axis B: the controller's goal [x*0, y*0, x*1, ...,
+    Z*0, ...] (B, 3N) from xy_des (B, N, 2), Z_des (B, N); the true points_W (B, N, 3), X_CdesW = X_WC*⁻¹ (B, 4, 4)
+    and the true goal (B, 3N), the normalised view from X_WC_desired (B, 4, 4)."""
+    points_W = np.ascontiguousarray(points_W, dtype=float)
+    B, n = points_W.shape[:2]
+    goal_true = np.empty((B, 3 * n))
+    _true_goals(np.ascontiguousarray(X_WC_desired, dtype=float), points_W, goal_true)
+    goal = np.concatenate([np.reshape(xy_des, (B, 2 * n)), np.reshape(Z_des, (B, n))], axis=1)
+    return goal, points_W, np.ascontiguousarray(inverse(X_WC_desired)), goal_true
 
 
-def _normalised(p_C: np.ndarray):
-    Z = p_C[..., 2]
-    Z_front = np.where(Z > 0, Z, np.nan)
-    return p_C[..., :2] / Z_front[..., None], Z_front
+@njit
+def _true_goals(X_WC, points_W, goal):
+    n = points_W.shape[1]
+    xy = np.empty((n, 2))
+    for b in range(X_WC.shape[0]):
+        _true_view_into(X_WC[b], points_W[b], xy, goal[b, 2 * n:])
+        for i in range(n):
+            goal[b, 2 * i], goal[b, 2 * i + 1] = xy[i, 0], xy[i, 1]
 
 
 def measurement_gains(n_points: int, intrinsics: Intrinsics, intrinsics_estimate: Intrinsics | None):
@@ -140,162 +147,450 @@ def robot_map(V_asked: np.ndarray, V_real: np.ndarray, length_scale: float = 1.0
     return s[..., None, None] * np.eye(6) + r[..., :, None] * a[..., None, :] / safe[..., None, None]
 
 
-# ---------------------------------------------------------------- one step (any leading axes)
+# ---------------------------------------------------------------- the step's eigenvalues (compiled)
 
-def step_quantities(e_hat, J_hat, J_true, weights, M=None, e_true=None, V_exec=None) -> dict:
-    """The per-step quantities of stacks with any leading axes (...): e_hat (..., R), J_hat and J_true (..., R, 6),
-    weights (..., R), M (..., 6, 6) or None (identity), e_true (..., R) (default e_hat), V_exec (..., 6) or None.
+@njit(inline=True)
+def _symmetric_eigenvalues(S, n, d, e):
+    """Ascending eigenvalues d[:n] of the symmetric S[:n, :n] (destroyed; e (n,) scratch): Householder
+    tridiagonalisation, then the implicit QL iteration with Wilkinson shifts (the textbook's tred2 and tqli)."""
+    for k in range(n - 2):  # reflect S[k+1:, k] onto its first entry, in place: v = S[k+1:, k]
+        norm2 = 0.0
+        for i in range(k + 1, n):
+            norm2 += S[i, k] * S[i, k]
+        norm, x0 = math.sqrt(norm2), S[k + 1, k]
+        if norm == 0.0:
+            e[k] = 0.0
+            continue
+        e[k] = -norm if x0 >= 0 else norm
+        S[k + 1, k] = x0 - e[k]
+        scale = 1.0 / (norm * (norm + abs(x0)))  # 2 / vᵀv
+        vp = 0.0  # p = scale · A v, then q = p − (scale/2 · vᵀp) v, A −= v qᵀ + q vᵀ (A = S[k+1:, k+1:])
+        for i in range(k + 1, n):
+            acc = 0.0
+            for j in range(k + 1, n):
+                acc += S[i, j] * S[j, k]
+            d[i] = scale * acc
+            vp += S[i, k] * d[i]
+        for i in range(k + 1, n):
+            d[i] -= 0.5 * scale * vp * S[i, k]
+        for i in range(k + 1, n):
+            for j in range(k + 1, n):
+                S[i, j] -= S[i, k] * d[j] + d[i] * S[j, k]
+    for i in range(n):
+        d[i] = S[i, i]
+    if n >= 2:
+        e[n - 2] = S[n - 1, n - 2]
+    e[n - 1] = 0.0
+    for l in range(n):  # e[i] couples d[i] and d[i + 1]
+        for _ in range(40):
+            m = l
+            while m < n - 1 and abs(e[m]) > 1e-16 * (abs(d[m]) + abs(d[m + 1])):
+                m += 1
+            if m == l:
+                break
+            g = (d[l + 1] - d[l]) / (2.0 * e[l])
+            r = math.sqrt(g * g + 1.0)
+            g = d[m] - d[l] + e[l] / (g + (r if g >= 0 else -r))
+            s = c = 1.0
+            p = 0.0
+            i = m - 1
+            while i >= l:
+                f, b = s * e[i], c * e[i]
+                r = math.sqrt(f * f + g * g)
+                e[i + 1] = r
+                if r == 0.0:  # underflow: deflate and start again
+                    d[i + 1] -= p
+                    e[m] = 0.0
+                    break
+                s, c = f / r, g / r
+                g = d[i + 1] - p
+                r = (d[i] - g) * s + 2.0 * c * b
+                p = s * r
+                d[i + 1] = g + p
+                g = c * r - b
+                i -= 1
+            if i < l:
+                d[l] -= p
+                e[l] = g
+                e[m] = 0.0
+    for i in range(1, n):  # insertion sort
+        x, j = d[i], i - 1
+        while j >= 0 and d[j] > x:
+            d[j + 1] = d[j]
+            j -= 1
+        d[j + 1] = x
 
-    Returns eig6 (..., 6) of sym(Ĵ_h⁺J_hM), lam (..., 6) the (complex) eigenvalues of Ĵ_h⁺J_hM, rows_min,
-    rows_max, n_active, rank, condition, L, L_true, main (êᵀΛ²J V_exec, NaN without V_exec), and the masked
-    e (..., R) and w (..., R) the weight-rate term needs.
+
+# ---------------------------------------------------------------- one step of one task (compiled)
+
+# A step's quantities, one float row (also the per-step series): the 6 ascending eigenvalues of sym(Ĵ_h⁺J_hM), the
+# extreme eigenvalues of sym(J_hMĴ_h⁺) over the active rows, the active rows, rank and condition number of Ĵ_h
+# (inf when rank < 6), L, L_true, the kept term êᵀΛ²J V_exec, the frozen loop's spectral radius, unsettled, t, and
+# the previous step's neglected term êᵀΛ̇Λê and its ratio to the kept one (known once this step arrives).
+(_EIG, _ROWS_MIN, _ROWS_MAX, _N_ACTIVE, _RANK, _CONDITION, _L, _L_TRUE, _MAIN, _RADIUS, _UNSETTLED_FLAG, _T,
+ _NEGLECTED, _RATIO) = (0, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18)
+QUANTITIES = 19
+# A run's running statistics, one float row, followed by the previous step's masked error and weights (2R).
+(_STEPS, _MIN_EIG, _MIN_EIG_T, _MAX_EIG, _FAILS, _FIRST_FAIL_T, _MIN_RANK, _MAX_RADIUS, _RADIUS_FAILS, _PREV_L,
+ _PREV_T, _PREV_MAIN, _DEC, _PAIRS, _DESCENT, _MOVING, _DEC_COUNTED, _PAIRS_COUNTED, _DESCENT_COUNTED,
+ _MOVING_COUNTED, _UNSETTLED_STEPS, _PREV_UNSETTLED, _NEGLECTED_SUM, _KEPT_SUM, _MAX_RATIO, _MAX_RATIO_T,
+ _WEIGHTS_VARY, _DOMINANT, _RATIO_STEPS) = range(29)
+_STATE = 29
+# params: [μh, the delay d (periods), full (1: also the rows range and the loop radius, LAPACK; 0: the metrics' and
+# the cheap summary quantities only)].
+_GAIN_PERIOD, _DELAY, _FULL = 0, 1, 2
+
+
+def new_state(n_runs: int, n_rows: int) -> np.ndarray:
+    """The state rows (n_runs, 29 + 2 n_rows) of runs that have seen no step."""
+    state = np.zeros((n_runs, _STATE + 2 * n_rows))
+    state[:, [_MIN_EIG, _MIN_EIG_T, _MAX_EIG, _FIRST_FAIL_T, _PREV_L, _PREV_T, _PREV_MAIN, _MAX_RATIO,
+              _MAX_RATIO_T]] = [np.inf, np.nan, -np.inf, np.nan, np.nan, np.nan, np.nan, np.nan, np.nan]
+    state[:, _MIN_RANK] = 6
+    return state
+
+
+def scratch(n_rows: int):
+    """The scratch (work, rows) of `stability_step_one` for stacks of n_rows rows (one pair per thread)."""
+    return np.zeros(4 * n_rows + 6), np.zeros((6 * n_rows + 24, 6))
+
+
+@njit
+def quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, q, work, rows):
+    """The step's quantities q (QUANTITIES,) of one task (module docstring) from its stacks: e_hat, e_true (R,),
+    J_hat, J_true (R, 6) (J_true the true rate of e_hat), w (R,) the weights, M (6, 6), V (6,) the executed twist
+    (NaN: the kept term is NaN); work (6,) and rows (2R + 24, 6) scratch. Rows with weight 0 or NaN drop out (they
+    may hold NaN).
+
+    P = Ĵ_h⁺ J_h M from the normal equations by the law's Cholesky (core.linalg) unless they are ill-conditioned
+    (NORMAL_TOLERANCE), else by the SVD with the singular values at most RANK_RCOND · σ_max dropped. With params
+    full also the rank and condition number of Ĵ_h (SVD), the rows range and the loop radius (LAPACK, ~100 µs);
+    NaN otherwise.
     """
+    R = w.shape[0]
+    A, B = rows[:R], rows[R:2 * R]  # Ĵ_h and J_h M over the active rows
+    P, S = rows[2 * R:2 * R + 6], rows[2 * R + 6:2 * R + 12]
+    m, finite = _active_rows(J_hat, J_true, w, M, A, B)
+    L = L_true = main = 0.0
+    for i in range(R):
+        wi = w[i]
+        if wi != 0 and math.isfinite(wi):
+            we, wet = wi * e_hat[i], wi * e_true[i]
+            L += we * we
+            L_true += wet * wet
+            for c in range(6):
+                main += wi * we * J_true[i, c] * V[c]
+    q[_N_ACTIVE], q[_L], q[_L_TRUE], q[_MAIN] = m, 0.5 * L, 0.5 * L_true, main
+    q[_ROWS_MIN] = q[_ROWS_MAX] = q[_RADIUS] = q[_RANK] = q[_CONDITION] = math.nan
+    if not finite:  # an active row is not finite
+        q[_EIG:_EIG + 6] = math.nan
+        return
+    full = params[_FULL] > 0
+    solved = _normal_solve(A, B, m, P, rows[2 * R + 12:2 * R + 18], rows[2 * R + 18:2 * R + 24])
+    if full or not solved:
+        JhM, pinv, rank = np.ascontiguousarray(B[:m]), np.zeros((6, m)), 0  # Ĵ_h⁺ = V diag(1/σ) Uᵀ
+        if m:
+            U, sv, Vt = np.linalg.svd(np.ascontiguousarray(A[:m]), full_matrices=False)
+            while rank < sv.shape[0] and sv[rank] > RANK_RCOND * sv[0]:
+                rank += 1
+            for j in range(rank):
+                for r in range(6):
+                    for i in range(m):
+                        pinv[r, i] += Vt[j, r] * U[i, j] / sv[j]
+            if full:
+                q[_CONDITION] = sv[0] / sv[5] if rank == 6 else math.inf
+        if not solved:
+            P[:] = pinv @ JhM if m else np.zeros((6, 6))
+        if full:
+            q[_RANK] = rank
+            _rows_range_and_radius(JhM, pinv, P, params, q)
+    for r in range(6):
+        for c in range(6):
+            S[r, c] = 0.5 * (P[r, c] + P[c, r])
+    _symmetric_eigenvalues(S, 6, q[_EIG:_EIG + 6], work[:6])
+
+
+@njit(inline=True)
+def _active_rows(J_hat, J_true, w, M, A, B):
+    """A = Ĵ_h = ΛĴ and B = J_h M = ΛJM over the active rows (weight non-zero and finite), in order; returns
+    (their number m, whether they are finite)."""
+    m = 0
+    total = 0.0
+    for i in range(w.shape[0]):
+        wi = w[i]
+        if wi == 0 or not math.isfinite(wi):
+            continue
+        for c in range(6):
+            acc = 0.0
+            for k in range(6):
+                acc += J_true[i, k] * M[k, c]
+            A[m, c], B[m, c] = wi * J_hat[i, c], wi * acc
+            total += A[m, c] + B[m, c]
+        m += 1
+    return m, math.isfinite(total)
+
+
+@njit(inline=True)
+def _normal_solve(A, B, m, P, G, L):
+    """P = A⁺B = (AᵀA)⁻¹AᵀB for A[:m] (m, 6) by the law's Cholesky (core.linalg; G, L (6, 6) scratch, P receives
+    Pᵀ first); False, P not written, when its smallest pivot² is at most NORMAL_TOLERANCE of the largest."""
+    for r in range(6):
+        for c in range(6):
+            g = h = 0.0
+            for i in range(m):
+                g += A[i, r] * A[i, c]
+                h += B[i, r] * A[i, c]
+            G[r, c], P[r, c] = g, h  # P = (AᵀB)ᵀ: row r is the right-hand side of column r
+    if not (cholesky_factor(G, L) and spd_rank_ok(L, NORMAL_TOLERANCE)):
+        return False
+    for r in range(6):
+        cholesky_solve(L, P[r], P[r])
+    for r in range(6):
+        for c in range(r):
+            P[r, c], P[c, r] = P[c, r], P[r, c]
+    return True
+
+
+@njit
+def _rows_range_and_radius(JhM, pinv, P, params, q):
+    """q's extreme eigenvalues of sym(J_h M Ĵ_h⁺) over the m active rows and the frozen loop's spectral radius.
+
+    sym(J_hMĴ_h⁺) lies in the span of the 12 columns C = [J_hM, Ĵ_h⁺ᵀ]: with C = QR (Q orthonormal, m x min(m, 12))
+    its eigenvalues are those of the small QᵀSQ, and 0 too when m > 12 (the m x m matrix is never formed).
+    """
+    m = JhM.shape[0]
+    if m:
+        pinvT = np.ascontiguousarray(pinv.T)
+        Q, _ = np.linalg.qr(np.hstack((JhM, pinvT)))
+        Qt = np.ascontiguousarray(Q.T)
+        small = (Qt @ JhM) @ np.ascontiguousarray((Qt @ pinvT).T)  # QᵀJ_hM Ĵ_h⁺Q
+        k = small.shape[0]
+        eig = np.empty(k)
+        _symmetric_eigenvalues(0.5 * (small + small.T), k, eig, np.empty(k))
+        q[_ROWS_MIN], q[_ROWS_MAX] = (min(eig[0], 0.0), max(eig[-1], 0.0)) if m > k else (eig[0], eig[-1])
+    q[_RADIUS] = loop_radius_one(np.linalg.eigvals(P.astype(np.complex128)), params[_GAIN_PERIOD],
+                                 int(params[_DELAY]))
+
+
+@njit
+def loop_radius_one(lam, gain_period, delay):
+    """Largest |z| over the roots of z^(d+1) − z^d + μhλ = 0 for every λ in lam (complex): the frozen discrete loop
+    with a d-step delay (module docstring). < 1: that loop decays."""
+    radius = 0.0
+    n = delay + 1
+    C = np.zeros((n, n), dtype=np.complex128)  # companion matrix: first row [1, 0, ..., 0, −c], ones below
+    for lam_i in lam:
+        c = gain_period * lam_i
+        if delay == 0:
+            radius = max(radius, abs(1.0 - c))
+            continue
+        C[:] = 0.0
+        C[0, 0] = 1.0
+        C[0, n - 1] = -c
+        for i in range(1, n):
+            C[i, i - 1] = 1.0
+        for z in np.linalg.eigvals(C):
+            radius = max(radius, abs(z))
+    return radius
+
+
+@njit
+def fold_one(state, q, e_hat, w, t, unsettled):
+    """Step q of one run at time t (s) into its state row (running statistics, then the previous step's masked
+    error and weights); e_hat and w as given to quantities_one; unsettled: the run has not settled yet."""
+    R = w.shape[0]
+    prev_e, prev_w = state[_STATE:_STATE + R], state[_STATE + R:_STATE + 2 * R]
+    min_eig = q[_EIG]
+    # The condition and the frozen delayed loop.
+    fails = not min_eig > 0
+    if min_eig < state[_MIN_EIG]:
+        state[_MIN_EIG], state[_MIN_EIG_T] = min_eig, t
+    if q[_EIG + 5] > state[_MAX_EIG]:
+        state[_MAX_EIG] = q[_EIG + 5]
+    if fails and state[_FIRST_FAIL_T] != state[_FIRST_FAIL_T]:
+        state[_FIRST_FAIL_T] = t
+    state[_FAILS] += fails
+    state[_MIN_RANK] = min(state[_MIN_RANK], q[_RANK])
+    if q[_RADIUS] == q[_RADIUS]:  # evaluated (params full)
+        state[_MAX_RADIUS] = max(state[_MAX_RADIUS], q[_RADIUS])
+        state[_RADIUS_FAILS] += not q[_RADIUS] < 1.0
+    # L's decrease over consecutive steps, counted up to the last unsettled step (the pair that starts there); the
+    # executed descent êᵀΛ²J V_exec < 0 counted over the unsettled steps.
+    L, main = q[_L], q[_MAIN]
+    if math.isfinite(state[_PREV_L]):
+        state[_DEC] += L < state[_PREV_L]
+        state[_PAIRS] += 1
+        if state[_PREV_UNSETTLED] > 0:
+            state[_DEC_COUNTED], state[_PAIRS_COUNTED] = state[_DEC], state[_PAIRS]
+    if math.isfinite(main) and main != 0:
+        state[_DESCENT] += main < 0
+        state[_MOVING] += 1
+    if unsettled:
+        state[_DESCENT_COUNTED], state[_MOVING_COUNTED] = state[_DESCENT], state[_MOVING]
+        state[_UNSETTLED_STEPS] += 1
+    # The previous step's neglected term êᵀΛ̇Λê, Λ̇ by forward difference, against its kept term.
+    dt = t - state[_PREV_T]
+    neglected = 0.0
+    for i in range(R):
+        wi = w[i] if (w[i] != 0 and math.isfinite(w[i])) else 0.0
+        neglected += prev_e[i] * (wi - prev_w[i]) / dt * prev_w[i] * prev_e[i]
+        prev_e[i], prev_w[i] = (e_hat[i] if wi != 0 else 0.0), wi
+    kept = state[_PREV_MAIN]
+    ratio = abs(neglected) / abs(kept) if abs(kept) > 0 else math.nan
+    q[_NEGLECTED], q[_RATIO], q[_UNSETTLED_FLAG], q[_T] = neglected, ratio, unsettled, t
+    if math.isfinite(neglected) and neglected != 0:
+        state[_WEIGHTS_VARY] = 1.0
+    if math.isfinite(ratio):
+        state[_NEGLECTED_SUM] += abs(neglected)
+        state[_KEPT_SUM] += abs(kept)
+        state[_DOMINANT] += ratio > 1 and neglected > 0
+        state[_RATIO_STEPS] += 1
+        if not ratio <= state[_MAX_RATIO]:  # NaN: none yet
+            state[_MAX_RATIO], state[_MAX_RATIO_T] = ratio, state[_PREV_T]
+    state[_PREV_L], state[_PREV_T], state[_PREV_MAIN] = L, t, main
+    state[_PREV_UNSETTLED] = unsettled
+    state[_STEPS] += 1
+
+
+@njit
+def stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_true, s, gains, work, rows):
+    """The controller's stack (e_hat, J_hat) and the truth's (e_true, J_true · gains), every row of RowLayout,
+    written by the control step's writers (core.step) into work (3R + N) and rows (3R + N + 4, 6); returns the
+    four views. The controller's: its interaction code, points xy (N, 2), depths Z (N,), pose X_CdesC and goal
+    [x*0, y*0, x*1, ..., Z*0, ...] (3N,). The truth's: the camera pose X_WC and the task's points_W (N, 3),
+    X_CdesW and goal_true (stability_goal). s: the task's length scale; gains (R,) of wrong intrinsics
+    (measurement_gains)."""
+    n = xy.shape[0]
+    R = 3 * n + 6
+    e_hat, e_true, e_des = work[:R], work[R:2 * R], work[2 * R:3 * R]
+    J_hat, J_true, J_des = rows[:R], rows[R:2 * R], rows[2 * R:3 * R]
+    _stack(interaction, xy, Z, X_CdesC, goal, s, e_hat, J_hat, e_des, J_des)
+    xy_t, Z_t, X_t = rows[3 * R:3 * R + n, :2], work[3 * R:3 * R + n], rows[3 * R + n:3 * R + n + 4, :4]
+    _true_view_into(X_WC, points_W, xy_t, Z_t)
+    compose_into(X_CdesW, X_WC, X_t)
+    _stack(0, xy_t, Z_t, X_t, goal_true, s, e_true, J_true, e_des, J_des)
+    for i in range(R):
+        for c in range(6):
+            J_true[i, c] *= gains[i]
+    return e_hat, J_hat, e_true, J_true
+
+
+@njit(inline=True)
+def _stack(interaction, xy, Z, X, goal, s, e, J, e_des, J_des):
+    """Every row of RowLayout at the state (xy, Z, X = X_C*C) against the flat goal (core.step's writer)."""
+    n = xy.shape[0]
+    _mixed_stack_into(_FULL_RECORD, 0, interaction, xy, Z, X, goal[:2 * n].reshape((n, 2)), goal[2 * n:], s, e, J,
+                      e_des, J_des)
+
+
+@njit(inline=True)
+def _true_view_into(X_WC, points_W, xy, Z):
+    """Normalised coordinates and depths of the true points (the unit pinhole); NaN behind the camera."""
+    view_into(X_WC, points_W, 1.0, 1.0, 0.0, 0.0, xy, Z)
+    for i in range(Z.shape[0]):
+        if not Z[i] > 0:
+            Z[i] = math.nan
+
+
+@njit
+def stability_step_one(t, unsettled, interaction, xy, Z, X_CdesC, w, V, X_WC, M, goal, points_W, X_CdesW,
+                       goal_true, s, gains, params, state, q, work, rows):
+    """One control step of one task into its state row: stacks_one, quantities_one, fold_one (the arguments are
+    theirs; q (QUANTITIES,) receives the step's quantities; work, rows = scratch(R), one pair per thread)."""
+    R = w.shape[0]
+    e_hat, J_hat, e_true, J_true = stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_true,
+                                              s, gains, work, rows)
+    quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, q, work[4 * R:], rows[4 * R:])
+    fold_one(state, q, e_hat, w, t, unsettled)
+
+
+@njit
+def _add_views(ids, t, unsettled, interaction, xy, Z, X_CdesC, w, V, X_WC, M, goal, points_W, X_CdesW, goal_true,
+               s, gains, params, state, q, work, rows):
+    """stability_step_one for j in order: the step's arrays (t .. M) indexed by j, the task's (goal .. s) and its
+    state row by b = ids[j]."""
+    for j in range(ids.shape[0]):
+        b = ids[j]
+        stability_step_one(t[j], unsettled[j], interaction, xy[j], Z[j], X_CdesC[j], w[j], V[j], X_WC[j], M[j],
+                           goal[b], points_W[b], X_CdesW[b], goal_true[b], s[b], gains, params, state[b], q[j], work,
+                           rows)
+
+
+@njit
+def _add_stacks(ids, t, unsettled, e_hat, J_hat, J_true, w, V, M, e_true, params, state, q, work, rows):
+    """quantities_one and fold_one for run ids[j] at its steps k (arrays (B', K, ...))."""
+    for j in range(ids.shape[0]):
+        for k in range(t.shape[1]):
+            quantities_one(e_hat[j, k], J_hat[j, k], J_true[j, k], w[j, k], M[j, k], e_true[j, k], V[j, k], params,
+                           q[j, k], work, rows)
+            fold_one(state[ids[j]], q[j, k], e_hat[j, k], w[j, k], t[j, k], unsettled[j, k])
+
+
+def step_quantities(e_hat, J_hat, J_true, weights, M=None, e_true=None, V_exec=None, gain_period=0.01,
+                    delay_steps=0, full=True) -> dict:
+    """The per-step quantities (quantities_one, every one) of stacks with any leading axes (...): e_hat (..., R),
+    J_hat, J_true (..., R, 6), weights (..., R), M (..., 6, 6) or None (I), e_true (..., R) (default e_hat),
+    V_exec (..., 6) or None. Returns eig6 (..., 6), rows_min, rows_max, n_active, rank, condition, L, L_true,
+    main, radius (...)."""
     w = np.asarray(weights, dtype=float)
-    active = (w != 0) & np.isfinite(w)
-    w = np.where(active, w, 0.0)
-    e = np.where(active, e_hat, 0.0)
-    et = e if e_true is None else np.where(active, e_true, 0.0)
-    Jh_hat = np.where(active[..., None], J_hat, 0.0) * w[..., None]
-    Jh = np.where(active[..., None], J_true, 0.0) * w[..., None]
-    U, s, Vt = np.linalg.svd(Jh_hat, full_matrices=False)
-    keep = s > RANK_RCOND * s[..., :1]
-    inv_s = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-    pinv = np.swapaxes(Vt, -1, -2) @ (inv_s[..., :, None] * np.swapaxes(U, -1, -2))  # (..., 6, R)
-    JhM = Jh if M is None else Jh @ M
-    P = pinv @ JhM
-    eig6 = np.linalg.eigvalsh(_sym(P))
-    lam = np.linalg.eigvals(P)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        condition = np.where(s[..., -1] > 0, s[..., 0] / s[..., -1], np.inf)
-    n_active = np.count_nonzero(active, axis=-1)
-    rows_min, rows_max = _rows_eig_range(JhM, pinv, active, n_active)
-    we, wet = w * e, w * et
-    if V_exec is None:
-        main = np.full(w.shape[:-1], np.nan)
-    else:
-        rate = np.einsum("...ij,...j->...i", np.where(active[..., None], J_true, 0.0), V_exec)
-        main = np.sum(w * we * rate, axis=-1)
-    return {"eig6": eig6, "lam": lam, "rows_min": rows_min, "rows_max": rows_max, "n_active": n_active,
-            "rank": np.count_nonzero(keep, axis=-1), "condition": condition, "L": 0.5 * np.sum(we * we, axis=-1),
-            "L_true": 0.5 * np.sum(wet * wet, axis=-1), "main": main, "e": e, "w": w}
+    lead, R = w.shape[:-1], w.shape[-1]
+    flat = lambda a, tail: np.ascontiguousarray(np.broadcast_to(a, lead + tail), dtype=float).reshape((1, -1) + tail)
+    T = int(np.prod(lead))
+    q = np.zeros((1, T, QUANTITIES))
+    _add_stacks(np.zeros(1, dtype=np.int64), np.zeros((1, T)), np.ones((1, T), dtype=np.bool_), flat(e_hat, (R,)),
+                flat(J_hat, (R, 6)), flat(J_true, (R, 6)), flat(w, (R,)),
+                flat(np.nan if V_exec is None else V_exec, (6,)), flat(np.eye(6) if M is None else M, (6, 6)),
+                flat(e_hat if e_true is None else e_true, (R,)), np.array([gain_period, delay_steps, float(full)]),
+                new_state(1, R), q, *scratch(R))
+    q = q[0].reshape(lead + (QUANTITIES,))
+    names = {"rows_min": _ROWS_MIN, "rows_max": _ROWS_MAX, "n_active": _N_ACTIVE, "rank": _RANK,
+             "condition": _CONDITION, "L": _L, "L_true": _L_TRUE, "main": _MAIN, "radius": _RADIUS}
+    return {"eig6": q[..., :6]} | {k: q[..., i] for k, i in names.items()}
 
 
-def _rows_eig_range(JhM, pinv, active, n_active):
-    """Smallest and largest eigenvalue of sym(J_h M Ĵ_h⁺) restricted to the active rows, per step.
-
-    Small stacks: directly, the inactive rows given a sentinel diagonal above every eigenvalue. Large stacks: with
-    A = J_h M Ĵ_h⁺ = U₁W₁ᵀ... its symmetric part is ½[J_hM, Ĵ_h⁺ᵀ][Ĵ_h⁺; (J_hM)ᵀ], whose non-zero eigenvalues are
-    those of the 12x12 ½[Ĵ_h⁺; (J_hM)ᵀ][J_hM, Ĵ_h⁺ᵀ]; with more than 12 active rows 0 is in the spectrum too.
-    """
-    R = active.shape[-1]
-    A = JhM @ pinv if R <= _DIRECT_ROWS_MAX else None
-    if A is not None:
-        S = _sym(A)
-        big = np.sqrt(np.sum(S * S, axis=(-1, -2))) + 1.0
-        S = np.where(active[..., :, None] & active[..., None, :], S, 0.0)
-        S = S + np.where(active, 0.0, big[..., None])[..., None] * np.eye(R)
-        eig = np.linalg.eigvalsh(S)
-        m = np.maximum(n_active, 1)
-        rows_max = np.take_along_axis(eig, (m - 1)[..., None], axis=-1)[..., 0]
-        return np.where(n_active > 0, eig[..., 0], np.nan), np.where(n_active > 0, rows_max, np.nan)
-    pT = np.swapaxes(pinv, -1, -2)
-    left = np.concatenate([pinv, np.swapaxes(JhM, -1, -2)], axis=-2)  # (..., 12, R)
-    right = np.concatenate([JhM, pT], axis=-1)  # (..., R, 12)
-    small = np.linalg.eigvals(0.5 * (left @ right)).real
-    rows_min = np.minimum(small.min(axis=-1), 0.0)
-    rows_max = np.maximum(small.max(axis=-1), 0.0)
-    few = (n_active <= 12) & (n_active > 0)
-    if np.any(few):  # rare with a large stack: most points lost; the active rows alone, one step at a time
-        for idx in zip(*np.nonzero(few)):
-            rows = np.flatnonzero(active[idx])
-            sub = _sym(JhM[idx][rows] @ pinv[idx][:, rows])
-            ev = np.linalg.eigvalsh(sub)
-            rows_min[idx], rows_max[idx] = ev[0], ev[-1]
-    return np.where(n_active > 0, rows_min, np.nan), np.where(n_active > 0, rows_max, np.nan)
-
-
-def loop_spectral_radius(lam: np.ndarray, gain_period: float, delay_steps: int = 0) -> np.ndarray:
-    """Largest |z| over the roots of z^(d+1) − z^d + μhλ = 0 for every eigenvalue λ in lam (..., 6): the frozen-time
-    discrete loop with a d-step delay (module docstring). < 1: that loop decays."""
-    c = gain_period * np.asarray(lam)
-    d = int(delay_steps)
-    if d == 0:
-        return np.max(np.abs(1.0 - c), axis=-1)
-    n = d + 1  # companion matrix of z^n − z^(n−1) + c: first row [1, 0, ..., 0, −c], ones below the diagonal
-    C = np.zeros(c.shape + (n, n), dtype=complex)
-    C[..., 0, 0] = 1.0
-    C[..., 0, -1] = -c
-    C[..., np.arange(1, n), np.arange(n - 1)] = 1.0
-    return np.max(np.abs(np.linalg.eigvals(C)), axis=(-1, -2))
-
-
-def closed_loop_matrices(Jh_hat: np.ndarray, Jh_true: np.ndarray):
-    """(Ĵ_h⁺ J_h (..., 6, 6), J_h Ĵ_h⁺ (..., R, R)) from the weighted stacks (..., R, 6); zero rows drop out.
-    (For checks on small stacks: the analysis itself never forms the R x R matrix.)"""
-    pinv = np.linalg.pinv(Jh_hat, rcond=RANK_RCOND)
-    return pinv @ Jh_true, Jh_true @ pinv
-
-
-def _sym(A):
-    return 0.5 * (A + np.swapaxes(A, -1, -2))
+def loop_spectral_radius(lam, gain_period: float, delay_steps: int = 0) -> np.ndarray:
+    """loop_radius_one of each row of eigenvalues lam (..., 6)."""
+    lam = np.asarray(lam, dtype=complex)
+    flat = lam.reshape(-1, lam.shape[-1])
+    return np.array([loop_radius_one(row, float(gain_period), int(delay_steps)) for row in flat]).reshape(
+        lam.shape[:-1])
 
 
 # ---------------------------------------------------------------- the streamed accumulator
 
-_SERIES = ("t", "eig6", "rows_min", "rows_max", "n_active", "rank", "condition", "L", "L_true", "main",
-           "radius", "unsettled")
+_SERIES_COLUMNS = {"rows_min": _ROWS_MIN, "rows_max": _ROWS_MAX, "n_active": _N_ACTIVE, "rank": _RANK,
+                   "condition": _CONDITION, "L": _L, "L_true": _L_TRUE, "main": _MAIN, "radius": _RADIUS}
 
 
 class StabilityAccumulator:
     """The stability analysis of B runs, fed step by step (runner: B = 1; batch engine: B = its batch).
 
-    gain μ and period h define the frozen discrete loop, latency_steps its delay d. keep_series keeps a few
-    scalars per step per run for `analysis()` (the report's figures and summary); without it only the running
-    statistics behind `metrics()` are kept: O(B·rows) memory whatever the duration.
+    gain μ and period h define the frozen discrete loop, latency_steps its delay d. keep_series keeps the step's
+    quantities (QUANTITIES floats a step) for `analysis()` (the report's figures and summary); without it only the
+    state rows behind `metrics()` and `summary()` are kept: O(B·rows) memory whatever the duration. full=False
+    skips the two LAPACK quantities, the summary's rows range (Eq. 35 literally) and the frozen loop's radius
+    (None in the summary): the batch engine, which returns the metrics only.
 
-    `add(ids, t, ...)` takes one step of the runs `ids` (arrays with a leading axis of len(ids)), or, with a second
-    axis K, K consecutive steps of each (the runner feeds a log in chunks). See `add` for the arrays.
+    Two ways in, the same compiled step: `add(ids, t, e_hat, J_hat, J_true, ...)` takes given stacks (one step of
+    the runs `ids`, or K consecutive steps each); `add_views(...)` takes what the controller saw and the true pose
+    and builds both stacks with the control step's writers (stability_step_one).
     """
 
     def __init__(self, n_runs: int = 1, gain: float = 0.5, period: float = 0.02, latency_steps: int = 0,
-                 keep_series: bool = True, applicable: bool = True, reason: str | None = None):
-        B = int(n_runs)
+                 keep_series: bool = True, applicable: bool = True, reason: str | None = None, full: bool = True):
+        self.B, self.delay, self.full = int(n_runs), int(latency_steps), bool(full)
         self.applicable, self.reason = bool(applicable), reason
-        self.B, self.gain_period, self.delay = B, float(gain) * float(period), int(latency_steps)
+        self.params = np.array([float(gain) * float(period), self.delay, float(self.full)])
         self.keep_series = keep_series
-        self.steps = np.zeros(B, dtype=int)
-        self.min_eig = np.full(B, np.inf)
-        self.min_eig_t = np.full(B, np.nan)
-        self.max_eig = np.full(B, -np.inf)
-        self.fail_steps = np.zeros(B, dtype=int)
-        self.first_fail_t = np.full(B, np.nan)
-        self.min_rank = np.full(B, 6)
-        self.max_radius = np.zeros(B)
-        self.radius_fail_steps = np.zeros(B, dtype=int)
-        self.prev_L = np.full(B, np.nan)
-        self.prev_t = np.full(B, np.nan)
-        self.prev_main = np.full(B, np.nan)
-        self.prev_e = self.prev_w = None
-        # Lyapunov decrease and executed descent: running totals, and their values at the last unsettled step.
-        self.dec = np.zeros(B, dtype=int)
-        self.pairs = np.zeros(B, dtype=int)
-        self.descent = np.zeros(B, dtype=int)
-        self.moving = np.zeros(B, dtype=int)
-        self.dec_counted = np.zeros(B, dtype=int)
-        self.pairs_counted = np.zeros(B, dtype=int)
-        self.descent_counted = np.zeros(B, dtype=int)
-        self.moving_counted = np.zeros(B, dtype=int)
-        self.unsettled_steps = np.zeros(B, dtype=int)
-        self.prev_unsettled = np.zeros(B, dtype=bool)
-        self.neglected_sum = np.zeros(B)
-        self.kept_sum = np.zeros(B)
-        self.max_ratio = np.full(B, np.nan)
-        self.max_ratio_t = np.full(B, np.nan)
-        self.weights_vary = np.zeros(B, dtype=bool)
-        self.dominant = np.zeros(B, dtype=int)
-        self.ratio_steps = np.zeros(B, dtype=int)
-        self._series = [[] for _ in range(B)] if keep_series else None
-        self._rates = [[] for _ in range(B)] if keep_series else None
+        self.state = self._scratch = self._q = None  # sized at the first step (the stack's rows)
+        self._series = [[] for _ in range(self.B)] if keep_series else None
+
+    def _ready(self, R: int, rows: int):
+        if self.state is None:
+            self.state, self._scratch = new_state(self.B, R), scratch(R)
+        if self._q is None or self._q.shape[0] < rows:
+            self._q = np.zeros((rows, QUANTITIES))
+        return self._q[:rows]  # the steps' quantities (copied where kept)
 
     def add(self, ids, t, e_hat, J_hat, J_true, weights, V_exec=None, M=None, e_true=None, unsettled=None):
         """Fold control steps into the runs `ids` (B',) — one step each (arrays (B', ...)) or K consecutive steps
@@ -307,102 +602,43 @@ class StabilityAccumulator:
         map (None: I); e_true (…, R) the true error (for L_true); unsettled (…,) bool, True while the run has
         not settled (None: every step counts).
         """
-        ids = np.atleast_1d(np.asarray(ids, dtype=int))
-        t = np.asarray(t, dtype=float)
-        chunk = t.ndim == 2
-        if not chunk:  # one step each: a time axis of length 1
-            t = t[:, None]
-            e_hat, J_hat, J_true, weights = (np.asarray(a)[:, None] for a in (e_hat, J_hat, J_true, weights))
-            V_exec, M, e_true, unsettled = (None if a is None else np.asarray(a)[:, None]
-                                            for a in (V_exec, M, e_true, unsettled))
-        q = step_quantities(e_hat, J_hat, J_true, weights, M, e_true, V_exec)
-        radius = loop_spectral_radius(q["lam"], self.gain_period, self.delay)
-        uns = np.ones(t.shape, dtype=bool) if unsettled is None else np.asarray(unsettled, dtype=bool)
-        self._fold(ids, t, q, radius, uns)
+        ids = np.atleast_1d(np.asarray(ids, dtype=np.int64))
+        one = np.ndim(t) == 1  # one step each: a time axis of length 1
+        t = np.asarray(t, dtype=float)[:, None] if one else np.asarray(t, dtype=float)
+        R = np.shape(weights)[-1]
+
+        def arr(a, tail):
+            a = np.asarray(a, dtype=float)
+            return np.ascontiguousarray(np.broadcast_to(a[:, None] if one and a.ndim == len(tail) + 1 else a,
+                                                        t.shape + tail))
+        q = self._ready(R, t.size).reshape(t.shape + (QUANTITIES,))
+        _add_stacks(ids, t, arr(True if unsettled is None else unsettled, ()) > 0, arr(e_hat, (R,)),
+                    arr(J_hat, (R, 6)), arr(J_true, (R, 6)), arr(weights, (R,)),
+                    arr(np.nan if V_exec is None else V_exec, (6,)), arr(np.eye(6) if M is None else M, (6, 6)),
+                    arr(e_hat if e_true is None else e_true, (R,)), self.params, self.state, q, *self._scratch)
         if self.keep_series:
             for j, i in enumerate(ids):
-                self._series[i].append({"t": t[j], "eig6": q["eig6"][j], "rows_min": q["rows_min"][j],
-                                        "rows_max": q["rows_max"][j], "n_active": q["n_active"][j],
-                                        "rank": q["rank"][j], "condition": q["condition"][j], "L": q["L"][j],
-                                        "L_true": q["L_true"][j], "main": q["main"][j], "radius": radius[j],
-                                        "unsettled": uns[j]})
+                self._series[i].append(q[j].copy())
 
-    def _fold(self, ids, t, q, radius, uns):
-        B_, K = t.shape
-        if self.prev_e is None:
-            R = q["e"].shape[-1]
-            self.prev_e, self.prev_w = np.zeros((self.B, R)), np.zeros((self.B, R))
-        min_eig = q["eig6"][..., 0]
-        # The condition and the frozen delayed loop.
-        fails = ~(min_eig > 0)
-        k_min = np.argmin(np.where(np.isfinite(min_eig), min_eig, np.inf), axis=1)
-        chunk_min = np.take_along_axis(min_eig, k_min[:, None], axis=1)[:, 0]
-        better = chunk_min < self.min_eig[ids]
-        self.min_eig_t[ids] = np.where(better, t[np.arange(B_), k_min], self.min_eig_t[ids])
-        self.min_eig[ids] = np.where(better, chunk_min, self.min_eig[ids])
-        self.max_eig[ids] = np.fmax(self.max_eig[ids], np.nanmax(q["eig6"][..., -1], axis=1))
-        first = np.where(np.any(fails, axis=1), t[np.arange(B_), np.argmax(fails, axis=1)], np.nan)
-        self.first_fail_t[ids] = np.where(np.isnan(self.first_fail_t[ids]), first, self.first_fail_t[ids])
-        self.fail_steps[ids] += np.count_nonzero(fails, axis=1)
-        self.min_rank[ids] = np.minimum(self.min_rank[ids], q["rank"].min(axis=1))
-        self.max_radius[ids] = np.fmax(self.max_radius[ids], np.nanmax(radius, axis=1))
-        self.radius_fail_steps[ids] += np.count_nonzero(~(radius < 1.0), axis=1)
-
-        # L's decrease over consecutive steps, counted up to the last unsettled step (the pair that starts there).
-        L = q["L"]
-        L_prev = np.concatenate([self.prev_L[ids][:, None], L[:, :-1]], axis=1)
-        has_prev = np.isfinite(L_prev)
-        start_unsettled = np.concatenate([self.prev_unsettled[ids][:, None], uns[:, :-1]], axis=1) & has_prev
-        dec_cum = self.dec[ids][:, None] + np.cumsum(has_prev & (L < L_prev), axis=1)
-        pairs_cum = self.pairs[ids][:, None] + np.cumsum(has_prev, axis=1)
-        main = q["main"]
-        moving = np.isfinite(main) & (main != 0)
-        descent_cum = self.descent[ids][:, None] + np.cumsum(moving & (main < 0), axis=1)
-        moving_cum = self.moving[ids][:, None] + np.cumsum(moving, axis=1)
-        self._snapshot(ids, start_unsettled, (dec_cum, self.dec_counted), (pairs_cum, self.pairs_counted))
-        self._snapshot(ids, uns, (descent_cum, self.descent_counted), (moving_cum, self.moving_counted))
-        self.unsettled_steps[ids] += np.count_nonzero(uns, axis=1)
-        self.dec[ids], self.pairs[ids] = dec_cum[:, -1], pairs_cum[:, -1]
-        self.descent[ids], self.moving[ids] = descent_cum[:, -1], moving_cum[:, -1]
-
-        # The neglected term êᵀΛ̇Λê of each step, by forward difference: known once the next step arrives.
-        e_seq = np.concatenate([self.prev_e[ids][:, None], q["e"]], axis=1)
-        w_seq = np.concatenate([self.prev_w[ids][:, None], q["w"]], axis=1)
-        t_seq = np.concatenate([self.prev_t[ids][:, None], t], axis=1)
-        main_seq = np.concatenate([self.prev_main[ids][:, None], main], axis=1)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            w_rate = (w_seq[:, 1:] - w_seq[:, :-1]) / (t_seq[:, 1:] - t_seq[:, :-1])[..., None]
-            neglected = np.sum(e_seq[:, :-1] * w_rate * w_seq[:, :-1] * e_seq[:, :-1], axis=-1)  # (B', K)
-            kept = main_seq[:, :-1]
-            ratio = np.where(np.abs(kept) > 0, np.abs(neglected) / np.abs(kept), np.nan)
-        ok = np.isfinite(ratio)
-        self.weights_vary[ids] |= np.any(np.isfinite(neglected) & (neglected != 0), axis=1)
-        self.neglected_sum[ids] += np.sum(np.where(ok, np.abs(neglected), 0.0), axis=1)
-        self.kept_sum[ids] += np.sum(np.where(ok, np.abs(kept), 0.0), axis=1)
-        self.dominant[ids] += np.count_nonzero(ok & (ratio > 1) & (neglected > 0), axis=1)
-        self.ratio_steps[ids] += np.count_nonzero(ok, axis=1)
-        k_r = np.argmax(np.where(ok, ratio, -np.inf), axis=1)
-        r_best = np.where(np.any(ok, axis=1), ratio[np.arange(B_), k_r], np.nan)
-        up = np.isnan(self.max_ratio[ids]) | (r_best > self.max_ratio[ids])
-        up &= np.isfinite(r_best)
-        self.max_ratio_t[ids] = np.where(up, t_seq[np.arange(B_), k_r], self.max_ratio_t[ids])
-        self.max_ratio[ids] = np.where(up, r_best, self.max_ratio[ids])
-        if self.keep_series:
-            for j, i in enumerate(ids):
-                self._rates[i].append((neglected[j], ratio[j]))
-
-        self.prev_L[ids], self.prev_t[ids], self.prev_main[ids] = L[:, -1], t[:, -1], main[:, -1]
-        self.prev_e[ids], self.prev_w[ids] = q["e"][:, -1], q["w"][:, -1]
-        self.prev_unsettled[ids] = uns[:, -1]
-        self.steps[ids] += K
-
-    @staticmethod
-    def _snapshot(ids, flags, *pairs):
-        """For each run, the cumulative values at the last flagged position of the chunk (if any)."""
-        any_ = np.any(flags, axis=1)
-        last = flags.shape[1] - 1 - np.argmax(flags[:, ::-1], axis=1)
-        for cum, counted in pairs:
-            counted[ids] = np.where(any_, cum[np.arange(len(ids)), last], counted[ids])
+    def add_views(self, ids, t, unsettled, interaction: str, xy, Z, X_CdesC, weights, V_exec, X_WC, M, goal,
+                  scale, gains):
+        """Fold one control step of each j into run ids[j] (or, with every ids[j] the same run, its consecutive
+        steps): what the controller used, xy (J, N, 2) normalised points, Z (J, N) depths, X_CdesC (J, 4, 4),
+        weights (J, R), the executed twist V_exec (J, 6), the executed map M (J, 6, 6); the true camera poses X_WC
+        (J, 4, 4); t (J,), unsettled (J,). goal: the runs' `true_goal(...)` (per run, leading axis B); scale (B,)
+        their length scales; gains (R,) the measurement gains."""
+        ids = np.ascontiguousarray(ids, dtype=np.int64)
+        q = self._ready(np.shape(weights)[-1], ids.size)
+        c = lambda a: np.ascontiguousarray(a, dtype=float)
+        _add_views(ids, c(t), np.ascontiguousarray(unsettled, dtype=np.bool_), interaction_code(interaction), c(xy),
+                   c(Z), c(X_CdesC), c(weights), c(V_exec), c(X_WC), c(M), *goal, c(scale), c(gains), self.params,
+                   self.state, q, *self._scratch)
+        if self.keep_series and ids.size:
+            if np.all(ids == ids[0]):  # one run's consecutive steps
+                self._series[ids[0]].append(q.copy())
+            else:
+                for j, i in enumerate(ids):
+                    self._series[i].append(q[j:j + 1].copy())
 
     # ------------------------------------------------------------ results
 
@@ -414,72 +650,70 @@ class StabilityAccumulator:
         construction). (The frozen delayed loop's spectral radius is in the summary only: the eigenvalues of a
         non-symmetric, nearly defective Ĵ_h⁺J_hM are sensitive at the 1e-8 level, too loose for a metric.)
         """
-        n = int(self.steps[i])
-        dec = (self.dec_counted[i] / self.pairs_counted[i]) if self.pairs_counted[i] > 0 else None
+        s = self._row(i)
+        pairs = s[_PAIRS_COUNTED]
         return {
-            "lyapunov_decrease_fraction": None if dec is None else float(dec),
-            "min_stability_eig": (float(self.min_eig[i]) if self.applicable and n and np.isfinite(self.min_eig[i])
+            "lyapunov_decrease_fraction": float(s[_DEC_COUNTED] / pairs) if pairs > 0 else None,
+            "min_stability_eig": (float(s[_MIN_EIG]) if self.applicable and s[_STEPS] and np.isfinite(s[_MIN_EIG])
                                   else None),
             "stability_applicable": self.applicable,
         }
 
+    def _row(self, i):
+        return new_state(1, 0)[0] if self.state is None else self.state[i]
+
     def summary(self, i: int = 0) -> dict:
         """Running statistics of run i as plain Python types (None where undefined)."""
-        n = int(self.steps[i])
+        a = self._row(i)
+        n = int(a[_STEPS])
         s: dict = {"n_steps": n, "applicable": self.applicable,
                    "not_applicable_reason": None if self.applicable else self.reason, "delay_steps": self.delay}
         if n == 0:
             return s | {"condition_holds_fraction": None, "min_stability_eig": None,
                         "lyapunov_decrease_fraction": None, "verdict": "no control step was logged"}
-        s["condition_holds_fraction"] = float(1 - self.fail_steps[i] / n)
-        s["condition_holds_everywhere"] = bool(self.fail_steps[i] == 0)
-        s["condition"] = _condition_word(self.applicable, self.reason, n, int(self.fail_steps[i]))
-        s["failing_steps"] = int(self.fail_steps[i])
-        s["first_failure_time_s"] = _num(self.first_fail_t[i])
-        s["min_stability_eig"] = _num(self.min_eig[i])
-        s["min_stability_eig_time_s"] = _num(self.min_eig_t[i])
-        s["max_stability_eig"] = _num(self.max_eig[i])
-        s["worst_violation"] = float(max(0.0, -self.min_eig[i])) if np.isfinite(self.min_eig[i]) else None
-        s["min_rank"] = int(self.min_rank[i])
-        s["max_loop_spectral_radius"] = float(self.max_radius[i])
-        s["loop_unstable_steps"] = int(self.radius_fail_steps[i])
-        s["unsettled_steps"] = int(self.unsettled_steps[i])
-        s["lyapunov_decrease_fraction"] = (float(self.dec_counted[i] / self.pairs_counted[i])
-                                           if self.pairs_counted[i] else None)
-        s["lyapunov_pairs_counted"] = int(self.pairs_counted[i])
-        s["lyapunov_decrease_fraction_all_steps"] = float(self.dec[i] / self.pairs[i]) if self.pairs[i] else None
-        s["executed_descent_fraction"] = (float(self.descent_counted[i] / self.moving_counted[i])
-                                          if self.moving_counted[i] else None)
-        s["weights_time_varying"] = bool(self.weights_vary[i])
-        if self.ratio_steps[i]:
-            s["weight_rate_ratio_max"] = _num(self.max_ratio[i])
-            s["weight_rate_ratio_max_time_s"] = _num(self.max_ratio_t[i])
-            s["weight_rate_integral_ratio"] = (float(self.neglected_sum[i] / self.kept_sum[i])
-                                               if self.kept_sum[i] > 0 else None)
-            s["weight_rate_dominant_fraction"] = float(self.dominant[i] / self.ratio_steps[i])
+        fails = int(a[_FAILS])
+        s["condition_holds_fraction"] = float(1 - fails / n)
+        s["condition_holds_everywhere"] = fails == 0
+        s["condition"] = _condition_word(self.applicable, self.reason, n, fails)
+        s["failing_steps"] = fails
+        s["first_failure_time_s"] = _num(a[_FIRST_FAIL_T])
+        s["min_stability_eig"] = _num(a[_MIN_EIG])
+        s["min_stability_eig_time_s"] = _num(a[_MIN_EIG_T])
+        s["max_stability_eig"] = _num(a[_MAX_EIG])
+        s["worst_violation"] = float(max(0.0, -a[_MIN_EIG])) if np.isfinite(a[_MIN_EIG]) else None
+        s["min_rank"] = int(a[_MIN_RANK])
+        s["max_loop_spectral_radius"] = float(a[_MAX_RADIUS]) if self.full else None
+        s["loop_unstable_steps"] = int(a[_RADIUS_FAILS]) if self.full else None
+        s["unsettled_steps"] = int(a[_UNSETTLED_STEPS])
+        ratio = lambda num, den: float(a[num] / a[den]) if a[den] else None
+        s["lyapunov_decrease_fraction"] = ratio(_DEC_COUNTED, _PAIRS_COUNTED)
+        s["lyapunov_pairs_counted"] = int(a[_PAIRS_COUNTED])
+        s["lyapunov_decrease_fraction_all_steps"] = ratio(_DEC, _PAIRS)
+        s["executed_descent_fraction"] = ratio(_DESCENT_COUNTED, _MOVING_COUNTED)
+        s["weights_time_varying"] = bool(a[_WEIGHTS_VARY])
+        if a[_RATIO_STEPS]:
+            s["weight_rate_ratio_max"] = _num(a[_MAX_RATIO])
+            s["weight_rate_ratio_max_time_s"] = _num(a[_MAX_RATIO_T])
+            s["weight_rate_integral_ratio"] = ratio(_NEGLECTED_SUM, _KEPT_SUM) if a[_KEPT_SUM] > 0 else None
+            s["weight_rate_dominant_fraction"] = ratio(_DOMINANT, _RATIO_STEPS)
         return s
 
     def analysis(self, i: int = 0) -> StabilityAnalysis:
         """The per-step series and the full summary of run i (needs keep_series)."""
         if not self.keep_series:
             raise ValueError("StabilityAccumulator(keep_series=False) keeps no per-step series")
-        parts = self._series[i]
-        cat = {k: (np.concatenate([p[k] for p in parts]) if parts else np.zeros((0, 6) if k == "eig6" else 0))
-               for k in _SERIES}
-        T = cat["t"].size
-        if parts:
-            neglected = np.concatenate([r[0] for r in self._rates[i]])[1:]
-            ratio = np.concatenate([r[1] for r in self._rates[i]])[1:]
-            neglected, ratio = np.append(neglected, np.nan), np.append(ratio, np.nan)
-        else:
-            neglected = ratio = np.zeros(0)
-        min_eig = cat["eig6"][:, 0] if T else np.zeros(0)
+        q = np.concatenate([p.reshape(-1, QUANTITIES) for p in self._series[i]]) if self._series[i] else \
+            np.zeros((0, QUANTITIES))
+        col = {k: q[:, c] for k, c in _SERIES_COLUMNS.items()}
+        # The neglected term of step k arrives with step k + 1; none for the last step.
+        later = lambda c: np.append(q[1:, c], np.nan) if q.shape[0] else np.zeros(0)
+        L = col["L"]
         a = StabilityAnalysis(
-            t=cat["t"], eig_6x6=cat["eig6"], min_eig=min_eig, holds=min_eig > 0, rows_eig_min=cat["rows_min"],
-            rows_eig_max=cat["rows_max"], n_active=cat["n_active"], rank=cat["rank"], condition=cat["condition"],
-            L=cat["L"], L_true=cat["L_true"], L_decreased=cat["L"][1:] < cat["L"][:-1], weight_rate_term=neglected,
-            main_term=cat["main"], weight_rate_ratio=ratio, loop_spectral_radius=cat["radius"],
-            unsettled=cat["unsettled"].astype(bool))
+            t=q[:, _T], eig_6x6=q[:, :6], min_eig=q[:, _EIG], holds=q[:, _EIG] > 0, rows_eig_min=col["rows_min"],
+            rows_eig_max=col["rows_max"], n_active=col["n_active"].astype(int), rank=col["rank"].astype(int),
+            condition=col["condition"], L=L, L_true=col["L_true"], L_decreased=L[1:] < L[:-1],
+            weight_rate_term=later(_NEGLECTED), main_term=col["main"], weight_rate_ratio=later(_RATIO),
+            loop_spectral_radius=col["radius"], unsettled=q[:, _UNSETTLED_FLAG] > 0)
         a.summary = summarise(a, self.summary(i))
         a.metrics = self.metrics(i)
         return a
@@ -602,17 +836,15 @@ def analyse_stacks(t, e_hat, J_hat, J_true, weights, V, e_true=None, M=None, gai
     return acc.analysis(0)
 
 
-CHUNK_STEPS = 64  # steps per vectorised chunk when a log is streamed (memory: CHUNK_STEPS · R · 6 floats)
-
-
 def analyse_trajectory(t, p_WC, R_WC, points_W, X_WC_desired, intrinsics: Intrinsics, features, depth_estimates,
                        X_CdesC_estimate, row_weights, V_exec, features_desired, depths_desired,
                        interaction: str = "current", intrinsics_estimate: Intrinsics | None = None,
                        length_scale: float = 1.0, M=None, gain: float = 0.5, period: float | None = None,
                        latency_steps: int = 0, unsettled=None, applicable: bool = True,
                        reason: str | None = None, keep_series: bool = True):
-    """The analysis of a logged run, streamed in chunks of CHUNK_STEPS steps: the truth from the true poses, the
-    estimates from what the controller used. Returns the StabilityAccumulator (analysis() / metrics()).
+    """The analysis of a logged run, one compiled pass over its steps (StabilityAccumulator.add_views): the truth
+    from the true poses, the estimates from what the controller used. Returns the StabilityAccumulator
+    (analysis() / metrics()).
 
     p_WC (T, 3), R_WC (T, 3, 3) true camera poses; points_W (N, 3); features (T, N, 2) the controller's normalised
     points, depth_estimates (T, N), X_CdesC_estimate (T, 4, 4), row_weights (T, 3N+6), V_exec (T, 6) the executed
@@ -624,23 +856,15 @@ def analyse_trajectory(t, p_WC, R_WC, points_W, X_WC_desired, intrinsics: Intrin
     h = period if period is not None else (float(t[1] - t[0]) if T > 1 else 1.0)
     acc = StabilityAccumulator(1, gain, h, latency_steps, keep_series=keep_series, applicable=applicable,
                                reason=reason)
-    points_W = np.asarray(points_W, dtype=float)
-    X_WC_desired = np.asarray(X_WC_desired, dtype=float)
-    n = np.asarray(features).shape[-2] if T else 0
-    gains = measurement_gains(n, intrinsics, intrinsics_estimate)
-    for a in range(0, T, CHUNK_STEPS):
-        k = slice(a, min(a + CHUNK_STEPS, T))
-        X_WC = make_pose(np.asarray(R_WC[k], dtype=float), np.asarray(p_WC[k], dtype=float))
-        e_true, J_true = true_stack(X_WC, points_W, X_WC_desired, intrinsics, length_scale)
-        feats = np.asarray(features[k], dtype=float)
-        depths = np.asarray(depth_estimates[k], dtype=float)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            e_hat, J_hat = feature_stack(feats, depths, np.broadcast_to(features_desired, feats.shape),
-                                         np.broadcast_to(depths_desired, depths.shape),
-                                         np.asarray(X_CdesC_estimate[k], dtype=float), interaction, length_scale)
-        Mk = None if M is None else (np.broadcast_to(M, (k.stop - a, 6, 6)) if np.ndim(M) == 2 else M[k])
-        acc.add([0], t[k][None], e_hat[None], J_hat[None], (J_true * gains[:, None])[None],
-                np.asarray(row_weights[k])[None], np.asarray(V_exec[k])[None],
-                None if Mk is None else np.asarray(Mk)[None], e_true[None],
-                None if unsettled is None else np.asarray(unsettled[k])[None])
+    if T == 0:
+        return acc
+    features = np.asarray(features, dtype=float)
+    n = features.shape[-2]
+    goal = stability_goal(np.asarray(features_desired)[None], np.asarray(depths_desired)[None],
+                          np.asarray(points_W)[None], np.asarray(X_WC_desired)[None])
+    acc.add_views(np.zeros(T, dtype=np.int64), t, np.ones(T, dtype=bool) if unsettled is None else unsettled,
+                  interaction, features, depth_estimates, X_CdesC_estimate, row_weights, V_exec,
+                  make_pose(np.asarray(R_WC, dtype=float), np.asarray(p_WC, dtype=float)),
+                  np.broadcast_to(np.eye(6) if M is None else M, (T, 6, 6)), goal, [length_scale],
+                  measurement_gains(n, intrinsics, intrinsics_estimate))
     return acc
