@@ -385,7 +385,8 @@ def executed_motion(task: Task, config: RunConfig, log: RunLog):
 
 def analyse_run(task: Task, config: RunConfig, log: RunLog, keep_series: bool = True):
     """The streamed StabilityAccumulator of a logged run (drakevs.core.stability); `task` as the run used it
-    (placed, on a robot)."""
+    (placed, on a robot). keep_series=False: for its metrics only (not the summary's rank, condition number, rows
+    range and loop radius: StabilityAccumulator full=False, ~10x cheaper; the metrics are the same numbers)."""
     from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, pixel_errors
     from drakevs.core.stability import analyse_trajectory
     from drakevs.loop import desired_features
@@ -411,7 +412,8 @@ def analyse_run(task: Task, config: RunConfig, log: RunLog, keep_series: bool = 
         log.depth_estimates, X_CdesC, log.row_weights, V_exec, xy_des, Z_des, config.interaction,
         task.intrinsics.with_errors(est.focal_scale, est.principal_offset_px), length_scale=task.scale, M=M,
         gain=config.gain, period=config.period, latency_steps=config.faults.latency_steps, unsettled=unsettled,
-        applicable=bool(estimated), reason=None if estimated else NOT_ESTIMATED_REASON, keep_series=keep_series)
+        applicable=bool(estimated), reason=None if estimated else NOT_ESTIMATED_REASON, keep_series=keep_series,
+        full=keep_series)
 
 
 def stability_of(task: Task, config: RunConfig, log: RunLog):

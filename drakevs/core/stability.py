@@ -410,8 +410,8 @@ def fold_one(state, q, e_hat, w, t, unsettled):
     if fails and state[_FIRST_FAIL_T] != state[_FIRST_FAIL_T]:
         state[_FIRST_FAIL_T] = t
     state[_FAILS] += fails
-    state[_MIN_RANK] = min(state[_MIN_RANK], q[_RANK])
     if q[_RADIUS] == q[_RADIUS]:  # evaluated (params full)
+        state[_MIN_RANK] = min(state[_MIN_RANK], q[_RANK])
         state[_MAX_RADIUS] = max(state[_MAX_RADIUS], q[_RADIUS])
         state[_RADIUS_FAILS] += not q[_RADIUS] < 1.0
     # L's decrease over consecutive steps, counted up to the last unsettled step (the pair that starts there); the
@@ -681,9 +681,9 @@ class StabilityAccumulator:
         s["min_stability_eig_time_s"] = _num(a[_MIN_EIG_T])
         s["max_stability_eig"] = _num(a[_MAX_EIG])
         s["worst_violation"] = float(max(0.0, -a[_MIN_EIG])) if np.isfinite(a[_MIN_EIG]) else None
-        s["min_rank"] = int(a[_MIN_RANK])
-        s["max_loop_spectral_radius"] = float(a[_MAX_RADIUS]) if self.full else None
-        s["loop_unstable_steps"] = int(a[_RADIUS_FAILS]) if self.full else None
+        for key, col in (("min_rank", _MIN_RANK), ("max_loop_spectral_radius", _MAX_RADIUS),
+                         ("loop_unstable_steps", _RADIUS_FAILS)):  # evaluated with full only
+            s[key] = (float(a[col]) if col == _MAX_RADIUS else int(a[col])) if self.full else None
         s["unsettled_steps"] = int(a[_UNSETTLED_STEPS])
         ratio = lambda num, den: float(a[num] / a[den]) if a[den] else None
         s["lyapunov_decrease_fraction"] = ratio(_DEC_COUNTED, _PAIRS_COUNTED)
@@ -841,7 +841,7 @@ def analyse_trajectory(t, p_WC, R_WC, points_W, X_WC_desired, intrinsics: Intrin
                        interaction: str = "current", intrinsics_estimate: Intrinsics | None = None,
                        length_scale: float = 1.0, M=None, gain: float = 0.5, period: float | None = None,
                        latency_steps: int = 0, unsettled=None, applicable: bool = True,
-                       reason: str | None = None, keep_series: bool = True):
+                       reason: str | None = None, keep_series: bool = True, full: bool = True):
     """The analysis of a logged run, one compiled pass over its steps (StabilityAccumulator.add_views): the truth
     from the true poses, the estimates from what the controller used. Returns the StabilityAccumulator
     (analysis() / metrics()).
@@ -849,13 +849,14 @@ def analyse_trajectory(t, p_WC, R_WC, points_W, X_WC_desired, intrinsics: Intrin
     p_WC (T, 3), R_WC (T, 3, 3) true camera poses; points_W (N, 3); features (T, N, 2) the controller's normalised
     points, depth_estimates (T, N), X_CdesC_estimate (T, 4, 4), row_weights (T, 3N+6), V_exec (T, 6) the executed
     twists; M: None (I), one (6, 6) map for every step, or (T, 6, 6); features_desired (N, 2) / depths_desired (N,)
-    the controller's goal; intrinsics_estimate the controller's intrinsics (None: the true ones).
+    the controller's goal; intrinsics_estimate the controller's intrinsics (None: the true ones); keep_series and
+    full as in StabilityAccumulator.
     """
     t = np.asarray(t, dtype=float)
     T = t.size
     h = period if period is not None else (float(t[1] - t[0]) if T > 1 else 1.0)
     acc = StabilityAccumulator(1, gain, h, latency_steps, keep_series=keep_series, applicable=applicable,
-                               reason=reason)
+                               reason=reason, full=full)
     if T == 0:
         return acc
     features = np.asarray(features, dtype=float)
