@@ -33,7 +33,7 @@ from drakevs.core.jit import njit
 from drakevs.core.law import FULL_STACK
 from drakevs.core.linalg import cholesky_factor, cholesky_solve, spd_rank_ok
 from drakevs.core.se3 import compose_into, inverse, log_twist, make_pose
-from drakevs.core.step import _mixed_stack_into, _stack_into
+from drakevs.core.step import _desired_stack_into, _mix_into, _stack_into
 
 STABILITY_METRIC_NAMES = ("lyapunov_decrease_fraction", "min_stability_eig", "stability_applicable")
 RANK_RCOND = 1e-10  # singular values below this fraction of the largest count as zero
@@ -314,6 +314,10 @@ def quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, q, work, rows)
 def _active_rows(J_hat, J_true, w, M, A, B):
     """A = Ĵ_h = ΛĴ and B = J_h M = ΛJM over the active rows (weight non-zero and finite), in order; returns
     (their number m, whether they are finite)."""
+    identity = True
+    for k in range(6):
+        for c in range(6):
+            identity &= M[k, c] == (1.0 if k == c else 0.0)
     m = 0
     total = 0.0
     for i in range(w.shape[0]):
@@ -321,9 +325,11 @@ def _active_rows(J_hat, J_true, w, M, A, B):
         if wi == 0 or not math.isfinite(wi):
             continue
         for c in range(6):
-            acc = 0.0
-            for k in range(6):
-                acc += J_true[i, k] * M[k, c]
+            acc = J_true[i, c]
+            if not identity:
+                acc = 0.0
+                for k in range(6):
+                    acc += J_true[i, k] * M[k, c]
             A[m, c], B[m, c] = wi * J_hat[i, c], wi * acc
             total += A[m, c] + B[m, c]
         m += 1
@@ -338,9 +344,10 @@ def _normal_solve(A, B, m, P, G, L):
         for c in range(6):
             g = h = 0.0
             for i in range(m):
-                g += A[i, r] * A[i, c]
                 h += B[i, r] * A[i, c]
-            G[r, c], P[r, c] = g, h  # P = (AᵀB)ᵀ: row r is the right-hand side of column r
+                if c <= r:
+                    g += A[i, r] * A[i, c]
+            G[r, c], P[r, c] = g, h  # G's lower triangle; P = (AᵀB)ᵀ: row r is the right-hand side of column r
     if not (cholesky_factor(G, L) and spd_rank_ok(L, NORMAL_TOLERANCE)):
         return False
     for r in range(6):
@@ -455,7 +462,7 @@ def fold_one(state, q, e_hat, w, t, unsettled):
 @njit
 def stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_true, s, gains, work, rows):
     """The controller's stack (e_hat, J_hat) and the truth's (e_true, J_true · gains), every row of RowLayout,
-    written by the control step's writers (core.step) into work (3R + N) and rows (3R + N + 4, 6); returns the
+    written by the control step's writers (core.step) into work (3R + 2N) and rows (3R + 2N + 4, 6); returns the
     four views. The controller's: its interaction code, points xy (N, 2), depths Z (N,), pose X_CdesC and goal
     [x*0, y*0, x*1, ..., Z*0, ...] (3N,). The truth's: the camera pose X_WC and the task's points_W (N, 3),
     X_CdesW and goal_true (stability_goal). s: the task's length scale; gains (R,) of wrong intrinsics
@@ -464,11 +471,12 @@ def stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_
     R = 3 * n + 6
     e_hat, e_true, e_des = work[:R], work[R:2 * R], work[2 * R:3 * R]
     J_hat, J_true, J_des = rows[:R], rows[R:2 * R], rows[2 * R:3 * R]
-    _stack(interaction, xy, Z, X_CdesC, goal, s, e_hat, J_hat, e_des, J_des)
     xy_t, Z_t, X_t = rows[3 * R:3 * R + n, :2], work[3 * R:3 * R + n], rows[3 * R + n:3 * R + n + 4, :4]
+    xy_d, Z_d = rows[3 * R + n + 4:3 * R + 2 * n + 4, :2], work[3 * R + n:3 * R + 2 * n]
+    _stack(interaction, xy, Z, X_CdesC, goal, s, e_hat, J_hat, e_des, J_des, xy_d, Z_d)
     _true_view_into(X_WC, points_W, xy_t, Z_t)
     compose_into(X_CdesW, X_WC, X_t)
-    _stack(0, xy_t, Z_t, X_t, goal_true, s, e_true, J_true, e_des, J_des)
+    _stack(0, xy_t, Z_t, X_t, goal_true, s, e_true, J_true, e_des, J_des, xy_d, Z_d)
     for i in range(R):
         for c in range(6):
             J_true[i, c] *= gains[i]
@@ -476,11 +484,13 @@ def stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_
 
 
 @njit(inline=True)
-def _stack(interaction, xy, Z, X, goal, s, e, J, e_des, J_des):
-    """Every row of RowLayout at the state (xy, Z, X = X_C*C) against the flat goal (core.step's writer)."""
-    n = xy.shape[0]
-    _mixed_stack_into(_FULL_RECORD, 0, interaction, xy, Z, X, goal[:2 * n].reshape((n, 2)), goal[2 * n:], s, e, J,
-                      e_des, J_des)
+def _stack(interaction, xy, Z, X, goal, s, e, J, e_des, J_des, xy_des, Z_des):
+    """Every row of RowLayout at the state (xy, Z, X = X_C*C) against the flat goal, with the interaction choice
+    (core.step's writers; e_des .. Z_des scratch)."""
+    r = _stack_into(_FULL_RECORD, 0, xy, Z, X, goal, s, e, J)
+    if interaction != 0:
+        _desired_stack_into(_FULL_RECORD, 0, goal, s, xy_des, Z_des, e_des, J_des)
+        _mix_into(interaction, r, J, J_des.ravel())
 
 
 @njit(inline=True)
@@ -505,13 +515,14 @@ def stability_step_one(t, unsettled, interaction, xy, Z, X_CdesC, w, V, X_WC, M,
 
 
 @njit
-def _add_views(ids, t, unsettled, interaction, xy, Z, X_CdesC, w, V, X_WC, M, goal, points_W, X_CdesW, goal_true,
-               s, gains, params, state, q, work, rows):
-    """stability_step_one for j in order: the step's arrays (t .. M) indexed by j, the task's (goal .. s) and its
-    state row by b = ids[j]."""
+def _add_views(ids, steps, t, unsettled, interaction, xy, Z, X_CdesC, w, V, X_WC, M, goal, points_W, X_CdesW,
+               goal_true, s, gains, params, state, q, work, rows):
+    """stability_step_one for j in order: t, unsettled, X_WC, M indexed by j, the controller's arrays (xy .. V) by
+    steps[j], the task's (goal .. s) and its state row by b = ids[j]."""
+    R = gains.shape[0]
     for j in range(ids.shape[0]):
-        b = ids[j]
-        stability_step_one(t[j], unsettled[j], interaction, xy[j], Z[j], X_CdesC[j], w[j], V[j], X_WC[j], M[j],
+        b, k = ids[j], steps[j]
+        stability_step_one(t[j], unsettled[j], interaction, xy[k], Z[k], X_CdesC[k], w[k, :R], V[k], X_WC[j], M[j],
                            goal[b], points_W[b], X_CdesW[b], goal_true[b], s[b], gains, params, state[b], q[j], work,
                            rows)
 
@@ -621,18 +632,20 @@ class StabilityAccumulator:
                 self._series[i].append(q[j].copy())
 
     def add_views(self, ids, t, unsettled, interaction: str, xy, Z, X_CdesC, weights, V_exec, X_WC, M, goal,
-                  scale, gains):
+                  scale, gains, steps=None):
         """Fold one control step of each j into run ids[j] (or, with every ids[j] the same run, its consecutive
-        steps): what the controller used, xy (J, N, 2) normalised points, Z (J, N) depths, X_CdesC (J, 4, 4),
-        weights (J, R), the executed twist V_exec (J, 6), the executed map M (J, 6, 6); the true camera poses X_WC
-        (J, 4, 4); t (J,), unsettled (J,). goal: the runs' `true_goal(...)` (per run, leading axis B); scale (B,)
-        their length scales; gains (R,) the measurement gains."""
+        steps): t (J,), unsettled (J,), the true camera poses X_WC (J, 4, 4), the executed map M (J, 6, 6); what
+        the controller used, row k = steps[j] (default j) of xy (K, N, 2) normalised points, Z (K, N) depths,
+        X_CdesC (K, 4, 4), weights (K, ≥ R) (the first R columns), the executed twist V_exec (K, 6). goal: the
+        runs' `stability_goal(...)` (leading axis B); scale (B,) their length scales; gains (R,) the measurement
+        gains."""
         ids = np.ascontiguousarray(ids, dtype=np.int64)
-        q = self._ready(np.shape(weights)[-1], ids.size)
+        steps = np.arange(ids.size) if steps is None else np.ascontiguousarray(steps, dtype=np.int64)
+        q = self._ready(len(gains), ids.size)
         c = lambda a: np.ascontiguousarray(a, dtype=float)
-        _add_views(ids, c(t), np.ascontiguousarray(unsettled, dtype=np.bool_), interaction_code(interaction), c(xy),
-                   c(Z), c(X_CdesC), c(weights), c(V_exec), c(X_WC), c(M), *goal, c(scale), c(gains), self.params,
-                   self.state, q, *self._scratch)
+        _add_views(ids, steps, c(t), np.ascontiguousarray(unsettled, dtype=np.bool_), interaction_code(interaction),
+                   c(xy), c(Z), c(X_CdesC), c(weights), c(V_exec), c(X_WC), c(M), *goal, c(scale), c(gains),
+                   self.params, self.state, q, *self._scratch)
         if self.keep_series and ids.size:
             if np.all(ids == ids[0]):  # one run's consecutive steps
                 self._series[ids[0]].append(q.copy())
