@@ -17,6 +17,7 @@ each task, and then its metrics come from drakevs.runner.compute_run_metrics on 
 """
 from __future__ import annotations
 
+import math
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -27,9 +28,11 @@ from drakevs.errors import BadInput
 from drakevs.core.camera import in_image_one, view, view_into
 from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, occlusion_mask, twist_adjoint
 from drakevs.core.jit import njit
-from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, MetricsAccumulator, accumulate_one
+from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, MetricsAccumulator, accumulate_one, pixel_error_one
 from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_row
-from drakevs.core.stability import STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains, stability_goal
+from drakevs.core.features import interaction_code
+from drakevs.core.stability import (QUANTITIES, STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains,
+                                    scratch, stability_goal, stability_step_one)
 from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message, \
     stop_reason
 from drakevs.core.constraints import report_columns
@@ -97,7 +100,9 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                        V_previous, V_history, hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints,
                        joint_limits, move, work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work,
                        constraint_steps, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z,
-                       out_X_CdesC, out_weights, out_law, out_report, out_applied):
+                       out_X_CdesC, out_weights, out_law, out_report, out_applied, stability_state,
+                       stability_params, stability_goal, stability_goal_true, stability_X_CdesW, stability_gains,
+                       stability_M, scale, interaction, stability_q, stability_work, stability_rows):
     """Control instants k0..k1-1 of tasks lo..hi-1, task by task (each task's state stays in cache): at each
     instant the stop rule, then, while the task runs (stop[b, 0] == RUNNING), the step and with `move` the
     camera's motion (else out_applied holds the twist for the caller to apply, and k1 = k0 + 1). `final`: after
@@ -108,7 +113,9 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
     noise row: the same at every instant or for every task); joints (B, nq) and joint_limits (2, nq) on a robot
     (nq = 0 on the free camera). stop[b] = [reason, step, points seen]. work, qp_*: the step's scratch and the
     constrained laws' arguments (ControlStep's; qp_joints and P (B, nq, 6) empty off a robot);
-    constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step."""
+    constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step. stability_*: each step with a
+    finite twist folded into the task's row of stability_state (core.stability.stability_step_one, the runner's
+    analysis of a log's finite prefix); stability_state None: none."""
     fx, fy, cx, cy, width, height = camera[0], camera[1], camera[2], camera[3], camera[4], camera[5]
     needed, needs_reference, reference, h, band = int(camera[6]), camera[7] > 0, int(camera[8]), camera[9], camera[10]
     n = points_W.shape[1]
@@ -175,6 +182,12 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                         V[r] += hand_eye[r, c] * applied[c]
                 for r in range(6):
                     applied[r], V[r] = V[r], V_previous[b, r]
+            if stability_state is not None and math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
+                unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
+                stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
+                                   stability_M[b], stability_goal[b], points_W[b], stability_X_CdesW[b],
+                                   stability_goal_true[b], scale[b], stability_gains, stability_params,
+                                   stability_state[b], stability_q, stability_work, stability_rows)
             if move:
                 exp_twist_into(applied, E, h)
                 compose_into(X[b], E, X_next)
@@ -258,11 +271,25 @@ class _FreeCameraBatch:
         self.stability_acc = StabilityAccumulator(
             B, config.gain, config.period, f.latency_steps, keep_series=False, applicable=bool(estimated),
             reason=None if estimated else NOT_ESTIMATED_REASON, full=False) if stability else None
-        if stability:
-            self.stability_goal = stability_goal(self.xy_des, self.Z_des, self.points_W, self.X_WCdes)
-            self.stability_gains = measurement_gains(n, intr, self.intrinsics_estimate)
-            self.stability_M = np.broadcast_to(np.eye(6) if self.hand_eye.shape[0] == 0 else self.hand_eye,
-                                               (B, 6, 6)).copy()
+        # The compiled loop folds each step into it (with keep_logs the runner analyses each log instead).
+        self._stability = None
+        if stability and not keep_logs:
+            goal, _, X_CdesW, goal_true = stability_goal(self.xy_des, self.Z_des, self.points_W, self.X_WCdes)
+            gains = measurement_gains(n, intr, self.intrinsics_estimate)
+            M = np.broadcast_to(np.eye(6) if self.hand_eye.shape[0] == 0 else self.hand_eye, (B, 6, 6)).copy()
+            acc = self.stability_acc
+            acc._ready(len(gains), 1)  # sizes its state rows
+            self._stability = (acc.state, acc.params, goal, goal_true, X_CdesW, gains, M, self.scale,
+                               interaction_code(config.interaction))
+            self._stability_scratch = [(np.zeros(QUANTITIES),) + scratch(len(gains)) for _ in range(self.threads)]
+
+    def _stability_arguments(self, thread: int) -> tuple:
+        """The compiled loop's stability_* arguments for one thread (None and placeholders when off)."""
+        if self._stability is None:
+            row, rows = np.zeros(0), np.zeros((0, 0))
+            return (None, row, rows, rows, np.zeros((0, 4, 4)), row, np.zeros((0, 6, 6)), self.scale, 0, row, row,
+                    rows)
+        return self._stability + self._stability_scratch[thread]
 
     def _instants(self, k0: int, k1: int, final: bool, pool) -> None:
         """Control instants k0..k1-1 for every running task, then with `final` the stop rule at k1 alone."""
@@ -288,7 +315,7 @@ class _FreeCameraBatch:
                                s.bounds, self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
                                self.works[index][1], self.constraint_steps, o["pixels"], o["depths"], o["measured"],
                                o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"],
-                               o["applied"])
+                               o["applied"], *self._stability_arguments(index))
         if pool is None:
             part(0)
         else:
@@ -303,7 +330,7 @@ class _FreeCameraBatch:
         pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         # Whatever Python does between instants (logs, stability, a robot's motion) needs one instant a call;
         # otherwise the compiled loop runs whole chunks of instants, task by task (a chunk's noise held at once).
-        per_instant = logs is not None or self.stability or not self.move
+        per_instant = logs is not None or not self.move
         noise_floats = 2 * self.n * (1 if np.ndim(self.seeds) == 0 else self.B)
         chunk = 1 if per_instant else n_steps if self.faults.pixel_noise_px == 0.0 else \
             max(1, min(n_steps, 4_000_000 // noise_floats))
@@ -318,13 +345,11 @@ class _FreeCameraBatch:
                 if not per_instant:
                     self._instants(k0, k1, k1 == n_steps, pool)
                     continue
-                X_before = self.X[running].copy() if (logs is not None or self.stability) else None
+                X_before = self.X[running].copy() if logs is not None else None
                 self._instants(k0, k1, False, pool)
                 stepped = running & (self.stop[:, 0] == RUNNING)
                 if logs is not None:
                     self._log(logs, k0 * h, stepped, X_before[stepped[running]])
-                if self.stability and np.any(stepped):
-                    self._accumulate_stability(k0, stepped, X_before[stepped[running]])
                 if not self.move and np.any(stepped):
                     self._advance(stepped)
             if per_instant:
@@ -381,20 +406,6 @@ class _FreeCameraBatch:
                                 X_CdesC=np.concatenate([X[:3, 3], X[:3, :3].ravel()]),
                                 V_applied=o["applied"][i].copy(),
                                 report=o["report"][i].copy() if self.step.constrained else None))
-
-    def _accumulate_stability(self, k: int, stepped, X_before):
-        """Step k of the tasks stepped with a finite twist into the stability accumulator (the runner analyses
-        the log's finite prefix): what the controller used, the true pose X_before, the executed twist and map."""
-        o = self.out
-        finite = np.all(np.isfinite(o["law"][stepped, :6]), axis=-1)
-        ids = np.flatnonzero(stepped)[finite]
-        if ids.size == 0:
-            return
-        unsettled = ~(self.metrics.pixel_error(ids) < SETTLED_PIXEL_ERROR_PX)
-        self.stability_acc.add_views(ids, np.full(ids.size, k * self.config.period), unsettled,
-                                     self.config.interaction, o["xy"], o["Z"], o["X_CdesC"], o["weights"],
-                                     o["applied"], X_before[finite], self.stability_M[:ids.size], self.stability_goal,
-                                     self.scale, self.stability_gains, steps=ids)
 
 
 def _to_run_log(rows: list, n: int, applied: bool, constrained: bool) -> RunLog:
