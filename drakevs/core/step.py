@@ -361,6 +361,72 @@ def law_batch_unconstrained(plan, shared, task, xy, Z, X, w, work, out):
         out[b, 7] = status
 
 
+# The B = 1 entry points (one camera: the diagram's weight_computer and hybrid_controller). A B = 1 call is mostly
+# the call itself: numba's type dispatch and the unboxing of each array argument (~0.2 µs an array), so these take
+# what a task keeps as two buffers ControlStep owns (`const`, `buf`) and are called through their compiled entry
+# points (`_entry`: no type dispatch). `const` = [shared (11) | the task's row (5 + 3N) | joint limits (2 nq)].
+_SHARED_SIZE = 11
+
+
+@njit
+def weights_one(plan, const, out, pixels, visibility, p, q):
+    """One task's row weights and [λ1, λ2] into out (3N+8,); pixels (2N,) [u1, v1, ...], visibility (N,), p (3,)
+    the camera position, q (nq,) the joint positions (empty: none)."""
+    n = visibility.shape[0]
+    task_end = _SHARED_SIZE + _GOAL + 3 * n
+    size = out.shape[0] - 2
+    uv = np.empty((n, 2))  # any strides in, the (N, 2) the step reads
+    for i in range(n):
+        uv[i, 0], uv[i, 1] = pixels[2 * i], pixels[2 * i + 1]
+    out[size], out[size + 1] = _weights_one(plan, const[:_SHARED_SIZE], const[_SHARED_SIZE:task_end], uv,
+                                            visibility, p, q,
+                                            const[task_end:].reshape((2, (const.shape[0] - task_end) // 2)),
+                                            out[:size])
+
+
+@njit
+def law_one(plan, const, buf, xy, Z, X, w):
+    """One task's law without constraints: buf = [V (6), ‖e‖, status | the scratch | (N, 2) features]; xy (2N,)
+    [x1, y1, ...], Z (N,), X (4, 4) X_C*C, w (3N+6,). The constrained solve's arguments are empty views (never
+    read)."""
+    n = Z.shape[0]
+    features = buf[buf.shape[0] - 2 * n:].reshape((n, 2))
+    for i in range(n):
+        features[i, 0], features[i, 1] = xy[2 * i], xy[2 * i + 1]
+    none, no_int = buf[:0], plan[:0]
+    status, buf[6] = _law_one(plan, const[:_SHARED_SIZE], const[_SHARED_SIZE:_SHARED_SIZE + _GOAL + 3 * n],
+                              features, Z, X, w, buf[LAW_COLUMNS:buf.shape[0] - 2 * n], buf[:6], none, none,
+                              none.reshape((0, 4)), none, none.reshape((0, 6)), none.reshape((3, 0)), no_int, none,
+                              none)
+    buf[7] = status
+
+
+_ENTRIES = {}
+try:
+    from numba import types as _nb
+    # ControlStep's own arrays (plan, const, buf) are contiguous; the others may have any strides.
+    _C1, _A1, _A2 = _nb.Array(_nb.float64, 1, "C"), _nb.Array(_nb.float64, 1, "A"), _nb.Array(_nb.float64, 2, "A")
+    _I1 = _nb.Array(_nb.int64, 1, "C")
+    _ONE_SIGNATURES = {weights_one: (_I1, _C1, _A1, _A1, _A1, _A1, _A1),
+                       law_one: (_I1, _C1, _C1, _A1, _A1, _A2, _A1)}
+except ImportError:  # pragma: no cover - no numba: plain Python
+    _ONE_SIGNATURES = None
+
+
+def _entry(dispatcher):
+    """The compiled entry point of a B = 1 function for its one signature (compiled, or loaded from numba's cache,
+    on first use). It skips the type dispatch and checks nothing: callers pass exactly the arrays documented
+    (ControlStep's B = 1 methods check their shapes: numba's unboxing trusts the number of dimensions)."""
+    if dispatcher not in _ENTRIES:
+        if _ONE_SIGNATURES is None:  # pragma: no cover
+            _ENTRIES[dispatcher] = dispatcher
+        else:
+            signature = _ONE_SIGNATURES[dispatcher]
+            dispatcher.compile(signature)
+            _ENTRIES[dispatcher] = dispatcher.overloads[signature].entry_point
+    return _ENTRIES[dispatcher]
+
+
 class ControlStep:
     """The compiled control step of one method for B tasks sharing N, the intrinsics estimate, the weight
     parameters, gain, interaction and reference point (see the module docstring for shapes and meaning)."""
@@ -391,6 +457,24 @@ class ControlStep:
         # Scratch copies for a call with other gain or weight parameters (overwritten by every such call).
         self._shared_tuned, self._task_tuned = self.shared.copy(), self.task.copy()
         self._setup_constraints(intrinsics or Intrinsics(), xy_des, constraints, period, joint_velocity_limits)
+        self._setup_one()
+
+    def _setup_one(self) -> None:
+        """The B = 1 methods' buffers (weights_one, law_one): const = [shared | task row | joint limits] (and a
+        copy for a call with other parameters), buf = [law out (8) | scratch | (N, 2) features]."""
+        if self.batch != 1:
+            self.const = None
+            return
+        self.const = np.concatenate([self.shared, self.task[0], self.q_limits.ravel()])
+        self._const_tuned = self.const.copy()
+        self.buf = np.zeros(LAW_COLUMNS + len(self.work) + 2 * self.n)
+        self.out_one = self.buf[:LAW_COLUMNS]
+        self._weights_entry, self._law_entry = _entry(weights_one), _entry(law_one)
+        self._nq = self.q_limits.shape[1]
+        self._shapes_weights = ((2 * self.n,), (self.n,), (3,), (self.size + 2,))
+        self._shape_q = (self._nq,)
+        self._shapes_law = ((2 * self.n,), (self.n,), (4, 4), (self.size,))
+        self._no_q1 = np.zeros(0)
 
     def _setup_constraints(self, intrinsics: Intrinsics, xy_des, constraints, period, joint_velocity_limits):
         """The constrained laws' state (docs/qp.md): per-task bounds and warm-start active sets, the shared
@@ -428,6 +512,7 @@ class ControlStep:
         self.batch = self.task.shape[0]
         for name in ("bounds", "warm", "_all_seen", "_no_P", "_no_qp_q"):
             setattr(self, name, getattr(self, name)[keep])
+        self._setup_one()
 
     def weights_into(self, pixels, visibility, camera_position, joint_positions, out, *, sigma_d=None,
                      sigma_r=None) -> None:
@@ -444,6 +529,43 @@ class ControlStep:
             task[:] = self.task
             task[:, _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * self.task[:, _SCALE]) ** 2)
         weights_batch(self.plan, shared, task, pixels, visibility, camera_position, q, self.q_limits, out)
+
+    def weights_one(self, pixels, visibility, camera_position, joint_positions, out, sigma_d=None,
+                    sigma_r=None) -> None:
+        """weights_into for one camera (B = 1, the diagram's weight_computer): 1-D float arrays pixels (2N,)
+        [u1, v1, ...], visibility (N,), camera_position (3,), joint_positions (nq,) or None off a robot; out (3N+8,)
+        receives the row weights, then [λ1, λ2]. sigma_d, sigma_r as in weights_into."""
+        q = self._no_q1 if joint_positions is None or self._nq == 0 else joint_positions
+        shapes = (pixels.shape, visibility.shape, camera_position.shape, out.shape)
+        if shapes != self._shapes_weights or (q is not self._no_q1 and q.shape != self._shape_q):
+            raise ValueError(f"weights_one: shapes {self._shapes_weights} expected (pixels, visibility, "
+                             f"camera_position, out) and joint_positions {self._shape_q}, got {shapes} and {q.shape}")
+        const = self.const
+        if sigma_d is not None or sigma_r is not None:
+            const = self._const_tuned
+            const[:] = self.const
+            if sigma_d is not None:
+                const[_INV_2SD2] = 1.0 / (2.0 * float(sigma_d) ** 2)
+            if sigma_r is not None:
+                const[_SHARED_SIZE + _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * const[_SHARED_SIZE + _SCALE]) ** 2)
+        self._weights_entry(self.plan, const, out, pixels, visibility, camera_position, q)
+
+    def law_one(self, features, depths, X_CdesC, w, gain=None) -> np.ndarray:
+        """law_into for one camera (B = 1, the diagram's hybrid_controller) and a method without constraints:
+        features (2N,) [x1, y1, ...], depths (N,), X_CdesC (4, 4), w (3N+6,) float arrays. Returns `out_one`,
+        the step's own (8,) [V (6), ‖e‖, status], overwritten by the next call. gain as in law_into."""
+        if self.constrained:
+            raise ValueError(f"law_one: {self.method.name} is a constrained law (use law_into)")
+        if (features.shape, depths.shape, X_CdesC.shape, w.shape) != self._shapes_law:
+            raise ValueError(f"law_one: shapes {self._shapes_law} expected (features, depths, X_CdesC, w), got "
+                             f"{(features.shape, depths.shape, X_CdesC.shape, w.shape)}")
+        const = self.const
+        if gain is not None:
+            const = self._const_tuned
+            const[:] = self.const
+            const[_GAIN] = float(gain)
+        self._law_entry(self.plan, const, self.buf, features, depths, X_CdesC, w)
+        return self.out_one
 
     def weights(self, pixels, visibility, camera_position, joint_positions=None):
         """(w (B, 3N+6), lambdas (B, 2)); joint_positions (B, nq) only on a robot with joint_limits."""

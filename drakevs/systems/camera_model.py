@@ -5,8 +5,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from drakevs.core.camera import Intrinsics, in_image, view
-from drakevs.core.se3 import inverse, transform_points
+from drakevs.core.camera import Intrinsics, in_image_one, view_into
+from drakevs.core.jit import njit
+from drakevs.core.se3 import transform_points
 from drakevs.systems.ports import as_pose_matrix, pose_value, to_matrix, to_rigid_transform
 
 
@@ -47,17 +48,19 @@ class CameraModel(LeafSystem):
         super().__init__()
         self._points_O = np.asarray(points_O, dtype=float).reshape(-1, 3)
         self._X_WO_fixed = np.eye(4) if X_WO is None else as_pose_matrix(X_WO, "X_WO")
+        self._X_WO_fixed_rt = to_rigid_transform(self._X_WO_fixed)
         # Unconnected X_WO: the points in W once (the object's fixed pose), as the projection reads them.
-        self._points_W = transform_points(self._X_WO_fixed, self._points_O) if X_WO is not None \
-            else self._points_O
+        self._points_W = np.ascontiguousarray(transform_points(self._X_WO_fixed, self._points_O)
+                                              if X_WO is not None else self._points_O)
         self._intrinsics = intrinsics
-        n = self._points_O.shape[0]
+        self._camera = np.array([intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, intrinsics.width,
+                                 intrinsics.height], dtype=float)
+        n = self._n = self._points_O.shape[0]
         self._X_WC = self.DeclareAbstractInputPort("X_WC", pose_value())
         self._X_WO = self.DeclareAbstractInputPort("X_WO", pose_value())
-        # One projection per pose, shared by the outputs.
+        # One projection per pose, shared by the outputs: [pixels (2N) | depths (N) | visible (N)].
         self._view = self.DeclareCacheEntry(
-            "view", ValueProducer(allocate=AbstractValue.Make((np.zeros((n, 2)), np.zeros(n))).Clone,
-                                  calc=self._calc_view),
+            "view", ValueProducer(allocate=AbstractValue.Make(np.zeros(4 * n)).Clone, calc=self._calc_view),
             {self._X_WC.ticket(), self._X_WO.ticket()})
         self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self._view.ticket()})
         self.DeclareVectorOutputPort("depths", n, self._calc_depths, {self._view.ticket()})
@@ -72,22 +75,31 @@ class CameraModel(LeafSystem):
         return self._X_WO_fixed
 
     def _calc_view(self, context, value):
-        X_WC = to_matrix(self._X_WC.Eval(context))
         points_W = self._points_W
         if self._X_WO.HasValue(context):
-            points_W = transform_points(to_matrix(self._X_WO.Eval(context)), self._points_O)
-        value.set_value(view(X_WC, points_W, self._intrinsics))
+            points_W = np.ascontiguousarray(transform_points(to_matrix(self._X_WO.Eval(context)), self._points_O))
+        _view_visible(to_matrix(self._X_WC.Eval(context)), points_W, self._camera, value.get_mutable_value())
 
     def _calc_pixels(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[0].ravel())
+        output.SetFromVector(self._view.Eval(context)[:2 * self._n])
 
     def _calc_depths(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[1])
+        output.SetFromVector(self._view.Eval(context)[2 * self._n:3 * self._n])
 
     def _calc_visible(self, context, output):
-        pixels, depths = self._view.Eval(context)
-        output.SetFromVector(in_image(pixels, depths, self._intrinsics).astype(float))
+        output.SetFromVector(self._view.Eval(context)[3 * self._n:])
 
     def _calc_X_CO(self, context, value):
-        X_WC = to_matrix(self._X_WC.Eval(context))
-        value.set_value(to_rigid_transform(inverse(X_WC) @ self.object_pose(context)))
+        X_WO = self._X_WO.Eval(context) if self._X_WO.HasValue(context) else self._X_WO_fixed_rt
+        value.set_value(self._X_WC.Eval(context).InvertAndCompose(X_WO))  # X_CW · X_WO
+
+
+@njit
+def _view_visible(X_WC, points_W, camera, out):
+    """out = [pixels (2N) | depths (N) | visible (N): in_image_one as 0 or 1] of the camera X_WC (view_into);
+    camera = [fx, fy, cx, cy, width, height]."""
+    n = points_W.shape[0]
+    pixels, depths = out[:2 * n].reshape((n, 2)), out[2 * n:3 * n]
+    view_into(X_WC, points_W, camera[0], camera[1], camera[2], camera[3], pixels, depths)
+    for i in range(n):
+        out[3 * n + i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], depths[i], camera[4], camera[5]) else 0.0

@@ -15,7 +15,8 @@ from pydrake.systems.primitives import DiscreteTimeDelay, MatrixGain
 
 from drakevs.config import Faults
 from drakevs.core.camera import Intrinsics
-from drakevs.core.faults import measured_view, twist_adjoint
+from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, occlusion_mask, twist_adjoint
+from drakevs.core.jit import njit
 from drakevs.core.se3 import pose_from_row
 
 
@@ -47,29 +48,44 @@ class FaultInjector(LeafSystem):
         self._intrinsics = intrinsics
         self._faults = faults
         self._period = float(period)
-        n = n_points
+        n = self._n = n_points
+        self._size = np.array([intrinsics.width, intrinsics.height, FADE_BAND_PX], dtype=float)
+        # What does not change from step to step without the faults that need it: no noise, no occlusion.
+        self._no_noise = np.zeros((n, 2))
+        self._none_hidden = np.zeros(n, dtype=np.bool_)
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._visible = self.DeclareVectorInputPort("visible", n)
         prerequisites = {self._pixels.ticket(), self._visible.ticket(), self.time_ticket()}
+        # [measured pixels (2N) | visibility (N)]
         self._view = self.DeclareCacheEntry(
-            "view", ValueProducer(allocate=AbstractValue.Make((np.zeros((n, 2)), np.zeros(n))).Clone,
-                                  calc=self._calc_view), prerequisites)
+            "view", ValueProducer(allocate=AbstractValue.Make(np.zeros(3 * n)).Clone, calc=self._calc_view),
+            prerequisites)
         self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self._view.ticket()})
         self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self._view.ticket()})
 
     def _calc_view(self, context, value):
         t = context.get_time()
-        step = math.floor(t / self._period + 1e-6)  # t_k = k·period up to rounding
         f = self._faults
-        value.set_value(measured_view(self._pixels.Eval(context).reshape(-1, 2), self._visible.Eval(context),
-                                      self._intrinsics, t, step, f.seed, f.pixel_noise_px, f.occlusions,
-                                      f.nan_from_s))
+        noise = self._no_noise
+        if f.pixel_noise_px != 0.0:  # the draw of control step k = floor(t / period), t_k = k·period up to rounding
+            noise = fault_noise(f.seed, math.floor(t / self._period + 1e-6), 1, self._n, f.pixel_noise_px)[0]
+        hidden = occlusion_mask(self._n, f.occlusions, t) if f.occlusions else self._none_hidden
+        _measure(self._pixels.Eval(context), self._visible.Eval(context), noise, hidden,
+                 f.nan_from_s is not None and t >= f.nan_from_s, self._size, value.get_mutable_value())
 
     def _calc_pixels(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[0].ravel())
+        output.SetFromVector(self._view.Eval(context)[:2 * self._n])
 
     def _calc_visible(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[1])
+        output.SetFromVector(self._view.Eval(context)[2 * self._n:])
+
+
+@njit
+def _measure(pixels, visibility, noise, hidden, nan_now, size, out):
+    """out = [measured pixels (2N) | visibility (N)] (core.faults.measured_view_into); size = [W, H, fade band]."""
+    n = visibility.shape[0]
+    measured_view_into(pixels.reshape((n, 2)), visibility, noise, hidden, nan_now, size[0], size[1], size[2],
+                       out[:2 * n].reshape((n, 2)), out[2 * n:])
 
 
 def add_faults(builder, pixels_port, visible_port, n_points: int, intrinsics: Intrinsics, faults: Faults,

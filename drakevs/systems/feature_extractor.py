@@ -1,9 +1,10 @@
 """feature_extractor: measured pixels → normalised features with the *estimated* intrinsics, and depth estimates."""
 from __future__ import annotations
 
+import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drakevs.core.camera import Intrinsics, normalize
+from drakevs.core.camera import Intrinsics
 
 
 class FeatureExtractor(LeafSystem):
@@ -41,6 +42,8 @@ class FeatureExtractor(LeafSystem):
         self._intrinsics = intrinsics_estimate
         self._depth_scale = float(depth_scale)
         n = n_points
+        # normalize's (pixels − c) / f on the flat [u1, v1, ...]: the same operations, element for element.
+        self._center, self._focal = np.tile(intrinsics_estimate.center, n), np.tile(intrinsics_estimate.focal, n)
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._depths = self.DeclareVectorInputPort("depths", n)
         self._visible = self.DeclareVectorInputPort("visible", n)
@@ -50,11 +53,16 @@ class FeatureExtractor(LeafSystem):
         self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self._visible.ticket()})
 
     def _calc_features(self, context, output):
-        pixels = self._pixels.Eval(context).reshape(-1, 2)
-        output.SetFromVector(normalize(pixels, self._intrinsics).ravel())
+        xy = self._pixels.Eval(context)  # a copy: normalised in place
+        np.subtract(xy, self._center, out=xy)
+        np.divide(xy, self._focal, out=xy)
+        output.SetFromVector(xy)
 
     def _calc_depths(self, context, output):
-        output.SetFromVector(self._depth_scale * self._depths.Eval(context))
+        depths = self._depths.Eval(context)
+        if self._depth_scale != 1.0:  # 1·Z = Z exactly
+            np.multiply(depths, self._depth_scale, out=depths)
+        output.SetFromVector(depths)
 
     def _calc_pixels(self, context, output):
         output.SetFromVector(self._pixels.Eval(context))

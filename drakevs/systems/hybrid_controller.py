@@ -57,10 +57,11 @@ class HybridController(LeafSystem):
 
     The law is the compiled control step's (drakevs.core.step.ControlStep.law, B = 1).
 
-    Parameters (numeric, in the context; the next update reads them): `gain` (1: μ, 1/s, default the
-    constructor's) and `method` (1: an index into `method_names()`, 0 = the constructor's method; the other
-    methods of drakevs.core.law.METHODS follow, the constrained ones only on a constrained controller). `set_gain`, `set_method` write them into a context: a live
-    view tunes a running loop so (the weight computer has the matching `method` parameter).
+    Parameters (one numeric parameter vector in the context; the next update reads it): [gain, method]: μ (1/s,
+    default the constructor's) and an index into `method_names()` (0 = the constructor's method; the other
+    methods of drakevs.core.law.METHODS follow, the constrained ones only on a constrained controller).
+    `set_gain`, `set_method` write them into a context: a live view tunes a running loop so (the weight computer
+    has the matching `method` parameter).
     """
 
     def __init__(self, method: Method | str, features_desired: np.ndarray, depths_desired: np.ndarray,
@@ -87,8 +88,7 @@ class HybridController(LeafSystem):
                                    joint_velocity_limits=joint_velocity_limits)
                        for m in self._methods]
         self._default_gain = float(gain)
-        self._gain = self.DeclareNumericParameter(BasicVector([float(gain)]))
-        self._method = self.DeclareNumericParameter(BasicVector([0.0]))
+        self._parameters = self.DeclareNumericParameter(BasicVector([float(gain), 0.0]))
         self._features = self.DeclareVectorInputPort("features", 2 * n)
         self._depths = self.DeclareVectorInputPort("depth_estimates", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
@@ -113,23 +113,30 @@ class HybridController(LeafSystem):
         return [m.name for m in self._methods]
 
     def set_method(self, context, name: str) -> None:
-        context.get_mutable_numeric_parameter(self._method).SetAtIndex(0, float(self.method_names().index(name)))
+        context.get_mutable_numeric_parameter(self._parameters).SetAtIndex(1, float(self.method_names().index(name)))
 
     def method_name(self, context) -> str:
-        return self._methods[int(context.get_numeric_parameter(self._method).GetAtIndex(0))].name
+        return self._methods[int(context.get_numeric_parameter(self._parameters).GetAtIndex(1))].name
 
     def set_gain(self, context, gain: float) -> None:
         if not (np.isfinite(gain) and gain > 0):
             raise ValueError(f"gain must be a positive finite number, got {gain}")
-        context.get_mutable_numeric_parameter(self._gain).SetAtIndex(0, float(gain))
+        context.get_mutable_numeric_parameter(self._parameters).SetAtIndex(0, float(gain))
 
     def gain(self, context) -> float:
-        return context.get_numeric_parameter(self._gain).GetAtIndex(0)
+        return context.get_numeric_parameter(self._parameters).GetAtIndex(0)
 
     def _update(self, context, discrete_state):
-        out = self._out  # V, ‖e‖, status (and the constrained laws' report); copied into the state at once
-        gain = context.get_numeric_parameter(self._gain).GetAtIndex(0)
-        step = self._steps[int(context.get_numeric_parameter(self._method).GetAtIndex(0))]
+        gain, method = context.get_numeric_parameter(self._parameters).get_value()
+        step = self._steps[int(method)]
+        gain = None if gain == self._default_gain else gain
+        if not self._constrained:  # V, ‖e‖, status in the step's own array; copied into the state at once
+            out = step.law_one(self._features.Eval(context), self._depths.Eval(context),
+                               self._X_CdesC.Eval(context).GetAsMatrix4(), self._weights.Eval(context), gain)
+            discrete_state.set_value(self._V, out[:6])
+            discrete_state.set_value(self._error, out[6:7])
+            return
+        out = self._out  # V, ‖e‖, status and the constrained laws' report
         extra = {}
         if step.constrained:
             extra["visibility"] = self._visible.Eval(context).reshape(1, -1)
@@ -140,7 +147,7 @@ class HybridController(LeafSystem):
         step.law_into(self._features.Eval(context).reshape(1, -1, 2),
                       self._depths.Eval(context).reshape(1, -1),
                       to_matrix(self._X_CdesC.Eval(context))[None], self._weights.Eval(context).reshape(1, -1),
-                      out, gain=None if gain == self._default_gain else gain, **extra)
+                      out, gain=gain, **extra)
         discrete_state.set_value(self._V, out[0, :6])
         discrete_state.set_value(self._error, out[0, 6:7])
         if self._constrained:

@@ -1,12 +1,10 @@
 """pose_estimator: estimates of X_CO (object in camera) and X_CdesC (camera in the desired camera frame)."""
 from __future__ import annotations
 
-import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.se3 import inverse
-from drakevs.systems.ports import as_pose_matrix, pose_value, to_matrix, to_rigid_transform
-from drakevs.vision.tracking import camera_in_desired
+from drakevs.systems.ports import as_pose_matrix, pose_value, to_rigid_transform
 
 
 class GroundTruthPoseEstimator(LeafSystem):
@@ -41,7 +39,8 @@ class GroundTruthPoseEstimator(LeafSystem):
 
     def __init__(self, n_points: int, X_WO, X_WC_desired):
         super().__init__()
-        self._X_CdesO = inverse(as_pose_matrix(X_WC_desired, "X_WC_desired")) @ as_pose_matrix(X_WO, "X_WO")
+        self._X_CdesO = to_rigid_transform(inverse(as_pose_matrix(X_WC_desired, "X_WC_desired"))
+                                           @ as_pose_matrix(X_WO, "X_WO"))
         self.DeclareVectorInputPort("features", 2 * n_points)
         self.DeclareVectorInputPort("visible", n_points)
         self._X_CO = self.DeclareAbstractInputPort("X_CO_true", pose_value())
@@ -52,5 +51,4 @@ class GroundTruthPoseEstimator(LeafSystem):
         value.set_value(self._X_CO.Eval(context))
 
     def _calc_X_CdesC(self, context, value):
-        X_CO = to_matrix(self._X_CO.Eval(context))
-        value.set_value(to_rigid_transform(camera_in_desired(self._X_CdesO, X_CO)))
+        value.set_value(self._X_CdesO.multiply(self._X_CO.Eval(context).inverse()))  # X_C*O · X_CO⁻¹

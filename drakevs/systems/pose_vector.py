@@ -4,7 +4,10 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from drakevs.systems.ports import pose_value, to_matrix
+from drakevs.systems.ports import pose_value
+
+# Indices into a 3x4 [R | p] raveled column-major: p, then R row by row.
+_ORDER = np.array([9, 10, 11, 0, 3, 6, 1, 4, 7, 2, 5, 8])
 
 
 class PoseVector(LeafSystem):
@@ -28,8 +31,8 @@ class PoseVector(LeafSystem):
         self.DeclareVectorOutputPort("pose_vector", 12, self._calc)
 
     def _calc(self, context, output):
-        X = to_matrix(self._X.Eval(context))
-        output.SetFromVector(np.concatenate([X[:3, 3], X[:3, :3].ravel()]))
+        # [p; R row-major] picked from the 3x4 [R | p] in column-major order (no arithmetic: the same numbers).
+        output.SetFromVector(self._X.Eval(context).GetAsMatrix34().ravel("F")[_ORDER])
 
 
 def poses_from_vectors(data: np.ndarray):

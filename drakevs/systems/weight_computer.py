@@ -11,7 +11,7 @@ from drakevs.core.features import RowLayout
 from drakevs.core.law import METHODS, Method
 from drakevs.core.step import ControlStep
 from drakevs.core.weights import WeightParams
-from drakevs.systems.ports import as_method, pose_value, to_matrix
+from drakevs.systems.ports import as_method, pose_value
 
 
 class WeightComputer(LeafSystem):
@@ -46,10 +46,10 @@ class WeightComputer(LeafSystem):
         desired origin. A RigidTransform X_C*C (the start pose) is accepted too.
       joint_limits: (lower, upper) in rad adds the `joint_positions` input (robot runs).
 
-    Parameters (numeric, in the context): `sigmas` (2: σ_d in px and σ_r in m, times path_scale; default
-    params') and `method` (1: an index into `method_names()`, 0 = the constructor's method, as in
-    HybridController). `set_sigmas` and `set_method` write them into a context (a live view tunes a running
-    loop so).
+    Parameters (one numeric parameter vector in the context, read once per evaluation): [σ_d (px), σ_r (m, times
+    path_scale), method] (defaults: params' sigmas and 0; method is an index into `method_names()`, 0 = the
+    constructor's method, as in HybridController). `set_sigmas` and `set_method` write them into a context (a
+    live view tunes a running loop so).
     """
 
     def __init__(self, method: Method | str, n_points: int, intrinsics_estimate: Intrinsics, params: WeightParams,
@@ -69,14 +69,12 @@ class WeightComputer(LeafSystem):
                                    length_scale=path_scale, joint_limits=joint_limits)
                        for m in self._methods]
         self._default_sigmas = (float(params.sigma_d), float(params.sigma_r))
-        self._sigmas = self.DeclareNumericParameter(BasicVector(list(self._default_sigmas)))
-        self._method = self.DeclareNumericParameter(BasicVector([0.0]))
+        self._parameters = self.DeclareNumericParameter(BasicVector([*self._default_sigmas, 0.0]))
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._visible = self.DeclareVectorInputPort("visible", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
         prerequisites = {self._pixels.ticket(), self._visible.ticket(), self._X_CdesC.ticket(),
-                         self.numeric_parameter_ticket(NumericParameterIndex(self._sigmas)),
-                         self.numeric_parameter_ticket(NumericParameterIndex(self._method))}
+                         self.numeric_parameter_ticket(NumericParameterIndex(self._parameters))}
         self._q = None
         if joint_limits is not None:
             self._q = self.DeclareVectorInputPort("joint_positions", len(joint_limits[0]))
@@ -84,7 +82,7 @@ class WeightComputer(LeafSystem):
         self._size = RowLayout(n).size
         # [row weights, λ1, λ2], written in place by the compiled step (each context owns its copy).
         self._weights = self.DeclareCacheEntry(
-            "weights", ValueProducer(allocate=AbstractValue.Make(np.zeros((1, self._size + 2))).Clone,
+            "weights", ValueProducer(allocate=AbstractValue.Make(np.zeros(self._size + 2)).Clone,
                                      calc=self._calc_weights), prerequisites)
         self.DeclareVectorOutputPort("row_weights", RowLayout(n).size, self._calc_row_weights,
                                      {self._weights.ticket()})
@@ -95,32 +93,33 @@ class WeightComputer(LeafSystem):
         return [m.name for m in self._methods]
 
     def set_method(self, context, name: str) -> None:
-        context.get_mutable_numeric_parameter(self._method).SetAtIndex(0, float(self.method_names().index(name)))
+        context.get_mutable_numeric_parameter(self._parameters).SetAtIndex(2, float(self.method_names().index(name)))
 
     def set_sigmas(self, context, sigma_d: float, sigma_r: float) -> None:
         if not (np.isfinite(sigma_d) and sigma_d > 0 and np.isfinite(sigma_r) and sigma_r > 0):
             raise ValueError(f"sigma_d and sigma_r must be positive finite numbers, got {sigma_d}, {sigma_r}")
-        context.get_mutable_numeric_parameter(self._sigmas).SetFromVector([float(sigma_d), float(sigma_r)])
+        parameters = context.get_mutable_numeric_parameter(self._parameters)
+        parameters.SetAtIndex(0, float(sigma_d))
+        parameters.SetAtIndex(1, float(sigma_r))
 
     def sigmas(self, context) -> tuple[float, float]:
         """(σ_d px, σ_r m) in the context."""
-        v = context.get_numeric_parameter(self._sigmas).get_value()
+        v = context.get_numeric_parameter(self._parameters).get_value()
         return float(v[0]), float(v[1])
 
     def _calc_weights(self, context, value):
-        sigma_d, sigma_r = context.get_numeric_parameter(self._sigmas).get_value()
-        step = self._steps[int(context.get_numeric_parameter(self._method).GetAtIndex(0))]
-        step.weights_into(
-            self._pixels.Eval(context).reshape(1, -1, 2),
-            self._visible.Eval(context).reshape(1, -1),  # a fading point is still seen, at its weight
-            to_matrix(self._X_CdesC.Eval(context))[None, :3, 3],
-            None if self._q is None else self._q.Eval(context).reshape(1, -1),
+        sigma_d, sigma_r, method = context.get_numeric_parameter(self._parameters).get_value()
+        self._steps[int(method)].weights_one(
+            self._pixels.Eval(context),
+            self._visible.Eval(context),  # a fading point is still seen, at its weight
+            self._X_CdesC.Eval(context).translation(),
+            None if self._q is None else self._q.Eval(context),
             value.get_mutable_value(),
-            sigma_d=None if sigma_d == self._default_sigmas[0] else sigma_d,
-            sigma_r=None if sigma_r == self._default_sigmas[1] else sigma_r)
+            None if sigma_d == self._default_sigmas[0] else sigma_d,
+            None if sigma_r == self._default_sigmas[1] else sigma_r)
 
     def _calc_row_weights(self, context, output):
-        output.SetFromVector(self._weights.Eval(context)[0, :self._size])
+        output.SetFromVector(self._weights.Eval(context)[:self._size])
 
     def _calc_lambdas(self, context, output):
-        output.SetFromVector(self._weights.Eval(context)[0, self._size:])
+        output.SetFromVector(self._weights.Eval(context)[self._size:])
