@@ -6,6 +6,8 @@ time, compiled by numba (`core.jit`). The diagram's blocks call it with B = 1, t
                        joint_limits=None)
     w, lambdas = step.weights(pixels, visibility, camera_position, joint_positions=None)
     V, error_norm, status = step.law(xy, Z, X_CdesC, w)
+    step.weights_one(pixels_flat, visibility_1, p, None, out)      # B = 1, 1-D arrays: the diagram's blocks
+    out_law = step.law_one(xy_flat, Z_1, X_CdesC_4x4, w_1)           # (methods without constraints)
 
 Shapes (B tasks, N points; every per-task input has the leading axis B, also for B = 1):
     xy_des (B, N, 2), Z_des (B, N)   the goal: desired normalised points and depths, as the controller stores them
@@ -461,20 +463,22 @@ class ControlStep:
 
     def _setup_one(self) -> None:
         """The B = 1 methods' buffers (weights_one, law_one): const = [shared | task row | joint limits] (and a
-        copy for a call with other parameters), buf = [law out (8) | scratch | (N, 2) features]."""
-        if self.batch != 1:
-            self.const = None
+        copy for a call with other parameters), buf = [law out (8) | scratch | (N, 2) features]. Their compiled
+        entry points are loaded on the first B = 1 call."""
+        self._nq = self.q_limits.shape[1]
+        self._no_q1 = np.zeros(0)
+        self._weights_entry = self._law_entry = None
+        if self.batch != 1:  # no B = 1 call: every shape check fails
+            self.const = self.buf = self.out_one = None
+            self._shapes_weights = self._shapes_law = self._shape_q = "B = 1 only"
             return
         self.const = np.concatenate([self.shared, self.task[0], self.q_limits.ravel()])
         self._const_tuned = self.const.copy()
         self.buf = np.zeros(LAW_COLUMNS + len(self.work) + 2 * self.n)
         self.out_one = self.buf[:LAW_COLUMNS]
-        self._weights_entry, self._law_entry = _entry(weights_one), _entry(law_one)
-        self._nq = self.q_limits.shape[1]
         self._shapes_weights = ((2 * self.n,), (self.n,), (3,), (self.size + 2,))
         self._shape_q = (self._nq,)
         self._shapes_law = ((2 * self.n,), (self.n,), (4, 4), (self.size,))
-        self._no_q1 = np.zeros(0)
 
     def _setup_constraints(self, intrinsics: Intrinsics, xy_des, constraints, period, joint_velocity_limits):
         """The constrained laws' state (docs/qp.md): per-task bounds and warm-start active sets, the shared
@@ -532,9 +536,10 @@ class ControlStep:
 
     def weights_one(self, pixels, visibility, camera_position, joint_positions, out, sigma_d=None,
                     sigma_r=None) -> None:
-        """weights_into for one camera (B = 1, the diagram's weight_computer): 1-D float arrays pixels (2N,)
+        """weights_into for one camera (B = 1, the diagram's weight_computer): 1-D float64 arrays pixels (2N,)
         [u1, v1, ...], visibility (N,), camera_position (3,), joint_positions (nq,) or None off a robot; out (3N+8,)
-        receives the row weights, then [λ1, λ2]. sigma_d, sigma_r as in weights_into."""
+        receives the row weights, then [λ1, λ2]. sigma_d, sigma_r as in weights_into. Only the shapes are checked
+        (the compiled entry point reads the memory as float64)."""
         q = self._no_q1 if joint_positions is None or self._nq == 0 else joint_positions
         shapes = (pixels.shape, visibility.shape, camera_position.shape, out.shape)
         if shapes != self._shapes_weights or (q is not self._no_q1 and q.shape != self._shape_q):
@@ -548,12 +553,16 @@ class ControlStep:
                 const[_INV_2SD2] = 1.0 / (2.0 * float(sigma_d) ** 2)
             if sigma_r is not None:
                 const[_SHARED_SIZE + _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * const[_SHARED_SIZE + _SCALE]) ** 2)
-        self._weights_entry(self.plan, const, out, pixels, visibility, camera_position, q)
+        entry = self._weights_entry
+        if entry is None:
+            entry = self._weights_entry = _entry(weights_one)
+        entry(self.plan, const, out, pixels, visibility, camera_position, q)
 
     def law_one(self, features, depths, X_CdesC, w, gain=None) -> np.ndarray:
         """law_into for one camera (B = 1, the diagram's hybrid_controller) and a method without constraints:
-        features (2N,) [x1, y1, ...], depths (N,), X_CdesC (4, 4), w (3N+6,) float arrays. Returns `out_one`,
-        the step's own (8,) [V (6), ‖e‖, status], overwritten by the next call. gain as in law_into."""
+        features (2N,) [x1, y1, ...], depths (N,), X_CdesC (4, 4), w (3N+6,) float64 arrays (any strides; only
+        the shapes are checked). Returns `out_one`, the step's own (8,) [V (6), ‖e‖, status], overwritten by the
+        next call. gain as in law_into."""
         if self.constrained:
             raise ValueError(f"law_one: {self.method.name} is a constrained law (use law_into)")
         if (features.shape, depths.shape, X_CdesC.shape, w.shape) != self._shapes_law:
@@ -564,7 +573,10 @@ class ControlStep:
             const = self._const_tuned
             const[:] = self.const
             const[_GAIN] = float(gain)
-        self._law_entry(self.plan, const, self.buf, features, depths, X_CdesC, w)
+        entry = self._law_entry
+        if entry is None:
+            entry = self._law_entry = _entry(law_one)
+        entry(self.plan, const, self.buf, features, depths, X_CdesC, w)
         return self.out_one
 
     def weights(self, pixels, visibility, camera_position, joint_positions=None):

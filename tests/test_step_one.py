@@ -1,0 +1,66 @@
+"""ControlStep's B = 1 methods (weights_one, law_one: the diagram's blocks) give what the B = N methods give for
+that one task, to the bit, for every method without constraints, with tuned parameters, and refuse wrong shapes."""
+import numpy as np
+import pytest
+
+from drakevs.core.camera import normalize
+from drakevs.core.law import METHODS
+from drakevs.core.se3 import exp_twist, inverse
+from drakevs.core.step import ControlStep
+from drakevs.scenarios import seed_task
+
+UNCONSTRAINED = [name for name, m in METHODS.items() if not m.constrained]
+
+
+def _state(seed):
+    task = seed_task("seed2")
+    rng = np.random.default_rng(seed)
+    X_WC = task.X_WC_initial @ exp_twist(rng.normal(0, 0.05, 6))
+    pixels, Z = task.view(X_WC)
+    visible = rng.uniform(0.2, 1.0, task.n_points)
+    visible[rng.integers(task.n_points)] = 0.0
+    pixels[visible == 0.0] = np.nan  # a lost point
+    X = inverse(task.X_WC_desired) @ X_WC
+    return task, pixels, Z, visible, X
+
+
+@pytest.mark.parametrize("method", UNCONSTRAINED)
+@pytest.mark.parametrize("seed", [0, 1])
+def test_b1_methods_equal_the_batch_methods_to_the_bit(method, seed):
+    task, pixels, Z, visible, X = _state(seed)
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    step = ControlStep(method, normalize(pix_d, task.intrinsics)[None], Z_d[None], intrinsics=task.intrinsics,
+                       segment_start=task.X_CdesC_initial[None, :3, 3], length_scale=0.5, reference_point=2,
+                       interaction="mean")
+    xy = normalize(pixels, task.intrinsics)
+    for sigma_d, sigma_r, gain in ((None, None, None), (30.0, 0.2, 0.8)):
+        w_out = np.empty((1, step.size + 2))
+        step.weights_into(pixels[None], visible[None], X[None, :3, 3], None, w_out, sigma_d=sigma_d, sigma_r=sigma_r)
+        law_out = np.empty((1, 8))
+        step.law_into(xy[None], Z[None], X[None], w_out[:, :-2], law_out, gain=gain)
+        one = np.full(step.size + 2, -1.0)
+        step.weights_one(pixels.ravel(), visible, X[:3, 3].copy(), None, one, sigma_d, sigma_r)
+        np.testing.assert_array_equal(one, w_out[0])
+        # X in column-major order, as RigidTransform.GetAsMatrix4 gives it
+        law = step.law_one(xy.ravel(), Z, np.asfortranarray(X), one[:-2].copy(), gain)
+        np.testing.assert_array_equal(law, law_out[0])
+        assert np.isfinite(law[:6]).all() or law[7] != 0
+
+
+def test_b1_methods_refuse_wrong_shapes_and_constrained_laws():
+    task, pixels, Z, visible, X = _state(0)
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    step = ControlStep("hybrid", normalize(pix_d, task.intrinsics)[None], Z_d[None], intrinsics=task.intrinsics)
+    out = np.zeros(step.size + 2)
+    with pytest.raises(ValueError, match="shapes"):
+        step.weights_one(pixels[None], visible, X[:3, 3], None, out)  # (1, N, 2): the B = N layout
+    with pytest.raises(ValueError, match="shapes"):
+        step.weights_one(pixels.ravel(), visible, X[:3, 3], None, out[:-1])
+    with pytest.raises(ValueError, match="shapes"):
+        step.law_one(normalize(pixels, task.intrinsics), Z, X, out[:-2])
+    qp = ControlStep("qp", normalize(pix_d, task.intrinsics)[None], Z_d[None], intrinsics=task.intrinsics)
+    with pytest.raises(ValueError, match="constrained"):
+        qp.law_one(pixels.ravel(), Z, X, out[:-2])
+    two = ControlStep("hybrid", np.repeat(normalize(pix_d, task.intrinsics)[None], 2, 0), np.repeat(Z_d[None], 2, 0))
+    with pytest.raises(ValueError, match="B = 1"):
+        two.weights_one(pixels.ravel(), visible, X[:3, 3], None, out)
