@@ -394,7 +394,8 @@ def law_batch_unconstrained(plan, shared, task, xy, Z, X, w, work, out):
 # The B = 1 entry points (one camera: the diagram's weight_computer and hybrid_controller). A B = 1 call is mostly
 # the call itself: numba's type dispatch and the unboxing of each array argument (~0.2 µs an array), so these take
 # what a task keeps as two buffers ControlStep owns (`const`, `buf`) and are called through their compiled entry
-# points (`_entry`: no type dispatch). `const` = [shared (11) | the task's row (5 + 3N) | joint limits (2 nq)].
+# points (`_entry`: no type dispatch). const = [shared (11) | nq | joint limits (2 nq) | the task's row];
+# buf = [V (6), ‖e‖, status | (N, 2) features | the law's scratch (work_shape, row-major)].
 _SHARED_SIZE = 11
 
 
@@ -403,31 +404,29 @@ def weights_one(plan, const, out, pixels, visibility, p, q):
     """One task's row weights and [λ1, λ2] into out (3N+8,); pixels (2N,) [u1, v1, ...], visibility (N,), p (3,)
     the camera position, q (nq,) the joint positions (empty: none)."""
     n = visibility.shape[0]
-    task_end = _SHARED_SIZE + _GOAL + 3 * n
+    nq = int(const[_SHARED_SIZE])
+    task = _SHARED_SIZE + 1 + 2 * nq
     size = out.shape[0] - 2
     uv = np.empty((n, 2))  # any strides in, the (N, 2) the step reads
     for i in range(n):
         uv[i, 0], uv[i, 1] = pixels[2 * i], pixels[2 * i + 1]
-    out[size], out[size + 1] = _weights_one(plan, const[:_SHARED_SIZE], const[_SHARED_SIZE:task_end], uv,
-                                            visibility, p, q,
-                                            const[task_end:].reshape((2, (const.shape[0] - task_end) // 2)),
-                                            out[:size])
+    out[size], out[size + 1] = _weights_one(plan, const[:_SHARED_SIZE], const[task:], uv, visibility, p, q,
+                                            const[_SHARED_SIZE + 1:task].reshape((2, nq)), out[:size])
 
 
 @njit
 def law_one(plan, const, buf, xy, Z, X, w):
-    """One task's law without constraints: buf = [V (6), ‖e‖, status | the scratch | (N, 2) features]; xy (2N,)
-    [x1, y1, ...], Z (N,), X (4, 4) X_C*C, w (3N+6,). The constrained solve's arguments are empty views (never
-    read)."""
+    """One task's law without constraints into buf[:8] = [V (6), ‖e‖, status]; xy (2N,) [x1, y1, ...], Z (N,),
+    X (4, 4) X_C*C, w (3N+6,). Compiled without the constrained solve (qp_shared None; the others unused)."""
     n = Z.shape[0]
-    features = buf[buf.shape[0] - 2 * n:].reshape((n, 2))
+    features = buf[LAW_COLUMNS:LAW_COLUMNS + 2 * n].reshape((n, 2))
     for i in range(n):
         features[i, 0], features[i, 1] = xy[2 * i], xy[2 * i + 1]
+    work = buf[LAW_COLUMNS + 2 * n:].reshape(((buf.shape[0] - LAW_COLUMNS - 2 * n) // 6, 6))
     none, no_int = buf[:0], plan[:0]
-    status, buf[6] = _law_one(plan, const[:_SHARED_SIZE], const[_SHARED_SIZE:_SHARED_SIZE + _GOAL + 3 * n],
-                              features, Z, X, w, buf[LAW_COLUMNS:buf.shape[0] - 2 * n], buf[:6], none, none,
-                              none.reshape((0, 4)), none, none.reshape((0, 6)), none.reshape((3, 0)), no_int, none,
-                              none)
+    status, buf[6] = _law_one(plan, const[:_SHARED_SIZE], const[_SHARED_SIZE + 1 + 2 * int(const[_SHARED_SIZE]):],
+                              features, Z, X, w, work, buf[:6], None, none, none.reshape((0, 4)), none,
+                              none.reshape((0, 6)), none.reshape((3, 0)), no_int, none, none)
     buf[7] = status
 
 
@@ -494,9 +493,8 @@ class ControlStep:
         self._setup_one()
 
     def _setup_one(self) -> None:
-        """The B = 1 methods' buffers (weights_one, law_one): const = [shared | task row | joint limits] (and a
-        copy for a call with other parameters), buf = [law out (8) | scratch | (N, 2) features]. Their compiled
-        entry points are loaded on the first B = 1 call."""
+        """The B = 1 methods' buffers (weights_one, law_one: const and buf as their comment says, and a copy of
+        const for a call with other parameters). Their compiled entry points are loaded on the first B = 1 call."""
         self._nq = self.q_limits.shape[1]
         self._no_q1 = np.zeros(0)
         self._weights_entry = self._law_entry = None
@@ -504,9 +502,10 @@ class ControlStep:
             self.const = self.buf = self.out_one = None
             self._shapes_weights = self._shapes_law = self._shape_q = "B = 1 only"
             return
-        self.const = np.concatenate([self.shared, self.task[0], self.q_limits.ravel()])
+        self.const = np.concatenate([self.shared, [self._nq], self.q_limits.ravel(), self.task[0]])
         self._const_tuned = self.const.copy()
-        self.buf = np.zeros(LAW_COLUMNS + len(self.work) + 2 * self.n)
+        self._task_at = _SHARED_SIZE + 1 + 2 * self._nq  # where the task's row starts in const
+        self.buf = np.zeros(LAW_COLUMNS + 2 * self.n + self.work.size)
         self.out_one = self.buf[:LAW_COLUMNS]
         self._shapes_weights = ((2 * self.n,), (self.n,), (3,), (self.size + 2,))
         self._shape_q = (self._nq,)
@@ -584,7 +583,7 @@ class ControlStep:
             if sigma_d is not None:
                 const[_INV_2SD2] = 1.0 / (2.0 * float(sigma_d) ** 2)
             if sigma_r is not None:
-                const[_SHARED_SIZE + _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * const[_SHARED_SIZE + _SCALE]) ** 2)
+                const[self._task_at + _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * const[self._task_at + _SCALE]) ** 2)
         entry = self._weights_entry
         if entry is None:
             entry = self._weights_entry = _entry(weights_one)

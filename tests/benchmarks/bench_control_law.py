@@ -21,8 +21,7 @@ from pydrake.systems.analysis import Simulator
 from drakevs.config import RunConfig
 from drakevs.core.camera import normalize
 from drakevs.core.se3 import inverse
-from drakevs.core.step import ControlStep, law_one, weights_one
-from drakevs.core.jit import njit
+from drakevs.core.step import ControlStep
 from drakevs.loop import build_closed_loop
 from drakevs.runner import run
 from drakevs.scenarios import seed_task
@@ -66,16 +65,34 @@ def law_evaluation_us(repeats: int = 7, number: int = 2000):
             statistics.median(timeit.repeat(per_step, number=number, repeat=repeats)) / number * 1e6, min(in_loop))
 
 
-@njit
-def _compiled_steps(plan, const, buf, w_out, pixels, visible, p, q, xy, Z, X, w, count):
-    for _ in range(count):
-        weights_one(plan, const, w_out, pixels, visible, p, q)
-        law_one(plan, const, buf, xy, Z, X, w)
+def _compiled_steps(*args):
+    # Not cached (numba would key a cache on this file only and keep running an edited step); the arrays as 'A'
+    # views, so the two calls are the entry points' own compiled code (loaded from drakevs' cache).
+    global _compiled_loop
+    if _compiled_loop is None:
+        import numba
+
+        from drakevs.core.step import law_one, weights_one
+
+        @numba.njit(nogil=True)
+        def loop(plan, const, buf, w_out, pixels, visible, p, q, xy, Z, X, w, count):
+            w_out, pixels, visible, p, q = w_out[::1], pixels[::1], visible[::1], p[::1], q[::1]
+            xy, Z, X, w = xy[::1], Z[::1], X[::1, ::1], w[::1]
+            for _ in range(count):
+                weights_one(plan, const, w_out, pixels, visible, p, q)
+                law_one(plan, const, buf, xy, Z, X, w)
+        _compiled_loop = loop
+    _compiled_loop(*args)
+
+
+_compiled_loop = None
 
 
 def run_wall_s(method: str = "hybrid", repeats: int = 5):
-    """(median, best) of build + simulate in wall seconds, the same in CPU seconds, and of run() (wall)."""
+    """(median, best) of build + simulate in wall seconds, the same in CPU seconds, and of run() (wall); warm:
+    one untimed run first."""
     task, config = seed_task("seed2"), RunConfig(method=method)
+    run(task, config)
     sim_only, sim_cpu, whole = [], [], []
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), time.process_time()
@@ -93,11 +110,14 @@ def run_wall_s(method: str = "hybrid", repeats: int = 5):
 def main():
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--run-only", action="store_true",
+                        help="only the 20 s runs (also works on a tree without the B = 1 step, to compare)")
     args = parser.parse_args()
-    single_us, step_us, compiled_us = law_evaluation_us()
-    print(f"hybrid law, 6 points, weights included: median {single_us:.2f} us per evaluation timed alone, "
-          f"{step_us:.2f} us per evaluation in runs of 2000; the same compiled calls from a compiled loop "
-          f"{compiled_us:.2f} us (best of 7)")
+    if not args.run_only:
+        single_us, step_us, compiled_us = law_evaluation_us()
+        print(f"hybrid law, 6 points, weights included: median {single_us:.2f} us per evaluation timed alone, "
+              f"{step_us:.2f} us per evaluation in runs of 2000; the same compiled calls from a compiled loop "
+              f"{compiled_us:.2f} us (best of 7)")
     for method in ("hybrid", "ibvs"):
         med, best, cpu_med, cpu_best, whole_med, whole_best = run_wall_s(method, args.repeats)
         print(f"seed2 {method}, 20 s on the free camera: build + simulate median {med:.3f} s (best {best:.3f} s), "
