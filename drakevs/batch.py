@@ -182,12 +182,13 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                         V[r] += hand_eye[r, c] * applied[c]
                 for r in range(6):
                     applied[r], V[r] = V[r], V_previous[b, r]
-            if stability_state is not None and math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
-                unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
-                stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
-                                   stability_M[b], stability_goal[b], points_W[b], stability_X_CdesW[b],
-                                   stability_goal_true[b], scale[b], stability_gains, stability_params,
-                                   stability_state[b], stability_q, stability_work, stability_rows)
+            if stability_state is not None:  # (None: numba compiles the loop without it)
+                if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
+                    unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
+                    stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
+                                       stability_M[b], stability_goal[b], points_W[b], stability_X_CdesW[b],
+                                       stability_goal_true[b], scale[b], stability_gains, stability_params,
+                                       stability_state[b], stability_q, stability_work, stability_rows)
             if move:
                 exp_twist_into(applied, E, h)
                 compose_into(X[b], E, X_next)
