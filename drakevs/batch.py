@@ -13,11 +13,12 @@ number of points and intrinsics share a batch.
 
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
 each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.
-`threads=2` splits each batch between two threads (the compiled loop releases the GIL).
+`threads=2` has two threads step each batch, slices of 256 tasks at a time (the compiled loop releases the GIL).
 """
 from __future__ import annotations
 
 import math
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -264,7 +265,8 @@ class _FreeCameraBatch:
         # Per thread: the law's scratch and the constrained solve's (the per-task state is in the step).
         self.works = [(np.zeros(work_shape(len(self.step.rows))), self.step.qp_work.copy())
                       for _ in range(self.threads)]
-        bounds = np.linspace(0, B, self.threads + 1).astype(int)
+        # Threads take slices of 256 tasks in turn (a task that stops early leaves its thread free for the next).
+        bounds = list(range(0, B, 256)) + [B] if self.threads > 1 else [0, B]
         self.ranges = list(zip(bounds[:-1], bounds[1:]))
         estimated = estimated_settings(config)
         # The stability analysis streamed with the runner's definitions (runner.analyse_run), its metrics only
@@ -306,8 +308,18 @@ class _FreeCameraBatch:
         o = self.out
         s = self.step
 
-        def part(index):
-            lo, hi = self.ranges[index]
+        slices = iter(self.ranges)
+        lock = threading.Lock()
+
+        def worker(index):  # thread `index` (its own scratch) steps slices until none is left
+            while True:
+                with lock:
+                    lo, hi = next(slices, (0, 0))
+                if lo == hi:
+                    return
+                slice_steps(index, lo, hi)
+
+        def slice_steps(index, lo, hi):
             _free_camera_steps(lo, hi, k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate,
                                self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye,
                                noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
@@ -318,9 +330,9 @@ class _FreeCameraBatch:
                                o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"],
                                o["applied"], *self._stability_arguments(index))
         if pool is None:
-            part(0)
+            worker(0)
         else:
-            list(pool.map(part, range(self.threads)))
+            list(pool.map(worker, range(self.threads)))
 
     def run(self) -> list[Result]:
         wall0 = time.perf_counter()

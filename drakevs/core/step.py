@@ -189,7 +189,7 @@ def _mean_nonzero(w, start, stop):
     return total / count if count else 0.0
 
 
-@njit
+@njit(inline=True)
 def _stack_into(m, k, xy, Z, X, goal, s, e, J):
     """The method's errors e and current interaction rows J at the state (xy, Z, X = X_C*C), in the order point
     rows, log depth, translation t/s, θu; returns the number of rows. goal (3N,): [x*0, y*0, x*1, .., Z*0, ..].
