@@ -208,3 +208,22 @@ def test_a_nan_state_ends_the_run_diverged_in_both_engines():
         assert result.sim_time_s == pytest.approx(config.period)
     assert d.log.n_steps == b.log.n_steps == 1 and np.all(np.isfinite(d.log.p_WC))
     _assert_same_metrics_nan_ok(d.metrics, s.metrics)
+
+
+@pytest.mark.parametrize("method,faults,stability", [("hybrid", Faults(), True),
+                                                     ("kc2011", Faults(pixel_noise_px=0.3, latency_steps=2), False)])
+def test_two_threads_give_the_one_thread_results_to_the_bit(method, faults, stability):
+    """Threads take slices of 256 tasks: 600 tasks are 3 slices, some tasks stop early; every metric and status
+    must be the one-thread run's, exactly (the slices share no state)."""
+    from drakevs.scenarios.benchmarks import random_tasks
+    tasks = random_tasks(600, seed=3)
+    config = RunConfig(method=method, duration=0.6, faults=faults)
+    seeds = np.arange(600) if faults.pixel_noise_px else None
+    one = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds)
+    two = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds, threads=2)
+    assert [r.status for r in one] == [r.status for r in two]
+    assert [r.message for r in one] == [r.message for r in two]
+    for a, b in zip(one, two):
+        assert a.metrics.keys() == b.metrics.keys()
+        for key, value in a.metrics.items():
+            assert (value == b.metrics[key]) or (value != value and b.metrics[key] != b.metrics[key]), key
