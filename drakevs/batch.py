@@ -102,8 +102,8 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                        joint_limits, move, work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work,
                        constraint_steps, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z,
                        out_X_CdesC, out_weights, out_law, out_report, out_applied, stability_state,
-                       stability_params, stability_goal, stability_goal_true, stability_X_CdesW, stability_gains,
-                       stability_M, scale, interaction, stability_q, stability_work, stability_rows):
+                       stability_params, stability_goal, stability_goal_true, stability_gains, stability_M, scale,
+                       interaction, stability_q, stability_work, stability_rows):
     """Control instants k0..k1-1 of tasks lo..hi-1, task by task (each task's state stays in cache): at each
     instant the stop rule, then, while the task runs (stop[b, 0] == RUNNING), the step and with `move` the
     camera's motion (else out_applied holds the twist for the caller to apply, and k1 = k0 + 1). `final`: after
@@ -122,7 +122,7 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
     n = points_W.shape[1]
     size = out_weights.shape[1] - 2
     latency = V_history.shape[1]
-    E, X_next = np.empty((4, 4)), np.empty((4, 4))
+    E, X_next, mapped = np.empty((4, 4)), np.empty((4, 4)), np.empty(6)
     constant_depth = estimate[5] > 0.0
     for b in range(lo, hi):
         for k in range(k0, k1 + 1 if final else k1):
@@ -178,16 +178,15 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                     V_history[b, slot, c] = V[c]
             if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
                 for r in range(6):
-                    V[r] = 0.0  # scratch (V_previous keeps the twist)
+                    mapped[r] = 0.0
                     for c in range(6):
-                        V[r] += hand_eye[r, c] * applied[c]
-                for r in range(6):
-                    applied[r], V[r] = V[r], V_previous[b, r]
+                        mapped[r] += hand_eye[r, c] * applied[c]
+                applied[:] = mapped
             if stability_state is not None:  # (None: numba compiles the loop without it)
                 if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
                     unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
                     stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
-                                       stability_M[b], stability_goal[b], points_W[b], stability_X_CdesW[b],
+                                       stability_M, stability_goal[b], points_W[b], X_CdesW[b],
                                        stability_goal_true[b], scale[b], stability_gains, stability_params,
                                        stability_state[b], stability_q, stability_work, stability_rows)
             if move:
@@ -277,12 +276,12 @@ class _FreeCameraBatch:
         # The compiled loop folds each step into it (with keep_logs the runner analyses each log instead).
         self._stability = None
         if stability and not keep_logs:
-            goal, _, X_CdesW, goal_true = stability_goal(self.xy_des, self.Z_des, self.points_W, self.X_WCdes)
+            goal, _, _, goal_true = stability_goal(self.xy_des, self.Z_des, self.points_W, self.X_WCdes)
             gains = measurement_gains(n, intr, self.intrinsics_estimate)
-            M = np.broadcast_to(np.eye(6) if self.hand_eye.shape[0] == 0 else self.hand_eye, (B, 6, 6)).copy()
+            M = np.eye(6) if self.hand_eye.shape[0] == 0 else self.hand_eye  # the executed map, every task's
             acc = self.stability_acc
             acc._ready(len(gains), 1)  # sizes its state rows
-            self._stability = (acc.state, acc.params, goal, goal_true, X_CdesW, gains, M, self.scale,
+            self._stability = (acc.state, acc.params, goal, goal_true, gains, M, self.scale,
                                interaction_code(config.interaction))
             self._stability_scratch = [(np.zeros(QUANTITIES),) + scratch(len(gains)) for _ in range(self.threads)]
 
@@ -290,8 +289,7 @@ class _FreeCameraBatch:
         """The compiled loop's stability_* arguments for one thread (None and placeholders when off)."""
         if self._stability is None:
             row, rows = np.zeros(0), np.zeros((0, 0))
-            return (None, row, rows, rows, np.zeros((0, 4, 4)), row, np.zeros((0, 6, 6)), self.scale, 0, row, row,
-                    rows)
+            return None, row, rows, rows, row, rows, self.scale, 0, row, row, rows
         return self._stability + self._stability_scratch[thread]
 
     def _instants(self, k0: int, k1: int, final: bool, pool) -> None:
