@@ -28,9 +28,9 @@ from drakevs.config import RunConfig
 from drakevs.errors import BadInput
 from drakevs.core.camera import in_image_one, view, view_into
 from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, occlusion_mask, twist_adjoint
-from drakevs.core.jit import njit
+from drakevs.core.jit import njit, njit_uncounted
 from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, MetricsAccumulator, accumulate_one, pixel_error_one
-from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_row
+from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_row, transform_points
 from drakevs.core.features import interaction_code
 from drakevs.core.stability import (QUANTITIES, STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains,
                                     scratch, stability_goal, stability_step_one)
@@ -96,14 +96,13 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     return results
 
 
-@njit
 def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estimate, points_W, X, X_CdesW,
                        V_previous, V_history, hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints,
                        joint_limits, move, work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work,
                        constraint_steps, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z,
                        out_X_CdesC, out_weights, out_law, out_report, out_applied, stability_state,
                        stability_params, stability_goal, stability_goal_true, stability_gains, stability_M, scale,
-                       interaction, stability_q, stability_work, stability_rows):
+                       interaction, stability_q, stability_work, stability_rows, loop_work):
     """Control instants k0..k1-1 of tasks lo..hi-1, task by task (each task's state stays in cache): at each
     instant the stop rule, then, while the task runs (stop[b, 0] == RUNNING), the step and with `move` the
     camera's motion (else out_applied holds the twist for the caller to apply, and k1 = k0 + 1). `final`: after
@@ -122,7 +121,7 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
     n = points_W.shape[1]
     size = out_weights.shape[1] - 2
     latency = V_history.shape[1]
-    E, X_next, mapped = np.empty((4, 4)), np.empty((4, 4)), np.empty(6)
+    E, X_next, mapped = loop_work[0:4, 0:4], loop_work[4:8, 0:4], loop_work[8]
     constant_depth = estimate[5] > 0.0
     for b in range(lo, hi):
         for k in range(k0, k1 + 1 if final else k1):
@@ -181,7 +180,8 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                     mapped[r] = 0.0
                     for c in range(6):
                         mapped[r] += hand_eye[r, c] * applied[c]
-                applied[:] = mapped
+                for c in range(6):
+                    applied[c] = mapped[c]
             if stability_state is not None:  # (None: numba compiles the loop without it)
                 if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
                     unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
@@ -195,6 +195,12 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                 for r in range(3):
                     for c in range(4):
                         X[b, r, c] = X_next[r, c]
+
+
+# The loop compiled twice: the constrained solve and the stability evaluation allocate arrays, so they need numba's
+# reference counting; the other laws run without it (core.jit.njit_uncounted), where a view costs nothing.
+_steps_counted = njit(_free_camera_steps)
+_steps_uncounted = njit_uncounted(_free_camera_steps)
 
 
 class _FreeCameraBatch:
@@ -215,7 +221,8 @@ class _FreeCameraBatch:
         self.intrinsics_estimate = intr.with_errors(est.focal_scale, est.principal_offset_px)
         self.X = np.stack([t.X_WC_initial for t in tasks]).astype(float) if X_WC_initial is None else \
             np.array(X_WC_initial, dtype=float)
-        self.points_W = np.ascontiguousarray(np.stack([t.points_W for t in tasks]), dtype=float)
+        self.points_W = np.ascontiguousarray(transform_points(np.stack([t.X_WO for t in tasks]),
+                                                              np.stack([t.points_O for t in tasks])), dtype=float)
         self.X_WCdes = np.stack([t.X_WC_desired for t in tasks]).astype(float)
         self.X_CdesW = np.ascontiguousarray(inverse(self.X_WCdes))
         self.scale = np.array([t.scale for t in tasks], dtype=float)
@@ -262,6 +269,7 @@ class _FreeCameraBatch:
                         X_CdesC=np.zeros((B, 4, 4)), weights=np.zeros((B, size + 2)), law=np.zeros((B, 8)),
                         report=np.zeros((B, 3)), applied=np.zeros((B, 6)))
         # Per thread: the law's scratch and the constrained solve's (the per-task state is in the step).
+        self.loop_works = [np.zeros((9, 6)) for _ in range(self.threads)]
         self.works = [(np.zeros(work_shape(len(self.step.rows))), self.step.qp_work.copy())
                       for _ in range(self.threads)]
         # Threads take slices of 256 tasks in turn (a task that stops early leaves its thread free for the next).
@@ -317,16 +325,18 @@ class _FreeCameraBatch:
                     return
                 slice_steps(index, lo, hi)
 
+        steps = _steps_uncounted if self._stability is None and not s.constrained else _steps_counted
+
         def slice_steps(index, lo, hi):
-            _free_camera_steps(lo, hi, k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate,
-                               self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye,
-                               noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
-                               self.joints, self.joint_limits, self.move, self.works[index][0],
-                               s.qp_shared if s.constrained else None,
-                               s.bounds, self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
-                               self.works[index][1], self.constraint_steps, o["pixels"], o["depths"], o["measured"],
-                               o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"],
-                               o["applied"], *self._stability_arguments(index))
+            steps(lo, hi, k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate,
+                  self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye,
+                  noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
+                  self.joints, self.joint_limits, self.move, self.works[index][0],
+                  s.qp_shared if s.constrained else None,
+                  s.bounds, self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
+                  self.works[index][1], self.constraint_steps, o["pixels"], o["depths"], o["measured"],
+                  o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"],
+                  o["applied"], *self._stability_arguments(index), self.loop_works[index])
         if pool is None:
             worker(0)
         else:

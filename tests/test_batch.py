@@ -227,3 +227,30 @@ def test_two_threads_give_the_one_thread_results_to_the_bit(method, faults, stab
         assert a.metrics.keys() == b.metrics.keys()
         for key, value in a.metrics.items():
             assert (value == b.metrics[key]) or (value != value and b.metrics[key] != b.metrics[key]), key
+
+
+@pytest.mark.parametrize("stability", [False, True])
+def test_a_rank_deficient_stack_takes_the_same_pseudo_inverse_in_both_engines(stability):
+    """Four collinear points: IBVS's ΛJ has rank < 6, so the law takes the pseudo-inverse at every step, in the
+    batch engine's loop (compiled without reference counting when stability is off, with it when on) as in the
+    diagram's step."""
+    import dataclasses
+    from drakevs.core.camera import normalize
+    from drakevs.core.se3 import inverse
+    from drakevs.core.step import PSEUDO_INVERSE, ControlStep
+    points = np.array([[-0.1, 0.0, 0.0], [0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.2, 0.0, 0.0]])
+    task = dataclasses.replace(seed_task("seed2"), name="collinear", points_O=points)
+    pixels_des, Z_des = task.view(task.X_WC_desired)
+    step = ControlStep("ibvs", normalize(pixels_des, task.intrinsics)[None], Z_des[None], intrinsics=task.intrinsics)
+    pixels, Z = task.view(task.X_WC_initial)
+    w, _ = step.weights(pixels[None], np.ones((1, 4)), np.zeros((1, 3)))
+    X_CdesC = inverse(task.X_WC_desired) @ task.X_WC_initial
+    assert step.law(normalize(pixels, task.intrinsics)[None], Z[None], X_CdesC[None], w)[2][0] == PSEUDO_INVERSE
+    config = RunConfig(method="ibvs", duration=2.0)
+    d = run(task, config)
+    b = evaluate_batch([task], config, stability=stability)[0]
+    assert b.status == d.status and b.sim_time_s == d.sim_time_s
+    for key, value in d.metrics.items():
+        if stability or key not in ("lyapunov_decrease_fraction", "min_stability_eig", "stability_applicable"):
+            assert b.metrics[key] == (value if value is None or isinstance(value, bool) else
+                                      pytest.approx(value, abs=1e-9)), key

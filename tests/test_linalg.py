@@ -1,10 +1,11 @@
-"""core.linalg, the one 6x6 solver: against numpy on random SPD matrices of every conditioning, and its refusals."""
+"""core.linalg, the 6x6 solvers: against numpy on random SPD matrices of every conditioning, and its refusals; the
+pseudo-inverse solve against numpy.linalg.pinv on random matrices of every rank and shape."""
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 from drakevs.core.jit import njit
-from drakevs.core.linalg import cholesky_factor, cholesky_solve, spd_rank_ok
+from drakevs.core.linalg import cholesky_factor, cholesky_solve, pseudo_inverse_solve, spd_rank_ok
 
 
 @njit
@@ -42,3 +43,33 @@ def test_refuses_indefinite_and_nan_and_flags_rank_deficiency():
     J = rng.normal(size=(5, 6))  # rank 5: J^T J + a round-off floor
     ok, rank_ok, _, _ = _solve(J.T @ J + 1e-14 * np.eye(6), np.ones(6))
     assert ok and not rank_ok
+
+
+@njit
+def _pinv_solve(M, y):
+    V, x = np.zeros((6, 6)), np.zeros(6)
+    pseudo_inverse_solve(M, M.shape[0], y, x, V)
+    return x
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), rows=st.integers(1, 40), rank=st.integers(0, 6),
+       log_scale=st.floats(-6.0, 6.0), log_condition=st.floats(0.0, 8.0))
+def test_pseudo_inverse_solve_equals_numpy_pinv(seed, rows, rank, log_scale, log_condition):
+    """x = M⁺ y for m x 6 matrices of any rank (exactly deficient ones included), scale and conditioning."""
+    rng = np.random.default_rng(seed)
+    U, _, Wt = np.linalg.svd(rng.normal(size=(rows, 6)), full_matrices=False)  # U (m, p), p = min(m, 6)
+    k = min(rank, U.shape[1])
+    sigma = np.zeros(U.shape[1])
+    sigma[:k] = np.logspace(0.0, -log_condition, k) * 10.0 ** log_scale
+    M = (U * sigma) @ Wt
+    y = rng.normal(size=rows)
+    x_ref = np.linalg.pinv(M) @ y
+    x = _pinv_solve(M.copy(), y)
+    scale = np.linalg.norm(y) / sigma[:k].min() if k else 1.0
+    assert np.linalg.norm(x - x_ref) <= 1e-12 * 10.0 ** log_condition * max(scale, 1e-300) + 1e-300
+
+
+def test_pseudo_inverse_solve_of_zero_rows_is_zero():
+    assert np.all(_pinv_solve(np.zeros((3, 6)), np.ones(3)) == 0.0)
+    assert np.all(_pinv_solve(np.zeros((0, 6)), np.zeros(0)) == 0.0)

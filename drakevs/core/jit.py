@@ -11,6 +11,7 @@ Without numba the functions run as plain Python: the same numbers, ~50x slower.
 from __future__ import annotations
 
 import hashlib
+import types
 from pathlib import Path
 
 
@@ -51,6 +52,23 @@ def njit(function=None, *, inline: bool = False):
     if _numba_njit is None:  # pragma: no cover
         return function
     return _numba_njit(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")(function)
+
+
+def njit_uncounted(function):
+    """`function` compiled without numba's reference counting of arrays (its own cache entry, `<name>_uncounted`).
+
+    numba counts the references of every array view it makes (X[b], x[2:5]) with two calls and two atomic updates,
+    and keeps those it cannot prove unneeded: in the batch engine's loop that was ~40 % of its time. Without the
+    counting a view costs nothing, but nothing compiled into the function may allocate an array (numba then
+    refuses to compile it), so this is only for a loop over caller-owned arrays and scratch.
+    """
+    if _numba_njit is None:  # pragma: no cover
+        return function
+    copy = types.FunctionType(function.__code__, function.__globals__, function.__name__ + "_uncounted",
+                              function.__defaults__, function.__closure__)
+    copy.__qualname__ = function.__qualname__ + "_uncounted"
+    copy.__doc__ = function.__doc__
+    return _numba_njit(cache=True, nogil=True, error_model="numpy", _nrt=False)(copy)
 
 
 @njit

@@ -1,10 +1,13 @@
-"""The one small dense solver of the project: Cholesky factor and solve of a symmetric positive definite 6 x 6
-matrix (the law's normal equations (ΛJ)ᵀΛJ and TwistToJoints' J Jᵀ), compiled by numba. The size is a constant so
-that the compiler unrolls the loops (~1.6x faster than the same loops over A.shape[0]).
+"""The small dense solvers of the project, compiled by numba: Cholesky factor and solve of a symmetric positive
+definite 6 x 6 matrix (the law's normal equations (ΛJ)ᵀΛJ and TwistToJoints' J Jᵀ), and the least-squares
+solution x = M⁺ y of an m x 6 matrix when those equations are singular. The size is a constant so that the
+compiler unrolls the loops. None of them allocates: the batch engine's loop, which calls them, is compiled without
+numba's reference counting (core.jit.njit_uncounted).
 
     ok = cholesky_factor(A, L)      # L Lᵀ = A (L lower, 6 x 6); False if a pivot is not positive (A not SPD)
     cholesky_solve(L, b, x)         # x = A⁻¹ b from that L (b and x may be the same array)
     spd_rank_ok(L, tolerance)       # smallest pivot² > tolerance · largest pivot² (a scale-free rank test)
+    pseudo_inverse_solve(M, m, y, x, V)   # x = M⁺ y over M's first m rows (M is overwritten; V (6, 6) scratch)
 
 Only the lower triangle of A is read; L's upper triangle is left as it was.
 """
@@ -58,3 +61,58 @@ def spd_rank_ok(L, tolerance):
         lo = min(lo, L[i, i])
         hi = max(hi, L[i, i])
     return lo * lo > tolerance * hi * hi
+
+
+PINV_RCOND = 1e-15  # singular values at or below PINV_RCOND · σ_max count as zero (numpy.linalg.pinv's default)
+
+
+@njit(inline=True)
+def pseudo_inverse_solve(M, m, y, x, V):
+    """x (6,) = M⁺ y, the minimum-norm least-squares solution over the first m rows of M (≥ m, 6) and y (m,).
+
+    One-sided Jacobi (Hestenes): plane rotations of M's column pairs, accumulated in V (6, 6), until the columns
+    are orthogonal, M V = U Σ; then x = Σⱼ (Mⱼ·y / σⱼ²) Vⱼ over the σⱼ = ‖Mⱼ‖ above PINV_RCOND · σ_max. M is
+    overwritten (its columns end as U Σ)."""
+    for i in range(SIZE):
+        for j in range(SIZE):
+            V[i, j] = 1.0 if i == j else 0.0
+    for _ in range(64):  # sweeps; each converges quadratically once the columns are nearly orthogonal
+        rotated = False
+        for p in range(SIZE - 1):
+            for q in range(p + 1, SIZE):
+                alpha = beta = gamma = 0.0
+                for k in range(m):
+                    alpha += M[k, p] * M[k, p]
+                    beta += M[k, q] * M[k, q]
+                    gamma += M[k, p] * M[k, q]
+                if not abs(gamma) > 1e-15 * math.sqrt(alpha * beta):
+                    continue
+                rotated = True
+                zeta = (beta - alpha) / (2.0 * gamma)
+                t = (1.0 if zeta >= 0 else -1.0) / (abs(zeta) + math.sqrt(1.0 + zeta * zeta))
+                c = 1.0 / math.sqrt(1.0 + t * t)
+                s = c * t
+                for k in range(m):
+                    a, b = M[k, p], M[k, q]
+                    M[k, p], M[k, q] = c * a - s * b, s * a + c * b
+                for k in range(SIZE):
+                    a, b = V[k, p], V[k, q]
+                    V[k, p], V[k, q] = c * a - s * b, s * a + c * b
+        if not rotated:
+            break
+    sigma_max = 0.0
+    for j in range(SIZE):
+        norm2 = 0.0
+        for k in range(m):
+            norm2 += M[k, j] * M[k, j]
+        sigma_max = max(sigma_max, math.sqrt(norm2))
+    for i in range(SIZE):
+        x[i] = 0.0
+    for j in range(SIZE):
+        norm2 = dot = 0.0
+        for k in range(m):
+            norm2 += M[k, j] * M[k, j]
+            dot += M[k, j] * y[k]
+        if math.sqrt(norm2) > PINV_RCOND * sigma_max:
+            for i in range(SIZE):
+                x[i] += dot / norm2 * V[i, j]

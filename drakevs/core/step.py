@@ -58,7 +58,7 @@ from drakevs.core.features import (RowLayout, interaction_code, log_depth_row_in
 from drakevs.core.jit import njit
 from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWeight, PoseWeight, Solve,
                               get_method, method_rows)
-from drakevs.core.linalg import cholesky_factor, cholesky_solve, spd_rank_ok
+from drakevs.core.linalg import cholesky_factor, cholesky_solve, pseudo_inverse_solve, spd_rank_ok
 from drakevs.core.se3 import theta_u_into
 from drakevs.core.weights import WeightParams, kc2011_h, lambda1_softmax, segment_distance
 
@@ -179,7 +179,7 @@ def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
     return lam1, lam2
 
 
-@njit
+@njit(inline=True)
 def _mean_nonzero(w, start, stop):
     total, count = 0.0, 0
     for i in range(start, stop):
@@ -280,7 +280,7 @@ def _normal_equations_into(J, e, w, rows, r, A, b):
     return norm2, used, total
 
 
-@njit
+@njit(inline=True)
 def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bounds, q, P, q_limits, warm, qp_work,
              report):
     """V = −μ (ΛJ)⁺ Λe of one task into V (6,), or for Solve.CONSTRAINED_QP the constrained twist
@@ -292,7 +292,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     J, A, L, b, e = work[0:R], work[R:R + 6], work[R + 6:R + 12], work[R + 12], work[R + 13:2 * R + 13, 0]
     r = _stack_into(m, int(shared[_REFERENCE]), xy, Z, X, task[_GOAL:_GOAL + 3 * n], task[_SCALE], e, J)
     _mix_into(int(shared[_INTERACTION]), r, J, task[_GOAL + 3 * n:])
-    norm2, used, total = _normal_equations_into(J, e, w, rows, r, A, b)
+    norm2, _, total = _normal_equations_into(J, e, w, rows, r, A, b)
     error_norm = math.sqrt(norm2)
     gain = shared[_GAIN]
     status = SOLVED
@@ -315,7 +315,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
             V[c] = -gain * b[c]
     else:  # rank < 6: the pseudo-inverse, as the law's definition says
         status = PSEUDO_INVERSE
-        _pseudo_inverse_twist(e, J, w, rows, r, used, gain, V)
+        _pseudo_inverse_twist(e, J, w, rows, r, gain, A, b, V)
     if status != NOT_FINITE:
         for c in range(6):
             if not math.isfinite(V[c]):
@@ -326,20 +326,19 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     return status, error_norm
 
 
-@njit
-def _pseudo_inverse_twist(e, J, w, rows, r, used, gain, V):
-    """V = −μ (ΛJ)⁺ Λe over the `used` rows of the r written that have a non-zero weight."""
-    M = np.empty((used, 6))
-    y = np.empty(used)
-    j = 0
+@njit(inline=True)
+def _pseudo_inverse_twist(e, J, w, rows, r, gain, scratch, x, V):
+    """V = −μ (ΛJ)⁺ Λe over the rows of the r written that have a non-zero weight: ΛJ and Λe are written over
+    J and e (compacted), scratch (6, 6) and x (6,) are the solver's."""
+    m = 0
     for i in range(r):
         wi = w[rows[i]]
         if wi != 0:
             for c in range(6):
-                M[j, c] = wi * J[i, c]
-            y[j] = wi * e[i]
-            j += 1
-    x = np.linalg.pinv(M) @ y
+                J[m, c] = wi * J[i, c]
+            e[m] = wi * e[i]
+            m += 1
+    pseudo_inverse_solve(J, m, e, x, scratch)
     for c in range(6):
         V[c] = -gain * x[c]
 
