@@ -55,7 +55,7 @@ from drakevs.core.constraints import (ConstraintParams, QP_SHARED_SIZE, constrai
 from drakevs.core.qp import QP_FAILED, QP_RELAXED, QP_RIDGE
 from drakevs.core.features import (RowLayout, interaction_code, log_depth_row_into, point_rows_into,
                                    rotation_rows_into, translation_rows_into)
-from drakevs.core.jit import njit
+from drakevs.core.jit import njit, njit_uncounted
 from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWeight, PoseWeight, Solve,
                               get_method, method_rows)
 from drakevs.core.linalg import cholesky_factor, cholesky_solve, pseudo_inverse_solve, spd_rank_ok
@@ -398,22 +398,22 @@ def law_batch_unconstrained(plan, shared, task, xy, Z, X, w, work, out):
 _SHARED_SIZE = 11
 
 
-@njit
-def weights_one(plan, const, out, pixels, visibility, p, q):
+@njit_uncounted
+def weights_one(plan, const, buf, out, pixels, visibility, p, q):
     """One task's row weights and [λ1, λ2] into out (3N+8,); pixels (2N,) [u1, v1, ...], visibility (N,), p (3,)
-    the camera position, q (nq,) the joint positions (empty: none)."""
+    the camera position, q (nq,) the joint positions (empty: none); buf: law_one's (its features rows scratch)."""
     n = visibility.shape[0]
     nq = int(const[_SHARED_SIZE])
     task = _SHARED_SIZE + 1 + 2 * nq
     size = out.shape[0] - 2
-    uv = np.empty((n, 2))  # any strides in, the (N, 2) the step reads
+    uv = buf[LAW_COLUMNS:LAW_COLUMNS + 2 * n].reshape((n, 2))  # any strides in, the (N, 2) the step reads
     for i in range(n):
         uv[i, 0], uv[i, 1] = pixels[2 * i], pixels[2 * i + 1]
     out[size], out[size + 1] = _weights_one(plan, const[:_SHARED_SIZE], const[task:], uv, visibility, p, q,
                                             const[_SHARED_SIZE + 1:task].reshape((2, nq)), out[:size])
 
 
-@njit
+@njit_uncounted
 def law_one(plan, const, buf, xy, Z, X, w):
     """One task's law without constraints into buf[:8] = [V (6), ‖e‖, status]; xy (2N,) [x1, y1, ...], Z (N,),
     X (4, 4) X_C*C, w (3N+6,). Compiled without the constrained solve (qp_shared None; the others unused)."""
@@ -435,7 +435,7 @@ try:
     # ControlStep's own arrays (plan, const, buf) are contiguous; the others may have any strides.
     _C1, _A1, _A2 = _nb.Array(_nb.float64, 1, "C"), _nb.Array(_nb.float64, 1, "A"), _nb.Array(_nb.float64, 2, "A")
     _I1 = _nb.Array(_nb.int64, 1, "C")
-    _ONE_SIGNATURES = {weights_one: (_I1, _C1, _A1, _A1, _A1, _A1, _A1),
+    _ONE_SIGNATURES = {weights_one: (_I1, _C1, _C1, _A1, _A1, _A1, _A1, _A1),
                        law_one: (_I1, _C1, _C1, _A1, _A1, _A2, _A1)}
 except ImportError:  # pragma: no cover - no numba: plain Python
     _ONE_SIGNATURES = None
@@ -586,7 +586,7 @@ class ControlStep:
         entry = self._weights_entry
         if entry is None:
             entry = self._weights_entry = _entry(weights_one)
-        entry(self.plan, const, out, pixels, visibility, camera_position, q)
+        entry(self.plan, const, self.buf, out, pixels, visibility, camera_position, q)
 
     def law_one(self, features, depths, X_CdesC, w, gain=None) -> np.ndarray:
         """law_into for one camera (B = 1, the diagram's hybrid_controller) and a method without constraints:

@@ -79,7 +79,7 @@ def _compiled_steps(*args):
             w_out, pixels, visible, p, q = w_out[::1], pixels[::1], visible[::1], p[::1], q[::1]
             xy, Z, X, w = xy[::1], Z[::1], X[::1, ::1], w[::1]
             for _ in range(count):
-                weights_one(plan, const, w_out, pixels, visible, p, q)
+                weights_one(plan, const, buf, w_out, pixels, visible, p, q)
                 law_one(plan, const, buf, xy, Z, X, w)
         _compiled_loop = loop
     _compiled_loop(*args)
