@@ -245,10 +245,6 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
     return status
 
 
-def is_relaxed(status: int) -> bool:
-    return bool(status & QP_RELAXED)
-
-
 # The per-step report of a constrained law as the run log keeps it (log.csv columns).
 REPORT_COLUMNS = ("constraint_active_rows", "constraint_relaxation", "constraint_relaxed")
 

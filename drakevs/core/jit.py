@@ -58,9 +58,9 @@ def njit_uncounted(function):
     """`function` compiled without numba's reference counting of arrays (its own cache entry, `<name>_uncounted`).
 
     numba counts the references of every array view it makes (X[b], x[2:5]) with two calls and two atomic updates,
-    and keeps those it cannot prove unneeded: in the batch engine's loop that was ~40 % of its time. Without the
-    counting a view costs nothing, but nothing compiled into the function may allocate an array (numba then
-    refuses to compile it), so this is only for a loop over caller-owned arrays and scratch.
+    and keeps those it cannot prove unneeded. Without the counting a view costs nothing, but nothing compiled into
+    the function may allocate an array (numba then refuses to compile it), so this is only for a loop over
+    caller-owned arrays and scratch.
     """
     if _numba_njit is None:  # pragma: no cover
         return function

@@ -243,18 +243,15 @@ def _mix_into(interaction, r, J, J_des):
 @njit(inline=True)
 def _normal_equations_into(J, e, w, rows, r, A, b):
     """A = (ΛJ)ᵀΛJ (lower triangle) and b = (ΛJ)ᵀΛe over the r rows with a non-zero weight w[rows[i]] (the
-    others may hold NaN: a lost point); returns (‖e‖² over those rows, their number, the sum of A's lower
-    triangle and b: finite iff both are). The 27 sums are scalars, so they stay in registers (~0.4 against
-    ~0.7 µs for 18 rows accumulated in A itself)."""
+    others may hold NaN: a lost point); returns (‖e‖² over those rows, the sum of A's lower triangle and b:
+    finite iff both are). The 27 sums are scalars, so that they stay in registers."""
     a00 = a10 = a11 = a20 = a21 = a22 = a30 = a31 = a32 = a33 = 0.0
     a40 = a41 = a42 = a43 = a44 = a50 = a51 = a52 = a53 = a54 = a55 = 0.0
     b0 = b1 = b2 = b3 = b4 = b5 = norm2 = 0.0
-    used = 0
     for i in range(r):
         wi = w[rows[i]]
         if wi == 0:
             continue
-        used += 1
         ei = e[i]
         norm2 += ei * ei
         w2 = wi * wi
@@ -277,7 +274,7 @@ def _normal_equations_into(J, e, w, rows, r, A, b):
     b[0], b[1], b[2], b[3], b[4], b[5] = b0, b1, b2, b3, b4, b5
     total = (a00 + a10 + a11 + a20 + a21 + a22 + a30 + a31 + a32 + a33 + a40 + a41 + a42 + a43 + a44 + a50 + a51
              + a52 + a53 + a54 + a55 + b0 + b1 + b2 + b3 + b4 + b5)
-    return norm2, used, total
+    return norm2, total
 
 
 @njit(inline=True)
@@ -292,7 +289,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     J, A, L, b, e = work[0:R], work[R:R + 6], work[R + 6:R + 12], work[R + 12], work[R + 13:2 * R + 13, 0]
     r = _stack_into(m, int(shared[_REFERENCE]), xy, Z, X, task[_GOAL:_GOAL + 3 * n], task[_SCALE], e, J)
     _mix_into(int(shared[_INTERACTION]), r, J, task[_GOAL + 3 * n:])
-    norm2, _, total = _normal_equations_into(J, e, w, rows, r, A, b)
+    norm2, total = _normal_equations_into(J, e, w, rows, r, A, b)
     error_norm = math.sqrt(norm2)
     gain = shared[_GAIN]
     status = SOLVED
@@ -345,7 +342,7 @@ def _pseudo_inverse_twist(e, J, w, rows, r, gain, scratch, x, V):
 
 def work_shape(n_rows: int) -> tuple:
     """The shape of `_law_one`'s scratch for a method with n_rows rows R: rows J (R), A (6), L (6), b (1), then e
-    as a column (R) (2-D slices: numba's reshape costs ~70 ns a call)."""
+    as a column (R), all 2-D slices of one array."""
     return (2 * n_rows + 13, 6)
 
 
@@ -376,24 +373,10 @@ def law_batch(plan, shared, task, xy, Z, X, w, work, out, qp_shared, visibility,
             out[b, 8], out[b, 9], out[b, 10] = report[0], report[1], report[2]
 
 
-@njit
-def law_batch_unconstrained(plan, shared, task, xy, Z, X, w, work, out):
-    """law_batch for a method without constraints: the constrained solve's arguments are empty here, not passed
-    (numba's dispatch costs ~0.2 µs per array argument, the most of a B = 1 call)."""
-    n = xy.shape[1]
-    no_qp_shared, seen, bounds = np.zeros(QP_SHARED_SIZE), np.ones(n), np.zeros((n, 4))
-    no_q, no_P, no_limits = np.zeros(0), np.zeros((0, 6)), np.zeros((3, 0))
-    no_warm, no_work, report = np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(3)
-    for b in range(xy.shape[0]):
-        status, out[b, 6] = _law_one(plan, shared, task[b], xy[b], Z[b], X[b], w[b], work, out[b, :6], no_qp_shared,
-                                     seen, bounds, no_q, no_P, no_limits, no_warm, no_work, report)
-        out[b, 7] = status
-
-
 # The B = 1 entry points (one camera: the diagram's weight_computer and hybrid_controller). A B = 1 call is mostly
-# the call itself: numba's type dispatch and the unboxing of each array argument (~0.2 µs an array), so these take
-# what a task keeps as two buffers ControlStep owns (`const`, `buf`) and are called through their compiled entry
-# points (`_entry`: no type dispatch). const = [shared (11) | nq | joint limits (2 nq) | the task's row];
+# the call itself (numba's type dispatch and the unboxing of each array argument), so these take what a task keeps
+# as two buffers ControlStep owns (`const`, `buf`), are called through their compiled entry points (`_entry`: no
+# type dispatch) and are compiled without reference counting (core.jit.njit_uncounted). const = [shared (11) | nq | joint limits (2 nq) | the task's row];
 # buf = [V (6), ‖e‖, status | (N, 2) features | the law's scratch (work_shape, row-major)].
 _SHARED_SIZE = 11
 
@@ -639,9 +622,6 @@ class ControlStep:
             shared = self._shared_tuned
             shared[:] = self.shared
             shared[_GAIN] = float(gain)
-        if not self.constrained:
-            law_batch_unconstrained(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out)
-            return
         law_batch(self.plan, shared, self.task, features, depths, X_CdesC, w, self.work, out, self.qp_shared,
                   visibility, self.bounds, q, P, self.qp_q_limits, self.warm, self.qp_work)
 
