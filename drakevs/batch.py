@@ -17,6 +17,8 @@ each task, and then its metrics come from drakevs.runner.compute_run_metrics on 
 """
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 import threading
 import time
@@ -68,6 +70,24 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     stability=False leaves the stability metrics None (they cost a pseudo-inverse and an eigen-decomposition per
     task and step). threads: how many threads share each batch's compiled loop.
     """
+    with _collector_paused():
+        return _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds, threads)
+
+
+@contextlib.contextmanager
+def _collector_paused():
+    """Python's cyclic garbage collector off while a batch runs: it makes a few objects per task (arrays, dicts,
+    Results), none of them cyclic, and with 10⁴ tasks alive each full collection walks all of them."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds, threads):
     check_batch_config(config)
     moving = [t.name for t in tasks if t.target_motion is not None]
     if moving:
@@ -219,11 +239,11 @@ class _FreeCameraBatch:
         self.intrinsics = intr
         est = config.estimation
         self.intrinsics_estimate = intr.with_errors(est.focal_scale, est.principal_offset_px)
-        self.X = np.stack([t.X_WC_initial for t in tasks]).astype(float) if X_WC_initial is None else \
+        self.X = np.array([t.X_WC_initial for t in tasks], dtype=float) if X_WC_initial is None else \
             np.array(X_WC_initial, dtype=float)
-        self.points_W = np.ascontiguousarray(transform_points(np.stack([t.X_WO for t in tasks]),
-                                                              np.stack([t.points_O for t in tasks])), dtype=float)
-        self.X_WCdes = np.stack([t.X_WC_desired for t in tasks]).astype(float)
+        self.points_W = np.ascontiguousarray(transform_points(np.array([t.X_WO for t in tasks]),
+                                                              np.array([t.points_O for t in tasks])), dtype=float)
+        self.X_WCdes = np.array([t.X_WC_desired for t in tasks], dtype=float)
         self.X_CdesW = np.ascontiguousarray(inverse(self.X_WCdes))
         self.scale = np.array([t.scale for t in tasks], dtype=float)
         # builders.desired_features of ideal vision for the whole batch: the desired view through the estimated
@@ -380,7 +400,8 @@ class _FreeCameraBatch:
                 pool.shutdown()
         wall = time.perf_counter() - wall0
         results = []
-        accumulated = self.metrics.metrics_of(range(self.B)) if logs is None else None
+        accumulated = self.metrics.metrics_of(range(self.B), None if self.stability else dict.fromkeys(
+            STABILITY_METRIC_NAMES)) if logs is None else None
         stops = self.stop.tolist()
         notes = run_notes(cfg.method, cfg.robot)
         for i, task in enumerate(self.tasks):
@@ -395,8 +416,8 @@ class _FreeCameraBatch:
             else:
                 log = None
                 metrics = accumulated[i]
-                metrics.update(self.stability_acc.metrics(i) if self.stability else
-                               dict.fromkeys(STABILITY_METRIC_NAMES))
+                if self.stability:
+                    metrics.update(self.stability_acc.metrics(i))
                 if self.step.constrained:
                     metrics["constraint_active_steps"] = int(self.constraint_steps[i, 0])
                     metrics["constraint_relaxed_steps"] = int(self.constraint_steps[i, 1])

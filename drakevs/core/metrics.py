@@ -151,50 +151,48 @@ class MetricsAccumulator:
         """The metrics of task b (docs/metrics.md)."""
         return self.metrics_of([b])[0]
 
-    def metrics_of(self, tasks) -> list[dict]:
-        """The metrics of each task of `tasks` (indices), computed together."""
+    def metrics_of(self, tasks, extra: dict | None = None) -> list[dict]:
+        """The metrics of each task of `tasks` (indices), computed together, each dict followed by the items of
+        `extra` (the same for every task)."""
         tasks = np.asarray(tasks, dtype=np.int64)
         a = self.acc[tasks]
         p, R = a[:, _P:_P + 3], a[:, _R:_R + 9].reshape(-1, 3, 3)
         pos_err = np.linalg.norm(p - self.p_des[tasks], axis=-1)
         rot_err = rotation_distance(R, self.R_des[tasks]) if len(tasks) else np.zeros(0)
-        converged = ((pos_err < POSITION_TOL_M * self.scale[tasks]) & (rot_err < ROTATION_TOL_RAD)
-                     & (a[:, _PX_ERROR] < PIXEL_TOL_PX)).tolist()
-        straight = np.linalg.norm(self.p_des[tasks] - a[:, _P0:_P0 + 3], axis=-1).tolist()
-        steps, last_unsettled = a[:, _STEPS].astype(np.int64).tolist(), a[:, _UNSETTLED].astype(np.int64).tolist()
-        pos_err, rot_err, columns = pos_err.tolist(), rot_err.tolist(), a.tolist()
-        margins = self.q_limits.shape[1] > 0
-        out = []
-        for j in range(len(tasks)):
-            c = columns[j]
-            if steps[j] == 0:  # stopped before its first step: nothing to measure
-                out.append({name: (False if name in ("converged", "features_left_image") else None)
-                            for name in METRIC_NAMES})
-                continue
-            settled = last_unsettled[j] != steps[j] - 1
-            out.append({
-                "converged": converged[j],
-                "convergence_time_s": (last_unsettled[j] + 1) * self.period if settled else None,
-                "final_position_error_m": pos_err[j],
-                "final_rotation_error_rad": rot_err[j],
-                "final_pixel_error_px": c[_PX_ERROR],
-                "path_length_m": c[_PATH],
-                "straight_line_distance_m": straight[j],
-                "max_path_deviation_m": c[_DEVIATION],
-                "camera_retreat_m": c[_RETREAT],
-                "max_abs_vz": c[_VZ],
-                "min_border_distance_px": c[_BORDER],
-                "features_left_image": c[_BORDER] < 0,
-                "min_joint_margin_rad": c[_MARGIN] if margins else None,
-                "max_tracking_error_rad": None,  # the robot's joint loop, max |q − q_d| (filled by the runner)
-                "lyapunov_decrease_fraction": None,
-                "min_stability_eig": None,
-                # The constrained laws (qp, hybrid-qp): control steps with a constraint active, and with the
-                # constraints relaxed (infeasible); None for the other methods
-                # (core.constraints.constraint_step_counts).
-                "constraint_active_steps": None,
-                "constraint_relaxed_steps": None,
-            })
+        converged = (pos_err < POSITION_TOL_M * self.scale[tasks]) & (rot_err < ROTATION_TOL_RAD) & (
+            a[:, _PX_ERROR] < PIXEL_TOL_PX)
+        steps, last_unsettled = a[:, _STEPS].astype(np.int64), a[:, _UNSETTLED].astype(np.int64)
+        settled = last_unsettled != steps - 1
+        convergence_time = np.where(settled, (last_unsettled + 1) * self.period, np.nan).tolist()
+        margins = a[:, _MARGIN].tolist() if self.q_limits.shape[1] > 0 else [None] * len(tasks)
+        nothing = [None] * len(tasks)
+        # None: filled by others (the robot's joint loop: max |q − q_d|; core.stability; the constrained laws'
+        # step counts, core.constraints.constraint_step_counts).
+        columns = {
+            "converged": converged.tolist(),
+            "convergence_time_s": [None if t != t else t for t in convergence_time],
+            "final_position_error_m": pos_err.tolist(),
+            "final_rotation_error_rad": rot_err.tolist(),
+            "final_pixel_error_px": a[:, _PX_ERROR].tolist(),
+            "path_length_m": a[:, _PATH].tolist(),
+            "straight_line_distance_m": np.linalg.norm(self.p_des[tasks] - a[:, _P0:_P0 + 3], axis=-1).tolist(),
+            "max_path_deviation_m": a[:, _DEVIATION].tolist(),
+            "camera_retreat_m": a[:, _RETREAT].tolist(),
+            "max_abs_vz": a[:, _VZ].tolist(),
+            "min_border_distance_px": a[:, _BORDER].tolist(),
+            "features_left_image": (a[:, _BORDER] < 0).tolist(),
+            "min_joint_margin_rad": margins,
+            "max_tracking_error_rad": nothing,
+            "lyapunov_decrease_fraction": nothing,
+            "min_stability_eig": nothing,
+            "constraint_active_steps": nothing,
+            "constraint_relaxed_steps": nothing,
+        }
+        names = list(columns) + list(extra or ())
+        rows = zip(*columns.values(), *([value] * len(tasks) for value in (extra or {}).values()))
+        out = [dict(zip(names, row)) for row in rows]
+        for j in np.flatnonzero(steps == 0).tolist():  # stopped before its first step: nothing to measure
+            out[j] = {name: (False if name in ("converged", "features_left_image") else None) for name in names}
         return out
 
 
