@@ -254,3 +254,29 @@ def test_a_rank_deficient_stack_takes_the_same_pseudo_inverse_in_both_engines(st
         if stability or key not in ("lyapunov_decrease_fraction", "min_stability_eig", "stability_applicable"):
             assert b.metrics[key] == (value if value is None or isinstance(value, bool) else
                                       pytest.approx(value, abs=1e-9)), key
+
+
+@pytest.mark.parametrize("method,faults", [
+    ("hybrid", Faults()),
+    ("kc2011", Faults(pixel_noise_px=0.3, latency_steps=2)),
+    ("2.5d", Faults(hand_eye=(0.01, -0.02, 0.005, 0.01, 0.02, -0.01), occlusions=((1, 0.2, 0.5),))),
+    ("hybrid-pbvs", Faults(nan_from_s=0.4)),
+])
+def test_the_loop_with_and_without_reference_counting_gives_the_same_bits(method, faults):
+    """Stability off runs the loop compiled without numba's reference counting, stability on the counted one
+    (core.jit.njit_uncounted): both are the same source, so every status, message and metric but the stability
+    ones must be equal to the bit."""
+    from drakevs.scenarios.benchmarks import random_tasks
+    tasks = random_tasks(300, seed=5)
+    config = RunConfig(method=method, duration=0.8, faults=faults)
+    seeds = np.arange(300) if faults.pixel_noise_px else None
+    uncounted = evaluate_batch(tasks, config, stability=False, noise_seeds=seeds)
+    counted = evaluate_batch(tasks, config, stability=True, noise_seeds=seeds)
+    stability = {"lyapunov_decrease_fraction", "min_stability_eig", "stability_applicable"}
+    assert [r.status for r in uncounted] == [r.status for r in counted]
+    assert [r.message for r in uncounted] == [r.message for r in counted]
+    for a, b in zip(uncounted, counted):
+        assert a.metrics.keys() == b.metrics.keys()
+        for key in a.metrics.keys() - stability:
+            value = a.metrics[key]
+            assert (value == b.metrics[key]) or (value != value and b.metrics[key] != b.metrics[key]), key
