@@ -13,7 +13,8 @@ number of points and intrinsics share a batch.
 
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
 each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.
-`threads=2` has two threads step each batch, slices of 256 tasks at a time (the compiled loop releases the GIL).
+`threads=2` has two threads step each batch, slices of 256 tasks at a time (the compiled loop releases the GIL),
+and cuts a large batch into chunks so that one chunk's Python (setup, results) runs beside another's loop.
 """
 from __future__ import annotations
 
@@ -46,6 +47,7 @@ from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, c
 from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
+PIPELINE_TASKS = 1024  # the smallest chunk a pipelined batch is cut into (4 slices of 256 per thread)
 
 
 def check_batch_config(config: RunConfig) -> None:
@@ -105,14 +107,38 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
     groups: dict[tuple, list[int]] = {}
     for i, task in enumerate(tasks):
         groups.setdefault((task.n_points, task.intrinsics), []).append(i)
+    # With threads (and no logs), a batch is cut into chunks of at least PIPELINE_TASKS tasks, four at most, whose
+    # compiled loops run in turn in a background thread while this thread builds the next chunk and the previous
+    # chunk's results (the loop releases the GIL): the Python per task then overlaps the loop.
+    pipelined = threads > 1 and not keep_logs
+    size = min(max_batch, max(PIPELINE_TASKS, -(-len(tasks) // 4))) if pipelined else max_batch
+    chunks = [indices[start:start + size] for indices in groups.values() for start in range(0, len(indices), size)]
     results: list[Result | None] = [None] * len(tasks)
-    for indices in groups.values():
-        for start in range(0, len(indices), max_batch):
-            chunk = indices[start:start + max_batch]
+
+    def finish(loop, chunk):
+        for i, result in zip(chunk, loop.results()):
+            results[i] = result
+
+    if not pipelined:
+        for chunk in chunks:
             seeds = None if noise_seeds is None else noise_seeds[chunk]
             loop = _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds, threads)
-            for i, result in zip(chunk, loop.run()):
-                results[i] = result
+            loop.advance()
+            finish(loop, chunk)
+        return results
+    with ThreadPoolExecutor(1) as runner:
+        previous = None
+        for chunk in chunks:
+            seeds = None if noise_seeds is None else noise_seeds[chunk]
+            loop = _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds, threads)
+            advanced = runner.submit(loop.advance)
+            if previous is not None:
+                previous[1].result()
+                finish(previous[0], previous[2])
+            previous = (loop, advanced, chunk)
+        if previous is not None:
+            previous[1].result()
+            finish(previous[0], previous[2])
     return results
 
 
@@ -364,11 +390,17 @@ class _FreeCameraBatch:
             list(pool.map(worker, range(self.threads)))
 
     def run(self) -> list[Result]:
+        self.advance()
+        return self.results()
+
+    def advance(self) -> None:
+        """Every control instant of the run (the compiled loop; Python between instants only for logs or a
+        robot's motion)."""
         wall0 = time.perf_counter()
         cfg = self.config
         h = cfg.period
-        n_steps = int(round(cfg.duration / h)) + 1
-        logs = [[] for _ in range(self.B)] if self.keep_logs else None
+        n_steps = self.n_steps = int(round(cfg.duration / h)) + 1
+        logs = self.logs = [[] for _ in range(self.B)] if self.keep_logs else None
         pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         # Whatever Python does between instants (logs, stability, a robot's motion) needs one instant a call;
         # otherwise the compiled loop runs whole chunks of instants, task by task (a chunk's noise held at once).
@@ -399,7 +431,11 @@ class _FreeCameraBatch:
         finally:
             if pool is not None:
                 pool.shutdown()
-        wall = time.perf_counter() - wall0
+        self.wall = time.perf_counter() - wall0
+
+    def results(self) -> list[Result]:
+        """One Result per task, after `advance`."""
+        cfg, h, n_steps, logs, wall = self.config, self.config.period, self.n_steps, self.logs, self.wall
         results = []
         accumulated = self.metrics.metrics_of(range(self.B), None if self.stability else dict.fromkeys(
             STABILITY_METRIC_NAMES)) if logs is None else None

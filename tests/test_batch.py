@@ -280,3 +280,22 @@ def test_the_loop_with_and_without_reference_counting_gives_the_same_bits(method
         for key in a.metrics.keys() - stability:
             value = a.metrics[key]
             assert (value == b.metrics[key]) or (value != value and b.metrics[key] != b.metrics[key]), key
+
+
+@pytest.mark.parametrize("stability", [False, True])
+def test_a_pipelined_batch_gives_the_one_thread_results_to_the_bit(stability):
+    """With two threads a batch of 2100 tasks runs as three chunks whose loops overlap the Python of the others
+    (batch.PIPELINE_TASKS); every status, message and metric must be the one-thread run's, exactly."""
+    from drakevs.batch import PIPELINE_TASKS
+    from drakevs.scenarios.benchmarks import random_tasks
+    tasks = random_tasks(2 * PIPELINE_TASKS + 52, seed=7)
+    config = RunConfig(method="hybrid", duration=0.3, faults=Faults(pixel_noise_px=0.2, latency_steps=1))
+    seeds = np.arange(len(tasks))
+    one = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds)
+    two = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds, threads=2)
+    assert [r.task for r in one] == [r.task for r in two] == [t.name for t in tasks]
+    assert [r.status for r in one] == [r.status for r in two]
+    assert [r.message for r in one] == [r.message for r in two]
+    for a, b in zip(one, two):
+        for key, value in a.metrics.items():
+            assert (value == b.metrics[key]) or (value != value and b.metrics[key] != b.metrics[key]), key
