@@ -115,22 +115,25 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
     chunks = [indices[start:start + size] for indices in groups.values() for start in range(0, len(indices), size)]
     results: list[Result | None] = [None] * len(tasks)
 
+    def batch_of(chunk):
+        seeds = None if noise_seeds is None else noise_seeds[chunk]
+        return _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds, threads)
+
     def finish(loop, chunk):
         for i, result in zip(chunk, loop.results()):
             results[i] = result
 
     if not pipelined:
         for chunk in chunks:
-            seeds = None if noise_seeds is None else noise_seeds[chunk]
-            loop = _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds, threads)
+            loop = batch_of(chunk)
             loop.advance()
             finish(loop, chunk)
         return results
-    with ThreadPoolExecutor(1) as runner:
+    runner = ThreadPoolExecutor(1)
+    try:
         previous = None
         for chunk in chunks:
-            seeds = None if noise_seeds is None else noise_seeds[chunk]
-            loop = _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds, threads)
+            loop = batch_of(chunk)
             advanced = runner.submit(loop.advance)
             if previous is not None:
                 previous[1].result()
@@ -139,6 +142,8 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
         if previous is not None:
             previous[1].result()
             finish(previous[0], previous[2])
+    finally:  # after an error, the chunk queued behind it does not run
+        runner.shutdown(cancel_futures=True)
     return results
 
 
