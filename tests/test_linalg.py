@@ -28,7 +28,8 @@ def test_solves_random_spd_systems_as_numpy_does(seed, log_condition):
     b = rng.normal(size=6)
     ok, rank_ok, L, x = _solve(np.tril(A) + np.triu(np.full((6, 6), np.nan), 1), b)  # only the lower triangle read
     assert ok and rank_ok
-    np.testing.assert_allclose(np.tril(L) @ np.tril(L).T, A, rtol=0, atol=1e-13 * eig.max())
+    unit_lower, pivots = np.tril(L, -1) + np.eye(6), 1.0 / np.diag(L)  # L's diagonal holds 1/D
+    np.testing.assert_allclose((unit_lower * pivots) @ unit_lower.T, A, rtol=0, atol=1e-13 * eig.max())
     x_ref = np.linalg.solve(A, b)
     assert np.linalg.norm(x - x_ref) <= 1e-15 * 10.0 ** log_condition * 50 * np.linalg.norm(x_ref)
 

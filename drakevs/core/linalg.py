@@ -1,15 +1,17 @@
-"""The small dense solvers of the project, compiled by numba: Cholesky factor and solve of a symmetric positive
-definite 6 x 6 matrix (the law's normal equations (ΛJ)ᵀΛJ and TwistToJoints' J Jᵀ), and the least-squares
-solution x = M⁺ y of an m x 6 matrix when those equations are singular. The size is a constant so that the
-compiler unrolls the loops. None of them allocates: the batch engine's loop, which calls them, is compiled without
-numba's reference counting (core.jit.njit_uncounted).
+"""The small dense solvers of the project, compiled by numba: the square-root-free Cholesky factorisation
+A = L D Lᵀ and solve of a symmetric positive definite 6 x 6 matrix (the law's normal equations (ΛJ)ᵀΛJ and
+TwistToJoints' J Jᵀ), and the least-squares solution x = M⁺ y of an m x 6 matrix when those equations are
+singular. The size is a constant so that the compiler unrolls the loops. None of them allocates: the batch
+engine's loop, which calls them, is compiled without numba's reference counting (core.jit.njit_uncounted).
 
-    ok = cholesky_factor(A, L)      # L Lᵀ = A (L lower, 6 x 6); False if a pivot is not positive (A not SPD)
-    cholesky_solve(L, b, x)         # x = A⁻¹ b from that L (b and x may be the same array)
-    spd_rank_ok(L, tolerance)       # smallest pivot² > tolerance · largest pivot² (a scale-free rank test)
+    ok = cholesky_factor(A, F)      # A = L D Lᵀ into F (6 x 6); False if a pivot D_j is not positive (A not SPD)
+    cholesky_solve(F, b, x)         # x = A⁻¹ b from that F (b and x may be the same array)
+    spd_rank_ok(F, tolerance)       # smallest pivot > tolerance · largest pivot (a scale-free rank test)
     pseudo_inverse_solve(M, m, y, x, V)   # x = M⁺ y over M's first m rows (M is overwritten; V (6, 6) scratch)
 
-Only the lower triangle of A is read; L's upper triangle is left as it was.
+F holds the unit lower factor L below its diagonal, 1/D_j on it and L D above it (F[k, j] = L[j, k]·D_k, k < j).
+Only the lower triangle of A is read. Without square roots and with the pivots inverted once, the factor and the
+solve divide six times in all, which keeps a control step's chain of dependent operations short.
 """
 from __future__ import annotations
 
@@ -21,46 +23,48 @@ SIZE = 6
 
 
 @njit(inline=True)
-def cholesky_factor(A, L):
-    """L Lᵀ = A for symmetric A (6, 6) (lower triangle read); returns False at a non-positive pivot."""
+def cholesky_factor(A, F):
+    """A = L D Lᵀ for symmetric A (6, 6) (lower triangle read) into F (module docstring); returns False at a
+    non-positive pivot (NaN too)."""
     for i in range(SIZE):
         for j in range(i + 1):
             acc = A[i, j]
             for k in range(j):
-                acc -= L[i, k] * L[j, k]
+                acc -= F[i, k] * F[k, j]  # L[i, k] · (L[j, k] D_k)
             if i == j:
-                if not acc > 0.0:  # NaN too
+                if not acc > 0.0:
                     return False
-                L[i, i] = math.sqrt(acc)
+                F[i, i] = 1.0 / acc
             else:
-                L[i, j] = acc / L[j, j]
+                F[j, i] = acc  # L[i, j] D_j
+                F[i, j] = acc * F[j, j]
     return True
 
 
 @njit(inline=True)
-def cholesky_solve(L, b, x):
-    """x = (L Lᵀ)⁻¹ b: forward then back substitution (x may be b)."""
-    for i in range(SIZE):  # L y = b
+def cholesky_solve(F, b, x):
+    """x = (L D Lᵀ)⁻¹ b: L y = b, then Lᵀ x = D⁻¹ y (x may be b)."""
+    for i in range(SIZE):
         acc = b[i]
         for k in range(i):
-            acc -= L[i, k] * x[k]
-        x[i] = acc / L[i, i]
-    for i in range(SIZE - 1, -1, -1):  # Lᵀ x = y
-        acc = x[i]
+            acc -= F[i, k] * x[k]
+        x[i] = acc
+    for i in range(SIZE - 1, -1, -1):
+        acc = x[i] * F[i, i]
         for k in range(i + 1, SIZE):
-            acc -= L[k, i] * x[k]
-        x[i] = acc / L[i, i]
+            acc -= F[k, i] * x[k]
+        x[i] = acc
 
 
 @njit(inline=True)
-def spd_rank_ok(L, tolerance):
-    """Whether the factored matrix is far from singular: min pivot² > tolerance · max pivot² (pivots = diag L,
-    so the ratio is that of the extreme eigenvalue bounds of A, independent of A's scale)."""
-    lo = hi = L[0, 0]
+def spd_rank_ok(F, tolerance):
+    """Whether the factored matrix is far from singular: min D_j > tolerance · max D_j (the ratio bounds that of
+    A's extreme eigenvalues, independent of A's scale); F's diagonal holds 1/D_j."""
+    lo = hi = F[0, 0]
     for i in range(1, SIZE):
-        lo = min(lo, L[i, i])
-        hi = max(hi, L[i, i])
-    return lo * lo > tolerance * hi * hi
+        lo = min(lo, F[i, i])
+        hi = max(hi, F[i, i])
+    return lo > tolerance * hi
 
 
 PINV_RCOND = 1e-15  # singular values at or below PINV_RCOND · σ_max count as zero (numpy.linalg.pinv's default)

@@ -37,7 +37,7 @@ from drakevs.core.step import _desired_stack_into, _mix_into, _stack_into
 
 STABILITY_METRIC_NAMES = ("lyapunov_decrease_fraction", "min_stability_eig", "stability_applicable")
 RANK_RCOND = 1e-10  # singular values below this fraction of the largest count as zero
-NORMAL_TOLERANCE = 1e-6  # Ĵ_h⁺ by the normal equations when min pivot² > this · max pivot², else by the SVD
+NORMAL_TOLERANCE = 1e-6  # Ĵ_h⁺ by the normal equations when min D_j > this · max D_j (A = L D Lᵀ), else by the SVD
 _STILL_DISPLACEMENT = 1e-9  # robot_map: a commanded displacement below this (× scale) per period is no motion
 _FULL_RECORD = FULL_STACK.record  # every row of RowLayout (the compiled code reads it as a constant)
 
@@ -339,7 +339,7 @@ def _active_rows(J_hat, J_true, w, M, A, B):
 @njit(inline=True)
 def _normal_solve(A, B, m, P, G, L):
     """P = A⁺B = (AᵀA)⁻¹AᵀB for A[:m] (m, 6) by the law's Cholesky (core.linalg; G, L (6, 6) scratch, P receives
-    Pᵀ first); False, P not written, when its smallest pivot² is at most NORMAL_TOLERANCE of the largest."""
+    Pᵀ first); False, P not written, when its smallest pivot D_j is at most NORMAL_TOLERANCE of the largest."""
     for r in range(6):
         for c in range(6):
             g = h = 0.0

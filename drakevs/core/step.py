@@ -32,7 +32,8 @@ What the step computes (docs/law.md), per task:
     e = (x − x*, y − y*), log(Z/Z*), t/s, θu; J at the current state, at the desired one (x*, Z*, X_C*C = I), or
     their mean: the interaction choice mixes the whole stack at once.
   - law: normal equations A = (ΛJ)ᵀΛJ over the rows with non-zero weight (the others may hold NaN), Cholesky
-    (core.linalg); if a pivot fails or min pivot² ≤ 1e-12 · max pivot² (rank < 6), the pseudo-inverse.
+    (LDLᵀ, core.linalg); if a pivot fails or the smallest pivot D_j ≤ 1e-12 · the largest (rank < 6), the
+    pseudo-inverse.
 
 `stack(...)` gives every row of the stack (RowLayout, batched over any leading axes) with the same writers: the
 stability analysis evaluates the truth and the estimates with it.
@@ -68,7 +69,7 @@ SOLVED, PSEUDO_INVERSE, NOT_FINITE, CONSTRAINED, RELAXED = 0, 1, 2, 3, 4
 STATUS_NAMES = ("solved", "pseudo_inverse", "not_finite", "constrained", "relaxed")
 # law_into's out columns: V (6), ‖e‖, status, then (constrained laws) active rows, relaxation, core.qp bits.
 LAW_COLUMNS, LAW_COLUMNS_CONSTRAINED = 8, 11
-RANK_TOLERANCE = 1e-12  # min pivot² / max pivot² of the Cholesky factor below which ΛJ counts as rank < 6
+RANK_TOLERANCE = 1e-12  # min D_j / max D_j of A = L D Lᵀ below which ΛJ counts as rank < 6
 
 # Where each field of a method's record is, and the enum members as plain ints, for the compiled code (numba
 # reads globals as constants).
@@ -244,27 +245,50 @@ def _mix_into(interaction, r, J, J_des):
 def _normal_equations_into(J, e, w, rows, r, A, b):
     """A = (ΛJ)ᵀΛJ (lower triangle) and b = (ΛJ)ᵀΛe over the r rows with a non-zero weight w[rows[i]] (the
     others may hold NaN: a lost point); returns (‖e‖² over those rows, the sum of A's lower triangle and b:
-    finite iff both are). The 27 sums are scalars, so that they stay in registers."""
+    finite iff both are). The 27 sums are scalars, so that they stay in registers. Rows skip the products of their
+    exact zeros, which every interaction choice keeps (core.features): x rows [−1/Z, 0, ..], y rows [0, −1/Z, ..],
+    θu rows [0, L_θu]; t/s rows [R/s, 0] add their zeros (the products are exact: the sums are unchanged)."""
     a00 = a10 = a11 = a20 = a21 = a22 = a30 = a31 = a32 = a33 = 0.0
     a40 = a41 = a42 = a43 = a44 = a50 = a51 = a52 = a53 = a54 = a55 = 0.0
     b0 = b1 = b2 = b3 = b4 = b5 = norm2 = 0.0
+    points, rotation = 2 * ((w.shape[0] - 6) // 3), w.shape[0] - 3  # RowLayout: points, log depth, t/s, θu
     for i in range(r):
-        wi = w[rows[i]]
+        row = rows[i]
+        wi = w[row]
         if wi == 0:
             continue
         ei = e[i]
         norm2 += ei * ei
         w2 = wi * wi
-        j0, j1, j2, j3, j4, j5 = J[i, 0], J[i, 1], J[i, 2], J[i, 3], J[i, 4], J[i, 5]
-        k0, k1, k2, k3, k4, k5 = w2 * j0, w2 * j1, w2 * j2, w2 * j3, w2 * j4, w2 * j5
-        b0, b1, b2, b3, b4, b5 = b0 + k0 * ei, b1 + k1 * ei, b2 + k2 * ei, b3 + k3 * ei, b4 + k4 * ei, b5 + k5 * ei
-        a00 += k0 * j0
-        a10, a11 = a10 + k1 * j0, a11 + k1 * j1
-        a20, a21, a22 = a20 + k2 * j0, a21 + k2 * j1, a22 + k2 * j2
-        a30, a31, a32, a33 = a30 + k3 * j0, a31 + k3 * j1, a32 + k3 * j2, a33 + k3 * j3
-        a40, a41, a42, a43, a44 = a40 + k4 * j0, a41 + k4 * j1, a42 + k4 * j2, a43 + k4 * j3, a44 + k4 * j4
-        a50, a51, a52, a53, a54, a55 = (a50 + k5 * j0, a51 + k5 * j1, a52 + k5 * j2, a53 + k5 * j3, a54 + k5 * j4,
-                                        a55 + k5 * j5)
+        if row >= rotation:
+            j3, j4, j5 = J[i, 3], J[i, 4], J[i, 5]
+            k3, k4, k5 = w2 * j3, w2 * j4, w2 * j5
+            b3, b4, b5 = b3 + k3 * ei, b4 + k4 * ei, b5 + k5 * ei
+            a33, a43, a44 = a33 + k3 * j3, a43 + k4 * j3, a44 + k4 * j4
+            a53, a54, a55 = a53 + k5 * j3, a54 + k5 * j4, a55 + k5 * j5
+            continue
+        j2, j3, j4, j5 = J[i, 2], J[i, 3], J[i, 4], J[i, 5]
+        k2, k3, k4, k5 = w2 * j2, w2 * j3, w2 * j4, w2 * j5
+        b2, b3, b4, b5 = b2 + k2 * ei, b3 + k3 * ei, b4 + k4 * ei, b5 + k5 * ei
+        a22, a32, a33, a42, a43, a44 = a22 + k2 * j2, a32 + k3 * j2, a33 + k3 * j3, a42 + k4 * j2, a43 + k4 * j3, \
+            a44 + k4 * j4
+        a52, a53, a54, a55 = a52 + k5 * j2, a53 + k5 * j3, a54 + k5 * j4, a55 + k5 * j5
+        if row < points and row % 2 == 1:  # a y row: [0, −1/Z, ..]
+            j1 = J[i, 1]
+            k1 = w2 * j1
+            b1, a11, a21, a31, a41, a51 = b1 + k1 * ei, a11 + k1 * j1, a21 + k2 * j1, a31 + k3 * j1, \
+                a41 + k4 * j1, a51 + k5 * j1
+            continue
+        j0 = J[i, 0]
+        k0 = w2 * j0
+        b0, a00, a20, a30, a40, a50 = b0 + k0 * ei, a00 + k0 * j0, a20 + k2 * j0, a30 + k3 * j0, a40 + k4 * j0, \
+            a50 + k5 * j0
+        if row < points:  # an x row: [−1/Z, 0, ..]
+            continue
+        j1 = J[i, 1]  # the others: a log depth row [0, 0, ..] (exact zeros are added as they are)
+        k1 = w2 * j1
+        b1, a10, a11, a21, a31, a41, a51 = b1 + k1 * ei, a10 + k1 * j0, a11 + k1 * j1, a21 + k2 * j1, \
+            a31 + k3 * j1, a41 + k4 * j1, a51 + k5 * j1
     A[0, 0] = a00
     A[1, 0], A[1, 1] = a10, a11
     A[2, 0], A[2, 1], A[2, 2] = a20, a21, a22
