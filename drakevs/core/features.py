@@ -8,7 +8,7 @@ the rate of the feature.
     point_rows_into(x, y, Z, J, r)      rows r, r+1: [−1/Z, 0, x/Z, xy, −(1+x²), y], [0, −1/Z, y/Z, 1+y², −xy, −x]
     log_depth_row_into(x, y, Z, J, r)   row r of log Z: [0, 0, −1/Z, −y, x, 0]
     translation_rows_into(R, s, J, r)   rows r..r+2 of t/s, t = p_C*C: [R_C*C / s, 0]
-    rotation_rows_into(tu, J, r)        rows r..r+2 of θu (of R_C*C): [0, L_θu]
+    rotation_rows_into(tu, q, J, r)     rows r..r+2 of θu (of R_C*C): [0, L_θu], q = x·cot x (se3.theta_u_into)
     theta_u_interaction_into(tu, L)     L_θu (3x3)
 """
 from __future__ import annotations
@@ -80,11 +80,11 @@ def translation_rows_into(R, s, J, r):
 
 
 @njit(inline=True)
-def rotation_rows_into(tu, J, r):
+def rotation_rows_into(tu, half_cot, J, r):
     for i in range(3):
         for c in range(3):
             J[r + i, c] = 0.0
-    theta_u_interaction_into(tu, J[r:r + 3, 3:6])
+    _theta_u_interaction(tu, half_cot, J[r:r + 3, 3:6])
 
 
 @njit(inline=True)
@@ -92,15 +92,22 @@ def theta_u_interaction_into(tu, L):
     """L_θu (3, 3) with d(θu)/dt = L_θu · w for θu of R_C*C and w in C (docs/law.md: the '+' sign).
 
     L = I + ½[θu]x + c(θ)[θu]x², c = (1 − sinc θ / sinc²(θ/2)) / θ² = (1 − x·cot x)/θ² with x = θ/2, by its
-    series below θ = 0.01 where the difference cancels; [θu]x² = θu·θuᵀ − θ²·I.
+    series below θ = 0.01 where the difference cancels; [θu]x² = θu·θuᵀ − θ²·I. (The step takes x·cot x from
+    se3.theta_u_into, which has θ's sine and cosine.)
     """
+    x = math.sqrt(tu[0] * tu[0] + tu[1] * tu[1] + tu[2] * tu[2]) / 2.0
+    _theta_u_interaction(tu, x / math.tan(x) if x > 0.0 else 1.0, L)
+
+
+@njit(inline=True)
+def _theta_u_interaction(tu, half_cot, L):
+    """theta_u_interaction_into with x·cot x = half_cot given."""
     ux, uy, uz = tu[0], tu[1], tu[2]
     t2 = ux * ux + uy * uy + uz * uz
     if t2 < 1e-4:
         c = 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
     else:
-        x = math.sqrt(t2) / 2.0
-        c = (1.0 - x / math.tan(x)) / (4.0 * x * x)
+        c = (1.0 - half_cot) / t2
     d = 1.0 - c * t2
     cxy, cxz, cyz = c * ux * uy, c * ux * uz, c * uy * uz
     L[0, 0], L[0, 1], L[0, 2] = d + c * ux * ux, cxy - 0.5 * uz, cxz + 0.5 * uy

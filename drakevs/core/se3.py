@@ -151,17 +151,25 @@ def _theta_us(R, tu):
 
 @njit(inline=True)
 def theta_u_into(R, tu):
-    """θu of one rotation R (the top-left 3x3 of R: a 4x4 pose will do) into tu (3,), robust near 0 and π.
+    """θu of one rotation R (the top-left 3x3 of R: a 4x4 pose will do) into tu (3,), robust near 0 and π;
+    returns (θ/2)·cot(θ/2), which L_θu needs (core.features.rotation_rows_into), from the same sine and cosine.
 
-    θ = atan2(|vee(R − Rᵀ)|/2, (tr R − 1)/2) keeps θ accurate near 0 and π, where arccos alone loses half the
-    digits; u = vee/(2 sin θ), by its series below 1e-6; near π (cos θ < −0.99) the skew part vanishes and the
-    axis comes from sym(R) = cos θ·I + (1 − cos θ)·uuᵀ (its largest column), its sign from the skew part.
+    With s = |vee(R − Rᵀ)|/2 and c = (tr R − 1)/2 (sin θ and cos θ, up to a common factor ρ = hypot(s, c)),
+    θ = atan2(s, c) keeps θ accurate near 0 and π, where arccos alone loses half the digits; u = vee/(2s), the
+    unit axis (θ/(2s) by its series below θ = 1e-6); near π (c < −0.99) the skew part vanishes and the axis comes from sym(R) =
+    cos θ·I + (1 − cos θ)·uuᵀ (its largest column), its sign from the skew part. cot(θ/2) = (ρ + c)/s for c ≥ 0 and
+    s/(ρ − c) below, each free of cancellation on its side; 1 at θ = 0.
     """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
                                                    R[2, 0], R[2, 1], R[2, 2])
     cos_t = min(1.0, max(-1.0, (r00 + r11 + r22 - 1.0) / 2.0))
     vx, vy, vz = r21 - r12, r02 - r20, r10 - r01
-    theta = math.atan2(math.sqrt(vx * vx + vy * vy + vz * vz) / 2.0, cos_t)
+    sin_t = math.sqrt(vx * vx + vy * vy + vz * vz) / 2.0
+    theta = math.atan2(sin_t, cos_t)
+    rho = math.sqrt(sin_t * sin_t + cos_t * cos_t)
+    half_cot = 1.0
+    if sin_t > 0.0:
+        half_cot = 0.5 * theta * ((rho + cos_t) / sin_t if cos_t >= 0.0 else sin_t / (rho - cos_t))
     if cos_t < -0.99:
         c = math.cos(theta)
         col, best = 0, -math.inf
@@ -173,11 +181,12 @@ def theta_u_into(R, tu):
         u0 = ((R[0, col] + R[col, 0]) / 2.0 - (c if col == 0 else 0.0)) / (1.0 - c) / root
         u1 = ((R[1, col] + R[col, 1]) / 2.0 - (c if col == 1 else 0.0)) / (1.0 - c) / root
         u2 = ((R[2, col] + R[col, 2]) / 2.0 - (c if col == 2 else 0.0)) / (1.0 - c) / root
-        sign = -1.0 if u0 * vx + u1 * vy + u2 * vz < 0 else 1.0
-        tu[0], tu[1], tu[2] = u0 * (sign * theta), u1 * (sign * theta), u2 * (sign * theta)
-        return
-    scale = 0.5 + theta * theta / 12.0 if theta < _SMALL_ANGLE else theta / (2.0 * math.sin(theta))
+        sign = (-1.0 if u0 * vx + u1 * vy + u2 * vz < 0 else 1.0) * theta / math.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        tu[0], tu[1], tu[2] = u0 * sign, u1 * sign, u2 * sign
+        return half_cot
+    scale = 0.5 + theta * theta / 12.0 if theta < _SMALL_ANGLE else theta / (2.0 * sin_t)
     tu[0], tu[1], tu[2] = vx * scale, vy * scale, vz * scale
+    return half_cot
 
 
 def rotation_from_theta_u(tu: np.ndarray) -> np.ndarray:

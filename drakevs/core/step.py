@@ -215,8 +215,7 @@ def _stack_into(m, k, xy, Z, X, goal, s, e, J):
         r += 3
     if m[_ROTATION]:
         tu = e[r:r + 3]
-        theta_u_into(X, tu)
-        rotation_rows_into(tu, J, r)
+        rotation_rows_into(tu, theta_u_into(X, tu), J, r)
         r += 3
     return r
 
