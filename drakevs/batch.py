@@ -105,8 +105,13 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
         if noise_seeds.shape != (len(tasks),):
             raise ValueError(f"noise_seeds: one seed per task expected, got shape {noise_seeds.shape}")
     groups: dict[tuple, list[int]] = {}
+    same: dict[tuple, list[int]] = {}  # by the intrinsics object first: comparing equal dataclasses costs more
     for i, task in enumerate(tasks):
-        groups.setdefault((task.n_points, task.intrinsics), []).append(i)
+        n, intrinsics = task.points_O.shape[0], task.intrinsics
+        members = same.get((n, id(intrinsics)))
+        if members is None:
+            members = same[(n, id(intrinsics))] = groups.setdefault((n, intrinsics), [])
+        members.append(i)
     # With threads (and no logs), a batch is cut into chunks of at least PIPELINE_TASKS tasks, four at most, whose
     # compiled loops run in turn in a background thread while this thread builds the next chunk and the previous
     # chunk's results (the loop releases the GIL): the Python per task then overlaps the loop.

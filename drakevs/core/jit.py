@@ -40,10 +40,18 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps a pl
     _numba_njit = None
 
 
+# LLVM's `contract` flag alone: a multiply and the add that uses it may become one FMA instruction (a third fewer
+# floating-point operations in the control step's sums; examples/measurements/one_step.md, "Fifth session").
+FUSED_MULTIPLY_ADD = ("contract",)
+
+
 def njit(function=None, *, inline: bool = False):
     """Compiles `function` in nopython mode on its first call (then cached on disk), if numba is there.
 
     Division by zero follows numpy (inf or NaN, which the callers test for), not Python (an exception).
+    Multiply-adds may be fused (`FUSED_MULTIPLY_ADD`): a·b + c is then rounded once, not twice, so the compiled
+    code and its plain-Python form can differ in the last bit. Nothing else of IEEE arithmetic is relaxed (NaN,
+    inf, signed zeros and the order of sums are kept).
     `inline=True` (`@njit(inline=True)`) is for the small leaf formulas of the step: numba then compiles them
     into their callers, without a call and the reference counting of its array arguments.
     """
@@ -51,7 +59,8 @@ def njit(function=None, *, inline: bool = False):
         return lambda f: njit(f, inline=inline)
     if _numba_njit is None:  # pragma: no cover
         return function
-    return _numba_njit(cache=True, nogil=True, error_model="numpy", inline="always" if inline else "never")(function)
+    return _numba_njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD),
+                       inline="always" if inline else "never")(function)
 
 
 def njit_uncounted(function):
@@ -68,7 +77,7 @@ def njit_uncounted(function):
                               function.__defaults__, function.__closure__)
     copy.__qualname__ = function.__qualname__ + "_uncounted"
     copy.__doc__ = function.__doc__
-    return _numba_njit(cache=True, nogil=True, error_model="numpy", _nrt=False)(copy)
+    return _numba_njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD), _nrt=False)(copy)
 
 
 @njit

@@ -246,11 +246,12 @@ def _normal_equations_into(J, e, w, rows, r, A, b):
     others may hold NaN: a lost point); returns (‖e‖² over those rows, the sum of A's lower triangle and b:
     finite iff both are). The 27 sums are scalars, so that they stay in registers. Rows skip the products of their
     exact zeros, which every interaction choice keeps (core.features): x rows [−1/Z, 0, ..], y rows [0, −1/Z, ..],
-    θu rows [0, L_θu]; t/s rows [R/s, 0] add their zeros (the products are exact: the sums are unchanged)."""
+    t/s rows [R/s, 0], θu rows [0, L_θu]; log depth rows add theirs (a product with an exact zero leaves a sum
+    as it was)."""
     a00 = a10 = a11 = a20 = a21 = a22 = a30 = a31 = a32 = a33 = 0.0
     a40 = a41 = a42 = a43 = a44 = a50 = a51 = a52 = a53 = a54 = a55 = 0.0
     b0 = b1 = b2 = b3 = b4 = b5 = norm2 = 0.0
-    points, rotation = 2 * ((w.shape[0] - 6) // 3), w.shape[0] - 3  # RowLayout: points, log depth, t/s, θu
+    points, translation, rotation = 2 * ((w.shape[0] - 6) // 3), w.shape[0] - 6, w.shape[0] - 3  # RowLayout order
     for i in range(r):
         row = rows[i]
         wi = w[row]
@@ -265,6 +266,13 @@ def _normal_equations_into(J, e, w, rows, r, A, b):
             b3, b4, b5 = b3 + k3 * ei, b4 + k4 * ei, b5 + k5 * ei
             a33, a43, a44 = a33 + k3 * j3, a43 + k4 * j3, a44 + k4 * j4
             a53, a54, a55 = a53 + k5 * j3, a54 + k5 * j4, a55 + k5 * j5
+            continue
+        if row >= translation:
+            j0, j1, j2 = J[i, 0], J[i, 1], J[i, 2]
+            k0, k1, k2 = w2 * j0, w2 * j1, w2 * j2
+            b0, b1, b2 = b0 + k0 * ei, b1 + k1 * ei, b2 + k2 * ei
+            a00, a10, a11 = a00 + k0 * j0, a10 + k1 * j0, a11 + k1 * j1
+            a20, a21, a22 = a20 + k2 * j0, a21 + k2 * j1, a22 + k2 * j2
             continue
         j2, j3, j4, j5 = J[i, 2], J[i, 3], J[i, 4], J[i, 5]
         k2, k3, k4, k5 = w2 * j2, w2 * j3, w2 * j4, w2 * j5
