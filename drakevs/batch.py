@@ -105,13 +105,9 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
         if noise_seeds.shape != (len(tasks),):
             raise ValueError(f"noise_seeds: one seed per task expected, got shape {noise_seeds.shape}")
     groups: dict[tuple, list[int]] = {}
-    same: dict[tuple, list[int]] = {}  # by the intrinsics object first: comparing equal dataclasses costs more
-    for i, task in enumerate(tasks):
-        n, intrinsics = task.points_O.shape[0], task.intrinsics
-        members = same.get((n, id(intrinsics)))
-        if members is None:
-            members = same[(n, id(intrinsics))] = groups.setdefault((n, intrinsics), [])
-        members.append(i)
+    for i, task in enumerate(tasks):  # keyed by plain numbers: hashing and comparing Intrinsics costs more
+        c = task.intrinsics
+        groups.setdefault((task.points_O.shape[0], c.fx, c.fy, c.cx, c.cy, c.width, c.height), []).append(i)
     # With threads (and no logs), a batch is cut into chunks of at least PIPELINE_TASKS tasks, four at most, whose
     # compiled loops run in turn in a background thread while this thread builds the next chunk and the previous
     # chunk's results (the loop releases the GIL): the Python per task then overlaps the loop.
@@ -171,14 +167,14 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
     constrained laws' arguments (ControlStep's; qp_joints and P (B, nq, 6) empty off a robot);
     constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step. stability_*: each step with a
     finite twist folded into the task's row of stability_state (core.stability.stability_step_one, the runner's
-    analysis of a log's finite prefix); stability_state None: none. loop_work (9, 6): the loop's own scratch (the
-    exp map, the next pose, the hand-eye-mapped twist): it allocates nothing."""
+    analysis of a log's finite prefix); stability_state None: none. loop_work (5, 6): the loop's own scratch (the
+    exp map, the hand-eye-mapped twist): it allocates nothing."""
     fx, fy, cx, cy, width, height = camera[0], camera[1], camera[2], camera[3], camera[4], camera[5]
     needed, needs_reference, reference, h, band = int(camera[6]), camera[7] > 0, int(camera[8]), camera[9], camera[10]
     n = points_W.shape[1]
     size = out_weights.shape[1] - 2
     latency = V_history.shape[1]
-    E, X_next, mapped = loop_work[0:4, 0:4], loop_work[4:8, 0:4], loop_work[8]
+    E, mapped = loop_work[0:4, 0:4], loop_work[4]
     constant_depth = estimate[5] > 0.0
     for b in range(lo, hi):
         for k in range(k0, k1 + 1 if final else k1):
@@ -248,10 +244,7 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                                        stability_state[b], stability_q, stability_work, stability_rows)
             if move:
                 exp_twist_into(applied, E, h)
-                compose_into(X[b], E, X_next)
-                for r in range(3):
-                    for c in range(4):
-                        X[b, r, c] = X_next[r, c]
+                compose_into(X[b], E, X[b])
 
 
 # The loop compiled twice: the constrained solve and the stability evaluation allocate arrays, so they need numba's
@@ -326,7 +319,7 @@ class _FreeCameraBatch:
                         X_CdesC=np.zeros((B, 4, 4)), weights=np.zeros((B, size + 2)), law=np.zeros((B, 8)),
                         report=np.zeros((B, 3)), applied=np.zeros((B, 6)))
         # Per thread: the law's scratch and the constrained solve's (the per-task state is in the step).
-        self.loop_works = [np.zeros((9, 6)) for _ in range(self.threads)]
+        self.loop_works = [np.zeros((5, 6)) for _ in range(self.threads)]
         self.works = [(np.zeros(work_shape(len(self.step.rows))), self.step.qp_work.copy())
                       for _ in range(self.threads)]
         # Threads take slices of 256 tasks in turn (a task that stops early leaves its thread free for the next).

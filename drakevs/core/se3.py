@@ -11,7 +11,7 @@ import numpy as np
 from drakevs.core.jit import njit
 
 _SMALL_ANGLE = 1e-6
-_SERIES_ANGLE = 1e-3
+_SERIES_ANGLE = 0.1  # exp_coefficients' series below it
 
 
 def skew(w: np.ndarray) -> np.ndarray:
@@ -93,20 +93,35 @@ def _exp_twists(V, h, X):
 
 
 @njit(inline=True)
+def exp_coefficients(t2):
+    """(a, b, c) = (sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ³) of t2 = θ². Below θ = 0.1, where the ratios cancel,
+    their Taylor series to the θ⁸ term: the first term left out is under 3e-18 of each, so they are exact to
+    rounding, and the usual small rotation of a control period needs no sine."""
+    if t2 < _SERIES_ANGLE * _SERIES_ANGLE:
+        a = 1.0 + t2 * (-1.0 / 6.0 + t2 * (1.0 / 120.0 + t2 * (-1.0 / 5040.0 + t2 / 362880.0)))
+        b = 0.5 + t2 * (-1.0 / 24.0 + t2 * (1.0 / 720.0 + t2 * (-1.0 / 40320.0 + t2 / 3628800.0)))
+        c = 1.0 / 6.0 + t2 * (-1.0 / 120.0 + t2 * (1.0 / 5040.0 + t2 * (-1.0 / 362880.0 + t2 / 39916800.0)))
+        return a, b, c
+    theta = math.sqrt(t2)
+    s = math.sin(theta)
+    return s / theta, 2.0 * math.sin(theta / 2.0) ** 2 / t2, (theta - s) / (t2 * theta)
+
+
+@njit
+def _exp_coefficient_arrays(t2, b, c):
+    for i in range(t2.shape[0]):
+        _, b[i], c[i] = exp_coefficients(t2[i])
+
+
+@njit(inline=True)
 def exp_twist_into(V, X, h=1.0):
     """exp(h·V^) of one twist V = [v; w] into the 4x4 X (a 3x4 will do: the last row is then not written).
 
-    R = I + a·W + b·W², p = (I + b·W + c·W²)·v with W = [w]x, a = sin θ/θ, b = (1 − cos θ)/θ²,
-    c = (θ − sin θ)/θ³, by their series below θ = 1e-3 where the ratios cancel.
+    R = I + a·W + b·W², p = (I + b·W + c·W²)·v with W = [w]x and (a, b, c) = exp_coefficients(θ²).
     """
     vx, vy, vz, wx, wy, wz = h * V[0], h * V[1], h * V[2], h * V[3], h * V[4], h * V[5]
-    theta = math.sqrt(wx * wx + wy * wy + wz * wz)
-    t2 = theta * theta
-    if theta < _SERIES_ANGLE:
-        a, b, c = 1.0 - t2 / 6.0 + t2 * t2 / 120.0, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 1.0 / 6.0 - t2 / 120.0
-    else:
-        s = math.sin(theta)
-        a, b, c = s / theta, 2.0 * math.sin(theta / 2.0) ** 2 / t2, (theta - s) / (t2 * theta)
+    t2 = wx * wx + wy * wy + wz * wz
+    a, b, c = exp_coefficients(t2)
     # W2 = W·W = w·wᵀ − θ²·I
     W = ((0.0, -wz, wy), (wz, 0.0, -wx), (-wy, wx, 0.0))
     w = (wx, wy, wz)
@@ -125,11 +140,12 @@ def exp_twist_into(V, X, h=1.0):
 
 @njit(inline=True)
 def compose_into(A, B, out):
-    """out = A·B for 4x4 poses (out must not be A or B)."""
+    """out = A·B for 4x4 poses (out may be A, not B: each row of A is read before that row of out is written)."""
     for i in range(3):
+        a0, a1, a2, a3 = A[i, 0], A[i, 1], A[i, 2], A[i, 3]
         for j in range(4):
-            acc = A[i, 0] * B[0, j] + A[i, 1] * B[1, j] + A[i, 2] * B[2, j]
-            out[i, j] = acc + A[i, 3] if j == 3 else acc
+            acc = a0 * B[0, j] + a1 * B[1, j] + a2 * B[2, j]
+            out[i, j] = acc + a3 if j == 3 else acc
     out[3, 0] = out[3, 1] = out[3, 2] = 0.0
     out[3, 3] = 1.0
 
@@ -207,11 +223,10 @@ def log_twist(X: np.ndarray) -> np.ndarray:
     """
     X = np.asarray(X, dtype=float)
     w = theta_u(X[..., :3, :3])
-    theta = np.linalg.norm(w, axis=-1)
-    small = theta < _SERIES_ANGLE
-    th, t2 = np.where(small, 1.0, theta), theta * theta
-    b = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * np.sin(th / 2.0) ** 2 / (th * th))
-    c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, (th - np.sin(th)) / (th * th * th))
+    t2 = np.ascontiguousarray(np.sum(w * w, axis=-1), dtype=float).reshape(-1)
+    b, c = np.empty_like(t2), np.empty_like(t2)
+    _exp_coefficient_arrays(t2, b, c)
+    b, c = b.reshape(w.shape[:-1]), c.reshape(w.shape[:-1])
     W = skew(w)
     A = np.eye(3) + b[..., None, None] * W + c[..., None, None] * (W @ W)
     v = np.linalg.solve(A, X[..., :3, 3][..., None])[..., 0]

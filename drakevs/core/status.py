@@ -43,21 +43,25 @@ def required_points(method_name: str, robot: str, pose: str) -> tuple[int, bool]
 
 @njit(inline=True)
 def stop_reason(V_previous, X_WC, pixels, depths, visibility, needed, needs_reference, reference_point):
-    """The stop rule at one control instant (see the module docstring); returns (reason, points seen)."""
+    """The stop rule at one control instant (see the module docstring); returns (reason, points seen).
+    A sum of x − x is 0 exactly when every x is finite (NaN otherwise): one test instead of one per number."""
+    finite = 0.0
     for c in range(6):
-        if not math.isfinite(V_previous[c]):
-            return TWIST_NOT_FINITE, 0
+        finite += V_previous[c] - V_previous[c]
+    if finite != 0.0:
+        return TWIST_NOT_FINITE, 0
     for i in range(3):
         for j in range(4):
-            if not math.isfinite(X_WC[i, j]):
-                return STATE_NOT_FINITE, 0
+            finite += X_WC[i, j] - X_WC[i, j]
     seen = 0
     for i in range(depths.shape[0]):
         z = depths[i]
-        if not math.isfinite(z) or (z > 0 and not (math.isfinite(pixels[i, 0]) and math.isfinite(pixels[i, 1]))):
-            return STATE_NOT_FINITE, 0
-        if visibility[i] > 0.0:  # a fading point is still seen
-            seen += 1
+        finite += z - z
+        if z > 0:  # a point behind the camera has no pixel (NaN)
+            finite += (pixels[i, 0] - pixels[i, 0]) + (pixels[i, 1] - pixels[i, 1])
+        seen += 1 if visibility[i] > 0.0 else 0  # a fading point is still seen
+    if finite != 0.0:
+        return STATE_NOT_FINITE, 0
     if seen < needed or (needs_reference and not visibility[reference_point] > 0.0):
         return FEATURES_LOST, seen
     return RUNNING, seen
