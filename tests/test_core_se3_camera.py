@@ -89,3 +89,61 @@ def test_bad_intrinsics_are_rejected():
         Intrinsics(fx=0)
     with pytest.raises(ValueError, match="cy"):
         Intrinsics(cy=float("nan"))
+
+
+def _skew_twist(V):
+    M = np.zeros((4, 4))
+    w = V[3:]
+    M[:3, :3] = [[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]]
+    M[:3, 3] = V[:3]
+    return M
+
+
+@pytest.mark.parametrize("angle", [0.0, 1e-9, 1e-4, 0.05, 0.1 * (1 - 1e-12), 0.1, 0.1 * (1 + 1e-12), 0.3, 2.0, 3.1])
+def test_exp_twist_equals_the_matrix_exponential_on_both_sides_of_its_series(angle):
+    """exp_coefficients switches from its series to sines at θ = 0.1: both sides equal expm to rounding, and the
+    two sides meet: no step at the switch beyond the sine form's own cancellation there ((θ − sin θ)/θ³ keeps
+    about 13 digits at θ = 0.1)."""
+    from scipy.linalg import expm
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        V = rng.normal(size=6)
+        V[3:] *= angle / np.linalg.norm(V[3:])
+        np.testing.assert_allclose(exp_twist(V), expm(_skew_twist(V)), rtol=0, atol=2e-15)
+    from drakevs.core.se3 import exp_coefficients
+    below, above = exp_coefficients(0.01 * (1 - 1e-13)), exp_coefficients(0.01 * (1 + 1e-13))
+    np.testing.assert_allclose(below, above, rtol=1e-13, atol=0)
+
+
+def test_log_twist_inverts_exp_twist():
+    from drakevs.core.se3 import log_twist
+    rng = np.random.default_rng(8)
+    V = rng.normal(size=(200, 6))
+    V[:, 3:] *= (np.logspace(-8, np.log10(3.0), 200) / np.linalg.norm(V[:, 3:], axis=1))[:, None]  # θ below π
+    np.testing.assert_allclose(log_twist(exp_twist(V)), V, rtol=0, atol=5e-14)
+
+
+def test_compose_into_may_write_over_its_first_argument():
+    from drakevs.core.se3 import compose_into
+    rng = np.random.default_rng(9)
+    A, B = exp_twist(rng.normal(size=6)), exp_twist(rng.normal(size=6))
+    expected = A @ B
+    compose_into(A, B, A)
+    np.testing.assert_allclose(A, expected, rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("theta", [1e-9, 1e-3, 0.01, 0.5, 1.5, 2.9, 3.0, np.pi - 1e-4, np.pi - 1e-8, np.pi])
+def test_theta_u_returns_the_half_angle_cotangent_term(theta):
+    """theta_u_into's (θ/2)·cot(θ/2), from the rotation's sine and cosine, equals the one of θ = |θu| (which
+    L_θu needs), with θu of unit axis (|θu| = θ)."""
+    from drakevs.core.se3 import theta_u_into
+    rng = np.random.default_rng(10)
+    for _ in range(20):
+        u = rng.normal(size=3)
+        u /= np.linalg.norm(u)
+        R, tu = rotation_from_theta_u(theta * u), np.zeros(3)
+        half_cot = theta_u_into(R, tu)
+        angle = np.linalg.norm(tu)
+        assert abs(angle - theta) < 1e-9
+        x = angle / 2.0
+        assert abs(half_cot - x / np.tan(x)) <= 1e-12 * max(1.0, abs(half_cot)), (theta, half_cot)

@@ -70,3 +70,22 @@ def test_metrics_accumulator_equals_the_definitions_on_a_trajectory(scale):
     assert m["straight_line_distance_m"] == pytest.approx(np.linalg.norm(p_des - p[0]), rel=1e-12)
     V[5, 2] = np.nan  # a NaN twist in the log propagates, as a max over the log would
     assert np.isnan(compute_metrics(0.02, p, R, pixels, V, p_des, R_des, pixels_des, task.intrinsics)["max_abs_vz"])
+
+
+@pytest.mark.parametrize("value", [np.nan, np.inf, -np.inf])
+def test_stop_rule_diverges_on_a_non_finite_number_anywhere(value):
+    """Every number the rule reads, one at a time: the twist, the 3x4 pose, a depth, the pixel of a point in front
+    of the camera; a point behind the camera may have any pixel."""
+    X, pixels, Z, vis = _state()
+    V = np.zeros(6)
+    n = len(Z)
+    places = [("twist", (c,)) for c in range(6)] + [("pose", (i, j)) for i in range(3) for j in range(4)] + \
+        [("depth", (i,)) for i in range(n)] + [("pixel", (i, c)) for i in range(n) for c in range(2)]
+    for name, index in places:
+        args = {"twist": V.copy(), "pose": X.copy(), "pixel": pixels.copy(), "depth": Z.copy()}
+        args[name][index] = value
+        reason, _ = stop_reason(args["twist"], args["pose"], args["pixel"], args["depth"], vis, 4, False, 0)
+        assert reason == (TWIST_NOT_FINITE if name == "twist" else STATE_NOT_FINITE), (name, index)
+    behind_Z, behind_pixels = Z.copy(), pixels.copy()
+    behind_Z[0], behind_pixels[0] = -1.0, value
+    assert stop_reason(V, X, behind_pixels, behind_Z, vis, 4, False, 0) == (RUNNING, n)
