@@ -61,7 +61,7 @@ from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWe
                               get_method, method_rows)
 from drakevs.core.linalg import cholesky_factor, cholesky_solve, pseudo_inverse_solve, spd_rank_ok
 from drakevs.core.se3 import theta_u_into
-from drakevs.core.weights import WeightParams, kc2011_h, lambda1_softmax, segment_distance
+from drakevs.core.weights import WeightParams, kc2011_h, lambda1_softmax, segment_distance_squared
 
 # The law's statuses. The constrained laws (Solve.CONSTRAINED_QP) add CONSTRAINED (the QP's optimum with at least
 # one constraint active: there V is not −μ (ΛJ)⁺ Λe) and RELAXED (infeasible: the soft rows were relaxed).
@@ -141,8 +141,8 @@ def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
         if m[_POINT_WEIGHT] == _W_VISIBILITY:
             lam1 = math.exp(log_w2d)
         else:
-            r = segment_distance(p, task[_A:_A + 3], _ORIGIN)
-            lam1 = lambda1_softmax(log_w2d, -r * r * task[_INV_2SR2])
+            r2 = segment_distance_squared(p, task[_A:_A + 3], _ORIGIN)
+            lam1 = lambda1_softmax(log_w2d, -r2 * task[_INV_2SR2])
             lam2 = 1.0 - lam1
     if m[_POSE_WEIGHT] == _Q_JOINT_MARGIN:
         lam2 = 0.0  # no joints (free camera): docs/law.md
@@ -153,26 +153,26 @@ def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
             margin = max(margin, 0.0)
             lam2 = math.exp(-margin * margin * shared[_INV_2SQ2])
 
-    w[:] = 0.0
     k = int(shared[_REFERENCE])
     g = lam1 if (m[_POINT_WEIGHT] == _W_LAMBDA1 or m[_POINT_WEIGHT] == _W_VISIBILITY) else 1.0
     first, last = (0, n) if m[_POINTS] == _P_ALL else (k, k + 1) if m[_POINTS] == _P_REFERENCE else (0, 0)
-    for i in range(first, last):
-        v = visibility[i]
-        fade = max(v, 0.0) if v == v else 0.0
-        hx = hy = 1.0
-        if m[_POINT_WEIGHT] == _W_KC2011:
-            hx = kc2011_h(pixels[i, 0], 0.0, width, shared[_RHO], shared[_H_MAX])
-            hy = kc2011_h(pixels[i, 1], 0.0, height, shared[_RHO], shared[_H_MAX])
-        w[2 * i] = hx * fade * g
-        w[2 * i + 1] = hy * fade * g
-        if m[_LOG_DEPTH]:
-            w[2 * n + i] = fade * g
+    for i in range(n):  # every weight written once: 0 for the rows the method does not take
+        wx = wy = wz = 0.0
+        if first <= i < last:
+            v = visibility[i]
+            fade = max(v, 0.0) if v == v else 0.0
+            hx = hy = 1.0
+            if m[_POINT_WEIGHT] == _W_KC2011:
+                hx = kc2011_h(pixels[i, 0], 0.0, width, shared[_RHO], shared[_H_MAX])
+                hy = kc2011_h(pixels[i, 1], 0.0, height, shared[_RHO], shared[_H_MAX])
+            wx, wy = hx * fade * g, hy * fade * g
+            if m[_LOG_DEPTH]:
+                wz = fade * g
+        w[2 * i], w[2 * i + 1], w[2 * n + i] = wx, wy, wz
     g_pose = 1.0 if m[_POSE_WEIGHT] == _Q_ONE else lam2
-    if m[_TRANSLATION]:
-        w[3 * n] = w[3 * n + 1] = w[3 * n + 2] = g_pose
-    if m[_ROTATION]:
-        w[3 * n + 3] = w[3 * n + 4] = w[3 * n + 5] = g_pose
+    g_translation, g_rotation = (g_pose if m[_TRANSLATION] else 0.0), (g_pose if m[_ROTATION] else 0.0)
+    w[3 * n] = w[3 * n + 1] = w[3 * n + 2] = g_translation
+    w[3 * n + 3] = w[3 * n + 4] = w[3 * n + 5] = g_rotation
     if lam1 != lam1:
         lam1 = _mean_nonzero(w, 0, 2 * n) if m[_POINTS] != 0 else 0.0
     if lam2 != lam2:

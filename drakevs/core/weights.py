@@ -54,13 +54,19 @@ class WeightParams:
 @njit(inline=True)
 def segment_distance(p, a, b):
     """Distance of the point p (3,) to the segment [a, b]; a point segment when a == b."""
+    return math.sqrt(segment_distance_squared(p, a, b))
+
+
+@njit(inline=True)
+def segment_distance_squared(p, a, b):
+    """segment_distance squared (the path weight's exponent needs no square root)."""
     bx, by, bz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
     denom = bx * bx + by * by + bz * bz
     s = 0.0
     if denom > 0:
         s = min(1.0, max(0.0, ((p[0] - a[0]) * bx + (p[1] - a[1]) * by + (p[2] - a[2]) * bz) / denom))
     dx, dy, dz = p[0] - a[0] - s * bx, p[1] - a[1] - s * by, p[2] - a[2] - s * bz
-    return math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dx * dx + dy * dy + dz * dz
 
 
 def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
