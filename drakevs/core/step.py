@@ -241,6 +241,15 @@ def _mix_into(interaction, r, J, J_des):
 
 
 @njit(inline=True)
+def _block_row(x0, x1, x2, w2, ei, sums):
+    """One row [x0, x1, x2] (weight² w2, error ei) added to the sums of a 3x3 diagonal block of the normal
+    equations, sums = (b_0, b_1, b_2, A_00, A_10, A_11, A_20, A_21, A_22) in the block's numbering."""
+    k0, k1, k2 = w2 * x0, w2 * x1, w2 * x2
+    return (sums[0] + k0 * ei, sums[1] + k1 * ei, sums[2] + k2 * ei, sums[3] + k0 * x0, sums[4] + k1 * x0,
+            sums[5] + k1 * x1, sums[6] + k2 * x0, sums[7] + k2 * x1, sums[8] + k2 * x2)
+
+
+@njit(inline=True)
 def _normal_equations_into(J, e, w, rows, r, A, b):
     """A = (ΛJ)ᵀΛJ (lower triangle) and b = (ΛJ)ᵀΛe over the r rows with a non-zero weight w[rows[i]] (the
     others may hold NaN: a lost point); returns (‖e‖² over those rows, the sum of A's lower triangle and b:
@@ -261,18 +270,12 @@ def _normal_equations_into(J, e, w, rows, r, A, b):
         norm2 += ei * ei
         w2 = wi * wi
         if row >= rotation:
-            j3, j4, j5 = J[i, 3], J[i, 4], J[i, 5]
-            k3, k4, k5 = w2 * j3, w2 * j4, w2 * j5
-            b3, b4, b5 = b3 + k3 * ei, b4 + k4 * ei, b5 + k5 * ei
-            a33, a43, a44 = a33 + k3 * j3, a43 + k4 * j3, a44 + k4 * j4
-            a53, a54, a55 = a53 + k5 * j3, a54 + k5 * j4, a55 + k5 * j5
+            b3, b4, b5, a33, a43, a44, a53, a54, a55 = _block_row(J[i, 3], J[i, 4], J[i, 5], w2, ei, (
+                b3, b4, b5, a33, a43, a44, a53, a54, a55))
             continue
         if row >= translation:
-            j0, j1, j2 = J[i, 0], J[i, 1], J[i, 2]
-            k0, k1, k2 = w2 * j0, w2 * j1, w2 * j2
-            b0, b1, b2 = b0 + k0 * ei, b1 + k1 * ei, b2 + k2 * ei
-            a00, a10, a11 = a00 + k0 * j0, a10 + k1 * j0, a11 + k1 * j1
-            a20, a21, a22 = a20 + k2 * j0, a21 + k2 * j1, a22 + k2 * j2
+            b0, b1, b2, a00, a10, a11, a20, a21, a22 = _block_row(J[i, 0], J[i, 1], J[i, 2], w2, ei, (
+                b0, b1, b2, a00, a10, a11, a20, a21, a22))
             continue
         j2, j3, j4, j5 = J[i, 2], J[i, 3], J[i, 4], J[i, 5]
         k2, k3, k4, k5 = w2 * j2, w2 * j3, w2 * j4, w2 * j5
