@@ -14,8 +14,6 @@ a limit) or `timeout` (`final_status`). `error` is an exception in the simulator
 """
 from __future__ import annotations
 
-import math
-
 from drakevs.core.jit import njit
 from drakevs.core.law import Points, PointWeight, get_method
 
