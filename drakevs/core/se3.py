@@ -172,9 +172,9 @@ def theta_u_into(R, tu):
 
     With s = |vee(R − Rᵀ)|/2 and c = (tr R − 1)/2 (sin θ and cos θ, up to a common factor ρ = hypot(s, c)),
     θ = atan2(s, c) keeps θ accurate near 0 and π, where arccos alone loses half the digits; u = vee/(2s), the
-    unit axis (θ/(2s) by its series below θ = 1e-6); near π (c < −0.99) the skew part vanishes and the axis comes from sym(R) =
-    cos θ·I + (1 − cos θ)·uuᵀ (its largest column), its sign from the skew part. cot(θ/2) = (ρ + c)/s for c ≥ 0 and
-    s/(ρ − c) below, each free of cancellation on its side; 1 at θ = 0.
+    unit axis (θ/(2s) by its series below θ = 1e-6); near π (c < −0.99) the skew part vanishes and the axis comes
+    from sym(R) = cos θ·I + (1 − cos θ)·uuᵀ (its largest column), its sign from the skew part. cot(θ/2) = (ρ + c)/s
+    for c ≥ 0 and s/(ρ − c) below, each free of cancellation on its side; 1 at θ = 0.
     """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
                                                    R[2, 0], R[2, 1], R[2, 2])

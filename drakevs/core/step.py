@@ -410,7 +410,8 @@ def law_batch(plan, shared, task, xy, Z, X, w, work, out, qp_shared, visibility,
 # The B = 1 entry points (one camera: the diagram's weight_computer and hybrid_controller). A B = 1 call is mostly
 # the call itself (numba's type dispatch and the unboxing of each array argument), so these take what a task keeps
 # as two buffers ControlStep owns (`const`, `buf`), are called through their compiled entry points (`_entry`: no
-# type dispatch) and are compiled without reference counting (core.jit.njit_uncounted). const = [shared (11) | nq | joint limits (2 nq) | the task's row];
+# type dispatch) and are compiled without reference counting (core.jit.njit_uncounted).
+# const = [shared (11) | nq | joint limits (2 nq) | the task's row];
 # buf = [V (6), ‖e‖, status | (N, 2) features | the law's scratch (work_shape, row-major)].
 _SHARED_SIZE = 11
 

@@ -36,7 +36,8 @@ VARIANTS = {
     "weights_once": ("_free_camera_steps", _WEIGHTS, "            if k == 0: w[size], w[size + 1] = _weights_one("),
     "no_stop_rule": ("_free_camera_steps", "            reason, seen = stop_reason(",
                      "            reason, seen = RUNNING, n\n            if k < 0: reason, seen = stop_reason("),
-    "no_metrics": ("_free_camera_steps", "            accumulate_one(acc[b]", "            if k < 0: accumulate_one(acc[b]"),
+    "no_metrics": ("_free_camera_steps", "            accumulate_one(acc[b]",
+                   "            if k < 0: accumulate_one(acc[b]"),
     "camera_frozen": ("_free_camera_steps", "            if move:", "            if move and k < 0:"),
     "theta_u_frozen": ("_stack_into", "theta_u_into(X, tu)", "1.0 + 0.0 * X[0, 0]"),
 }
@@ -48,7 +49,8 @@ def _compiled(function: str, text: str, replacement: str):
     inline = lambda f=None, **kw: (lambda g: numba.njit(**options, **kw)(g)) if f is None else numba.njit(**options)(f)
     step_globals = dict(step.__dict__, njit=inline)
     for name in ("_stack_into", "_weights_one", "_law_one"):
-        source = textwrap.dedent(inspect.getsource(getattr(step, name).py_func)).replace("inline=True", "inline='always'")
+        source = textwrap.dedent(inspect.getsource(getattr(step, name).py_func))
+        source = source.replace("inline=True", "inline='always'")
         if name == function:
             assert text in source, text
             source = source.replace(text, replacement)
