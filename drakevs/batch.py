@@ -247,8 +247,8 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
                 compose_into(X[b], E, X[b])
 
 
-# The loop compiled twice: the constrained solve and the stability evaluation allocate arrays, so they need numba's
-# reference counting; the other laws run without it (core.jit.njit_uncounted), where a view costs nothing.
+# The loop compiled twice: the stability evaluation allocates arrays, so it needs numba's reference counting; the
+# laws alone run without it (core.jit.njit_uncounted), where a view costs nothing.
 _steps_counted = njit(_free_camera_steps)
 _steps_uncounted = njit_uncounted(_free_camera_steps)
 
@@ -375,7 +375,7 @@ class _FreeCameraBatch:
                     return
                 slice_steps(index, lo, hi)
 
-        steps = _steps_uncounted if self._stability is None and not s.constrained else _steps_counted
+        steps = _steps_uncounted if self._stability is None else _steps_counted
 
         def slice_steps(index, lo, hi):
             steps(lo, hi, k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate,

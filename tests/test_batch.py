@@ -261,6 +261,8 @@ def test_a_rank_deficient_stack_takes_the_same_pseudo_inverse_in_both_engines(st
     ("kc2011", Faults(pixel_noise_px=0.3, latency_steps=2)),
     ("2.5d", Faults(hand_eye=(0.01, -0.02, 0.005, 0.01, 0.02, -0.01), occlusions=((1, 0.2, 0.5),))),
     ("hybrid-pbvs", Faults(nan_from_s=0.4)),
+    ("qp", Faults(pixel_noise_px=0.2)),
+    ("hybrid-qp", Faults(latency_steps=1, occlusions=((2, 0.1, 0.4),))),
 ])
 def test_the_loop_with_and_without_reference_counting_gives_the_same_bits(method, faults):
     """Stability off runs the loop compiled without numba's reference counting, stability on the counted one

@@ -7,7 +7,7 @@ from drakevs.core.constraints import (ConstraintParams, constrained_twist, const
                                       visibility_bounds)
 from drakevs.core.features import RowLayout
 from drakevs.core.step import stack
-from drakevs.core.qp import QP_RELAXED
+from drakevs.core.qp import QP_RELAXED, qp_scratch_size
 from drakevs.core.se3 import exp_twist, inverse
 from drakevs.scenarios import seed_task
 
@@ -50,7 +50,8 @@ def _solve(e, J, w, G, h, soft, gain=0.5, penalty=1e6):
     warm = np.zeros(k, dtype=np.int64)
     V, lam = np.empty(6), np.empty(k)
     A, b = np.empty((e.size, 6)), np.empty(e.size)
-    status, relaxation, active = constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b)
+    scratch = np.empty(qp_scratch_size(e.size, 6, k))
+    status, relaxation, active = constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b, scratch)
     return V, status, relaxation, active, warm
 
 
@@ -310,3 +311,26 @@ def test_on_the_iiwa_qp_keeps_the_joint_margin_where_the_hybrid_hits_a_limit():
     assert [qp[i].status for i in (0, 2, 3)] == ["converged"] * 3
     assert all(r.metrics["min_joint_margin_rad"] >= margin - 1e-8 for r in qp)  # rotz-180: 0.2 + 7e-12
     assert qp[0].metrics["min_joint_margin_rad"] > 0.9 and qp[1].metrics["constraint_relaxed_steps"] == 0
+
+
+@pytest.mark.parametrize("method,unconstrained", [("qp", "pbvs"), ("hybrid-qp", "hybrid")])
+def test_until_a_constraint_binds_the_constrained_law_runs_its_unconstrained_law_to_the_bit(method, unconstrained):
+    """Where the weighted law's twist meets every row it is the QP's optimum, and the step returns it as computed
+    for the unconstrained law: up to the first step with an active row (or a relaxation), the logs of the two
+    methods are equal to the bit; from it on, the constrained twist keeps the predicted pixels on their bounds."""
+    from drakevs.batch import evaluate_batch
+    from drakevs.config import RunConfig
+    from drakevs.scenarios.benchmarks import random_tasks
+    tasks = random_tasks(60, seed=11)
+    constrained = evaluate_batch(tasks, RunConfig(method=method, duration=2.0), keep_logs=True, stability=False)
+    free = evaluate_batch(tasks, RunConfig(method=unconstrained, duration=2.0), keep_logs=True, stability=False)
+    binding = 0
+    for a, b in zip(constrained, free):
+        active = (a.log.extra["constraint_active_rows"] > 0) | (a.log.extra["constraint_relaxed"] > 0)
+        first = int(np.argmax(active)) if active.any() else min(a.log.n_steps, b.log.n_steps)
+        binding += bool(active.any())
+        assert np.array_equal(a.log.V_C[:first], b.log.V_C[:first])
+        assert np.array_equal(a.log.pixels[:first + 1], b.log.pixels[:first + 1])
+        if active.any():
+            assert not np.array_equal(a.log.V_C[first], b.log.V_C[first])
+    assert binding >= 5  # the class of tasks where the constraint matters is in the sample

@@ -28,7 +28,7 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.jit import njit
-from drakevs.core.qp import QP_FAILED, QP_RELAXED, solve_least_squares_qp
+from drakevs.core.qp import QP_FAILED, QP_OPTIMAL, QP_RELAXED, qp_scratch_size, satisfies, solve_least_squares_qp
 from drakevs.errors import BadInput  # a ValueError: a parameter the user can fix
 
 JOINT_SLACK_RAD = 0.01  # a joint-position row relaxed by 1 unit of slack moves its bound by this much
@@ -172,15 +172,16 @@ def objective_rows(e, J, w, gain, A, b):
 
 
 @njit
-def constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b):
+def constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b, scratch):
     """V = argmin ‖Λ(J V + μ e)‖² s.t. G V ≤ h (rows from `constraint_rows`); returns (status, relaxation,
-    active rows). status: core.qp's bits; V is NaN when it failed. A (m, 6), b (m,) are scratch."""
+    active rows). status: core.qp's bits; V is NaN when it failed. A (m, 6), b (m,) and scratch
+    (core.qp.qp_scratch_size(m, 6, k),) are scratch."""
     m = objective_rows(e, J, w, gain, A, b)
     if m == 0:
         for c in range(6):
             V[c] = math.nan
         return QP_FAILED, 0.0, 0
-    status, relaxation, _ = solve_least_squares_qp(A[:m], b[:m], G, h, soft, penalty, warm, V, lam)
+    status, relaxation, _ = solve_least_squares_qp(A[:m], b[:m], G, h, soft, penalty, warm, V, lam, scratch)
     active = 0
     for j in range(warm.shape[0]):
         active += warm[j]
@@ -205,18 +206,20 @@ def qp_shared_parameters(params: ConstraintParams, fx: float, fy: float, cx: flo
 
 def qp_work_size(n_points: int, n_rows: int, n_constraints: int) -> int:
     """Floats of scratch `constrained_solve` needs."""
-    return 9 * n_constraints + 7 * n_rows + 2 * n_points
+    return 9 * n_constraints + 8 * n_rows + 2 * n_points + qp_scratch_size(n_rows, 6, n_constraints)
 
 
 @njit
 def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, qp_work,
-                      V, report):
+                      unconstrained, V, report):
     """The constrained laws' solve for one camera: V = argmin ‖Λ(J V + μ e)‖² under the rows of
     `constraint_rows`, from the first r rows of e, J (the method's rows; their weights are w[rows]).
 
     xy (N, 2), Z (N,): normalised points and depth estimates; visibility (N,) > 0 where seen; bounds (N, 4);
     q (nq,), P (nq, 6) and q_limits (3, nq) = [lower + margin, upper − margin, velocity limit] on a robot (nq = 0
     elsewhere); warm (k,) the last active set (updated). report (3,): active rows, relaxation, core.qp status bits.
+    unconstrained: V holds the unconstrained optimum (the weighted law's twist, A of full rank); if it meets every
+    row, it is the answer (the QP's optimum with no row active) and the QP is not solved.
     Returns core.qp's status bits.
     """
     k = warm.shape[0]
@@ -228,9 +231,11 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
     o = 9 * k
     A = qp_work[o:o + 6 * r].reshape((r, 6))
     b = qp_work[o + 6 * r:o + 7 * r]
+    wr = qp_work[o + 7 * r:o + 8 * r]
+    o += 8 * r
     # Per point: its pixel (the measured one: u = fx x + cx through the estimated model).
-    pixels = qp_work[o + 7 * r:o + 7 * r + 2 * n].reshape((n, 2))
-    wr = np.empty(r)
+    pixels = qp_work[o:o + 2 * n].reshape((n, 2))
+    scratch = qp_work[o + 2 * n:]
     for i in range(r):
         wr[i] = w[rows[i]]
     for i in range(n):
@@ -239,8 +244,14 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
     constraint_rows(pixels, visibility, xy, Z, qp_shared[_FX:_FY + 1], bounds, qp_shared[_PERIOD],
                     qp_shared[_RATE], qp_shared[_TWIST:_TWIST + 6], P, q, q_limits[0], q_limits[1], q_limits[2],
                     qp_shared[_JOINT_RATE], G, h, soft)
+    if unconstrained and satisfies(G, h, V):
+        for j in range(k):
+            warm[j] = 0
+            lam[j] = 0.0
+        report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
+        return QP_OPTIMAL
     status, relaxation, active = constrained_twist(e[:r], J[:r], wr, gain, G, h, soft, qp_shared[_PENALTY], warm,
-                                                   V, lam, A, b)
+                                                   V, lam, A, b, scratch)
     report[0], report[1], report[2] = active, relaxation, status
     return status
 

@@ -42,6 +42,12 @@ _MAX_N = 8
 _DEPENDENT = 1e-11  # |z| below this times |c|: the new normal lies in the span of the active ones
 _FEAS_TOL = 1e-10  # relative violation counted as satisfied
 _RIDGE = 1e-9
+LEAST_DISTANCE_SCRATCH = 2 * _MAX_N * _MAX_N + 5 * _MAX_N
+
+
+def qp_scratch_size(m: int, n: int, k: int) -> int:
+    """Floats of scratch `solve_least_squares_qp` needs for A (m, n) and G (k, n)."""
+    return (m + n) * (n + 1) + n * n + n + k * (n + 2) + 2 * (n + 1) + LEAST_DISTANCE_SCRATCH
 
 
 @njit
@@ -90,7 +96,7 @@ def _orthonormalise(C, active, q, n, Q, Rr):
     """Q (n, q) orthonormal and Rr (q, q) upper triangular with [c_a1ᵀ … c_aqᵀ] = Q Rr (Gram–Schmidt, twice).
     Returns False if a column is dependent."""
     for k in range(q):
-        j = active[k]
+        j = int(active[k])
         for i in range(n):
             Q[i, k] = C[j, i]
         for c in range(k):
@@ -118,11 +124,13 @@ def _orthonormalise(C, active, q, n, Q, Rr):
 
 
 @njit
-def _project(C, p, Q, Rr, q, n, z, r):
-    """z = (I − Q Qᵀ) c_pᵀ and r = Rr⁻¹ Qᵀ c_pᵀ (the coefficients of c_p on the active normals); returns ‖z‖²."""
+def _project(C, p, Q, Rr, q, n, z, r, s):
+    """z = (I − Q Qᵀ) c_pᵀ and r = Rr⁻¹ Qᵀ c_pᵀ (the coefficients of c_p on the active normals); returns ‖z‖².
+    s (q,) is scratch."""
     for i in range(n):
         z[i] = C[p, i]
-    s = np.zeros(_MAX_N)
+    for k in range(q):
+        s[k] = 0.0
     for _ in range(2):
         for k in range(q):
             acc = 0.0
@@ -144,29 +152,35 @@ def _project(C, p, Q, Rr, q, n, z, r):
 
 @njit
 def _violation(C, d, j, y, n):
+    """c_j y − d_j, and whether it exceeds the feasibility tolerance relative to 1 + |d_j| + Σ|c_ji y_i|."""
     v = -d[j]
     scale = 1.0 + abs(d[j])
     for i in range(n):
         v += C[j, i] * y[i]
         scale += abs(C[j, i] * y[i])
-    return v, scale
+    return v, v > _FEAS_TOL * scale
 
 
 @njit
-def least_distance(y0, C, d, n, warm, y, lam, max_iter):
+def least_distance(y0, C, d, n, warm, y, lam, max_iter, scratch):
     """min ½‖y − y₀‖² s.t. C[:, :n] y ≤ d, by the dual active-set method (Goldfarb & Idnani with H = I).
 
     warm (m,) int: 1 where a row was active at the last solve (the warm start), overwritten with this solve's
-    active set. y (n,) receives the solution, lam (m,) the multipliers (0 off the active set).
+    active set. y (n,) receives the solution, lam (m,) the multipliers (0 off the active set). scratch
+    (LEAST_DISTANCE_SCRATCH,) floats. A row with d = inf is never violated (no row).
     Returns (status, iterations): status 0 optimal, 1 infeasible, 2 iteration cap.
     """
     m = C.shape[0]
-    Q = np.zeros((_MAX_N, _MAX_N))
-    Rr = np.zeros((_MAX_N, _MAX_N))
-    z = np.zeros(_MAX_N)
-    r = np.zeros(_MAX_N)
-    active = np.zeros(_MAX_N, dtype=np.int64)
-    lam_a = np.zeros(_MAX_N)
+    N2 = _MAX_N * _MAX_N
+    Q = scratch[0:N2].reshape((_MAX_N, _MAX_N))
+    Rr = scratch[N2:2 * N2].reshape((_MAX_N, _MAX_N))
+    z = scratch[2 * N2:2 * N2 + _MAX_N]
+    r = scratch[2 * N2 + _MAX_N:2 * N2 + 2 * _MAX_N]
+    active = scratch[2 * N2 + 2 * _MAX_N:2 * N2 + 3 * _MAX_N]  # row indices, as floats
+    lam_a = scratch[2 * N2 + 3 * _MAX_N:2 * N2 + 4 * _MAX_N]
+    s = scratch[2 * N2 + 4 * _MAX_N:2 * N2 + 5 * _MAX_N]
+    for i in range(2 * N2, 2 * N2 + 5 * _MAX_N):  # (Q and Rr: each entry is written before it is read)
+        scratch[i] = 0.0
     for i in range(n):
         y[i] = y0[i]
     for j in range(m):
@@ -184,9 +198,10 @@ def least_distance(y0, C, d, n, warm, y, lam, max_iter):
         _orthonormalise(C, active, q, n, Q, Rr)
         # λ = (C_A C_Aᵀ)⁻¹ (C_A y₀ − d_A) = Rr⁻¹ Rr⁻ᵀ (…)
         for k in range(q):
-            acc = -d[active[k]]
+            a = int(active[k])
+            acc = -d[a]
             for i in range(n):
-                acc += C[active[k], i] * y0[i]
+                acc += C[a, i] * y0[i]
             for c in range(k):
                 acc -= Rr[c, k] * z[c]
             z[k] = acc / Rr[k, k]
@@ -208,7 +223,7 @@ def least_distance(y0, C, d, n, warm, y, lam, max_iter):
         for i in range(n):
             acc = y0[i]
             for k in range(q):
-                acc -= C[active[k], i] * lam_a[k]
+                acc -= C[int(active[k]), i] * lam_a[k]
             y[i] = acc
 
     iterations = 0
@@ -223,8 +238,8 @@ def least_distance(y0, C, d, n, warm, y, lam, max_iter):
                     is_active = True
             if is_active:
                 continue
-            v, scale = _violation(C, d, j, y, n)
-            if v > _FEAS_TOL * scale:
+            v, violated = _violation(C, d, j, y, n)
+            if violated:
                 cn = 0.0
                 for i in range(n):
                     cn += C[j, i] * C[j, i]
@@ -240,7 +255,7 @@ def least_distance(y0, C, d, n, warm, y, lam, max_iter):
             if iterations > max_iter:
                 status = 2
                 break
-            zz = _project(C, p, Q, Rr, q, n, z, r)
+            zz = _project(C, p, Q, Rr, q, n, z, r, s)
             t1, k_block = math.inf, -1
             for k in range(q):
                 if r[k] > 0:
@@ -282,17 +297,39 @@ def least_distance(y0, C, d, n, warm, y, lam, max_iter):
         if status != 0:
             break
     for k in range(q):
-        warm[active[k]] = 1
-        lam[active[k]] = lam_a[k]
+        warm[int(active[k])] = 1
+        lam[int(active[k])] = lam_a[k]
     return status, iterations
 
 
 @njit
-def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam):
+def satisfies(G, h, V):
+    """True if G V ≤ h holds within the solver's feasibility tolerance; rows with an infinite bound are no rows,
+    and a NaN anywhere in a row in use gives False."""
+    for j in range(G.shape[0]):
+        hj = h[j]
+        if math.isinf(hj):
+            continue
+        v = -hj
+        for c in range(G.shape[1]):
+            v += G[j, c] * V[c]
+        if v <= 0.0:
+            continue
+        scale = 1.0 + abs(hj)
+        for c in range(G.shape[1]):
+            scale += abs(G[j, c] * V[c])
+        if not v <= _FEAS_TOL * scale:
+            return False
+    return True
+
+
+@njit
+def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam, scratch):
     """min ½‖A V + b‖² s.t. G V ≤ h, relaxing the soft rows by one slack if that is infeasible (module doc).
 
     A (m, n) with n ≤ 7, b (m,), G (k, n), h (k,), soft (k,) ≥ 0: row j may be relaxed by soft[j]·t.
     warm (k,) int: the last active set in, this one out. V (n,) and lam (k,) (multipliers of ½‖AV+b‖²) out.
+    scratch (qp_scratch_size(m, n, k),) floats: it allocates nothing.
     Returns (status, relaxation t, iterations). Rows with a non-finite h (e.g. inf: no bound) are skipped.
     """
     m, n = A.shape
@@ -314,18 +351,32 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam):
             lam[j] = 0.0
             warm[j] = 0
         return QP_FAILED, 0.0, 0
+    o = 0
+    Aw = scratch[o:o + (m + n) * n].reshape((m + n, n))
+    o += (m + n) * n
+    bw = scratch[o:o + m + n]
+    o += m + n
+    R = scratch[o:o + n * n].reshape((n, n))
+    o += n * n
+    cvec = scratch[o:o + n]
+    o += n
+    C = scratch[o:o + k * (n + 1)].reshape((k, n + 1))
+    o += k * (n + 1)
+    d = scratch[o:o + k]
+    o += k
+    y0 = scratch[o:o + n + 1]
+    y = scratch[o + n + 1:o + 2 * (n + 1)]
+    o += 2 * (n + 1)
+    ld_scratch = scratch[o:o + LEAST_DISTANCE_SCRATCH]
     # QR of A (with a ridge row block if A has rank < n).
-    Aw = np.empty((m + n, n))
-    bw = np.zeros(m + n)
     for i in range(m):
         bw[i] = b[i]
         for c in range(n):
             Aw[i, c] = A[i, c]
     for i in range(m, m + n):
+        bw[i] = 0.0
         for c in range(n):
             Aw[i, c] = 0.0
-    R = np.zeros((n, n))
-    cvec = np.zeros(n)
     _qr_r(Aw[:m], bw[:m], R, cvec)
     lo, hi = math.inf, 0.0
     for i in range(n):
@@ -340,40 +391,39 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam):
         for i in range(n):
             Aw[m + i, i] = eps
         _qr_r(Aw, bw, R, cvec)
-    # C = G R⁻¹ (rows c_j with c_j R = g_j), for the rows with a finite bound; d = h.
-    rows = np.empty(k, dtype=np.int64)
+    # C = G R⁻¹ (rows c_j with c_j R = g_j) and d = h for the rows with a finite bound; the others get d = inf
+    # (never violated) and leave the warm start.
+    for c in range(n):
+        y[c] = 1.0 / R[c, c]  # (y is free until the solve)
     kk = 0
     for j in range(k):
-        if math.isfinite(h[j]):
-            rows[kk] = j
-            kk += 1
-    C = np.zeros((kk, n + 1))
-    d = np.empty(kk)
-    warm_rows = np.zeros(kk, dtype=np.int64)
-    for a in range(kk):
-        j = rows[a]
-        d[a] = h[j]
-        warm_rows[a] = warm[j]
+        C[j, n] = 0.0
+        if not math.isfinite(h[j]):
+            d[j] = math.inf
+            warm[j] = 0
+            for c in range(n):
+                C[j, c] = 0.0
+            continue
+        kk += 1
+        d[j] = h[j]
         for c in range(n):
             acc = G[j, c]
             for i in range(c):
-                acc -= C[a, i] * R[i, c]
-            C[a, c] = acc / R[c, c]
-    y0 = np.zeros(n + 1)
+                acc -= C[j, i] * R[i, c]
+            C[j, c] = acc * y[c]
     for i in range(n):
         y0[i] = -cvec[i]
-    y = np.zeros(n + 1)
-    lam_rows = np.zeros(kk)
+    y0[n] = 0.0
     max_iter = 10 * (kk + n) + 20
-    st, iterations = least_distance(y0, C, d, n, warm_rows, y, lam_rows, max_iter)
+    st, iterations = least_distance(y0, C, d, n, warm, y, lam, max_iter, ld_scratch)
     relaxation = 0.0
     if st == 1:
         # The soft rows relaxed by the slack τ/√ρ: variables (y, τ), rows c_j y − (soft_j/√ρ) τ ≤ d_j.
         inv_sqrt_rho = 1.0 / math.sqrt(penalty)
-        for a in range(kk):
-            C[a, n] = -soft[rows[a]] * inv_sqrt_rho
-            warm_rows[a] = 0
-        st, more = least_distance(y0, C, d, n + 1, warm_rows, y, lam_rows, max_iter)
+        for j in range(k):
+            C[j, n] = -soft[j] * inv_sqrt_rho
+            warm[j] = 0
+        st, more = least_distance(y0, C, d, n + 1, warm, y, lam, max_iter, ld_scratch)
         iterations += more
         relaxation = max(y[n] * inv_sqrt_rho, 0.0)
         status |= QP_RELAXED
@@ -391,12 +441,6 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam):
         for i in range(c + 1, n):
             acc -= R[c, i] * V[i]
         V[c] = acc / R[c, c]
-    for j in range(k):
-        lam[j] = 0.0
-        warm[j] = 0
-    for a in range(kk):
-        lam[rows[a]] = lam_rows[a]
-        warm[rows[a]] = warm_rows[a]
     return status, relaxation, iterations
 
 
@@ -435,7 +479,8 @@ def solve_qp(A, b, G=None, h=None, soft=None, penalty: float = DEFAULT_PENALTY, 
     w = np.zeros(k, dtype=np.int64) if warm is None else np.asarray(warm, dtype=np.int64).copy()
     V = np.empty(n)
     lam = np.empty(k)
+    scratch = np.empty(qp_scratch_size(A.shape[0], n, k))
     status, relaxation, iterations = solve_least_squares_qp(A, np.ascontiguousarray(b, dtype=float), G, h, soft,
-                                                            float(penalty), w, V, lam)
+                                                            float(penalty), w, V, lam, scratch)
     return QPResult(V=V, multipliers=lam, status=int(status), relaxation=float(relaxation),
                     active=w.astype(bool), iterations=int(iterations))

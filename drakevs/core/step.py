@@ -330,8 +330,14 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     if not math.isfinite(total):
         status = NOT_FINITE
     elif qp_shared is not None and m[_SOLVE] == _S_QP:  # qp_shared None: compiled without the constrained solve
+        # The weighted law's twist first: where it meets every constraint it is the QP's optimum.
+        unconstrained = cholesky_factor(A, L) and spd_rank_ok(L, RANK_TOLERANCE)
+        if unconstrained:
+            cholesky_solve(L, b, b)
+            for c in range(6):
+                V[c] = -gain * b[c]
         bits = constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
-                                 qp_work, V, report)
+                                 qp_work, unconstrained, V, report)
         if bits & QP_FAILED:
             status = NOT_FINITE
         elif bits & QP_RELAXED:

@@ -33,7 +33,7 @@ from drakevs.core.constraints import (ConstraintParams, constraint_rows, n_const
                                       visibility_bounds)
 from drakevs.core.features import RowLayout
 from drakevs.core.step import stack as feature_stack
-from drakevs.core.qp import QP_RELAXED, solve_least_squares_qp
+from drakevs.core.qp import QP_RELAXED, qp_scratch_size, solve_least_squares_qp
 from drakevs.runner import poses_from_vectors
 from drakevs.scenarios import seed_task
 
@@ -96,13 +96,14 @@ def time_core(problems, warm_start: bool, penalty=1e6):
     k = problems[0][2].shape[0]
     warm = np.zeros(k, dtype=np.int64)
     V, lam = np.empty(6), np.empty(k)
+    scratch = np.empty(qp_scratch_size(max(p[0].shape[0] for p in problems), 6, k))
     out, times, active, relaxed = [], [], [], 0
     cpu0 = time.process_time()
     for A, b, G, h, soft in problems:
         if not warm_start:
             warm[:] = 0
         t0 = time.perf_counter_ns()
-        status, _, _ = solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam)
+        status, _, _ = solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam, scratch)
         times.append(time.perf_counter_ns() - t0)
         relaxed += bool(status & QP_RELAXED)
         out.append(V.copy())
