@@ -143,3 +143,33 @@ def test_agrees_with_drake_solvers(solver_name):
         assert theirs.is_success()
         worst = max(worst, np.abs(theirs.GetSolution(V) - ours.V).max() / (1.0 + np.abs(ours.V).max()))
     assert worst <= (1e-12 if solver_name == "osqp" else 1e-9)  # measured: 1e-15, 2e-11
+
+
+def test_the_qp_from_the_laws_factor_equals_the_qp_from_qr():
+    """core.qp.solve_factored_qp (the constrained laws' path when ΛJ has full rank: R from the L D Lᵀ factor of
+    the normal equations, y₀ = R V_u) against solve_least_squares_qp (R from the QR of A): the same active set,
+    status and relaxation, the twist to 1e-9, on feasible problems and on infeasible ones (relaxed)."""
+    from drakevs.core.linalg import cholesky_factor, cholesky_solve
+    from drakevs.core.qp import qp_scratch_size, solve_factored_qp
+    rng = np.random.default_rng(4)
+    relaxed = active = 0
+    for trial in range(300):
+        A, b, G, h = _problem(rng, m=int(rng.integers(6, 25)), k=int(rng.integers(1, 40)))
+        if trial % 4 == 3:  # some bounds moved past the others: infeasible, relaxed
+            h = h - rng.uniform(0.0, 2.0, size=h.size) * (rng.uniform(size=h.size) < 0.3)
+        soft = np.ones(h.size)
+        reference = solve_qp(A, b, G, h, soft=soft)
+        F, V = np.zeros((6, 6)), np.zeros(6)
+        assert cholesky_factor(A.T @ A, F)
+        cholesky_solve(F, -(A.T @ b), V)
+        warm, lam = np.zeros(h.size, dtype=np.int64), np.zeros(h.size)
+        status, relaxation, _ = solve_factored_qp(F, G, h, soft, 1e6, warm, V, lam,
+                                                  np.empty(qp_scratch_size(0, 6, h.size)))
+        assert status == reference.status
+        assert np.array_equal(warm.astype(bool), reference.active)
+        scale = max(1.0, np.abs(reference.V).max())
+        assert np.abs(V - reference.V).max() <= 1e-9 * scale
+        assert relaxation == pytest.approx(reference.relaxation, rel=1e-7, abs=1e-12)
+        relaxed += bool(status & QP_RELAXED)
+        active += bool(warm.any())
+    assert relaxed >= 20 and active >= 100

@@ -28,7 +28,8 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.jit import njit
-from drakevs.core.qp import QP_FAILED, QP_OPTIMAL, QP_RELAXED, qp_scratch_size, satisfies, solve_least_squares_qp
+from drakevs.core.qp import (QP_FAILED, QP_OPTIMAL, QP_RELAXED, qp_scratch_size, satisfies, solve_factored_qp,
+                             solve_least_squares_qp)
 from drakevs.errors import BadInput  # a ValueError: a parameter the user can fix
 
 JOINT_SLACK_RAD = 0.01  # a joint-position row relaxed by 1 unit of slack moves its bound by this much
@@ -211,15 +212,17 @@ def qp_work_size(n_points: int, n_rows: int, n_constraints: int) -> int:
 
 @njit
 def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, qp_work,
-                      unconstrained, V, report):
+                      unconstrained, F, V, report):
     """The constrained laws' solve for one camera: V = argmin ‖Λ(J V + μ e)‖² under the rows of
     `constraint_rows`, from the first r rows of e, J (the method's rows; their weights are w[rows]).
 
     xy (N, 2), Z (N,): normalised points and depth estimates; visibility (N,) > 0 where seen; bounds (N, 4);
     q (nq,), P (nq, 6) and q_limits (3, nq) = [lower + margin, upper − margin, velocity limit] on a robot (nq = 0
     elsewhere); warm (k,) the last active set (updated). report (3,): active rows, relaxation, core.qp status bits.
-    unconstrained: V holds the unconstrained optimum (the weighted law's twist, A of full rank); if it meets every
-    row, it is the answer (the QP's optimum with no row active) and the QP is not solved.
+    unconstrained: V holds the unconstrained optimum (the weighted law's twist, ΛJ of full rank) and F the
+    L D Lᵀ factor of (ΛJ)ᵀΛJ it was solved with (core.linalg); if V meets every row, it is the answer (the QP's
+    optimum with no row active) and the QP is not solved, else the QP starts from that factor
+    (core.qp.solve_factored_qp). Otherwise the QP factors ΛJ itself (core.qp.solve_least_squares_qp).
     Returns core.qp's status bits.
     """
     k = warm.shape[0]
@@ -250,8 +253,14 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
             lam[j] = 0.0
         report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
         return QP_OPTIMAL
-    status, relaxation, active = constrained_twist(e[:r], J[:r], wr, gain, G, h, soft, qp_shared[_PENALTY], warm,
-                                                   V, lam, A, b, scratch)
+    if unconstrained:
+        status, relaxation, _ = solve_factored_qp(F, G, h, soft, qp_shared[_PENALTY], warm, V, lam, scratch)
+        active = 0
+        for j in range(k):
+            active += warm[j]
+    else:
+        status, relaxation, active = constrained_twist(e[:r], J[:r], wr, gain, G, h, soft, qp_shared[_PENALTY],
+                                                       warm, V, lam, A, b, scratch)
     report[0], report[1], report[2] = active, relaxation, status
     return status
 

@@ -46,8 +46,8 @@ LEAST_DISTANCE_SCRATCH = 2 * _MAX_N * _MAX_N + 5 * _MAX_N
 
 
 def qp_scratch_size(m: int, n: int, k: int) -> int:
-    """Floats of scratch `solve_least_squares_qp` needs for A (m, n) and G (k, n)."""
-    return (m + n) * (n + 1) + n * n + n + k * (n + 2) + 2 * (n + 1) + LEAST_DISTANCE_SCRATCH
+    """Floats of scratch `solve_least_squares_qp` needs for A (m, n) and G (k, n) (m = 0: `solve_factored_qp`)."""
+    return (m + n) * (n + 1) * (m > 0) + n * n + k * (n + 2) + 2 * (n + 1) + LEAST_DISTANCE_SCRATCH
 
 
 @njit
@@ -333,42 +333,18 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam, scratch):
     Returns (status, relaxation t, iterations). Rows with a non-finite h (e.g. inf: no bound) are skipped.
     """
     m, n = A.shape
-    k = G.shape[0]
-    status = QP_OPTIMAL
     finite = True
     for i in range(m):
         finite = finite and math.isfinite(b[i])
         for c in range(n):
             finite = finite and math.isfinite(A[i, c])
-    for j in range(k):
-        for c in range(n):
-            finite = finite and math.isfinite(G[j, c])
-        finite = finite and not math.isnan(h[j])
     if not finite or n > _MAX_N - 1 or m < 1:
-        for c in range(n):
-            V[c] = math.nan
-        for j in range(k):
-            lam[j] = 0.0
-            warm[j] = 0
-        return QP_FAILED, 0.0, 0
-    o = 0
-    Aw = scratch[o:o + (m + n) * n].reshape((m + n, n))
-    o += (m + n) * n
-    bw = scratch[o:o + m + n]
-    o += m + n
-    R = scratch[o:o + n * n].reshape((n, n))
-    o += n * n
-    cvec = scratch[o:o + n]
-    o += n
-    C = scratch[o:o + k * (n + 1)].reshape((k, n + 1))
-    o += k * (n + 1)
-    d = scratch[o:o + k]
-    o += k
-    y0 = scratch[o:o + n + 1]
-    y = scratch[o + n + 1:o + 2 * (n + 1)]
-    o += 2 * (n + 1)
-    ld_scratch = scratch[o:o + LEAST_DISTANCE_SCRATCH]
-    # QR of A (with a ridge row block if A has rank < n).
+        return _failed(V, lam, warm, QP_FAILED, 0.0, 0)
+    Aw = scratch[0:(m + n) * n].reshape((m + n, n))
+    bw = scratch[(m + n) * n:(m + n) * (n + 1)]
+    rest = scratch[(m + n) * (n + 1):]
+    R, y0 = rest[0:n * n].reshape((n, n)), rest[n * n:n * n + n + 1]
+    # QR of A (with a ridge row block if A has rank < n); y0 = −(Qᵀb)[:n].
     for i in range(m):
         bw[i] = b[i]
         for c in range(n):
@@ -377,7 +353,8 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam, scratch):
         bw[i] = 0.0
         for c in range(n):
             Aw[i, c] = 0.0
-    _qr_r(Aw[:m], bw[:m], R, cvec)
+    _qr_r(Aw[:m], bw[:m], R, y0)
+    status = QP_OPTIMAL
     lo, hi = math.inf, 0.0
     for i in range(n):
         lo, hi = min(lo, abs(R[i, i])), max(hi, abs(R[i, i]))
@@ -390,7 +367,65 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam, scratch):
                 Aw[i, c] = A[i, c]
         for i in range(n):
             Aw[m + i, i] = eps
-        _qr_r(Aw, bw, R, cvec)
+        _qr_r(Aw, bw, R, y0)
+    for i in range(n):
+        y0[i] = -y0[i]
+    return _solve_least_distance(n, G, h, soft, penalty, warm, V, lam, rest, status)
+
+
+@njit
+def solve_factored_qp(F, G, h, soft, penalty, warm, V, lam, scratch):
+    """The QP of `solve_least_squares_qp` for n = 6 from what the unconstrained law has computed: F, the
+    L D Lᵀ factor of AᵀA (core.linalg.cholesky_factor, full rank), and V (6,), the unconstrained minimiser
+    −(AᵀA)⁻¹Aᵀb, overwritten with the answer. With R = D^½ Lᵀ (RᵀR = AᵀA) and y₀ = R V the objective is
+    ½‖R V − y₀‖² + const, the least-distance problem of step 1 without the QR. scratch (qp_scratch_size(0, 6, k),).
+    Returns (status, relaxation t, iterations)."""
+    n = 6
+    R, y0 = scratch[0:n * n].reshape((n, n)), scratch[n * n:n * n + n + 1]
+    for i in range(n):
+        root = math.sqrt(1.0 / F[i, i])  # √D_i
+        R[i, i] = root
+        acc = V[i]
+        for j in range(i + 1, n):
+            R[i, j] = root * F[j, i]  # √D_i · L[j, i]
+            acc += F[j, i] * V[j]
+        for j in range(i):
+            R[i, j] = 0.0
+        y0[i] = root * acc
+    return _solve_least_distance(n, G, h, soft, penalty, warm, V, lam, scratch, QP_OPTIMAL)
+
+
+@njit
+def _failed(V, lam, warm, status, relaxation, iterations):
+    for c in range(V.shape[0]):
+        V[c] = math.nan
+    for j in range(lam.shape[0]):
+        lam[j] = 0.0
+        warm[j] = 0
+    return status, relaxation, iterations
+
+
+@njit
+def _solve_least_distance(n, G, h, soft, penalty, warm, V, lam, scratch, status):
+    """Steps 1 (from R) to 3 of the module docstring: scratch = [R (n, n) upper triangular with RᵀR = AᵀA |
+    y₀ (n + 1) | the rest], y₀ = R V_u (V_u the unconstrained minimiser); V = R⁻¹ y at the optimum."""
+    k = G.shape[0]
+    finite = True
+    for j in range(k):
+        for c in range(n):
+            finite = finite and math.isfinite(G[j, c])
+        finite = finite and not math.isnan(h[j])
+    if not finite:
+        return _failed(V, lam, warm, QP_FAILED, 0.0, 0)
+    o = n * n
+    R, y0 = scratch[0:o].reshape((n, n)), scratch[o:o + n + 1]
+    o += n + 1
+    y = scratch[o:o + n + 1]
+    o += n + 1
+    C = scratch[o:o + k * (n + 1)].reshape((k, n + 1))
+    o += k * (n + 1)
+    d = scratch[o:o + k]
+    ld_scratch = scratch[o + k:o + k + LEAST_DISTANCE_SCRATCH]
     # C = G R⁻¹ (rows c_j with c_j R = g_j) and d = h for the rows with a finite bound; the others get d = inf
     # (never violated) and leave the warm start.
     for c in range(n):
@@ -411,8 +446,6 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam, scratch):
             for i in range(c):
                 acc -= C[j, i] * R[i, c]
             C[j, c] = acc * y[c]
-    for i in range(n):
-        y0[i] = -cvec[i]
     y0[n] = 0.0
     max_iter = 10 * (kk + n) + 20
     st, iterations = least_distance(y0, C, d, n, warm, y, lam, max_iter, ld_scratch)
@@ -430,12 +463,7 @@ def solve_least_squares_qp(A, b, G, h, soft, penalty, warm, V, lam, scratch):
         if st == 0 and relaxation == 0.0:  # infeasible only within the tolerances
             status &= ~QP_RELAXED
     if st != 0:
-        for c in range(n):
-            V[c] = math.nan
-        for j in range(k):
-            lam[j] = 0.0
-            warm[j] = 0
-        return (status & QP_RIDGE) | QP_FAILED, relaxation, iterations
+        return _failed(V, lam, warm, (status & QP_RIDGE) | QP_FAILED, relaxation, iterations)
     for c in range(n - 1, -1, -1):  # V = R⁻¹ y
         acc = y[c]
         for i in range(c + 1, n):

@@ -337,7 +337,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
             for c in range(6):
                 V[c] = -gain * b[c]
         bits = constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
-                                 qp_work, unconstrained, V, report)
+                                 qp_work, unconstrained, L, V, report)
         if bits & QP_FAILED:
             status = NOT_FINITE
         elif bits & QP_RELAXED:
