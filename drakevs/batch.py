@@ -21,7 +21,6 @@ from __future__ import annotations
 import contextlib
 import gc
 import math
-import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 
@@ -148,14 +147,15 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
     return results
 
 
-def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estimate, points_W, X, X_CdesW,
+def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task, camera, estimate, points_W, X, X_CdesW,
                        V_previous, V_history, hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints,
                        joint_limits, move, work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work,
                        constraint_steps, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z,
                        out_X_CdesC, out_weights, out_law, out_report, out_applied, stability_state,
                        stability_params, stability_goal, stability_goal_true, stability_gains, stability_M, scale,
                        interaction, stability_q, stability_work, stability_rows, loop_work):
-    """Control instants k0..k1-1 of tasks lo..hi-1, task by task (each task's state stays in cache): at each
+    """Control instants k0..k1-1 of the tasks below hi in blocks of `block` from lo, lo + stride, .., task by
+    task (each task's state stays in cache): at each
     instant the stop rule, then, while the task runs (stop[b, 0] == RUNNING), the step and with `move` the
     camera's motion (else out_applied holds the twist for the caller to apply, and k1 = k0 + 1). `final`: after
     instant k1 - 1 the stop rule once more at t = k1·h, without a step (the end of the run).
@@ -176,81 +176,83 @@ def _free_camera_steps(lo, hi, k0, k1, final, plan, shared, task, camera, estima
     latency = V_history.shape[1]
     E, mapped = loop_work[0:4, 0:4], loop_work[4]
     constant_depth = estimate[5] > 0.0
-    for b in range(lo, hi):
-        for k in range(k0, k1 + 1 if final else k1):
-            if stop[b, 0] != RUNNING:
-                break
-            j = k - k0
-            noise_k = noise[0 if noise.shape[0] == 1 else j]
-            pixels, Z = out_pixels[b], out_depths[b]
-            view_into(X[b], points_W[b], fx, fy, cx, cy, pixels, Z)
-            measured, visibility = out_measured[b], out_visibility[b]
-            for i in range(n):  # the camera's visibility, then the faults' measurement (in place)
-                visibility[i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], Z[i], width, height) else 0.0
-            measured_view_into(pixels, visibility, noise_k[0 if noise_k.shape[0] == 1 else b], hidden[j],
-                               nan_now[j], width, height, band, measured, visibility)
-            reason, seen = stop_reason(V_previous[b], X[b], pixels, Z, visibility, needed, needs_reference,
-                                       reference)
-            if reason != RUNNING:
-                stop[b, 0], stop[b, 1], stop[b, 2] = reason, k, seen
-                break
-            if k == k1:  # the stop rule alone
-                break
-            xy, Z_hat = out_xy[b], out_Z[b]
-            for i in range(n):  # the feature extractor: normalised with the estimated intrinsics, scaled depths
-                xy[i, 0] = (measured[i, 0] - estimate[2]) / estimate[0]
-                xy[i, 1] = (measured[i, 1] - estimate[3]) / estimate[1]
-                Z_hat[i] = Z_des[b, i] if constant_depth else estimate[4] * Z[i]
-            X_CdesC = out_X_CdesC[b]
-            compose_into(X_CdesW[b], X[b], X_CdesC)
-            w = out_weights[b]
-            w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3],
-                                                joints[b], joint_limits, w[:size])
-            law = out_law[b]
-            report = out_report[b]
-            report[:] = 0.0
-            status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6],
-                                      qp_shared, visibility, bounds[b], qp_joints[b], P[b], qp_joint_limits, warm[b],
-                                      qp_work, report)
-            law[7] = status
-            if report[2] == report[2]:  # the constrained laws' report (core.constraints.constraint_step_counts)
-                relaxed = (int(report[2]) & QP_RELAXED) != 0
-                constraint_steps[b, 0] += 1.0 if (report[0] > 0 or relaxed) else 0.0
-                constraint_steps[b, 1] += 1.0 if relaxed else 0.0
-            V = law[:6]
-            accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
-            applied = out_applied[b]
-            for c in range(6):
-                V_previous[b, c] = V[c]
-                applied[c] = V[c]
-            if latency:  # slot k % latency holds V_(k - latency): zero before the start (the delay's initial state)
-                slot = k % latency
+    for start in range(lo, hi, stride):
+        for b in range(start, min(start + block, hi)):
+            for k in range(k0, k1 + 1 if final else k1):
+                if stop[b, 0] != RUNNING:
+                    break
+                j = k - k0
+                noise_k = noise[0 if noise.shape[0] == 1 else j]
+                pixels, Z = out_pixels[b], out_depths[b]
+                view_into(X[b], points_W[b], fx, fy, cx, cy, pixels, Z)
+                measured, visibility = out_measured[b], out_visibility[b]
+                for i in range(n):  # the camera's visibility, then the faults' measurement (in place)
+                    visibility[i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], Z[i], width, height) else 0.0
+                measured_view_into(pixels, visibility, noise_k[0 if noise_k.shape[0] == 1 else b], hidden[j],
+                                   nan_now[j], width, height, band, measured, visibility)
+                reason, seen = stop_reason(V_previous[b], X[b], pixels, Z, visibility, needed, needs_reference,
+                                           reference)
+                if reason != RUNNING:
+                    stop[b, 0], stop[b, 1], stop[b, 2] = reason, k, seen
+                    break
+                if k == k1:  # the stop rule alone
+                    break
+                xy, Z_hat = out_xy[b], out_Z[b]
+                for i in range(n):  # the feature extractor: normalised with the estimated intrinsics, scaled depths
+                    xy[i, 0] = (measured[i, 0] - estimate[2]) / estimate[0]
+                    xy[i, 1] = (measured[i, 1] - estimate[3]) / estimate[1]
+                    Z_hat[i] = Z_des[b, i] if constant_depth else estimate[4] * Z[i]
+                X_CdesC = out_X_CdesC[b]
+                compose_into(X_CdesW[b], X[b], X_CdesC)
+                w = out_weights[b]
+                w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3],
+                                                    joints[b], joint_limits, w[:size])
+                law = out_law[b]
+                report = out_report[b]
+                report[:] = 0.0
+                status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6],
+                                          qp_shared, visibility, bounds[b], qp_joints[b], P[b], qp_joint_limits,
+                                          warm[b], qp_work, report)
+                law[7] = status
+                if report[2] == report[2]:  # the constrained laws' report (core.constraints.constraint_step_counts)
+                    relaxed = (int(report[2]) & QP_RELAXED) != 0
+                    constraint_steps[b, 0] += 1.0 if (report[0] > 0 or relaxed) else 0.0
+                    constraint_steps[b, 1] += 1.0 if relaxed else 0.0
+                V = law[:6]
+                accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
+                applied = out_applied[b]
                 for c in range(6):
-                    applied[c] = V_history[b, slot, c]
-                    V_history[b, slot, c] = V[c]
-            if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
-                for r in range(6):
-                    mapped[r] = 0.0
+                    V_previous[b, c] = V[c]
+                    applied[c] = V[c]
+                if latency:  # slot k % latency holds V_(k - latency): zero before the start (the delay's initial state)
+                    slot = k % latency
                     for c in range(6):
-                        mapped[r] += hand_eye[r, c] * applied[c]
-                for c in range(6):
-                    applied[c] = mapped[c]
-            if stability_state is not None:  # (None: numba compiles the loop without it)
-                if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
-                    unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
-                    stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
-                                       stability_M, stability_goal[b], points_W[b], X_CdesW[b],
-                                       stability_goal_true[b], scale[b], stability_gains, stability_params,
-                                       stability_state[b], stability_q, stability_work, stability_rows)
-            if move:
-                exp_twist_into(applied, E, h)
-                compose_into(X[b], E, X[b])
+                        applied[c] = V_history[b, slot, c]
+                        V_history[b, slot, c] = V[c]
+                if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
+                    for r in range(6):
+                        mapped[r] = 0.0
+                        for c in range(6):
+                            mapped[r] += hand_eye[r, c] * applied[c]
+                    for c in range(6):
+                        applied[c] = mapped[c]
+                if stability_state is not None:  # (None: numba compiles the loop without it)
+                    if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
+                        unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
+                        stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
+                                           stability_M, stability_goal[b], points_W[b], X_CdesW[b],
+                                           stability_goal_true[b], scale[b], stability_gains, stability_params,
+                                           stability_state[b], stability_q, stability_work, stability_rows)
+                if move:
+                    exp_twist_into(applied, E, h)
+                    compose_into(X[b], E, X[b])
 
 
 # The loop compiled twice: the stability evaluation allocates arrays, so it needs numba's reference counting; the
 # laws alone run without it (core.jit.njit_uncounted), where a view costs nothing.
 _steps_counted = njit(_free_camera_steps)
 _steps_uncounted = njit_uncounted(_free_camera_steps)
+TASK_BLOCK = 64  # tasks a thread steps in a row
 
 
 class _FreeCameraBatch:
@@ -322,9 +324,6 @@ class _FreeCameraBatch:
         self.loop_works = [np.zeros((5, 6)) for _ in range(self.threads)]
         self.works = [(np.zeros(work_shape(len(self.step.rows))), self.step.qp_work.copy())
                       for _ in range(self.threads)]
-        # Threads take slices of 256 tasks in turn (a task that stops early leaves its thread free for the next).
-        bounds = list(range(0, B, 256)) + [B] if self.threads > 1 else [0, B]
-        self.ranges = list(zip(bounds[:-1], bounds[1:]))
         estimated = estimated_settings(config)
         # The stability analysis streamed with the runner's definitions (runner.analyse_run), its metrics only
         # (full=False: not the summary's rows range and loop radius): O(B·rows) memory.
@@ -364,23 +363,17 @@ class _FreeCameraBatch:
         o = self.out
         s = self.step
 
-        slices = iter(self.ranges)
-        lock = threading.Lock()
-
-        def worker(index):  # thread `index` (its own scratch) steps slices until none is left
-            while True:
-                with lock:
-                    lo, hi = next(slices, (0, 0))
-                if lo == hi:
-                    return
-                slice_steps(index, lo, hi)
-
         steps = _steps_uncounted if self._stability is None else _steps_counted
 
-        def slice_steps(index, lo, hi):
-            steps(lo, hi, k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate,
-                  self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history, self.hand_eye,
-                  noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
+        # Thread `index` (its own scratch) steps blocks index, index + threads, ... of TASK_BLOCK tasks in one
+        # compiled call: it does not come back to Python, whose lock another thread (the pipeline's,
+        # evaluate_batch) may hold for milliseconds at a time. (Blocks, not single tasks, so that two threads do
+        # not write the same cache lines of the per-task arrays.)
+        def worker(index):
+            block = TASK_BLOCK if pool is not None else max(1, self.B)
+            steps(index * block, self.B, block, self.threads * block, k0, k1, final, s.plan, s.shared, s.task,
+                  self.camera, self.estimate, self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history,
+                  self.hand_eye, noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
                   self.joints, self.joint_limits, self.move, self.works[index][0],
                   s.qp_shared if s.constrained else None,
                   s.bounds, self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
