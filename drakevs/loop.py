@@ -27,7 +27,8 @@ class ClosedLoop:
     station: object = None
     q_initial: np.ndarray | None = None
     # Logged signals that are held states in this loop, beyond runner.HELD_SIGNALS (rendered vision: all that
-    # derive from the image, which is searched in an update at t_k, after the sinks' t_k publish).
+    # derive from the image, which is searched in an update at t_k, after the sinks' t_k publish; the free
+    # camera: "pose", its state X_WC(t_k)).
     held_signals: tuple = ()
     # On the iiwa (see build_closed_loop's tracking_log_period): a sink logging the joint loop's q - q_d.
     tracking_log: object = None
@@ -70,10 +71,14 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
     builder = DiagramBuilder()
     station = q_initial = None
     joint_limits = None
+    held_signals = RENDERED_HELD_SIGNALS if config.vision == "rendered" else ()
     if config.robot == "free":
         plant = builder.AddNamedSystem("free_camera", FreeFlyingCamera(task.X_WC_initial, period))
         X_WC_port = plant.GetOutputPort("X_WC")
         twist_input = plant.GetInputPort("V_C")
+        # The pose logged from the camera's state (no converter): X_WC(t_k), recorded at t_k+1, so held.
+        pose_log = plant.GetOutputPort("X_WC_held")
+        held_signals += ("pose",)
     else:
         from drakevs.robots.arms import get_arm
         from drakevs.robots.iiwa import add_arm_station, solve_camera_ik
@@ -111,7 +116,7 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         builder.Connect(velocity_map.get_output_port(), servo.joint_velocity_map)
 
     signals = {
-        "pose": station.X_WC_vector if station is not None else _as_vector(builder, "camera_pose_vector", X_WC_port),
+        "pose": station.X_WC_vector if station is not None else pose_log,
         "pixels": servo.pixels,
         "V_C": servo.V_C_commanded,
         "lambdas": servo.lambdas,
@@ -154,7 +159,7 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
                  "depths": servo.systems["camera_model"].GetOutputPort("depths")}
     return ClosedLoop(builder.Build(), task, config, loggers, monitored=monitored,
         station=station, q_initial=q_initial,
-        held_signals=RENDERED_HELD_SIGNALS if config.vision == "rendered" else (), tracking_log=tracking_log)
+        held_signals=held_signals, tracking_log=tracking_log)
 
 
 RENDERED_HELD_SIGNALS = ("features", "depth_estimates", "visible", "row_weights", "lambdas", "X_CdesC_estimate")
