@@ -134,7 +134,8 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         fan_out = builder.AddNamedSystem("camera_pose", PassThrough(AbstractValue.Make(RigidTransform())))
         builder.Connect(fan_out.get_output_port(), X_WC_input)
         X_WC_input, X_WC_source = fan_out.get_input_port(), fan_out.get_output_port()
-    extractor, estimator = _add_vision(builder, task, config, camera, X_WC_source, station)
+    extractor, estimator, measured_pixels, measured_visible = _add_vision(builder, task, config, camera,
+                                                                          X_WC_source, station)
     systems["feature_extractor"], systems["pose_estimator"] = extractor, estimator
     weights = systems["weight_computer"] = builder.AddNamedSystem("weight_computer", WeightComputer(
         config.method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
@@ -147,7 +148,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     constrained = controller.HasInputPort("visible")
     joint_positions = weights.GetInputPort("joint_positions") if joint_limits is not None else None
     if constrained:  # the constrained laws (docs/qp.md): seen points, and on a robot q and q̇ = P V
-        builder.Connect(extractor.GetOutputPort("visible"), controller.GetInputPort("visible"))
+        builder.Connect(measured_visible, controller.GetInputPort("visible"))
         if joint_limits is not None:  # q for both the weights and the joint rows
             from pydrake.systems.primitives import PassThrough
             fan_out = builder.AddNamedSystem("joint_positions", PassThrough(len(joint_limits[0])))
@@ -155,8 +156,8 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
             builder.Connect(fan_out.get_output_port(), controller.GetInputPort("joint_positions"))
             joint_positions = fan_out.get_input_port()
 
-    builder.Connect(extractor.GetOutputPort("pixels"), weights.GetInputPort("pixels"))
-    builder.Connect(extractor.GetOutputPort("visible"), weights.GetInputPort("visible"))
+    builder.Connect(measured_pixels, weights.GetInputPort("pixels"))
+    builder.Connect(measured_visible, weights.GetInputPort("visible"))
     builder.Connect(estimator.GetOutputPort("X_CdesC"), weights.GetInputPort("X_CdesC"))
     builder.Connect(extractor.GetOutputPort("features"), controller.GetInputPort("features"))
     builder.Connect(extractor.GetOutputPort("depth_estimates"), controller.GetInputPort("depth_estimates"))
@@ -169,7 +170,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         X_WC=X_WC_input, X_WO=camera.GetInputPort("X_WO"), V_C=V_applied, V_C_commanded=V_commanded,
         pixels=camera.GetOutputPort("pixels"), lambdas=weights.GetOutputPort("lambdas"),
         error_norm=controller.GetOutputPort("error_norm"), features=extractor.GetOutputPort("features"),
-        depth_estimates=extractor.GetOutputPort("depth_estimates"), visible=extractor.GetOutputPort("visible"),
+        depth_estimates=extractor.GetOutputPort("depth_estimates"), visible=measured_visible,
         row_weights=weights.GetOutputPort("row_weights"), X_CdesC=estimator.GetOutputPort("X_CdesC"),
         joint_positions=joint_positions,
         pose_fallbacks=estimator.GetOutputPort("pose_fallbacks") if config.pose == "pnp" else None,
@@ -179,7 +180,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         systems=systems)
 
 
-def _depth_source(builder, task, config: RunConfig, extractor, pose_depths):
+def _depth_source(builder, task, config: RunConfig, measured_pixels, measured_visible, pose_depths):
     """The port the extractor reads its depths from, by config.depth_model (the extractor applies depth_scale):
     the pose source's (true or PnP), a constant (desired Z* or fixed), or a PnP estimate beside a true pose."""
     model = config.depth_model
@@ -191,8 +192,8 @@ def _depth_source(builder, task, config: RunConfig, extractor, pose_depths):
         pnp = builder.AddNamedSystem("depth_estimator", PnpPoseEstimator(
             task.n_points, task.points_O, estimated_intrinsics(task, config), desired_view(task, config).X_CdesO,
             config.period))
-        builder.Connect(extractor.GetOutputPort("pixels"), pnp.GetInputPort("pixels"))
-        builder.Connect(extractor.GetOutputPort("visible"), pnp.GetInputPort("visible"))
+        builder.Connect(measured_pixels, pnp.GetInputPort("pixels"))
+        builder.Connect(measured_visible, pnp.GetInputPort("visible"))
         return pnp.GetOutputPort("depths")
     from pydrake.systems.primitives import ConstantVectorSource
     _, Z_goal = desired_features(task, config.replace(estimation=dataclasses.replace(config.estimation,
@@ -203,8 +204,11 @@ def _depth_source(builder, task, config: RunConfig, extractor, pose_depths):
 
 def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
     """Feature extractor (ideal: camera model → fault injector; rendered: the RgbdSensor image) and pose estimator
-    (ground truth: the camera model's true X_CO; or PnP on the measured pixels), wired to each other.
+    (ground truth: the camera model's true X_CO; or PnP on the measured pixels), wired to each other; returns
+    (extractor, estimator, measured pixels port, measured visibility port).
 
+    The measured pixels and visibility are read from their source (ideal: add_faults' ports, not the extractor's
+    copies of them; rendered: the image extractor's own outputs).
     Depths: the true ones (camera model) with the ground-truth pose, those of the model points under the PnP
     estimate with pnp, so an estimated pose means nothing the controller reads comes from the truth.
     """
@@ -212,6 +216,7 @@ def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
     if config.vision == "rendered":
         from drakevs.systems.rendered_vision import add_rendered_vision
         extractor = add_rendered_vision(builder, task, config, X_WC_source, station)  # faults applied inside
+        measured = extractor.GetOutputPort("pixels"), extractor.GetOutputPort("visible")
     else:
         extractor = builder.AddNamedSystem("feature_extractor", FeatureExtractor(
             n, task.intrinsics.with_errors(config.estimation.focal_scale, config.estimation.principal_offset_px),
@@ -224,7 +229,7 @@ def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
     if config.pose == "pnp":
         from drakevs.systems.rendered_vision import add_pnp_estimator
         estimator = add_pnp_estimator(builder, task, config)
-        builder.Connect(extractor.GetOutputPort("pixels"), estimator.GetInputPort("pixels"))
+        builder.Connect(measured[0], estimator.GetInputPort("pixels"))
         depths = estimator.GetOutputPort("depths")
     else:
         estimator = builder.AddNamedSystem("pose_estimator",
@@ -232,7 +237,7 @@ def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
         builder.Connect(extractor.GetOutputPort("features"), estimator.GetInputPort("features"))
         builder.Connect(camera.GetOutputPort("X_CO"), estimator.GetInputPort("X_CO_true"))
         depths = camera.GetOutputPort("depths")
-    depths = _depth_source(builder, task, config, extractor, depths)
-    builder.Connect(extractor.GetOutputPort("visible"), estimator.GetInputPort("visible"))
+    depths = _depth_source(builder, task, config, measured[0], measured[1], depths)
+    builder.Connect(measured[1], estimator.GetInputPort("visible"))
     builder.Connect(depths, extractor.GetInputPort("depths"))
-    return extractor, estimator
+    return extractor, estimator, measured[0], measured[1]

@@ -38,7 +38,10 @@ class FaultInjector(LeafSystem):
              measured pixel; 0 while occluded).
 
     Stateless: the noise of control step k = floor(t / period) is drawn from (seed, k), so any evaluation
-    order, and any number of evaluations, gives the same measurement."""
+    order, and any number of evaluations, gives the same measurement.
+
+    Without pixel noise and the NaN fault (`changes_pixels` False) the measured pixels are the input's, bit for
+    bit: the pixels output then copies its input, and `add_faults` hands the source's pixels port downstream."""
 
     def __init__(self, n_points: int, intrinsics: Intrinsics, faults: Faults, period: float):
         super().__init__()
@@ -56,14 +59,20 @@ class FaultInjector(LeafSystem):
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._visible = self.DeclareVectorInputPort("visible", n)
         prerequisites = {self._pixels.ticket(), self._visible.ticket(), self.time_ticket()}
-        # [measured pixels (2N) | visibility (N)]
-        self._view = self.DeclareCacheEntry(
-            "view", ValueProducer(allocate=AbstractValue.Make(np.zeros(3 * n)).Clone, calc=self._calc_view),
-            prerequisites)
-        self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self._view.ticket()})
-        self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self._view.ticket()})
+        self.changes_pixels = faults.pixel_noise_px != 0.0 or faults.nan_from_s is not None
+        if self.changes_pixels:
+            # [measured pixels (2N) | visibility (N)], one measurement (one noise draw) for both outputs
+            self._view = self.DeclareCacheEntry(
+                "view", ValueProducer(allocate=AbstractValue.Make(np.zeros(3 * n)).Clone, calc=self._calc_view),
+                prerequisites)
+            self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self._view.ticket()})
+            self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self._view.ticket()})
+        else:  # the pixels pass through; the visibility is measured at once into the output
+            self._measured = np.empty(2 * n)  # scratch of one evaluation: the measured pixels (= the input's)
+            self.DeclareVectorOutputPort("pixels", 2 * n, self._copy_pixels, {self._pixels.ticket()})
+            self.DeclareVectorOutputPort("visible", n, self._measure_visible, prerequisites)
 
-    def _calc_view(self, context, value):
+    def _measure_into(self, context, pixels_out, visible_out):
         t = context.get_time()
         f = self._faults
         noise = self._no_noise
@@ -71,21 +80,32 @@ class FaultInjector(LeafSystem):
             noise = fault_noise(f.seed, math.floor(t / self._period + 1e-6), 1, self._n, f.pixel_noise_px)[0]
         hidden = occlusion_mask(self._n, f.occlusions, t) if f.occlusions else self._none_hidden
         _measure(self._pixels.Eval(context), self._visible.Eval(context), noise, hidden,
-                 f.nan_from_s is not None and t >= f.nan_from_s, self._size, value.get_mutable_value())
+                 f.nan_from_s is not None and t >= f.nan_from_s, self._size, pixels_out, visible_out)
+
+    def _calc_view(self, context, value):
+        view = value.get_mutable_value()
+        self._measure_into(context, view[:2 * self._n], view[2 * self._n:])
 
     def _calc_pixels(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[:2 * self._n])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[:2 * self._n])
 
     def _calc_visible(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[2 * self._n:])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[2 * self._n:])
+
+    def _copy_pixels(self, context, output):
+        output.SetFromVector(self._pixels.Eval(context))
+
+    def _measure_visible(self, context, output):
+        self._measure_into(context, self._measured, output.get_mutable_value())
 
 
 @njit
-def _measure(pixels, visibility, noise, hidden, nan_now, size, out):
-    """out = [measured pixels (2N) | visibility (N)] (core.faults.measured_view_into); size = [W, H, fade band]."""
+def _measure(pixels, visibility, noise, hidden, nan_now, size, pixels_out, visible_out):
+    """pixels_out (2N) = the measured pixels, visible_out (N) = the visibility (core.faults.measured_view_into);
+    size = [W, H, fade band]."""
     n = visibility.shape[0]
     measured_view_into(pixels.reshape((n, 2)), visibility, noise, hidden, nan_now, size[0], size[1], size[2],
-                       out[:2 * n].reshape((n, 2)), out[2 * n:])
+                       pixels_out.reshape((n, 2)), visible_out)
 
 
 def add_faults(builder, pixels_port, visible_port, n_points: int, intrinsics: Intrinsics, faults: Faults,
@@ -93,11 +113,14 @@ def add_faults(builder, pixels_port, visible_port, n_points: int, intrinsics: In
     """Insert the fault injector after a vision source; returns the (pixels, visible) ports to read instead.
 
     Always inserted, fault-free too: its border fade is what makes a leaving point's weight fall continuously.
+    The pixels port returned is the injector's when a fault changes the pixels (noise, NaN), else `pixels_port`
+    itself (the same values, without the copy).
     """
     injector = builder.AddNamedSystem("fault_injector", FaultInjector(n_points, intrinsics, faults, period))
     builder.Connect(pixels_port, injector.GetInputPort("pixels"))
     builder.Connect(visible_port, injector.GetInputPort("visible"))
-    return injector.GetOutputPort("pixels"), injector.GetOutputPort("visible")
+    return (injector.GetOutputPort("pixels") if injector.changes_pixels else pixels_port,
+            injector.GetOutputPort("visible"))
 
 
 def add_twist_faults(builder, twist_port, faults: Faults, period: float):

@@ -30,7 +30,8 @@ class FeatureExtractor(LeafSystem):
     Outputs:
       features         2N: normalised (x, y) = ((u − cx)/fx, (v − cy)/fy) with the *controller's* intrinsics.
       depth_estimates  N: depths × depth_scale (m).
-      pixels, visible  the inputs passed through, for the blocks downstream (px; [0, 1]).
+      pixels, visible  the inputs passed through (px; [0, 1]), for callers that wire the blocks downstream from
+                       the extractor (add_visual_servo reads them from their source).
 
     Args:
       n_points: N. intrinsics_estimate: the intrinsics the controller believes (Intrinsics).
