@@ -78,20 +78,21 @@ class CameraModel(LeafSystem):
         points_W = self._points_W
         if self._X_WO.HasValue(context):
             points_W = np.ascontiguousarray(transform_points(to_matrix(self._X_WO.Eval(context)), self._points_O))
-        _view_visible(to_matrix(self._X_WC.Eval(context)), points_W, self._camera, value.get_mutable_value())
+        _view_visible(self._X_WC.EvalAbstract(context).get_value().GetAsMatrix4(), points_W, self._camera,
+                      value.get_mutable_value())
 
     def _calc_pixels(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[:2 * self._n])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[:2 * self._n])
 
     def _calc_depths(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[2 * self._n:3 * self._n])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[2 * self._n:3 * self._n])
 
     def _calc_visible(self, context, output):
-        output.SetFromVector(self._view.Eval(context)[3 * self._n:])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[3 * self._n:])
 
     def _calc_X_CO(self, context, value):
         X_WO = self._X_WO.Eval(context) if self._X_WO.HasValue(context) else self._X_WO_fixed_rt
-        value.set_value(self._X_WC.Eval(context).InvertAndCompose(X_WO))  # X_CW · X_WO
+        value.set_value(self._X_WC.EvalAbstract(context).get_value().InvertAndCompose(X_WO))  # X_CW · X_WO
 
 
 @njit

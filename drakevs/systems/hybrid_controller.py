@@ -93,10 +93,10 @@ class HybridController(LeafSystem):
         self._depths = self.DeclareVectorInputPort("depth_estimates", n)
         self._X_CdesC = self.DeclareAbstractInputPort("X_CdesC", pose_value())
         self._weights = self.DeclareVectorInputPort("row_weights", 3 * n + 6)
-        self._V = self.DeclareDiscreteState(6)
-        self._error = self.DeclareDiscreteState(1)
-        self.DeclareStateOutputPort("V_C", self._V)
-        self.DeclareStateOutputPort("error_norm", self._error)
+        V, error = self.DeclareDiscreteState(6), self.DeclareDiscreteState(1)
+        self.DeclareStateOutputPort("V_C", V)
+        self.DeclareStateOutputPort("error_norm", error)
+        self._V, self._error = int(V), int(error)  # plain ints: pydrake converts them faster than the indices
         self._visible = self._q = self._P = None
         if self._constrained:
             self._visible = self.DeclareVectorInputPort("visible", n)
@@ -104,8 +104,9 @@ class HybridController(LeafSystem):
                 nq = len(joint_limits[0])
                 self._q = self.DeclareVectorInputPort("joint_positions", nq)
                 self._P = self.DeclareVectorInputPort("joint_velocity_map", 6 * nq)
-            self._report = self.DeclareDiscreteState(3)
-            self.DeclareStateOutputPort("constraint_report", self._report)
+            report = self.DeclareDiscreteState(3)
+            self.DeclareStateOutputPort("constraint_report", report)
+            self._report = int(report)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
 
     def method_names(self) -> list[str]:
@@ -127,12 +128,13 @@ class HybridController(LeafSystem):
         return context.get_numeric_parameter(self._parameters).GetAtIndex(0)
 
     def _update(self, context, discrete_state):
-        gain, method = context.get_numeric_parameter(self._parameters).get_value()
+        gain, method = context.get_numeric_parameter(self._parameters).get_value().tolist()
         step = self._steps[int(method)]
         gain = None if gain == self._default_gain else gain
         if not self._constrained:  # V, ‖e‖, status in the step's own array; copied into the state at once
             out = step.law_one(self._features.Eval(context), self._depths.Eval(context),
-                               self._X_CdesC.Eval(context).GetAsMatrix4(), self._weights.Eval(context), gain)
+                               self._X_CdesC.EvalAbstract(context).get_value().GetAsMatrix4(),
+                               self._weights.Eval(context), gain)
             discrete_state.set_value(self._V, out[:6])
             discrete_state.set_value(self._error, out[6:7])
             return

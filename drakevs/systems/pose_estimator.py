@@ -51,4 +51,5 @@ class GroundTruthPoseEstimator(LeafSystem):
         value.set_value(self._X_CO.Eval(context))
 
     def _calc_X_CdesC(self, context, value):
-        value.set_value(self._X_CdesO.multiply(self._X_CO.Eval(context).inverse()))  # X_C*O · X_CO⁻¹
+        X_CO = self._X_CO.EvalAbstract(context).get_value()
+        value.set_value(self._X_CdesO.multiply(X_CO.inverse()))  # X_C*O · X_CO⁻¹

@@ -32,7 +32,7 @@ class PoseVector(LeafSystem):
 
     def _calc(self, context, output):
         # [p; R row-major] picked from the 3x4 [R | p] in column-major order (no arithmetic: the same numbers).
-        output.SetFromVector(self._X.Eval(context).GetAsMatrix34().ravel("F")[_ORDER])
+        output.SetFromVector(self._X.EvalAbstract(context).get_value().GetAsMatrix34().ravel("F")[_ORDER])
 
 
 def poses_from_vectors(data: np.ndarray):

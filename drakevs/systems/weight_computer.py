@@ -108,18 +108,18 @@ class WeightComputer(LeafSystem):
         return float(v[0]), float(v[1])
 
     def _calc_weights(self, context, value):
-        sigma_d, sigma_r, method = context.get_numeric_parameter(self._parameters).get_value()
+        sigma_d, sigma_r, method = context.get_numeric_parameter(self._parameters).get_value().tolist()
         self._steps[int(method)].weights_one(
             self._pixels.Eval(context),
             self._visible.Eval(context),  # a fading point is still seen, at its weight
-            self._X_CdesC.Eval(context).translation(),
+            self._X_CdesC.EvalAbstract(context).get_value().translation(),
             None if self._q is None else self._q.Eval(context),
             value.get_mutable_value(),
             None if sigma_d == self._default_sigmas[0] else sigma_d,
             None if sigma_r == self._default_sigmas[1] else sigma_r)
 
     def _calc_row_weights(self, context, output):
-        output.SetFromVector(self._weights.Eval(context)[:self._size])
+        output.SetFromVector(self._weights.EvalAbstract(context).get_value()[:self._size])
 
     def _calc_lambdas(self, context, output):
-        output.SetFromVector(self._weights.Eval(context)[self._size:])
+        output.SetFromVector(self._weights.EvalAbstract(context).get_value()[self._size:])
