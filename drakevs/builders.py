@@ -134,8 +134,8 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         fan_out = builder.AddNamedSystem("camera_pose", PassThrough(AbstractValue.Make(RigidTransform())))
         builder.Connect(fan_out.get_output_port(), X_WC_input)
         X_WC_input, X_WC_source = fan_out.get_input_port(), fan_out.get_output_port()
-    extractor, estimator, measured_pixels, measured_visible = _add_vision(builder, task, config, camera,
-                                                                          X_WC_source, station)
+    extractor, estimator, measured_pixels, measured_visible, depth_estimates = _add_vision(
+        builder, task, config, camera, X_WC_source, station)
     systems["feature_extractor"], systems["pose_estimator"] = extractor, estimator
     weights = systems["weight_computer"] = builder.AddNamedSystem("weight_computer", WeightComputer(
         config.method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
@@ -160,7 +160,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     builder.Connect(measured_visible, weights.GetInputPort("visible"))
     builder.Connect(estimator.GetOutputPort("X_CdesC"), weights.GetInputPort("X_CdesC"))
     builder.Connect(extractor.GetOutputPort("features"), controller.GetInputPort("features"))
-    builder.Connect(extractor.GetOutputPort("depth_estimates"), controller.GetInputPort("depth_estimates"))
+    builder.Connect(depth_estimates, controller.GetInputPort("depth_estimates"))
     builder.Connect(estimator.GetOutputPort("X_CdesC"), controller.GetInputPort("X_CdesC"))
     builder.Connect(weights.GetOutputPort("row_weights"), controller.GetInputPort("row_weights"))
     V_commanded = controller.GetOutputPort("V_C")
@@ -170,7 +170,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         X_WC=X_WC_input, X_WO=camera.GetInputPort("X_WO"), V_C=V_applied, V_C_commanded=V_commanded,
         pixels=camera.GetOutputPort("pixels"), lambdas=weights.GetOutputPort("lambdas"),
         error_norm=controller.GetOutputPort("error_norm"), features=extractor.GetOutputPort("features"),
-        depth_estimates=extractor.GetOutputPort("depth_estimates"), visible=measured_visible,
+        depth_estimates=depth_estimates, visible=measured_visible,
         row_weights=weights.GetOutputPort("row_weights"), X_CdesC=estimator.GetOutputPort("X_CdesC"),
         joint_positions=joint_positions,
         pose_fallbacks=estimator.GetOutputPort("pose_fallbacks") if config.pose == "pnp" else None,
@@ -205,10 +205,11 @@ def _depth_source(builder, task, config: RunConfig, measured_pixels, measured_vi
 def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
     """Feature extractor (ideal: camera model → fault injector; rendered: the RgbdSensor image) and pose estimator
     (ground truth: the camera model's true X_CO; or PnP on the measured pixels), wired to each other; returns
-    (extractor, estimator, measured pixels port, measured visibility port).
+    (extractor, estimator, measured pixels port, measured visibility port, depth estimates port).
 
     The measured pixels and visibility are read from their source (ideal: add_faults' ports, not the extractor's
-    copies of them; rendered: the image extractor's own outputs).
+    copies of them; rendered: the image extractor's own outputs); so are the depth estimates when the ideal
+    extractor leaves them unscaled (depth_scale 1: the depth source's port).
     Depths: the true ones (camera model) with the ground-truth pose, those of the model points under the PnP
     estimate with pnp, so an estimated pose means nothing the controller reads comes from the truth.
     """
@@ -240,4 +241,6 @@ def _add_vision(builder, task, config: RunConfig, camera, X_WC_source, station):
     depths = _depth_source(builder, task, config, measured[0], measured[1], depths)
     builder.Connect(measured[1], estimator.GetInputPort("visible"))
     builder.Connect(depths, extractor.GetInputPort("depths"))
-    return extractor, estimator, measured[0], measured[1]
+    scaled = config.vision == "rendered" or extractor.scales_depths
+    depth_estimates = extractor.GetOutputPort("depth_estimates") if scaled else depths
+    return extractor, estimator, measured[0], measured[1], depth_estimates

@@ -5,6 +5,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.camera import Intrinsics
+from drakevs.core.jit import njit
 
 
 class FeatureExtractor(LeafSystem):
@@ -36,12 +37,16 @@ class FeatureExtractor(LeafSystem):
     Args:
       n_points: N. intrinsics_estimate: the intrinsics the controller believes (Intrinsics).
       depth_scale: the depth estimate's error factor (1: exact).
+
+    With depth_scale 1 (`scales_depths` False) depth_estimates equals the depths input bit for bit, and
+    add_visual_servo wires the depth source itself to the blocks downstream.
     """
 
     def __init__(self, n_points: int, intrinsics_estimate: Intrinsics, depth_scale: float = 1.0):
         super().__init__()
         self._intrinsics = intrinsics_estimate
         self._depth_scale = float(depth_scale)
+        self.scales_depths = self._depth_scale != 1.0
         n = n_points
         # normalize's (pixels − c) / f on the flat [u1, v1, ...]: the same operations, element for element.
         self._center, self._focal = np.tile(intrinsics_estimate.center, n), np.tile(intrinsics_estimate.focal, n)
@@ -54,10 +59,7 @@ class FeatureExtractor(LeafSystem):
         self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self._visible.ticket()})
 
     def _calc_features(self, context, output):
-        xy = self._pixels.Eval(context)  # a copy: normalised in place
-        np.subtract(xy, self._center, out=xy)
-        np.divide(xy, self._focal, out=xy)
-        output.SetFromVector(xy)
+        _normalize_into(self._pixels.Eval(context), self._center, self._focal, output.get_mutable_value())
 
     def _calc_depths(self, context, output):
         depths = self._depths.Eval(context)
@@ -70,3 +72,10 @@ class FeatureExtractor(LeafSystem):
 
     def _calc_visible(self, context, output):
         output.SetFromVector(self._visible.Eval(context))
+
+
+@njit
+def _normalize_into(pixels, center, focal, out):
+    """out = (pixels − center) / focal, element for element (normalize's operations on the flat [u1, v1, ...])."""
+    for i in range(pixels.shape[0]):
+        out[i] = (pixels[i] - center[i]) / focal[i]
