@@ -49,6 +49,8 @@ class VisualServoPorts:
       error_norm       1: ‖e‖ of the stacked error over the rows in use.
       features, depth_estimates, visible, row_weights, X_CdesC: what the controller used (2N, N, N, 3N+6,
                        RigidTransform), for analyses.
+      X_CdesC_held     12: the X_CdesC the controller's last update read, [p (m); R row-major] (a held state
+                       like V_C: sampled at t_k+1 it is the value of t_k), for vector log sinks.
       pose_fallbacks   1 with the PnP estimator (steps that reused the previous estimate), else None.
       constraint_report  3 with the constrained laws (hybrid_controller's), else None.
     `systems` maps each block's name to the system added.
@@ -66,6 +68,7 @@ class VisualServoPorts:
     visible: OutputPort
     row_weights: OutputPort
     X_CdesC: OutputPort
+    X_CdesC_held: OutputPort | None = None
     joint_positions: InputPort | None = None
     pose_fallbacks: OutputPort | None = None
     joint_velocity_map: InputPort | None = None
@@ -172,6 +175,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         error_norm=controller.GetOutputPort("error_norm"), features=extractor.GetOutputPort("features"),
         depth_estimates=depth_estimates, visible=measured_visible,
         row_weights=weights.GetOutputPort("row_weights"), X_CdesC=estimator.GetOutputPort("X_CdesC"),
+        X_CdesC_held=controller.GetOutputPort("X_CdesC_held"),
         joint_positions=joint_positions,
         pose_fallbacks=estimator.GetOutputPort("pose_fallbacks") if config.pose == "pnp" else None,
         joint_velocity_map=(controller.GetInputPort("joint_velocity_map")

@@ -28,7 +28,7 @@ class ClosedLoop:
     q_initial: np.ndarray | None = None
     # Logged signals that are held states in this loop, beyond runner.HELD_SIGNALS (rendered vision: all that
     # derive from the image, which is searched in an update at t_k, after the sinks' t_k publish; the free
-    # camera: "pose", its state X_WC(t_k)).
+    # camera: "pose", its state X_WC(t_k); ideal vision: "X_CdesC_estimate", the controller's record).
     held_signals: tuple = ()
     # On the iiwa (see build_closed_loop's tracking_log_period): a sink logging the joint loop's q - q_d.
     tracking_log: object = None
@@ -126,8 +126,12 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         "depth_estimates": servo.depth_estimates,
         "visible": servo.visible,
         "row_weights": servo.row_weights,
-        "X_CdesC_estimate": _as_vector(builder, "X_CdesC_vector", servo.X_CdesC),
+        "X_CdesC_estimate": servo.X_CdesC_held,
     }
+    if config.vision == "rendered":  # the estimate is a held state already: logged as the estimator outputs it
+        signals["X_CdesC_estimate"] = _as_vector(builder, "X_CdesC_vector", servo.X_CdesC)
+    else:  # the controller's record of what it read at t_k, sampled at t_k+1
+        held_signals += ("X_CdesC_estimate",)
     if servo.V_C is not servo.V_C_commanded:  # latency or hand-eye error: log what the robot got
         signals["V_applied"] = servo.V_C
     if servo.pose_fallbacks is not None:

@@ -6,7 +6,10 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drakevs.core.law import METHODS, Method
 from drakevs.core.step import LAW_COLUMNS, LAW_COLUMNS_CONSTRAINED, ControlStep
-from drakevs.systems.ports import as_method, pose_value, to_matrix
+from drakevs.systems.ports import as_method, pose_value
+
+# Indices into a 4x4 pose raveled row-major: p, then R row by row (drakevs.systems.pose_vector's layout).
+_POSE_VECTOR = np.array([3, 7, 11, 0, 1, 2, 4, 5, 6, 8, 9, 10])
 
 
 class HybridController(LeafSystem):
@@ -26,6 +29,7 @@ class HybridController(LeafSystem):
         output_ports:
         - V_C
         - error_norm
+        - X_CdesC_held
         - constraint_report
 
     (visible, constraint_report: the constrained laws only; joint_positions, joint_velocity_map: those on a robot.)
@@ -43,6 +47,8 @@ class HybridController(LeafSystem):
       V_C              6: the commanded camera twist [v; ω] in C (m/s, rad/s).
       error_norm       1: ‖e‖ over the rows with a non-zero weight, weights not applied (normalised image units
                        and metres / length_scale, radians).
+      X_CdesC_held     12: the X_CdesC input the last update read, as [p (m); R row-major] (zeros before the
+                       first update): what the law used, for a vector log sink.
       constraint_report  3 (constrained laws only): [active constraint rows, relaxation (px, or 0.01 rad on joint
                        rows), core.qp status bits (1: relaxed)].
 
@@ -96,7 +102,10 @@ class HybridController(LeafSystem):
         V, error = self.DeclareDiscreteState(6), self.DeclareDiscreteState(1)
         self.DeclareStateOutputPort("V_C", V)
         self.DeclareStateOutputPort("error_norm", error)
-        self._V, self._error = int(V), int(error)  # plain ints: pydrake converts them faster than the indices
+        X_CdesC_held = self.DeclareDiscreteState(12)
+        self.DeclareStateOutputPort("X_CdesC_held", X_CdesC_held)
+        # plain ints: pydrake converts them faster than the indices
+        self._V, self._error, self._X_CdesC_held = int(V), int(error), int(X_CdesC_held)
         self._visible = self._q = self._P = None
         if self._constrained:
             self._visible = self.DeclareVectorInputPort("visible", n)
@@ -131,9 +140,10 @@ class HybridController(LeafSystem):
         gain, method = context.get_numeric_parameter(self._parameters).get_value().tolist()
         step = self._steps[int(method)]
         gain = None if gain == self._default_gain else gain
+        X_CdesC = self._X_CdesC.EvalAbstract(context).get_value().GetAsMatrix4()
+        discrete_state.set_value(self._X_CdesC_held, X_CdesC.ravel()[_POSE_VECTOR])
         if not self._constrained:  # V, ‖e‖, status in the step's own array; copied into the state at once
-            out = step.law_one(self._features.Eval(context), self._depths.Eval(context),
-                               self._X_CdesC.EvalAbstract(context).get_value().GetAsMatrix4(),
+            out = step.law_one(self._features.Eval(context), self._depths.Eval(context), X_CdesC,
                                self._weights.Eval(context), gain)
             discrete_state.set_value(self._V, out[:6])
             discrete_state.set_value(self._error, out[6:7])
@@ -148,7 +158,7 @@ class HybridController(LeafSystem):
                 extra["joint_velocity_map"] = self._P.Eval(context).reshape(1, q.size, 6)
         step.law_into(self._features.Eval(context).reshape(1, -1, 2),
                       self._depths.Eval(context).reshape(1, -1),
-                      to_matrix(self._X_CdesC.Eval(context))[None], self._weights.Eval(context).reshape(1, -1),
+                      X_CdesC[None], self._weights.Eval(context).reshape(1, -1),
                       out, gain=gain, **extra)
         discrete_state.set_value(self._V, out[0, :6])
         discrete_state.set_value(self._error, out[0, 6:7])
