@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drakevs.core.camera import Intrinsics, in_image_one, view_into
@@ -58,15 +59,15 @@ class CameraModel(LeafSystem):
         n = self._n = self._points_O.shape[0]
         self._X_WC = self.DeclareAbstractInputPort("X_WC", pose_value())
         self._X_WO = self.DeclareAbstractInputPort("X_WO", pose_value())
-        # One projection per pose, shared by the outputs: [pixels (2N) | depths (N) | visible (N)].
+        # One projection per pose, shared by the outputs: [[pixels (2N) | depths (N) | visible (N)], X_CO].
         self._view = self.DeclareCacheEntry(
-            "view", ValueProducer(allocate=AbstractValue.Make(np.zeros(4 * n)).Clone, calc=self._calc_view),
+            "view", ValueProducer(allocate=AbstractValue.Make([np.zeros(4 * n), RigidTransform()]).Clone,
+                                  calc=self._calc_view),
             {self._X_WC.ticket(), self._X_WO.ticket()})
         self.DeclareVectorOutputPort("pixels", 2 * n, self._calc_pixels, {self._view.ticket()})
         self.DeclareVectorOutputPort("depths", n, self._calc_depths, {self._view.ticket()})
         self.DeclareVectorOutputPort("visible", n, self._calc_visible, {self._view.ticket()})
-        self.DeclareAbstractOutputPort("X_CO", pose_value, self._calc_X_CO,
-                                       {self._X_WC.ticket(), self._X_WO.ticket()})
+        self.DeclareAbstractOutputPort("X_CO", pose_value, self._calc_X_CO, {self._view.ticket()})
 
     def object_pose(self, context) -> np.ndarray:
         """X_WO (4x4) in this context: the input's value when connected, else the constructor's."""
@@ -75,24 +76,26 @@ class CameraModel(LeafSystem):
         return self._X_WO_fixed
 
     def _calc_view(self, context, value):
-        points_W = self._points_W
+        view = value.get_mutable_value()
+        X_WC = self._X_WC.EvalAbstract(context).get_value()
+        points_W, X_WO = self._points_W, self._X_WO_fixed_rt
         if self._X_WO.HasValue(context):
-            points_W = np.ascontiguousarray(transform_points(to_matrix(self._X_WO.Eval(context)), self._points_O))
-        _view_visible(self._X_WC.EvalAbstract(context).get_value().GetAsMatrix4(), points_W, self._camera,
-                      value.get_mutable_value())
+            X_WO = self._X_WO.Eval(context)
+            points_W = np.ascontiguousarray(transform_points(to_matrix(X_WO), self._points_O))
+        _view_visible(X_WC.GetAsMatrix4(), points_W, self._camera, view[0])
+        view[1] = X_WC.InvertAndCompose(X_WO)  # X_CW · X_WO
 
     def _calc_pixels(self, context, output):
-        output.SetFromVector(self._view.EvalAbstract(context).get_value()[:2 * self._n])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[0][:2 * self._n])
 
     def _calc_depths(self, context, output):
-        output.SetFromVector(self._view.EvalAbstract(context).get_value()[2 * self._n:3 * self._n])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[0][2 * self._n:3 * self._n])
 
     def _calc_visible(self, context, output):
-        output.SetFromVector(self._view.EvalAbstract(context).get_value()[3 * self._n:])
+        output.SetFromVector(self._view.EvalAbstract(context).get_value()[0][3 * self._n:])
 
     def _calc_X_CO(self, context, value):
-        X_WO = self._X_WO.Eval(context) if self._X_WO.HasValue(context) else self._X_WO_fixed_rt
-        value.set_value(self._X_WC.EvalAbstract(context).get_value().InvertAndCompose(X_WO))  # X_CW · X_WO
+        value.set_value(self._view.EvalAbstract(context).get_value()[1])
 
 
 @njit

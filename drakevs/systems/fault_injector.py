@@ -96,7 +96,11 @@ class FaultInjector(LeafSystem):
         output.SetFromVector(self._pixels.Eval(context))
 
     def _measure_visible(self, context, output):
-        self._measure_into(context, self._measured, output.get_mutable_value())
+        t = context.get_time()  # _measure_into without pixel noise or the NaN fault
+        f = self._faults
+        _measure(self._pixels.Eval(context), self._visible.Eval(context), self._no_noise,
+                 occlusion_mask(self._n, f.occlusions, t) if f.occlusions else self._none_hidden, False, self._size,
+                 self._measured, output.get_mutable_value())
 
 
 @njit
