@@ -183,10 +183,15 @@ def constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b, sc
             V[c] = math.nan
         return QP_FAILED, 0.0, 0
     status, relaxation, _ = solve_least_squares_qp(A[:m], b[:m], G, h, soft, penalty, warm, V, lam, scratch)
+    return status, relaxation, _active_rows(warm)
+
+
+@njit(inline=True)
+def _active_rows(warm):
     active = 0
     for j in range(warm.shape[0]):
         active += warm[j]
-    return status, relaxation, active
+    return active
 
 
 # The constrained solve's shared parameters, one float array (index: meaning): the estimated focal lengths and
@@ -239,8 +244,6 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
     # Per point: its pixel (the measured one: u = fx x + cx through the estimated model).
     pixels = qp_work[o:o + 2 * n].reshape((n, 2))
     scratch = qp_work[o + 2 * n:]
-    for i in range(r):
-        wr[i] = w[rows[i]]
     for i in range(n):
         pixels[i, 0] = qp_shared[_FX] * xy[i, 0] + qp_shared[_CX]
         pixels[i, 1] = qp_shared[_FY] * xy[i, 1] + qp_shared[_CY]
@@ -255,10 +258,10 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
         return QP_OPTIMAL
     if unconstrained:
         status, relaxation, _ = solve_factored_qp(F, G, h, soft, qp_shared[_PENALTY], warm, V, lam, scratch)
-        active = 0
-        for j in range(k):
-            active += warm[j]
+        active = _active_rows(warm)
     else:
+        for i in range(r):
+            wr[i] = w[rows[i]]
         status, relaxation, active = constrained_twist(e[:r], J[:r], wr, gain, G, h, soft, qp_shared[_PENALTY],
                                                        warm, V, lam, A, b, scratch)
     report[0], report[1], report[2] = active, relaxation, status

@@ -327,17 +327,17 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     error_norm = math.sqrt(norm2)
     gain = shared[_GAIN]
     status = SOLVED
+    # The weighted law's twist, where ΛJ has full rank (also the constrained laws' optimum where it meets every row).
+    full_rank = math.isfinite(total) and cholesky_factor(A, L) and spd_rank_ok(L, RANK_TOLERANCE)
+    if full_rank:
+        cholesky_solve(L, b, b)
+        for c in range(6):
+            V[c] = -gain * b[c]
     if not math.isfinite(total):
         status = NOT_FINITE
     elif qp_shared is not None and m[_SOLVE] == _S_QP:  # qp_shared None: compiled without the constrained solve
-        # The weighted law's twist first: where it meets every constraint it is the QP's optimum.
-        unconstrained = cholesky_factor(A, L) and spd_rank_ok(L, RANK_TOLERANCE)
-        if unconstrained:
-            cholesky_solve(L, b, b)
-            for c in range(6):
-                V[c] = -gain * b[c]
         bits = constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
-                                 qp_work, unconstrained, L, V, report)
+                                 qp_work, full_rank, L, V, report)
         if bits & QP_FAILED:
             status = NOT_FINITE
         elif bits & QP_RELAXED:
@@ -346,11 +346,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
             status = CONSTRAINED
         elif bits & QP_RIDGE:
             status = PSEUDO_INVERSE
-    elif cholesky_factor(A, L) and spd_rank_ok(L, RANK_TOLERANCE):
-        cholesky_solve(L, b, b)
-        for c in range(6):
-            V[c] = -gain * b[c]
-    else:  # rank < 6: the pseudo-inverse, as the law's definition says
+    elif not full_rank:  # rank < 6: the pseudo-inverse, as the law's definition says
         status = PSEUDO_INVERSE
         _pseudo_inverse_twist(e, J, w, rows, r, gain, A, b, V)
     if status != NOT_FINITE:
