@@ -1,10 +1,11 @@
 """core.constraints: the rows of the constrained laws, against finite differences and one period of motion."""
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from drakevs.core.camera import normalize
-from drakevs.core.constraints import (ConstraintParams, constrained_twist, constraint_rows, n_constraint_rows,
-                                      visibility_bounds)
+from drakevs.core.constraints import (QP_SHARED_SIZE, ConstraintParams, constrained_twist, constraint_rows,
+                                      meets_every_row, n_constraint_rows, visibility_bounds)
 from drakevs.core.features import RowLayout
 from drakevs.core.step import stack
 from drakevs.core.qp import QP_RELAXED, qp_scratch_size
@@ -334,3 +335,66 @@ def test_until_a_constraint_binds_the_constrained_law_runs_its_unconstrained_law
         if active.any():
             assert not np.array_equal(a.log.V_C[first], b.log.V_C[first])
     assert binding >= 5  # the class of tasks where the constraint matters is in the sample
+
+
+def _random_rows_case(rng, nq):
+    """Random inputs of the constrained solve (points unseen, behind, NaN; infinite bounds; joints) and a twist."""
+    n = int(rng.integers(1, 8))
+    xy = rng.normal(scale=0.4, size=(n, 2))
+    Z = rng.uniform(0.2, 3.0, size=n) * np.where(rng.random(n) < 0.1, -1.0, 1.0)
+    xy[rng.random((n, 2)) < 0.05] = np.nan
+    visibility = (rng.random(n) < 0.85).astype(float)
+    shared = np.zeros(QP_SHARED_SIZE)
+    shared[:4] = rng.uniform(300, 900), rng.uniform(300, 900), rng.uniform(200, 400), rng.uniform(200, 300)
+    shared[4:8] = rng.uniform(0.005, 0.05), rng.uniform(0.05, 1.0), rng.uniform(0.05, 1.0), 1e6
+    shared[8:] = np.where(rng.random(6) < 0.5, np.inf, rng.uniform(0.01, 0.5, size=6))
+    u = shared[0] * xy[:, 0] + shared[2]
+    v = shared[1] * xy[:, 1] + shared[3]
+    spread = rng.uniform(0, 80, size=(n, 4))
+    bounds = np.column_stack([u - spread[:, 0], u + spread[:, 1], v - spread[:, 2], v + spread[:, 3]])
+    P = rng.normal(size=(nq, 6))
+    q = rng.uniform(-2, 2, size=nq)
+    q_limits = np.vstack([q - rng.uniform(0, 0.3, nq), q + rng.uniform(0, 0.3, nq),
+                          np.where(rng.random(nq) < 0.3, np.inf, rng.uniform(0.1, 2.0, nq))])
+    return xy, Z, visibility, bounds, shared, q, P, q_limits
+
+
+def _meets(G, h, V):
+    """The solver's feasibility test on written rows: every row's excess G_j V − h_j at most 1e-10 of
+    1 + |h_j| + Σ|G_jc V_c| (h = inf: no row; NaN anywhere in a row in use: failed; a V that is not finite fails
+    every row)."""
+    rows = ~np.isinf(h)
+    if not np.all(np.isfinite(V)):
+        return not rows.any()
+    with np.errstate(invalid="ignore"):
+        products = G[rows] * V
+        excess = products.sum(axis=1) - h[rows]
+        return bool(np.all(excess <= 1e-10 * (1 + np.abs(h[rows]) + np.abs(products).sum(axis=1))))
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), nq=st.sampled_from([0, 7]), scale=st.floats(1e-3, 1e3))
+def test_the_check_without_rows_decides_as_the_written_rows_do(seed, nq, scale):
+    """meets_every_row against the feasibility test on the rows constraint_rows writes, for twists on both sides
+    of the rows, on the boundary of one of them and 1e-6 either side of it, and for twists with a NaN or an inf."""
+    rng = np.random.default_rng(seed)
+    xy, Z, visibility, bounds, shared, q, P, q_limits = _random_rows_case(rng, nq)
+    n = xy.shape[0]
+    k = n_constraint_rows(n, nq)
+    G, h, soft = np.empty((k, 6)), np.empty(k), np.empty(k)
+    pixels = np.column_stack([shared[0] * xy[:, 0] + shared[2], shared[1] * xy[:, 1] + shared[3]])
+    constraint_rows(pixels, visibility, xy, Z, shared[0:2], bounds, shared[4], shared[5], shared[8:], P, q,
+                    q_limits[0], q_limits[1], q_limits[2], shared[6], G, h, soft)
+    direction = rng.normal(size=6)
+    twists = [scale * direction]
+    rows = [j for j in range(k) if np.isfinite(h[j]) and np.all(np.isfinite(G[j])) and G[j] @ direction != 0]
+    if rows:  # scaled onto row j's boundary, and 1e-6 either side
+        j = rows[int(rng.integers(len(rows)))]
+        t = h[j] / (G[j] @ direction)
+        twists += [f * t * direction for f in (1 - 1e-6, 1.0, 1 + 1e-6)]
+    for bad in (np.nan, np.inf):
+        V = scale * direction
+        V[int(rng.integers(6))] = bad
+        twists.append(V)
+    for V in twists:
+        assert meets_every_row(V, xy, Z, visibility, bounds, shared, q, P, q_limits) == _meets(G, h, V)

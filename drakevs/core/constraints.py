@@ -28,8 +28,8 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.jit import njit
-from drakevs.core.qp import (QP_FAILED, QP_OPTIMAL, QP_RELAXED, qp_scratch_size, satisfies, solve_factored_qp,
-                             solve_least_squares_qp)
+from drakevs.core.qp import (FEASIBILITY_TOLERANCE, QP_FAILED, QP_OPTIMAL, QP_RELAXED, qp_scratch_size,
+                             solve_factored_qp, solve_least_squares_qp)
 from drakevs.errors import BadInput  # a ValueError: a parameter the user can fix
 
 JOINT_SLACK_RAD = 0.01  # a joint-position row relaxed by 1 unit of slack moves its bound by this much
@@ -95,6 +95,24 @@ def n_constraint_rows(n_points: int, n_joints: int = 0) -> int:
     return ROWS_PER_POINT * n_points + TWIST_ROWS + ROWS_PER_JOINT * n_joints
 
 
+@njit(inline=True)
+def _has_rows(seen, x, y, z, u, v):
+    """Whether a point gets visibility rows: seen, in front and finite."""
+    return (seen > 0 and z > 0 and math.isfinite(x) and math.isfinite(y) and math.isfinite(u) and math.isfinite(v)
+            and math.isfinite(z))
+
+
+@njit(inline=True)
+def _pixel_steps(x, y, z, fx, fy, period):
+    """The rows h·du/dt = h·fx·[−1/Z, 0, x/Z, xy, −(1+x²), y] and h·dv/dt = h·fy·[0, −1/Z, y/Z, 1+y², −xy, −x]
+    (per unit of V) of a point at normalised (x, y), depth z, for a period h."""
+    iz = 1.0 / z
+    su, sv = period * fx, period * fy
+    Lu = (-iz * su, 0.0, x * iz * su, x * y * su, -(1.0 + x * x) * su, y * su)
+    Lv = (0.0, -iz * sv, y * iz * sv, (1.0 + y * y) * sv, -(x * y) * sv, -x * sv)
+    return Lu, Lv
+
+
 @njit
 def constraint_rows(pixels, seen, xy, Z, focal, bounds, period, rate, twist_max, P, q, q_lo, q_hi, qd_max,
                     joint_rate, G, h, soft):
@@ -115,14 +133,9 @@ def constraint_rows(pixels, seen, xy, Z, focal, bounds, period, rate, twist_max,
         r = ROWS_PER_POINT * i
         x, y, z = xy[i, 0], xy[i, 1], Z[i]
         u, v = pixels[i, 0], pixels[i, 1]
-        if not (seen[i] > 0 and z > 0 and math.isfinite(x) and math.isfinite(y) and math.isfinite(u)
-                and math.isfinite(v) and math.isfinite(z)):
+        if not _has_rows(seen[i], x, y, z, u, v):
             continue
-        iz = 1.0 / z
-        # h·du/dt = h·fx·[−1/Z, 0, x/Z, xy, −(1+x²), y] V; h·dv/dt = h·fy·[0, −1/Z, y/Z, 1+y², −xy, −x] V
-        su, sv = period * fx, period * fy
-        Lu = (-iz * su, 0.0, x * iz * su, x * y * su, -(1.0 + x * x) * su, y * su)
-        Lv = (0.0, -iz * sv, y * iz * sv, (1.0 + y * y) * sv, -(x * y) * sv, -x * sv)
+        Lu, Lv = _pixel_steps(x, y, z, fx, fy, period)
         for c in range(6):
             G[r, c] = -Lu[c]
             G[r + 1, c] = Lu[c]
@@ -194,6 +207,61 @@ def _active_rows(warm):
     return active
 
 
+@njit(inline=True)
+def _pair_fails(g, V, h_below, h_above, finite):
+    """Whether −g·V ≤ h_below or g·V ≤ h_above fails: its excess is above core.qp's FEASIBILITY_TOLERANCE times
+    1 + |h| + Σ|g_c V_c|, the solver's own test. g a 6-tuple; h = inf: no row, NaN: the row fails; a V that is not
+    finite fails every row."""
+    if math.isinf(h_below) and math.isinf(h_above):
+        return False
+    if not finite:
+        return True
+    p0, p1, p2, p3, p4, p5 = g[0] * V[0], g[1] * V[1], g[2] * V[2], g[3] * V[3], g[4] * V[4], g[5] * V[5]
+    gv = p0 + p1 + p2 + p3 + p4 + p5
+    spread = 1.0 + abs(p0) + abs(p1) + abs(p2) + abs(p3) + abs(p4) + abs(p5)
+    return _fails(-gv - h_below, h_below, spread) or _fails(gv - h_above, h_above, spread)
+
+
+@njit(inline=True)
+def _fails(excess, bound, spread):
+    return not (math.isinf(bound) or excess <= 0.0 or excess <= FEASIBILITY_TOLERANCE * (spread + abs(bound)))
+
+
+@njit
+def meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
+    """Whether V meets every row `constrained_solve` would write for this camera (`constraint_rows`), within
+    core.qp's feasibility tolerance, computed row by row without writing them. Arguments as for
+    `constrained_solve`."""
+    finite = True
+    for c in range(6):
+        finite = finite and math.isfinite(V[c])
+    fx, fy, cx, cy = qp_shared[_FX], qp_shared[_FY], qp_shared[_CX], qp_shared[_CY]
+    period, rate = qp_shared[_PERIOD], qp_shared[_RATE]
+    for i in range(xy.shape[0]):
+        x, y, z = xy[i, 0], xy[i, 1], Z[i]
+        u, v = fx * x + cx, fy * y + cy
+        if not _has_rows(visibility[i], x, y, z, u, v):
+            continue
+        Lu, Lv = _pixel_steps(x, y, z, fx, fy, period)
+        if (_pair_fails(Lu, V, rate * (u - bounds[i, 0]), rate * (bounds[i, 1] - u), finite)
+                or _pair_fails(Lv, V, rate * (v - bounds[i, 2]), rate * (bounds[i, 3] - v), finite)):
+            return False
+    for c in range(6):  # −V_c ≤ bound, V_c ≤ bound
+        bound, spread = qp_shared[_TWIST + c], 1.0 + abs(V[c])
+        if not math.isinf(bound) and not (finite and not _fails(-V[c] - bound, bound, spread)
+                                          and not _fails(V[c] - bound, bound, spread)):
+            return False
+    joint_rate = qp_shared[_JOINT_RATE]
+    for j in range(q.shape[0]):
+        Pj = (P[j, 0], P[j, 1], P[j, 2], P[j, 3], P[j, 4], P[j, 5])
+        hPj = (period * P[j, 0], period * P[j, 1], period * P[j, 2], period * P[j, 3], period * P[j, 4],
+               period * P[j, 5])
+        if (_pair_fails(hPj, V, joint_rate * (q[j] - q_limits[0, j]), joint_rate * (q_limits[1, j] - q[j]), finite)
+                or _pair_fails(Pj, V, q_limits[2, j], q_limits[2, j], finite)):
+            return False
+    return True
+
+
 # The constrained solve's shared parameters, one float array (index: meaning): the estimated focal lengths and
 # principal point (px), the control period (s), the two rates, the slack penalty, then the 6 twist bounds.
 _FX, _FY, _CX, _CY, _PERIOD, _RATE, _JOINT_RATE, _PENALTY, _TWIST = range(9)
@@ -226,11 +294,16 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
     elsewhere); warm (k,) the last active set (updated). report (3,): active rows, relaxation, core.qp status bits.
     unconstrained: V holds the unconstrained optimum (the weighted law's twist, ΛJ of full rank) and F the
     L D Lᵀ factor of (ΛJ)ᵀΛJ it was solved with (core.linalg); if V meets every row, it is the answer (the QP's
-    optimum with no row active) and the QP is not solved, else the QP starts from that factor
+    optimum with no row active: `meets_every_row`) and no row is written, else the QP starts from that factor
     (core.qp.solve_factored_qp). Otherwise the QP factors ΛJ itself (core.qp.solve_least_squares_qp).
     Returns core.qp's status bits.
     """
     k = warm.shape[0]
+    if unconstrained and meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
+        for j in range(k):
+            warm[j] = 0
+        report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
+        return QP_OPTIMAL
     n = xy.shape[0]
     G = qp_work[0:6 * k].reshape((k, 6))
     h = qp_work[6 * k:7 * k]
@@ -250,12 +323,6 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
     constraint_rows(pixels, visibility, xy, Z, qp_shared[_FX:_FY + 1], bounds, qp_shared[_PERIOD],
                     qp_shared[_RATE], qp_shared[_TWIST:_TWIST + 6], P, q, q_limits[0], q_limits[1], q_limits[2],
                     qp_shared[_JOINT_RATE], G, h, soft)
-    if unconstrained and satisfies(G, h, V):
-        for j in range(k):
-            warm[j] = 0
-            lam[j] = 0.0
-        report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
-        return QP_OPTIMAL
     if unconstrained:
         status, relaxation, _ = solve_factored_qp(F, G, h, soft, qp_shared[_PENALTY], warm, V, lam, scratch)
         active = _active_rows(warm)

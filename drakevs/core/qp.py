@@ -40,7 +40,7 @@ QP_RIDGE = 4  # bit: A had rank < n and the ridge was added
 DEFAULT_PENALTY = 1e6
 _MAX_N = 8
 _DEPENDENT = 1e-11  # |z| below this times |c|: the new normal lies in the span of the active ones
-_FEAS_TOL = 1e-10  # relative violation counted as satisfied
+FEASIBILITY_TOLERANCE = 1e-10  # relative violation counted as satisfied
 _RIDGE = 1e-9
 LEAST_DISTANCE_SCRATCH = 2 * _MAX_N * _MAX_N + 5 * _MAX_N
 
@@ -158,7 +158,7 @@ def _violation(C, d, j, y, n):
     for i in range(n):
         v += C[j, i] * y[i]
         scale += abs(C[j, i] * y[i])
-    return v, v > _FEAS_TOL * scale
+    return v, v > FEASIBILITY_TOLERANCE * scale
 
 
 @njit
@@ -300,27 +300,6 @@ def least_distance(y0, C, d, n, warm, y, lam, max_iter, scratch):
         warm[int(active[k])] = 1
         lam[int(active[k])] = lam_a[k]
     return status, iterations
-
-
-@njit
-def satisfies(G, h, V):
-    """True if G V ≤ h holds within the solver's feasibility tolerance; rows with an infinite bound are no rows,
-    and a NaN anywhere in a row in use gives False."""
-    for j in range(G.shape[0]):
-        hj = h[j]
-        if math.isinf(hj):
-            continue
-        v = -hj
-        for c in range(G.shape[1]):
-            v += G[j, c] * V[c]
-        if v <= 0.0:
-            continue
-        scale = 1.0 + abs(hj)
-        for c in range(G.shape[1]):
-            scale += abs(G[j, c] * V[c])
-        if not v <= _FEAS_TOL * scale:
-            return False
-    return True
 
 
 @njit

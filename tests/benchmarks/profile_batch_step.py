@@ -40,6 +40,9 @@ VARIANTS = {
                    "            if k < 0: accumulate_one(acc[b]"),
     "camera_frozen": ("_free_camera_steps", "            if move:", "            if move and k < 0:"),
     "theta_u_frozen": ("_stack_into", "theta_u_into(X, tu)", "1.0 + 0.0 * X[0, 0]"),
+    # qp, hybrid-qp: the constrained solve never called (the unconstrained twist, as if no row ever bound)
+    "no_constrained_solve": ("_law_one", "        bits = constrained_solve(",
+                             "        bits = 0\n        if math.isnan(gain): bits = constrained_solve("),
 }
 
 
