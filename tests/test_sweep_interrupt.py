@@ -13,14 +13,12 @@ import pytest
 from drakevs.sweep import RUN_FIELDS, read_runs
 
 ROOT = Path(__file__).resolve().parents[1]
-# 5 s runs: the 6 runs left after the second row take longer than the poll and the signal, even on a loaded machine
-# (with 1 s runs a sweep once finished before SIGINT reached it, in a suite on two busy cores).
 TASKS, METHODS = "random:4:7", "ibvs,pbvs"
 PAIRS = 8
 
 
 def _sweep_command(out, workers=1):
-    return [sys.executable, "-m", "drakevs.cli", "sweep", "--tasks", TASKS, "--methods", METHODS, "--duration", "5",
+    return [sys.executable, "-m", "drakevs.cli", "sweep", "--tasks", TASKS, "--methods", METHODS, "--duration", "1",
             "--out", str(out), "--quiet", "--workers", str(workers)]
 
 
