@@ -65,7 +65,7 @@ def _project_all(p, fx, fy, cx, cy, pixels, Z):
         pixels[i, 0], pixels[i, 1] = project_into(p[i, 0], p[i, 1], p[i, 2], fx, fy, cx, cy)
 
 
-@njit
+@njit(inline=True)
 def project_into(x, y, z, fx, fy, cx, cy):
     """The pinhole (u, v) = (fx·x/z + cx, fy·y/z + cy) of one point in C; NaN at or behind the camera plane
     (z ≤ 0): such a projection means nothing."""
@@ -93,7 +93,7 @@ def _views(X, p_W, fx, fy, cx, cy, pixels, Z):
         view_into(X[b], p_W[b], fx, fy, cx, cy, pixels[b], Z[b])
 
 
-@njit
+@njit(inline=True)
 def view_into(X, p_W, fx, fy, cx, cy, pixels, Z):
     """Pixels (N, 2) and depths (N,) of one camera X = X_WC (4x4) looking at p_W (N, 3): p_C = Rᵀ (p_W − t),
     then project_into."""
@@ -111,7 +111,7 @@ def normalize(pixels: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
     return (pixels - intrinsics.center) / intrinsics.focal
 
 
-@njit
+@njit(inline=True)
 def border_distance_one(u, v, width, height, margin_u, margin_v):
     """Signed distance (px) of pixel (u, v) to the border of the image shrunk by the margins: min(u − m_u,
     (W − m_u) − u, v − m_v, (H − m_v) − v); negative outside, −inf for a NaN pixel (behind the camera)."""
@@ -136,7 +136,7 @@ def _border_distances(pixels, width, height, margin_u, margin_v, d):
         d[i] = border_distance_one(pixels[i, 0], pixels[i, 1], width, height, margin_u, margin_v)
 
 
-@njit
+@njit(inline=True)
 def in_image_one(u, v, z, width, height):
     """In front of the camera (z > 0) and inside the image rectangle [0, W] x [0, H] (NaN compares False)."""
     return z > 0 and 0.0 <= u <= width and 0.0 <= v <= height

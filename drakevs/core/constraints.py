@@ -95,14 +95,14 @@ def n_constraint_rows(n_points: int, n_joints: int = 0) -> int:
     return ROWS_PER_POINT * n_points + TWIST_ROWS + ROWS_PER_JOINT * n_joints
 
 
-@njit
+@njit(inline=True)
 def _has_rows(seen, x, y, z, u, v):
     """Whether a point gets visibility rows: seen, in front and finite."""
     return (seen > 0 and z > 0 and math.isfinite(x) and math.isfinite(y) and math.isfinite(u) and math.isfinite(v)
             and math.isfinite(z))
 
 
-@njit
+@njit(inline=True)
 def _pixel_steps(x, y, z, fx, fy, period):
     """The rows h·du/dt = h·fx·[−1/Z, 0, x/Z, xy, −(1+x²), y] and h·dv/dt = h·fy·[0, −1/Z, y/Z, 1+y², −xy, −x]
     (per unit of V) of a point at normalised (x, y), depth z, for a period h."""
@@ -199,7 +199,7 @@ def constrained_twist(e, J, w, gain, G, h, soft, penalty, warm, V, lam, A, b, sc
     return status, relaxation, _active_rows(warm)
 
 
-@njit
+@njit(inline=True)
 def _active_rows(warm):
     active = 0
     for j in range(warm.shape[0]):
@@ -207,7 +207,7 @@ def _active_rows(warm):
     return active
 
 
-@njit
+@njit(inline=True)
 def _pair_fails(g, V, h_below, h_above, finite):
     """Whether −g·V ≤ h_below or g·V ≤ h_above fails: its excess is above core.qp's FEASIBILITY_TOLERANCE times
     1 + |h| + Σ|g_c V_c|, the solver's own test. g a 6-tuple; h = inf: no row, NaN: the row fails; a V that is not
@@ -222,7 +222,7 @@ def _pair_fails(g, V, h_below, h_above, finite):
     return _fails(-gv - h_below, h_below, spread) or _fails(gv - h_above, h_above, spread)
 
 
-@njit
+@njit(inline=True)
 def _fails(excess, bound, spread):
     return not (math.isinf(bound) or excess <= 0.0 or excess <= FEASIBILITY_TOLERANCE * (spread + abs(bound)))
 

@@ -19,7 +19,7 @@ from drakevs.core.se3 import skew
 FADE_BAND_PX = 2.0
 
 
-@njit
+@njit(inline=True)
 def border_fade_one(u, v, width, height, band_px):
     """Visibility factor in [0, 1] of pixel (u, v): smoothstep of its border distance over band_px, so a weight
     and its slope fall continuously; 1 deeper than band_px inside the image, 0 on or past its border, 0 for NaN."""
@@ -94,7 +94,7 @@ def _measured_views(pixels, visibility, noise, hidden, nan_now, width, height, b
                            height, band_px, measured[b], vis[b])
 
 
-@njit
+@njit(inline=True)
 def measured_view_into(pixels, visibility, noise, hidden, nan_now, width, height, band_px, measured, vis):
     """One camera's measurement: noise added to every pixel; visibility = the camera's (0 or 1) times the border
     fade of the *measured* pixel, 0 while a point is `hidden` (occluded). With `nan_now` point 1's pixel is NaN

@@ -58,7 +58,7 @@ def interaction_code(interaction: str) -> int:
     return INTERACTION_CHOICES.index(interaction)
 
 
-@njit
+@njit(inline=True)
 def point_rows_into(x, y, Z, J, r):
     iz = 1.0 / Z
     J[r, 0], J[r, 1], J[r, 2], J[r, 3], J[r, 4], J[r, 5] = -iz, 0.0, x * iz, x * y, -(1.0 + x * x), y
@@ -66,12 +66,12 @@ def point_rows_into(x, y, Z, J, r):
     J[r + 1, 3], J[r + 1, 4], J[r + 1, 5] = 1.0 + y * y, -(x * y), -x
 
 
-@njit
+@njit(inline=True)
 def log_depth_row_into(x, y, Z, J, r):
     J[r, 0], J[r, 1], J[r, 2], J[r, 3], J[r, 4], J[r, 5] = 0.0, 0.0, -1.0 / Z, -y, x, 0.0
 
 
-@njit
+@njit(inline=True)
 def translation_rows_into(R, s, J, r):
     for i in range(3):
         for c in range(3):
@@ -79,7 +79,7 @@ def translation_rows_into(R, s, J, r):
             J[r + i, 3 + c] = 0.0
 
 
-@njit
+@njit(inline=True)
 def rotation_rows_into(tu, half_cot, J, r):
     for i in range(3):
         for c in range(3):
@@ -87,7 +87,7 @@ def rotation_rows_into(tu, half_cot, J, r):
     _theta_u_interaction(tu, half_cot, J[r:r + 3, 3:6])
 
 
-@njit
+@njit(inline=True)
 def theta_u_interaction_into(tu, L):
     """L_θu (3, 3) with d(θu)/dt = L_θu · w for θu of R_C*C and w in C (docs/law.md: the '+' sign).
 
@@ -99,7 +99,7 @@ def theta_u_interaction_into(tu, L):
     _theta_u_interaction(tu, x / math.tan(x) if x > 0.0 else 1.0, L)
 
 
-@njit
+@njit(inline=True)
 def _theta_u_interaction(tu, half_cot, L):
     """theta_u_interaction_into with x·cot x = half_cot given."""
     ux, uy, uz = tu[0], tu[1], tu[2]

@@ -45,23 +45,22 @@ except ImportError:  # pragma: no cover - numba is a dependency; this keeps a pl
 FUSED_MULTIPLY_ADD = ("contract",)
 
 
-def njit(function=None):
+def njit(function=None, *, inline: bool = False):
     """Compiles `function` in nopython mode on its first call (then cached on disk), if numba is there.
 
     Division by zero follows numpy (inf or NaN, which the callers test for), not Python (an exception).
     Multiply-adds may be fused (`FUSED_MULTIPLY_ADD`): a·b + c is then rounded once, not twice, so the compiled
     code and its plain-Python form can differ in the last bit. Nothing else of IEEE arithmetic is relaxed (NaN,
     inf, signed zeros and the order of sums are kept).
-    Each function is compiled once for each set of argument types; a compiled caller links its callees' machine
-    code, where LLVM may inline them. (numba's own inlining of a callee's source into each caller, `inline=
-    "always"`, made no measurable difference to the step's speed and doubled its compile time, so it is not used:
-    examples/measurements/one_step.md, "Seventh session".)
+    `inline=True` (`@njit(inline=True)`) is for the small leaf formulas of the step: numba then compiles them
+    into their callers, without a call and the reference counting of its array arguments.
     """
     if function is None:
-        return njit
+        return lambda f: njit(f, inline=inline)
     if _numba_njit is None:  # pragma: no cover
         return function
-    return _numba_njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD))(function)
+    return _numba_njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD),
+                       inline="always" if inline else "never")(function)
 
 
 def njit_uncounted(function):

@@ -22,7 +22,7 @@ from drakevs.core.jit import njit
 SIZE = 6
 
 
-@njit
+@njit(inline=True)
 def cholesky_factor(A, F):
     """A = L D Lᵀ for symmetric A (6, 6) (lower triangle read) into F (module docstring); returns False at a
     non-positive pivot (NaN too)."""
@@ -41,7 +41,7 @@ def cholesky_factor(A, F):
     return True
 
 
-@njit
+@njit(inline=True)
 def cholesky_solve(F, b, x):
     """x = (L D Lᵀ)⁻¹ b: L y = b, then Lᵀ x = D⁻¹ y (x may be b)."""
     for i in range(SIZE):
@@ -56,7 +56,7 @@ def cholesky_solve(F, b, x):
         x[i] = acc
 
 
-@njit
+@njit(inline=True)
 def spd_rank_ok(F, tolerance):
     """Whether the factored matrix is far from singular: min D_j > tolerance · max D_j (the ratio bounds that of
     A's extreme eigenvalues, independent of A's scale); F's diagonal holds 1/D_j."""
@@ -70,7 +70,7 @@ def spd_rank_ok(F, tolerance):
 PINV_RCOND = 1e-15  # singular values at or below PINV_RCOND · σ_max count as zero (numpy.linalg.pinv's default)
 
 
-@njit
+@njit(inline=True)
 def pseudo_inverse_solve(M, m, y, x, V):
     """x (6,) = M⁺ y, the minimum-norm least-squares solution over the first m rows of M (≥ m, 6) and y (m,).
 

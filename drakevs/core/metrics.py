@@ -41,18 +41,18 @@ _P0, _Z0, _P, _R, _P_DES = 9, 12, 15, 18, 27
 _COLUMNS = 30
 
 
-@njit
+@njit(inline=True)
 def _max(a, b):
     """max propagating NaN (np.max's rule)."""
     return math.nan if (a != a or b != b) else max(a, b)
 
 
-@njit
+@njit(inline=True)
 def _min(a, b):
     return math.nan if (a != a or b != b) else min(a, b)
 
 
-@njit
+@njit(inline=True)
 def pixel_error_one(pixels, pixels_des):
     """Mean over the points of the distance (px) to the desired pixel (NaN if a point is behind the camera)."""
     error = 0.0
@@ -77,7 +77,7 @@ def _pixel_errors(pixels, pixels_des, out):
         out[k] = pixel_error_one(pixels[k], pixels_des)
 
 
-@njit
+@njit(inline=True)
 def accumulate_one(acc, k, X, pixels, pixels_des, V, q, q_limits, width, height):
     """Step k of one task into its accumulator row acc (_COLUMNS,): X = X_WC (the top 3x4 is read)."""
     if acc[_STEPS] == 0:

@@ -92,7 +92,7 @@ def _exp_twists(V, h, X):
         exp_twist_into(V[b], X[b], h)
 
 
-@njit
+@njit(inline=True)
 def exp_coefficients(t2):
     """(a, b, c) = (sin θ/θ, (1 − cos θ)/θ², (θ − sin θ)/θ³) of t2 = θ². Below θ = 0.1, where the ratios cancel,
     their Taylor series to the θ⁸ term: the first term left out is under 3e-18 of each, so they are exact to
@@ -113,7 +113,7 @@ def _exp_coefficient_arrays(t2, b, c):
         _, b[i], c[i] = exp_coefficients(t2[i])
 
 
-@njit
+@njit(inline=True)
 def exp_twist_into(V, X, h=1.0):
     """exp(h·V^) of one twist V = [v; w] into the 4x4 X (a 3x4 will do: the last row is then not written).
 
@@ -138,7 +138,7 @@ def exp_twist_into(V, X, h=1.0):
         X[3, 3] = 1.0
 
 
-@njit
+@njit(inline=True)
 def compose_into(A, B, out):
     """out = A·B for 4x4 poses (out may be A, not B: each row of A is read before that row of out is written)."""
     for i in range(3):
@@ -165,7 +165,7 @@ def _theta_us(R, tu):
         theta_u_into(R[b], tu[b])
 
 
-@njit
+@njit(inline=True)
 def theta_u_into(R, tu):
     """θu of one rotation R (the top-left 3x3 of R: a 4x4 pose will do) into tu (3,), robust near 0 and π;
     returns (θ/2)·cot(θ/2), which L_θu needs (core.features.rotation_rows_into), from the same sine and cosine.

@@ -149,7 +149,7 @@ def robot_map(V_asked: np.ndarray, V_real: np.ndarray, length_scale: float = 1.0
 
 # ---------------------------------------------------------------- the step's eigenvalues (compiled)
 
-@njit
+@njit(inline=True)
 def _symmetric_eigenvalues(S, n, d, e):
     """Ascending eigenvalues d[:n] of the symmetric S[:n, :n] (destroyed; e (n,) scratch): Householder
     tridiagonalisation, then the implicit QL iteration with Wilkinson shifts (the textbook's tred2 and tqli)."""
@@ -310,7 +310,7 @@ def quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, q, work, rows)
     _symmetric_eigenvalues(S, 6, q[_EIG:_EIG + 6], work[:6])
 
 
-@njit
+@njit(inline=True)
 def _active_rows(J_hat, J_true, w, M, A, B):
     """A = Ĵ_h = ΛĴ and B = J_h M = ΛJM over the active rows (weight non-zero and finite), in order; returns
     (their number m, whether they are finite)."""
@@ -336,7 +336,7 @@ def _active_rows(J_hat, J_true, w, M, A, B):
     return m, math.isfinite(total)
 
 
-@njit
+@njit(inline=True)
 def _normal_solve(A, B, m, P, G, L):
     """P = A⁺B = (AᵀA)⁻¹AᵀB for A[:m] (m, 6) by the law's Cholesky (core.linalg; G, L (6, 6) scratch, P receives
     Pᵀ first); False, P not written, when its smallest pivot D_j is at most NORMAL_TOLERANCE of the largest."""
@@ -483,7 +483,7 @@ def stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_
     return e_hat, J_hat, e_true, J_true
 
 
-@njit
+@njit(inline=True)
 def _stack(interaction, xy, Z, X, goal, s, e, J, e_des, J_des, xy_des, Z_des):
     """Every row of RowLayout at the state (xy, Z, X = X_C*C) against the flat goal, with the interaction choice
     (core.step's writers; e_des .. Z_des scratch)."""
@@ -493,7 +493,7 @@ def _stack(interaction, xy, Z, X, goal, s, e, J, e_des, J_des, xy_des, Z_des):
         _mix_into(interaction, r, J, J_des.ravel())
 
 
-@njit
+@njit(inline=True)
 def _true_view_into(X_WC, points_W, xy, Z):
     """Normalised coordinates and depths of the true points (the unit pinhole); NaN behind the camera."""
     view_into(X_WC, points_W, 1.0, 1.0, 0.0, 0.0, xy, Z)

@@ -39,7 +39,7 @@ def required_points(method_name: str, robot: str, pose: str) -> tuple[int, bool]
     return needed, method.points == Points.REFERENCE
 
 
-@njit
+@njit(inline=True)
 def stop_reason(V_previous, X_WC, pixels, depths, visibility, needed, needs_reference, reference_point):
     """The stop rule at one control instant (see the module docstring); returns (reason, points seen).
     A sum of x − x is 0 exactly when every x is finite (NaN otherwise): one test instead of one per number."""

@@ -123,7 +123,7 @@ def task_parameters(features_desired, depths_desired, segment_start, length_scal
 
 # ---------------------------------------------------------------- the compiled step of one task
 
-@njit
+@njit(inline=True)
 def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
     """Row weights w (3N+6,) of one task; returns (λ1, λ2) as the log records them."""
     n = visibility.shape[0]
@@ -180,7 +180,7 @@ def _weights_one(m, shared, task, pixels, visibility, p, q, q_limits, w):
     return lam1, lam2
 
 
-@njit
+@njit(inline=True)
 def _mean_nonzero(w, start, stop):
     total, count = 0.0, 0
     for i in range(start, stop):
@@ -190,7 +190,7 @@ def _mean_nonzero(w, start, stop):
     return total / count if count else 0.0
 
 
-@njit
+@njit(inline=True)
 def _stack_into(m, k, xy, Z, X, goal, s, e, J):
     """The method's errors e and current interaction rows J at the state (xy, Z, X = X_C*C), in the order point
     rows, log depth, translation t/s, θu; returns the number of rows. goal (3N,): [x*0, y*0, x*1, .., Z*0, ..].
@@ -230,7 +230,7 @@ def _desired_stack_into(m, k, goal, s, xy, Z, e, J):
     return _stack_into(m, k, xy, Z, _IDENTITY, goal, s, e, J)
 
 
-@njit
+@njit(inline=True)
 def _mix_into(interaction, r, J, J_des):
     """The interaction choice on the stack's r rows: J stays (current), becomes J_des (desired) or their mean;
     J_des (R·6,) row-major."""
@@ -240,7 +240,7 @@ def _mix_into(interaction, r, J, J_des):
                 J[i, c] = J_des[6 * i + c] if interaction == _DESIRED else 0.5 * (J[i, c] + J_des[6 * i + c])
 
 
-@njit
+@njit(inline=True)
 def _block_row(x0, x1, x2, w2, ei, sums):
     """One row [x0, x1, x2] (weight² w2, error ei) added to the sums of a 3x3 diagonal block of the normal
     equations, sums = (b_0, b_1, b_2, A_00, A_10, A_11, A_20, A_21, A_22) in the block's numbering."""
@@ -249,7 +249,7 @@ def _block_row(x0, x1, x2, w2, ei, sums):
             sums[5] + k1 * x1, sums[6] + k2 * x0, sums[7] + k2 * x1, sums[8] + k2 * x2)
 
 
-@njit
+@njit(inline=True)
 def _normal_equations_into(J, e, w, rows, r, A, b):
     """A = (ΛJ)ᵀΛJ (lower triangle) and b = (ΛJ)ᵀΛe over the r rows with a non-zero weight w[rows[i]] (the
     others may hold NaN: a lost point); returns (‖e‖² over those rows, the sum of A's lower triangle and b:
@@ -311,7 +311,7 @@ def _normal_equations_into(J, e, w, rows, r, A, b):
     return norm2, total
 
 
-@njit
+@njit(inline=True)
 def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bounds, q, P, q_limits, warm, qp_work,
              report):
     """V = −μ (ΛJ)⁺ Λe of one task into V (6,), or for Solve.CONSTRAINED_QP the constrained twist
@@ -359,7 +359,7 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     return status, error_norm
 
 
-@njit
+@njit(inline=True)
 def _pseudo_inverse_twist(e, J, w, rows, r, gain, scratch, x, V):
     """V = −μ (ΛJ)⁺ Λe over the rows of the r written that have a non-zero weight: ΛJ and Λe are written over
     J and e (compacted), scratch (6, 6) and x (6,) are the solver's."""

@@ -51,13 +51,13 @@ class WeightParams:
 
 # The compiled pieces of docs/law.md that core.step's weights are made of (scalars in, scalar out).
 
-@njit
+@njit(inline=True)
 def segment_distance(p, a, b):
     """Distance of the point p (3,) to the segment [a, b]; a point segment when a == b."""
     return math.sqrt(segment_distance_squared(p, a, b))
 
 
-@njit
+@njit(inline=True)
 def segment_distance_squared(p, a, b):
     """segment_distance squared (the path weight's exponent needs no square root)."""
     bx, by, bz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -85,13 +85,13 @@ def _segment_distances(p, a, b, d):
         d[i] = segment_distance(p[i], a[i], b[i])
 
 
-@njit
+@njit(inline=True)
 def lambda1_softmax(log_w2d, log_w3d):
     """λ1 = ω2D/(ω2D + ω3D) as a two-way softmax of the log weights: never divides by zero (λ2 = 1 − λ1)."""
     return 1.0 / (1.0 + math.exp(min(_EXP_CLIP, max(-_EXP_CLIP, log_w3d - log_w2d))))
 
 
-@njit
+@njit(inline=True)
 def kc2011_h(s, lower, upper, rho, h_max):
     """Kermorgant & Chaumette's h of one image coordinate s in [lower, upper] (activation bounds ρ inside),
     capped at h_max; NaN compares False: h = 0."""
