@@ -224,6 +224,7 @@ def _pair_fails(g, V, h_below, h_above, finite):
 
 @njit(inline=True)
 def _fails(excess, bound, spread):
+    """Whether a row g·V ≤ bound with g·V − bound = excess and Σ|g_c V_c| = spread − 1 fails (bound inf: no row)."""
     return not (math.isinf(bound) or excess <= 0.0 or excess <= FEASIBILITY_TOLERANCE * (spread + abs(bound)))
 
 
@@ -246,10 +247,10 @@ def meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
         if (_pair_fails(Lu, V, rate * (u - bounds[i, 0]), rate * (bounds[i, 1] - u), finite)
                 or _pair_fails(Lv, V, rate * (v - bounds[i, 2]), rate * (bounds[i, 3] - v), finite)):
             return False
-    for c in range(6):  # −V_c ≤ bound, V_c ≤ bound
+    for c in range(6):  # the rows −V_c ≤ bound and V_c ≤ bound (inf: none)
         bound, spread = qp_shared[_TWIST + c], 1.0 + abs(V[c])
-        if not math.isinf(bound) and not (finite and not _fails(-V[c] - bound, bound, spread)
-                                          and not _fails(V[c] - bound, bound, spread)):
+        if not math.isinf(bound) and (not finite or _fails(-V[c] - bound, bound, spread)
+                                      or _fails(V[c] - bound, bound, spread)):
             return False
     joint_rate = qp_shared[_JOINT_RATE]
     for j in range(q.shape[0]):
