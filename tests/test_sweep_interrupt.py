@@ -34,10 +34,18 @@ def _data_lines(path):
     return max(path.read_bytes().count(b"\n") - 1, 0)
 
 
+def _as_a_terminal_job():
+    """SIGINT's default action restored in the sweep's process, as a terminal's foreground job has it. A test run
+    started in the background of a non-interactive shell (`cmd &`, as CI scripts and pytest-xdist's workers may be)
+    ignores SIGINT, and a process inherits that: Python then installs no KeyboardInterrupt handler, and the sweep
+    would rightly go on past the signal."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _start_and_kill_after(out, sig, rows, workers=1, timeout=600):
     """Start a sweep, wait until `rows` runs are in runs.csv, send `sig` to its process group; its exit code."""
     proc = subprocess.Popen(_sweep_command(out, workers), env=_env(), stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, start_new_session=True)
+                            stderr=subprocess.PIPE, start_new_session=True, preexec_fn=_as_a_terminal_job)
     deadline = time.monotonic() + timeout
     try:
         while _data_lines(out / "runs.csv") < rows:
