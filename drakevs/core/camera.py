@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drakevs.core.jit import njit
+from drakevs.core.jit import compiled_array, njit
 from drakevs.core.se3 import transform_points_inverse
 
 
@@ -52,7 +52,7 @@ def points_in_camera(X_WC: np.ndarray, p_WP: np.ndarray) -> np.ndarray:
 def project(p_CP: np.ndarray, intrinsics: Intrinsics):
     """Pixels (..., N, 2) and depths Z (..., N) of points in the camera frame (project_into for each)."""
     p = np.asarray(p_CP, dtype=float)
-    flat = np.ascontiguousarray(p.reshape(-1, 3))
+    flat = compiled_array(p.reshape(-1, 3))
     pixels, Z = np.empty((flat.shape[0], 2)), np.empty(flat.shape[0])
     _project_all(flat, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, pixels, Z)
     return pixels.reshape(p.shape[:-1] + (2,)), Z.reshape(p.shape[:-1])
@@ -79,8 +79,8 @@ def view(X_WC: np.ndarray, p_WP: np.ndarray, intrinsics: Intrinsics):
     X = np.asarray(X_WC, dtype=float)
     p = np.asarray(p_WP, dtype=float)
     batch = np.broadcast_shapes(X.shape[:-2], p.shape[:-2])
-    Xb = np.ascontiguousarray(np.broadcast_to(X, batch + (4, 4)).reshape(-1, 4, 4))
-    pb = np.ascontiguousarray(np.broadcast_to(p, batch + p.shape[-2:]).reshape((-1,) + p.shape[-2:]))
+    Xb = compiled_array(np.broadcast_to(X, batch + (4, 4)).reshape(-1, 4, 4))
+    pb = compiled_array(np.broadcast_to(p, batch + p.shape[-2:]).reshape((-1,) + p.shape[-2:]))
     n = p.shape[-2]
     pixels, Z = np.empty((Xb.shape[0], n, 2)), np.empty((Xb.shape[0], n))
     _views(Xb, pb, intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy, pixels, Z)
@@ -124,7 +124,7 @@ def border_distance(pixels: np.ndarray, intrinsics: Intrinsics, margin_u: float 
                     margin_v: float = 0.0) -> np.ndarray:
     """border_distance_one of each pixel (..., N, 2) -> (..., N)."""
     pixels = np.asarray(pixels, dtype=float)
-    flat = np.ascontiguousarray(pixels.reshape(-1, 2))
+    flat = compiled_array(pixels.reshape(-1, 2))
     d = np.empty(flat.shape[0])
     _border_distances(flat, float(intrinsics.width), float(intrinsics.height), float(margin_u), float(margin_v), d)
     return d.reshape(pixels.shape[:-1])
@@ -146,7 +146,7 @@ def in_image(pixels: np.ndarray, depths: np.ndarray, intrinsics: Intrinsics) -> 
     """in_image_one of each point: pixels (..., N, 2), depths (..., N) -> bool (..., N)."""
     pixels, depths = np.asarray(pixels, dtype=float), np.asarray(depths, dtype=float)
     seen = np.empty(depths.size, dtype=np.bool_)
-    _in_images(np.ascontiguousarray(pixels.reshape(-1, 2)), np.ascontiguousarray(depths.reshape(-1)),
+    _in_images(compiled_array(pixels.reshape(-1, 2)), compiled_array(depths.reshape(-1)),
                float(intrinsics.width), float(intrinsics.height), seen)
     return seen.reshape(depths.shape)
 

@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from drakevs.core.camera import Intrinsics, border_distance_one
-from drakevs.core.jit import njit
+from drakevs.core.jit import compiled_array, njit
 from drakevs.core.se3 import skew
 
 # Width (px) of the band inside the image border over which a leaving point's visibility falls from 1 to 0. Two
@@ -30,7 +30,7 @@ def border_fade_one(u, v, width, height, band_px):
 def border_fade(pixels: np.ndarray, intrinsics: Intrinsics, band_px: float = FADE_BAND_PX) -> np.ndarray:
     """border_fade_one of each pixel (..., N, 2) -> (..., N)."""
     pixels = np.asarray(pixels, dtype=float)
-    flat = np.ascontiguousarray(pixels.reshape(-1, 2))
+    flat = compiled_array(pixels.reshape(-1, 2))
     fade = np.empty(flat.shape[0])
     _border_fades(flat, float(intrinsics.width), float(intrinsics.height), float(band_px), fade)
     return fade.reshape(pixels.shape[:-1])
@@ -69,10 +69,10 @@ def measured_view(pixels: np.ndarray, visibility: np.ndarray, intrinsics: Intrin
     """
     pixels = np.asarray(pixels, dtype=float)
     n = pixels.shape[-2]
-    flat = np.ascontiguousarray(pixels.reshape(-1, n, 2))
+    flat = compiled_array(pixels.reshape(-1, n, 2))
     noise = fault_noise(seed, step, flat.shape[0], n, sigma_px)
     measured, vis = np.empty(flat.shape), np.empty(flat.shape[:2])
-    _measured_views(flat, np.ascontiguousarray(np.broadcast_to(visibility, pixels.shape[:-1]), dtype=float).reshape(
+    _measured_views(flat, compiled_array(np.broadcast_to(visibility, pixels.shape[:-1]), dtype=float).reshape(
         -1, n), noise, occlusion_mask(n, occlusions, t), nan_from_s is not None and t >= nan_from_s,
         float(intrinsics.width), float(intrinsics.height), FADE_BAND_PX, measured, vis)
     return measured.reshape(pixels.shape), vis.reshape(pixels.shape[:-1])

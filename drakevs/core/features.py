@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from drakevs.core.jit import njit
+from drakevs.core.jit import compiled_array, njit
 
 # The interaction matrix choice (docs/law.md), in the order the compiled step numbers them (0, 1, 2).
 INTERACTION_CHOICES = ("current", "desired", "mean")
@@ -118,7 +118,7 @@ def _theta_u_interaction(tu, half_cot, L):
 def theta_u_interaction(tu: np.ndarray) -> np.ndarray:
     """L_θu (..., 3, 3) of θu (..., 3) (theta_u_interaction_into for each)."""
     tu = np.asarray(tu, dtype=float)
-    flat = np.ascontiguousarray(tu.reshape(-1, 3))
+    flat = compiled_array(tu.reshape(-1, 3))
     L = np.empty((flat.shape[0], 3, 3))
     _theta_u_interactions(flat, L)
     return L.reshape(tu.shape[:-1] + (3, 3))

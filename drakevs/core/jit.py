@@ -14,6 +14,8 @@ import hashlib
 import types
 from pathlib import Path
 
+import numpy as np
+
 
 def _drop_stale_caches() -> None:
     root = Path(__file__).resolve().parents[1]  # the drakevs package
@@ -78,6 +80,14 @@ def njit_uncounted(function):
     copy.__qualname__ = function.__qualname__ + "_uncounted"
     copy.__doc__ = function.__doc__
     return _numba_njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD), _nrt=False)(copy)
+
+
+def compiled_array(a, dtype=float) -> np.ndarray:
+    """`a` as a compiled function takes it: a C-contiguous, writable array of `dtype` (a copy only where `a` is not
+    one already). numba compiles a function once per type of each argument, and a read-only or strided array is
+    another type: each core function that hands a caller's arrays to compiled code passes them through this, so
+    that one specialisation serves every caller."""
+    return np.require(a, dtype=dtype, requirements="CW")
 
 
 @njit

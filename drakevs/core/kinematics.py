@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drakevs.core.jit import njit
+from drakevs.core.jit import compiled_array, njit
 from drakevs.core.se3 import compose_into
 
 
@@ -104,7 +104,7 @@ def camera_kinematics_into(links, axes, q, X_out, J_out, work):
 def camera_kinematics(chain: SerialChain, q):
     """(X_RC (..., 4, 4), J (..., 6, n)) of the camera at joint positions q (..., n)."""
     q = np.asarray(q, dtype=float)
-    flat = np.ascontiguousarray(q.reshape(-1, chain.num_joints))
+    flat = compiled_array(q.reshape(-1, chain.num_joints))
     X = np.empty((flat.shape[0], 4, 4))
     J = np.empty((flat.shape[0], 6, chain.num_joints))
     work = np.empty((chain.num_joints + 3, 4, 4))

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drakevs.core.jit import njit
+from drakevs.core.jit import compiled_array, njit
 
 QP_OPTIMAL = 0  # every constraint holds: the exact optimum
 QP_RELAXED = 1  # infeasible: the soft rows were relaxed by the slack (see `relaxation`)
@@ -477,17 +477,17 @@ def solve_qp(A, b, G=None, h=None, soft=None, penalty: float = DEFAULT_PENALTY, 
 
     soft: per-row slack weights (default: every row soft, weight 1); warm: the `active` of an earlier result.
     """
-    A = np.ascontiguousarray(A, dtype=float)
+    A = compiled_array(A, dtype=float)
     n = A.shape[1]
-    G = np.zeros((0, n)) if G is None else np.ascontiguousarray(G, dtype=float).reshape(-1, n)
-    h = np.zeros(0) if h is None else np.ascontiguousarray(h, dtype=float).ravel()
+    G = np.zeros((0, n)) if G is None else compiled_array(G, dtype=float).reshape(-1, n)
+    h = np.zeros(0) if h is None else compiled_array(h, dtype=float).ravel()
     k = G.shape[0]
-    soft = np.ones(k) if soft is None else np.ascontiguousarray(soft, dtype=float)
+    soft = np.ones(k) if soft is None else compiled_array(soft, dtype=float)
     w = np.zeros(k, dtype=np.int64) if warm is None else np.asarray(warm, dtype=np.int64).copy()
     V = np.empty(n)
     lam = np.empty(k)
     scratch = np.empty(qp_scratch_size(A.shape[0], n, k))
-    status, relaxation, iterations = solve_least_squares_qp(A, np.ascontiguousarray(b, dtype=float), G, h, soft,
+    status, relaxation, iterations = solve_least_squares_qp(A, compiled_array(b, dtype=float), G, h, soft,
                                                             float(penalty), w, V, lam, scratch)
     return QPResult(V=V, multipliers=lam, status=int(status), relaxation=float(relaxation),
                     active=w.astype(bool), iterations=int(iterations))

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from drakevs.core.jit import njit
+from drakevs.core.jit import compiled_array, njit
 
 _SMALL_ANGLE = 1e-6
 _SERIES_ANGLE = 0.1  # exp_coefficients' series below it
@@ -80,7 +80,7 @@ def transform_points_inverse(X_AB: np.ndarray, p_A: np.ndarray) -> np.ndarray:
 def exp_twist(V: np.ndarray, h: float = 1.0) -> np.ndarray:
     """exp(h·V^) in SE(3) for twists V = [v; w] of shape (..., 6) (exp_twist_into for each)."""
     V = np.asarray(V, dtype=float)
-    flat = np.ascontiguousarray(V.reshape(-1, 6))
+    flat = compiled_array(V.reshape(-1, 6))
     X = np.empty((flat.shape[0], 4, 4))
     _exp_twists(flat, float(h), X)
     return X.reshape(V.shape[:-1] + (4, 4))
@@ -153,7 +153,7 @@ def compose_into(A, B, out):
 def theta_u(R: np.ndarray) -> np.ndarray:
     """Axis-angle vector θu of rotation(s) R (..., 3, 3) (or poses (..., 4, 4)), θ in [0, π] (theta_u_into)."""
     R = np.asarray(R, dtype=float)
-    flat = R.reshape((-1,) + R.shape[-2:])
+    flat = compiled_array(R.reshape((-1,) + R.shape[-2:]))
     tu = np.empty((flat.shape[0], 3))
     _theta_us(flat, tu)
     return tu.reshape(R.shape[:-2] + (3,))
@@ -223,7 +223,7 @@ def log_twist(X: np.ndarray) -> np.ndarray:
     """
     X = np.asarray(X, dtype=float)
     w = theta_u(X[..., :3, :3])
-    t2 = np.ascontiguousarray(np.sum(w * w, axis=-1), dtype=float).reshape(-1)
+    t2 = compiled_array(np.sum(w * w, axis=-1), dtype=float).reshape(-1)
     b, c = np.empty_like(t2), np.empty_like(t2)
     _exp_coefficient_arrays(t2, b, c)
     b, c = b.reshape(w.shape[:-1]), c.reshape(w.shape[:-1])

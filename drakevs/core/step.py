@@ -56,7 +56,7 @@ from drakevs.core.constraints import (ConstraintParams, QP_SHARED_SIZE, constrai
 from drakevs.core.qp import QP_FAILED, QP_RELAXED, QP_RIDGE
 from drakevs.core.features import (RowLayout, interaction_code, log_depth_row_into, point_rows_into,
                                    rotation_rows_into, translation_rows_into)
-from drakevs.core.jit import njit, njit_uncounted
+from drakevs.core.jit import compiled_array, njit, njit_uncounted
 from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWeight, PoseWeight, Solve,
                               get_method, method_rows)
 from drakevs.core.linalg import cholesky_factor, cholesky_solve, pseudo_inverse_solve, spd_rank_ok
@@ -573,6 +573,7 @@ class ControlStep:
         """The weights into out (B, 3N+8): row weights, then [λ1, λ2] (joint_positions None off a robot).
         sigma_d (px) and sigma_r (m, times each task's scale) replace the step's `params` for this call."""
         q = self._no_q if joint_positions is None or self.q_limits.shape[1] == 0 else joint_positions
+        pixels, visibility, camera_position, q = (compiled_array(a) for a in (pixels, visibility, camera_position, q))
         shared, task = self.shared, self.task
         if sigma_d is not None:
             shared = self._shared_tuned
@@ -654,6 +655,8 @@ class ControlStep:
                 q, P = joint_positions, joint_velocity_map
         else:
             visibility, q, P = self._all_seen, self._no_qp_q, self._no_P
+        features, depths, X_CdesC, w, visibility, q, P = (compiled_array(a) for a in (
+            features, depths, X_CdesC, w, visibility, q, P))
         shared = self.shared
         if gain is not None:
             shared = self._shared_tuned
@@ -702,7 +705,7 @@ def stack(xy: np.ndarray, Z: np.ndarray, xy_des: np.ndarray, Z_des: np.ndarray, 
     xy = np.asarray(xy, dtype=float)
     batch, n = xy.shape[:-2], xy.shape[-2]
     size = RowLayout(n).size
-    flat = lambda a, tail: np.ascontiguousarray(np.broadcast_to(a, batch + tail).reshape((-1,) + tail))
+    flat = lambda a, tail: compiled_array(np.broadcast_to(a, batch + tail).reshape((-1,) + tail))
     xy_b, Z_b = flat(xy, (n, 2)), flat(Z, (n,))
     B = xy_b.shape[0]
     e, J = np.empty((B, size)), np.empty((B, size, 6))

@@ -6,7 +6,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from drakevs.core.jit import njit
+from drakevs.core.jit import compiled_array, njit
 
 
 @dataclass(frozen=True)
@@ -73,7 +73,7 @@ def distance_to_segment(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     """segment_distance of points p (..., 3) to the segments [a, b] (broadcast)."""
     p, a, b = (np.asarray(x, dtype=float) for x in (p, a, b))
     shape = np.broadcast_shapes(p.shape, a.shape, b.shape)
-    flat = [np.ascontiguousarray(np.broadcast_to(x, shape).reshape(-1, 3)) for x in (p, a, b)]
+    flat = [compiled_array(np.broadcast_to(x, shape).reshape(-1, 3)) for x in (p, a, b)]
     d = np.empty(flat[0].shape[0])
     _segment_distances(*flat, d)
     return d.reshape(shape[:-1])
