@@ -35,7 +35,7 @@ VARIANTS = {
     "law_once": ("_free_camera_steps", _LAW, "            if k == 0: status, law[6] = _law_one("),
     "weights_once": ("_free_camera_steps", _WEIGHTS, "            if k == 0: w[size], w[size + 1] = _weights_one("),
     "no_stop_rule": ("_free_camera_steps", "            reason, seen = stop_reason(",
-                     "            reason, seen = RUNNING, n\n            if k < 0: reason, seen = stop_reason("),
+                     "            reason, seen = RUNNING, n\n                if k < 0: reason, seen = stop_reason("),
     "no_metrics": ("_free_camera_steps", "            accumulate_one(acc[b]",
                    "            if k < 0: accumulate_one(acc[b]"),
     "camera_frozen": ("_free_camera_steps", "            if move:", "            if move and k < 0:"),
