@@ -218,8 +218,11 @@ def _pair_fails(g, V, h_below, h_above, finite):
         return True
     p0, p1, p2, p3, p4, p5 = g[0] * V[0], g[1] * V[1], g[2] * V[2], g[3] * V[3], g[4] * V[4], g[5] * V[5]
     gv = p0 + p1 + p2 + p3 + p4 + p5
+    below, above = -gv - h_below, gv - h_above
+    if (math.isinf(h_below) or below <= 0.0) and (math.isinf(h_above) or above <= 0.0):
+        return False  # both hold with room to spare (the usual case): no tolerance to form
     spread = 1.0 + abs(p0) + abs(p1) + abs(p2) + abs(p3) + abs(p4) + abs(p5)
-    return _fails(-gv - h_below, h_below, spread) or _fails(gv - h_above, h_above, spread)
+    return _fails(below, h_below, spread) or _fails(above, h_above, spread)
 
 
 @njit(inline=True)

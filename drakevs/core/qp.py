@@ -152,11 +152,15 @@ def _project(C, p, Q, Rr, q, n, z, r, s):
 
 @njit
 def _violation(C, d, j, y, n):
-    """c_j y − d_j, and whether it exceeds the feasibility tolerance relative to 1 + |d_j| + Σ|c_ji y_i|."""
+    """c_j y − d_j, and whether it exceeds the feasibility tolerance relative to 1 + |d_j| + Σ|c_ji y_i| (that sum
+    is formed only for a positive c_j y − d_j: most rows hold with room to spare)."""
     v = -d[j]
-    scale = 1.0 + abs(d[j])
     for i in range(n):
         v += C[j, i] * y[i]
+    if not v > 0.0:
+        return v, False
+    scale = 1.0 + abs(d[j])
+    for i in range(n):
         scale += abs(C[j, i] * y[i])
     return v, v > FEASIBILITY_TOLERANCE * scale
 
@@ -232,14 +236,16 @@ def least_distance(y0, C, d, n, warm, y, lam, max_iter, scratch):
         # The most violated constraint, by its distance.
         p, worst = -1, 0.0
         for j in range(m):
-            is_active = False
-            for k in range(q):
-                if active[k] == j:
-                    is_active = True
-            if is_active:
+            if d[j] == math.inf:  # no row
                 continue
             v, violated = _violation(C, d, j, y, n)
             if violated:
+                is_active = False
+                for k in range(q):
+                    if active[k] == j:
+                        is_active = True
+                if is_active:
+                    continue
                 cn = 0.0
                 for i in range(n):
                     cn += C[j, i] * C[j, i]
