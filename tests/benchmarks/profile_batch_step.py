@@ -32,6 +32,8 @@ _WEIGHTS = "            w[size], w[size + 1] = _weights_one("
 # name: (function, text, replacement)
 VARIANTS = {
     "all": (),
+    # the same loop compiled here rather than loaded from numba's cache
+    "recompiled": ("_free_camera_steps", "            if move:", "            if move:"),
     "law_once": ("_free_camera_steps", _LAW, "            if k == 0: status, law[6] = _law_one("),
     "weights_once": ("_free_camera_steps", _WEIGHTS, "            if k == 0: w[size], w[size + 1] = _weights_one("),
     "no_stop_rule": ("_free_camera_steps", "            reason, seen = stop_reason(",
