@@ -188,9 +188,14 @@ class MetricsAccumulator:
             "constraint_active_steps": nothing,
             "constraint_relaxed_steps": nothing,
         }
-        names = list(columns) + list(extra or ())
-        rows = zip(*columns.values(), *([value] * len(tasks) for value in (extra or {}).values()))
-        out = [dict(zip(names, row)) for row in rows]
+        # Each dict a copy of one template (the columns that are the same for every task, and `extra`), updated
+        # with the task's own values: a dict copy is cheaper than a dict built key by key.
+        template = dict.fromkeys(columns) | dict(extra or {})
+        names = list(template)
+        varying = [name for name, value in columns.items() if value is not nothing]
+        out = [template.copy() for _ in range(len(tasks))]
+        for d, row in zip(out, zip(*(columns[name] for name in varying))):
+            d.update(zip(varying, row))
         for j in np.flatnonzero(steps == 0).tolist():  # stopped before its first step: nothing to measure
             out[j] = {name: (False if name in ("converged", "features_left_image") else None) for name in names}
         return out
