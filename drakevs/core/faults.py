@@ -72,7 +72,7 @@ def measured_view(pixels: np.ndarray, visibility: np.ndarray, intrinsics: Intrin
     flat = compiled_array(pixels.reshape(-1, n, 2))
     noise = fault_noise(seed, step, flat.shape[0], n, sigma_px)
     measured, vis = np.empty(flat.shape), np.empty(flat.shape[:2])
-    _measured_views(flat, compiled_array(np.broadcast_to(visibility, pixels.shape[:-1]), dtype=float).reshape(
+    _measured_views(flat, compiled_array(np.broadcast_to(visibility, pixels.shape[:-1])).reshape(
         -1, n), noise, occlusion_mask(n, occlusions, t), nan_from_s is not None and t >= nan_from_s,
         float(intrinsics.width), float(intrinsics.height), FADE_BAND_PX, measured, vis)
     return measured.reshape(pixels.shape), vis.reshape(pixels.shape[:-1])

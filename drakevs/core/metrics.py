@@ -67,7 +67,7 @@ def pixel_errors(pixels: np.ndarray, pixels_desired: np.ndarray) -> np.ndarray:
     pixels = np.asarray(pixels, dtype=float)
     flat = compiled_array(pixels.reshape((-1,) + pixels.shape[-2:]))
     out = np.empty(flat.shape[0])
-    _pixel_errors(flat, compiled_array(pixels_desired, dtype=float), out)
+    _pixel_errors(flat, compiled_array(pixels_desired), out)
     return out.reshape(pixels.shape[:-2])
 
 
@@ -123,7 +123,7 @@ class MetricsAccumulator:
                  joint_limits=None):
         self.p_des = np.asarray(p_WCdes, dtype=float)
         self.R_des = np.asarray(R_WCdes, dtype=float)
-        self.pixels_des = compiled_array(pixels_desired, dtype=float)
+        self.pixels_des = compiled_array(pixels_desired)
         B = self.p_des.shape[0]
         self.scale = np.broadcast_to(np.asarray(scale, dtype=float), (B,))
         self.period = float(period)
@@ -138,9 +138,9 @@ class MetricsAccumulator:
     def update_trajectory(self, b: int, X_WC, pixels, V, q=None) -> None:
         """Every step of task b's trajectory, in order: X_WC (T, 4, 4), pixels (T, N, 2), V (T, 6), q (T, nq)."""
         T = X_WC.shape[0]
-        _accumulate_steps(self.acc[b], compiled_array(X_WC), compiled_array(pixels, dtype=float),
-                          self.pixels_des[b], compiled_array(V, dtype=float),
-                          np.zeros((T, 0)) if q is None else compiled_array(q, dtype=float), self.q_limits,
+        _accumulate_steps(self.acc[b], compiled_array(X_WC), compiled_array(pixels),
+                          self.pixels_des[b], compiled_array(V),
+                          np.zeros((T, 0)) if q is None else compiled_array(q), self.q_limits,
                           *self.size)
 
     def pixel_error(self, b) -> np.ndarray:

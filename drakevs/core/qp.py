@@ -483,17 +483,17 @@ def solve_qp(A, b, G=None, h=None, soft=None, penalty: float = DEFAULT_PENALTY, 
 
     soft: per-row slack weights (default: every row soft, weight 1); warm: the `active` of an earlier result.
     """
-    A = compiled_array(A, dtype=float)
+    A = compiled_array(A)
     n = A.shape[1]
-    G = np.zeros((0, n)) if G is None else compiled_array(G, dtype=float).reshape(-1, n)
-    h = np.zeros(0) if h is None else compiled_array(h, dtype=float).ravel()
+    G = np.zeros((0, n)) if G is None else compiled_array(G).reshape(-1, n)
+    h = np.zeros(0) if h is None else compiled_array(h).ravel()
     k = G.shape[0]
-    soft = np.ones(k) if soft is None else compiled_array(soft, dtype=float)
+    soft = np.ones(k) if soft is None else compiled_array(soft)
     w = np.zeros(k, dtype=np.int64) if warm is None else np.asarray(warm, dtype=np.int64).copy()
     V = np.empty(n)
     lam = np.empty(k)
     scratch = np.empty(qp_scratch_size(A.shape[0], n, k))
-    status, relaxation, iterations = solve_least_squares_qp(A, compiled_array(b, dtype=float), G, h, soft,
+    status, relaxation, iterations = solve_least_squares_qp(A, compiled_array(b), G, h, soft,
                                                             float(penalty), w, V, lam, scratch)
     return QPResult(V=V, multipliers=lam, status=int(status), relaxation=float(relaxation),
                     active=w.astype(bool), iterations=int(iterations))

@@ -223,7 +223,7 @@ def log_twist(X: np.ndarray) -> np.ndarray:
     """
     X = np.asarray(X, dtype=float)
     w = theta_u(X[..., :3, :3])
-    t2 = compiled_array(np.sum(w * w, axis=-1), dtype=float).reshape(-1)
+    t2 = compiled_array(np.sum(w * w, axis=-1)).reshape(-1)
     b, c = np.empty_like(t2), np.empty_like(t2)
     _exp_coefficient_arrays(t2, b, c)
     b, c = b.reshape(w.shape[:-1]), c.reshape(w.shape[:-1])

@@ -89,10 +89,10 @@ def stability_goal(xy_des, Z_des, points_W, X_WC_desired):
     """The per-task arrays stability_step_one reads, leading axis B: the controller's goal [x*0, y*0, x*1, ...,
     Z*0, ...] (B, 3N) from xy_des (B, N, 2), Z_des (B, N); the true points_W (B, N, 3), X_CdesW = X_WC*⁻¹ (B, 4, 4)
     and the true goal (B, 3N), the normalised view from X_WC_desired (B, 4, 4)."""
-    points_W = compiled_array(points_W, dtype=float)
+    points_W = compiled_array(points_W)
     B, n = points_W.shape[:2]
     goal_true = np.empty((B, 3 * n))
-    _true_goals(compiled_array(X_WC_desired, dtype=float), points_W, goal_true)
+    _true_goals(compiled_array(X_WC_desired), points_W, goal_true)
     goal = np.concatenate([np.reshape(xy_des, (B, 2 * n)), np.reshape(Z_des, (B, n))], axis=1)
     return goal, points_W, compiled_array(inverse(X_WC_desired)), goal_true
 
@@ -545,7 +545,7 @@ def step_quantities(e_hat, J_hat, J_true, weights, M=None, e_true=None, V_exec=N
     main, radius (...)."""
     w = np.asarray(weights, dtype=float)
     lead, R = w.shape[:-1], w.shape[-1]
-    flat = lambda a, tail: compiled_array(np.broadcast_to(a, lead + tail), dtype=float).reshape((1, -1) + tail)
+    flat = lambda a, tail: compiled_array(np.broadcast_to(a, lead + tail)).reshape((1, -1) + tail)
     T = int(np.prod(lead))
     q = np.zeros((1, T, QUANTITIES))
     _add_stacks(np.zeros(1, dtype=np.int64), np.zeros((1, T)), np.ones((1, T), dtype=np.bool_), flat(e_hat, (R,)),
@@ -620,8 +620,7 @@ class StabilityAccumulator:
 
         def arr(a, tail):
             a = np.asarray(a, dtype=float)
-            return compiled_array(np.broadcast_to(a[:, None] if one and a.ndim == len(tail) + 1 else a,
-                                                        t.shape + tail))
+            return compiled_array(np.broadcast_to(a[:, None] if one and a.ndim == len(tail) + 1 else a, t.shape + tail))
         q = self._ready(R, t.size).reshape(t.shape + (QUANTITIES,))
         _add_stacks(ids, t, arr(True if unsettled is None else unsettled, ()) > 0, arr(e_hat, (R,)),
                     arr(J_hat, (R, 6)), arr(J_true, (R, 6)), arr(weights, (R,)),
@@ -642,7 +641,7 @@ class StabilityAccumulator:
         ids = compiled_array(ids, dtype=np.int64)
         steps = np.arange(ids.size) if steps is None else compiled_array(steps, dtype=np.int64)
         q = self._ready(len(gains), ids.size)
-        c = lambda a: compiled_array(a, dtype=float)
+        c = compiled_array
         _add_views(ids, steps, c(t), compiled_array(unsettled, dtype=np.bool_), interaction_code(interaction),
                    c(xy), c(Z), c(X_CdesC), c(weights), c(V_exec), c(X_WC), c(M), *goal, c(scale), c(gains),
                    self.params, self.state, q, *self._scratch)
