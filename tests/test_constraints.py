@@ -4,11 +4,12 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from drakevs.core.camera import normalize
-from drakevs.core.constraints import (QP_SHARED_SIZE, ConstraintParams, constrained_twist, constraint_rows,
-                                      meets_every_row, n_constraint_rows, visibility_bounds)
+from drakevs.core.constraints import (QP_SHARED_SIZE, ConstraintParams, _on_the_last_row, constrained_twist,
+                                      constraint_rows, meets_every_row, n_constraint_rows, visibility_bounds)
+from drakevs.core.linalg import cholesky_factor
 from drakevs.core.features import RowLayout
 from drakevs.core.step import stack
-from drakevs.core.qp import QP_RELAXED, qp_scratch_size
+from drakevs.core.qp import QP_RELAXED, qp_scratch_size, solve_factored_qp
 from drakevs.core.se3 import exp_twist, inverse
 from drakevs.scenarios import seed_task
 
@@ -398,3 +399,42 @@ def test_the_check_without_rows_decides_as_the_written_rows_do(seed, nq, scale):
         twists.append(V)
     for V in twists:
         assert meets_every_row(V, xy, Z, visibility, bounds, shared, q, P, q_limits) == _meets(G, h, V)
+
+
+@settings(max_examples=300, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), nq=st.sampled_from([0, 7]), scale=st.floats(1e-2, 1e2))
+def test_the_single_row_shortcut_gives_the_qps_optimum(seed, nq, scale):
+    """_on_the_last_row, from a warm start of one row, against the full QP (core.qp.solve_factored_qp over the
+    written rows): where it answers, its twist is the QP's optimum and that row the QP's only active one. The warm
+    row is the one the QP chose for the twist (the usual next step) or any row."""
+    rng = np.random.default_rng(seed)
+    xy, Z, visibility, bounds, shared, q, P, q_limits = _random_rows_case(rng, nq)
+    n = xy.shape[0]
+    k = n_constraint_rows(n, nq)
+    G, h, soft = np.empty((k, 6)), np.empty(k), np.empty(k)
+    pixels = np.column_stack([shared[0] * xy[:, 0] + shared[2], shared[1] * xy[:, 1] + shared[3]])
+    constraint_rows(pixels, visibility, xy, Z, shared[0:2], bounds, shared[4], shared[5], shared[8:], P, q,
+                    q_limits[0], q_limits[1], q_limits[2], shared[6], G, h, soft)
+    A = rng.normal(size=(int(rng.integers(6, 12)), 6)) * np.exp(rng.uniform(-2, 2, size=6))
+    F = np.empty((6, 6))
+    assert cholesky_factor(A.T @ A, F)
+    V = scale * rng.normal(size=6)  # the unconstrained optimum
+
+    def full_qp(warm):
+        V_qp, lam = V.copy(), np.empty(k)
+        status, _, _ = solve_factored_qp(F, G, h, soft, 1e6, warm, V_qp, lam, np.empty(qp_scratch_size(0, 6, k)))
+        return status, V_qp, warm
+
+    status, V_opt, active = full_qp(np.zeros(k, dtype=np.int64))
+    candidates = [int(np.flatnonzero(active)[0])] if status == 0 and active.sum() == 1 else []
+    candidates.append(int(rng.integers(k)))
+    for row in candidates:
+        warm = np.zeros(k, dtype=np.int64)
+        warm[row] = 1
+        g, x, V_row = np.empty(6), np.empty(6), np.empty(6)
+        if _on_the_last_row(V, F, xy, Z, visibility, bounds, shared, q, P, q_limits, warm, g, x, V_row):
+            assert status == 0 and np.array_equal(active, warm)
+            assert np.allclose(V_row, V_opt, rtol=1e-9, atol=1e-12 * (1 + np.abs(V).max()))
+        elif row == candidates[0] and len(candidates) == 2:
+            # the QP's own single active row: the shortcut declines only a visibility row it cannot see
+            assert not (row < 4 * n and _meets(G, h, V_opt) and G[row] @ V > h[row])
