@@ -302,9 +302,8 @@ def _on_the_last_row(V, F, xy, Z, visibility, bounds, qp_shared, q, P, q_limits,
     """Whether the QP's optimum has the single visibility row the last solve left active (warm) as its only active
     row, and then that optimum in V_row: V projected onto the row in the metric H = (ΛJ)ᵀΛJ of the factor F,
     V_row = V − H⁻¹gᵀ (g·V − bound) / (g H⁻¹ gᵀ), where V (the unconstrained optimum) violates the row (a positive
-    multiplier) and V_row meets every row (`meets_every_row`). That is the active-set method's first test from
-    this warm start, without writing the rows; usually (97 % of qp's solves on random tasks) it holds. g, x (6,)
-    are scratch."""
+    multiplier) and V_row meets every row (`meets_every_row`): then the KKT conditions hold. That is the active-set
+    method's first test from this warm start, without writing the rows (docs/qp.md). g, x (6,) are scratch."""
     a = -1
     for j in range(warm.shape[0]):
         if warm[j]:
