@@ -339,7 +339,8 @@ def test_until_a_constraint_binds_the_constrained_law_runs_its_unconstrained_law
 
 
 def _random_rows_case(rng, nq):
-    """Random inputs of the constrained solve (points unseen, behind, NaN; infinite bounds; joints) and a twist."""
+    """Random inputs of the constrained solve (points unseen, behind, NaN; infinite bounds; joints) and the rows
+    constraint_rows writes from them (G, h, soft)."""
     n = int(rng.integers(1, 8))
     xy = rng.normal(scale=0.4, size=(n, 2))
     Z = rng.uniform(0.2, 3.0, size=n) * np.where(rng.random(n) < 0.1, -1.0, 1.0)
@@ -357,7 +358,11 @@ def _random_rows_case(rng, nq):
     q = rng.uniform(-2, 2, size=nq)
     q_limits = np.vstack([q - rng.uniform(0, 0.3, nq), q + rng.uniform(0, 0.3, nq),
                           np.where(rng.random(nq) < 0.3, np.inf, rng.uniform(0.1, 2.0, nq))])
-    return xy, Z, visibility, bounds, shared, q, P, q_limits
+    k = n_constraint_rows(n, nq)
+    G, h, soft = np.empty((k, 6)), np.empty(k), np.empty(k)
+    constraint_rows(np.column_stack([u, v]), visibility, xy, Z, shared[0:2], bounds, shared[4], shared[5],
+                    shared[8:], P, q, q_limits[0], q_limits[1], q_limits[2], shared[6], G, h, soft)
+    return (xy, Z, visibility, bounds, shared, q, P, q_limits), (G, h, soft)
 
 
 def _meets(G, h, V):
@@ -379,13 +384,8 @@ def test_the_check_without_rows_decides_as_the_written_rows_do(seed, nq, scale):
     """meets_every_row against the feasibility test on the rows constraint_rows writes, for twists on both sides
     of the rows, on the boundary of one of them and 1e-6 either side of it, and for twists with a NaN or an inf."""
     rng = np.random.default_rng(seed)
-    xy, Z, visibility, bounds, shared, q, P, q_limits = _random_rows_case(rng, nq)
-    n = xy.shape[0]
-    k = n_constraint_rows(n, nq)
-    G, h, soft = np.empty((k, 6)), np.empty(k), np.empty(k)
-    pixels = np.column_stack([shared[0] * xy[:, 0] + shared[2], shared[1] * xy[:, 1] + shared[3]])
-    constraint_rows(pixels, visibility, xy, Z, shared[0:2], bounds, shared[4], shared[5], shared[8:], P, q,
-                    q_limits[0], q_limits[1], q_limits[2], shared[6], G, h, soft)
+    (xy, Z, visibility, bounds, shared, q, P, q_limits), (G, h, soft) = _random_rows_case(rng, nq)
+    n, k = xy.shape[0], h.shape[0]
     direction = rng.normal(size=6)
     twists = [scale * direction]
     rows = [j for j in range(k) if np.isfinite(h[j]) and np.all(np.isfinite(G[j])) and G[j] @ direction != 0]
@@ -408,13 +408,8 @@ def test_the_single_row_shortcut_gives_the_qps_optimum(seed, nq, scale):
     written rows): where it answers, its twist is the QP's optimum and that row the QP's only active one. The warm
     row is the one the QP chose for the twist (the usual next step) or any row."""
     rng = np.random.default_rng(seed)
-    xy, Z, visibility, bounds, shared, q, P, q_limits = _random_rows_case(rng, nq)
-    n = xy.shape[0]
-    k = n_constraint_rows(n, nq)
-    G, h, soft = np.empty((k, 6)), np.empty(k), np.empty(k)
-    pixels = np.column_stack([shared[0] * xy[:, 0] + shared[2], shared[1] * xy[:, 1] + shared[3]])
-    constraint_rows(pixels, visibility, xy, Z, shared[0:2], bounds, shared[4], shared[5], shared[8:], P, q,
-                    q_limits[0], q_limits[1], q_limits[2], shared[6], G, h, soft)
+    (xy, Z, visibility, bounds, shared, q, P, q_limits), (G, h, soft) = _random_rows_case(rng, nq)
+    n, k = xy.shape[0], h.shape[0]
     A = rng.normal(size=(int(rng.integers(6, 12)), 6)) * np.exp(rng.uniform(-2, 2, size=6))
     F = np.empty((6, 6))
     assert cholesky_factor(A.T @ A, F)

@@ -92,13 +92,19 @@ def _rows(s, shared, q, P, q_limits, pixels, G, h, soft, repeats):
 
 
 @numba.njit(_nrt=False)
+def _load(p, warm0, V0, warm, V):
+    """warm, V = warm0[p], V0[p]."""
+    for j in range(warm.shape[0]):
+        warm[j] = warm0[p, j]
+    for c in range(V.shape[0]):
+        V[c] = V0[p, c]
+
+
+@numba.njit(_nrt=False)
 def _solves(F, V0, G, h, soft, warm0, penalty, warm, V, lam, scratch, iterations, optimal_warm, repeats):
     for _ in range(repeats):
         for p in range(F.shape[0]):
-            for j in range(warm.shape[0]):
-                warm[j] = warm0[p, j]
-            for c in range(6):
-                V[c] = V0[p, c]
+            _load(p, warm0, V0, warm, V)
             status, _, iterations[p] = solve_factored_qp(F[p], G[p], h[p], soft[p], penalty, warm, V, lam, scratch)
             same = status == 0
             for j in range(warm.shape[0]):
@@ -107,13 +113,12 @@ def _solves(F, V0, G, h, soft, warm0, penalty, warm, V, lam, scratch, iterations
 
 
 @numba.njit(_nrt=False)
-def _shortcuts(s, F, V0, warm0, shared, q, P, q_limits, warm, g, x, V, answered, repeats):
+def _shortcuts(s, F, V0, warm0, shared, q, P, q_limits, warm, g, x, V, V_row, answered, repeats):
     for _ in range(repeats):
         for p in range(F.shape[0]):
-            for j in range(warm.shape[0]):
-                warm[j] = warm0[p, j]
-            answered[p] = _on_the_last_row(V0[p], F[p], s[0][p], s[1][p], s[2][p], s[3][p], shared, q, P, q_limits,
-                                           warm, g, x, V)
+            _load(p, warm0, V0, warm, V)
+            answered[p] = _on_the_last_row(V, F[p], s[0][p], s[1][p], s[2][p], s[3][p], shared, q, P, q_limits,
+                                           warm, g, x, V_row)
 
 
 def best_ns(run, calls: int, repeats: int) -> float:
@@ -152,8 +157,9 @@ def main():
                                    float(shared[_PENALTY]), *work, iterations, optimal_warm, r), m, args.repeats)
     print(f"solve_factored_qp  {ns:6.0f} ns per failed check")
     answered = np.zeros(m, dtype=np.bool_)
+    scratch = (np.zeros(k, dtype=np.int64),) + tuple(np.zeros(6) for _ in range(4))  # warm, g, x, V, V_row
     shortcut = lambda r: _shortcuts(row_inputs, s["F"], s["V"], s["warm"].astype(np.int64), shared, q, P, q_limits,
-                                    np.zeros(k, dtype=np.int64), np.zeros(6), np.zeros(6), np.zeros(6), answered, r)
+                                    *scratch, answered, r)
     ns = np.nan if _on_the_last_row is None else best_ns(shortcut, m, args.repeats)
     print(f"_on_the_last_row   {ns:6.0f} ns per failed check (it answers {answered.mean():.1%} of them)")
     one_row = s["warm"].sum(axis=1) == 1
