@@ -76,10 +76,6 @@ class Method:
         return self.points != Points.NONE
 
     @property
-    def uses_pose(self) -> bool:
-        return self.translation or self.rotation
-
-    @property
     def constrained(self) -> bool:
         """Whether the twist is a QP's under the constraints of core.constraints (docs/qp.md)."""
         return self.solve == Solve.CONSTRAINED_QP

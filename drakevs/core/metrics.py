@@ -143,10 +143,6 @@ class MetricsAccumulator:
                           np.zeros((T, 0)) if q is None else compiled_array(q), self.q_limits,
                           *self.size)
 
-    def pixel_error(self, b) -> np.ndarray:
-        """The mean pixel error of the last step accumulated of task(s) b."""
-        return self.acc[b, _PX_ERROR]
-
     def metrics(self, b: int) -> dict:
         """The metrics of task b (docs/metrics.md)."""
         return self.metrics_of([b])[0]
