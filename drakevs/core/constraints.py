@@ -114,6 +114,13 @@ def _pixel_steps(x, y, z, fx, fy, period):
     return Lu, Lv
 
 
+@njit(inline=True)
+def _visibility_bounds(u, v, bounds, rate):
+    """h of a point's four visibility rows (u ≥ u_lo, u ≤ u_hi, v ≥ v_lo, v ≤ v_hi: their order in G) at pixel
+    (u, v), from its bounds (4,) [u_lo, u_hi, v_lo, v_hi] and the rate γ."""
+    return rate * (u - bounds[0]), rate * (bounds[1] - u), rate * (v - bounds[2]), rate * (bounds[3] - v)
+
+
 @njit
 def constraint_rows(pixels, seen, xy, Z, focal, bounds, period, rate, twist_max, P, q, q_lo, q_hi, qd_max,
                     joint_rate, G, h, soft):
@@ -142,10 +149,7 @@ def constraint_rows(pixels, seen, xy, Z, focal, bounds, period, rate, twist_max,
             G[r + 1, c] = Lu[c]
             G[r + 2, c] = -Lv[c]
             G[r + 3, c] = Lv[c]
-        h[r] = rate * (u - bounds[i, 0])
-        h[r + 1] = rate * (bounds[i, 1] - u)
-        h[r + 2] = rate * (v - bounds[i, 2])
-        h[r + 3] = rate * (bounds[i, 3] - v)
+        h[r], h[r + 1], h[r + 2], h[r + 3] = _visibility_bounds(u, v, bounds[i], rate)
         for k in range(4):
             soft[r + k] = 1.0
     r0 = ROWS_PER_POINT * n
@@ -248,8 +252,7 @@ def meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
         u, v = fx * x + cx, fy * y + cy
         if not _has_rows(visibility[i], x, y, z, u, v):
             continue
-        below_u, above_u = rate * (u - bounds[i, 0]), rate * (bounds[i, 1] - u)
-        below_v, above_v = rate * (v - bounds[i, 2]), rate * (bounds[i, 3] - v)
+        below_u, above_u, below_v, above_v = _visibility_bounds(u, v, bounds[i], rate)
         # The pixel steps L_x V factored (13 operations, not 26). Where the four rows hold plainly by these sums
         # they hold by the rows' own sums too (the two differ by rounding, ~1e-15 of Σ|g_c V_c|, far inside the
         # tolerance); only a pair that does not is tested on its rows.
@@ -293,8 +296,7 @@ def _visibility_row(j, xy, Z, visibility, bounds, qp_shared, g):
     sign = -1.0 if side % 2 == 0 else 1.0
     for c in range(6):
         g[c] = sign * (Lu[c] if side < 2 else Lv[c])
-    pixel, bound = (u if side < 2 else v), bounds[i, side]
-    return qp_shared[_RATE] * ((pixel - bound) if side % 2 == 0 else (bound - pixel))
+    return _visibility_bounds(u, v, bounds[i], qp_shared[_RATE])[side]
 
 
 @njit(inline=True)
@@ -372,10 +374,11 @@ def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shar
             warm[j] = 0
         report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
         return QP_OPTIMAL
+    V_row = qp_work[12:18]  # (with the shortcut's g and x before it: no row is written yet)
     if unconstrained and _on_the_last_row(V, F, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
-                                          qp_work[0:6], qp_work[6:12], qp_work[12:18]):
+                                          qp_work[0:6], qp_work[6:12], V_row):
         for c in range(6):
-            V[c] = qp_work[12 + c]
+            V[c] = V_row[c]
         report[0], report[1], report[2] = 1.0, 0.0, QP_OPTIMAL
         return QP_OPTIMAL
     n = xy.shape[0]
