@@ -64,3 +64,41 @@ def test_b1_methods_refuse_wrong_shapes_and_constrained_laws():
     two = ControlStep("hybrid", np.repeat(normalize(pix_d, task.intrinsics)[None], 2, 0), np.repeat(Z_d[None], 2, 0))
     with pytest.raises(ValueError, match="B = 1"):
         two.weights_one(pixels.ravel(), visible, X[:3, 3], None, out)
+
+
+def _misshapen(a):
+    """Every wrong shape of `a` a caller could pass: one element short and one over along each axis, one axis
+    more in front and behind, one axis less (a 0-d or flattened array)."""
+    out = []
+    for axis in range(a.ndim):
+        out.append(np.take(a, range(a.shape[axis] - 1), axis=axis))
+        out.append(np.concatenate([a, np.take(a, [0], axis=axis)], axis=axis))
+    out += [a[None], a[..., None], np.asarray(a.ravel()[0]) if a.ndim == 1 else a.ravel()]
+    return out
+
+
+@pytest.mark.parametrize("robot", [False, True])
+def test_b1_methods_refuse_every_misshapen_argument_and_write_nothing(robot):
+    """Each argument of weights_one and law_one replaced by each of its wrong shapes (`_misshapen`): a ValueError
+    naming the shapes, and neither the output nor the step's own buffer is written. On a robot (7 joints) the
+    joint positions too."""
+    task, pixels, Z, visible, X = _state(0)
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    limits = (-np.ones(7), np.ones(7)) if robot else None
+    step = ControlStep("hybrid", normalize(pix_d, task.intrinsics)[None], Z_d[None], intrinsics=task.intrinsics,
+                       joint_limits=limits)
+    q = np.linspace(-0.5, 0.5, 7) if robot else None
+    weights_args = [pixels.ravel(), visible, X[:3, 3].copy(), q, np.zeros(step.size + 2)]
+    law_args = [normalize(pixels, task.intrinsics).ravel(), Z, X, np.ones(step.size)]
+    step.weights_one(*weights_args)
+    step.law_one(*law_args)
+    for call, args in ((step.weights_one, weights_args), (step.law_one, law_args)):
+        for i, a in enumerate(args):
+            for bad in ([] if a is None else _misshapen(a)):
+                changed = list(args)
+                changed[i] = bad
+                out, buf = np.copy(changed[-1]), step.buf.copy()
+                with pytest.raises(ValueError, match="shapes"):
+                    call(*changed)
+                np.testing.assert_array_equal(changed[-1], out)
+                np.testing.assert_array_equal(step.buf, buf)

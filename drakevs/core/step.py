@@ -413,40 +413,49 @@ def law_batch(plan, shared, task, xy, Z, X, w, work, out, qp_shared, visibility,
 # the call itself (numba's type dispatch and the unboxing of each array argument), so these take what a task keeps
 # as two buffers ControlStep owns (`const`, `buf`), are called through their compiled entry points (`_entry`: no
 # type dispatch) and are compiled without reference counting (core.jit.njit_uncounted).
-# const = [shared (11) | nq | joint limits (2 nq) | the task's row];
+# const = [shared (11) | nq, N, 3N+6 (the shapes a call must have) | joint limits (2 nq) | the task's row];
 # buf = [V (6), ‖e‖, status | (N, 2) features | the law's scratch (work_shape, row-major)].
+# Each returns 0, or 1 where an argument's length is not the step's (nothing written): the sizes are checked here,
+# the numbers of dimensions by the caller (numba's unboxing trusts them).
 _SHARED_SIZE = 11
+_NQ, _N, _SIZE, _LIMITS = _SHARED_SIZE, _SHARED_SIZE + 1, _SHARED_SIZE + 2, _SHARED_SIZE + 3
 
 
 @njit_uncounted
 def weights_one(plan, const, buf, out, pixels, visibility, p, q):
     """One task's row weights and [λ1, λ2] into out (3N+8,); pixels (2N,) [u1, v1, ...], visibility (N,), p (3,)
     the camera position, q (nq,) the joint positions (empty: none); buf: law_one's (its features rows scratch)."""
-    n = visibility.shape[0]
-    nq = int(const[_SHARED_SIZE])
-    task = _SHARED_SIZE + 1 + 2 * nq
-    size = out.shape[0] - 2
+    nq, n, size = int(const[_NQ]), int(const[_N]), int(const[_SIZE])
+    if (pixels.shape[0] != 2 * n or visibility.shape[0] != n or p.shape[0] != 3 or out.shape[0] != size + 2
+            or (q.shape[0] != 0 and q.shape[0] != nq)):
+        return 1
+    task = _LIMITS + 2 * nq
     uv = buf[LAW_COLUMNS:LAW_COLUMNS + 2 * n].reshape((n, 2))  # any strides in, the (N, 2) the step reads
     for i in range(n):
         uv[i, 0], uv[i, 1] = pixels[2 * i], pixels[2 * i + 1]
     out[size], out[size + 1] = _weights_one(plan, const[:_SHARED_SIZE], const[task:], uv, visibility, p, q,
-                                            const[_SHARED_SIZE + 1:task].reshape((2, nq)), out[:size])
+                                            const[_LIMITS:task].reshape((2, nq)), out[:size])
+    return 0
 
 
 @njit_uncounted
 def law_one(plan, const, buf, xy, Z, X, w):
     """One task's law without constraints into buf[:8] = [V (6), ‖e‖, status]; xy (2N,) [x1, y1, ...], Z (N,),
     X (4, 4) X_C*C, w (3N+6,). Compiled without the constrained solve (qp_shared None; the others unused)."""
-    n = Z.shape[0]
+    n = int(const[_N])
+    if (xy.shape[0] != 2 * n or Z.shape[0] != n or X.shape[0] != 4 or X.shape[1] != 4
+            or w.shape[0] != int(const[_SIZE])):
+        return 1
     features = buf[LAW_COLUMNS:LAW_COLUMNS + 2 * n].reshape((n, 2))
     for i in range(n):
         features[i, 0], features[i, 1] = xy[2 * i], xy[2 * i + 1]
     work = buf[LAW_COLUMNS + 2 * n:].reshape(((buf.shape[0] - LAW_COLUMNS - 2 * n) // 6, 6))
     none, no_int = buf[:0], plan[:0]
-    status, buf[6] = _law_one(plan, const[:_SHARED_SIZE], const[_SHARED_SIZE + 1 + 2 * int(const[_SHARED_SIZE]):],
+    status, buf[6] = _law_one(plan, const[:_SHARED_SIZE], const[_LIMITS + 2 * int(const[_NQ]):],
                               features, Z, X, w, work, buf[:6], None, none, none.reshape((0, 4)), none,
                               none.reshape((0, 6)), none.reshape((3, 0)), no_int, none, none)
     buf[7] = status
+    return 0
 
 
 _ENTRIES = {}
@@ -517,18 +526,17 @@ class ControlStep:
         self._nq = self.q_limits.shape[1]
         self._no_q1 = np.zeros(0)
         self._weights_entry = self._law_entry = None
-        if self.batch != 1:  # no B = 1 call: every shape check fails
-            self.const = self.buf = self.out_one = None
-            self._shapes_weights = self._shapes_law = self._shape_q = "B = 1 only"
-            return
-        self.const = np.concatenate([self.shared, [self._nq], self.q_limits.ravel(), self.task[0]])
-        self._const_tuned = self.const.copy()
-        self._task_at = _SHARED_SIZE + 1 + 2 * self._nq  # where the task's row starts in const
-        self.buf = np.zeros(LAW_COLUMNS + 2 * self.n + self.work.size)
-        self.out_one = self.buf[:LAW_COLUMNS]
         self._shapes_weights = ((2 * self.n,), (self.n,), (3,), (self.size + 2,))
         self._shape_q = (self._nq,)
         self._shapes_law = ((2 * self.n,), (self.n,), (4, 4), (self.size,))
+        if self.batch != 1:  # no B = 1 call
+            self.const = self.buf = self.out_one = None
+            return
+        self.const = np.concatenate([self.shared, [self._nq, self.n, self.size], self.q_limits.ravel(), self.task[0]])
+        self._const_tuned = self.const.copy()
+        self._task_at = _LIMITS + 2 * self._nq  # where the task's row starts in const
+        self.buf = np.zeros(LAW_COLUMNS + 2 * self.n + self.work.size)
+        self.out_one = self.buf[:LAW_COLUMNS]
 
     def _setup_constraints(self, intrinsics: Intrinsics, xy_des, constraints, period, joint_velocity_limits):
         """The constrained laws' state (docs/qp.md): per-task bounds and warm-start active sets, the shared
@@ -592,10 +600,8 @@ class ControlStep:
         receives the row weights, then [λ1, λ2]. sigma_d, sigma_r as in weights_into. Only the shapes are checked
         (the compiled entry point reads the memory as float64)."""
         q = self._no_q1 if joint_positions is None or self._nq == 0 else joint_positions
-        shapes = (pixels.shape, visibility.shape, camera_position.shape, out.shape)
-        if shapes != self._shapes_weights or (q is not self._no_q1 and q.shape != self._shape_q):
-            raise ValueError(f"weights_one: shapes {self._shapes_weights} expected (pixels, visibility, "
-                             f"camera_position, out) and joint_positions {self._shape_q}, got {shapes} and {q.shape}")
+        if self.batch != 1 or not pixels.ndim == visibility.ndim == camera_position.ndim == out.ndim == q.ndim == 1:
+            self._bad_weights_shapes(pixels, visibility, camera_position, out, q)
         const = self.const
         if sigma_d is not None or sigma_r is not None:
             const = self._const_tuned
@@ -607,7 +613,14 @@ class ControlStep:
         entry = self._weights_entry
         if entry is None:
             entry = self._weights_entry = _entry(weights_one)
-        entry(self.plan, const, self.buf, out, pixels, visibility, camera_position, q)
+        if entry(self.plan, const, self.buf, out, pixels, visibility, camera_position, q):
+            self._bad_weights_shapes(pixels, visibility, camera_position, out, q)
+
+    def _bad_weights_shapes(self, pixels, visibility, camera_position, out, q):
+        shapes = (pixels.shape, visibility.shape, camera_position.shape, out.shape)
+        raise ValueError(f"weights_one: shapes {self._shapes_weights} expected (pixels, visibility, "
+                         f"camera_position, out) and joint_positions {self._shape_q}, got {shapes} and {q.shape}"
+                         + ("" if self.batch == 1 else f" (B = 1 only; this step has B = {self.batch})"))
 
     def law_one(self, features, depths, X_CdesC, w, gain=None) -> np.ndarray:
         """law_into for one camera (B = 1, the diagram's hybrid_controller) and a method without constraints:
@@ -616,9 +629,8 @@ class ControlStep:
         next call. gain as in law_into."""
         if self.constrained:
             raise ValueError(f"law_one: {self.method.name} is a constrained law (use law_into)")
-        if (features.shape, depths.shape, X_CdesC.shape, w.shape) != self._shapes_law:
-            raise ValueError(f"law_one: shapes {self._shapes_law} expected (features, depths, X_CdesC, w), got "
-                             f"{(features.shape, depths.shape, X_CdesC.shape, w.shape)}")
+        if self.batch != 1 or not (features.ndim == depths.ndim == w.ndim == 1 and X_CdesC.ndim == 2):
+            self._bad_law_shapes(features, depths, X_CdesC, w)
         const = self.const
         if gain is not None:
             const = self._const_tuned
@@ -627,8 +639,14 @@ class ControlStep:
         entry = self._law_entry
         if entry is None:
             entry = self._law_entry = _entry(law_one)
-        entry(self.plan, const, self.buf, features, depths, X_CdesC, w)
+        if entry(self.plan, const, self.buf, features, depths, X_CdesC, w):
+            self._bad_law_shapes(features, depths, X_CdesC, w)
         return self.out_one
+
+    def _bad_law_shapes(self, features, depths, X_CdesC, w):
+        raise ValueError(f"law_one: shapes {self._shapes_law} expected (features, depths, X_CdesC, w), got "
+                         f"{(features.shape, depths.shape, X_CdesC.shape, w.shape)}"
+                         + ("" if self.batch == 1 else f" (B = 1 only; this step has B = {self.batch})"))
 
     def weights(self, pixels, visibility, camera_position, joint_positions=None):
         """(w (B, 3N+6), lambdas (B, 2)); joint_positions (B, nq) only on a robot with joint_limits."""
