@@ -248,10 +248,9 @@ def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task,
                     compose_into(X[b], E, X[b])
 
 
-# The loop compiled twice: the stability evaluation allocates arrays, so it needs numba's reference counting; the
-# laws alone run without it (core.jit.njit_uncounted), where a view costs nothing.
-_steps_counted = njit(_free_camera_steps)
-_steps_uncounted = njit_uncounted(_free_camera_steps)
+# Compiled without numba's reference counting (core.jit.njit_uncounted: a view costs nothing), with and without
+# the stability evaluation (numba compiles one specialisation for stability_state None, one for an array).
+_steps = njit_uncounted(_free_camera_steps)
 TASK_BLOCK = 64  # tasks a thread steps in a row
 
 
@@ -363,15 +362,13 @@ class _FreeCameraBatch:
         o = self.out
         s = self.step
 
-        steps = _steps_uncounted if self._stability is None else _steps_counted
-
         # Thread `index` (its own scratch) steps blocks index, index + threads, ... of TASK_BLOCK tasks in one
         # compiled call: it does not come back to Python, whose lock another thread (the pipeline's,
         # evaluate_batch) may hold for milliseconds at a time. (Blocks, not single tasks, so that two threads do
         # not write the same cache lines of the per-task arrays.)
         def worker(index):
             block = TASK_BLOCK if pool is not None else max(1, self.B)
-            steps(index * block, self.B, block, self.threads * block, k0, k1, final, s.plan, s.shared, s.task,
+            _steps(index * block, self.B, block, self.threads * block, k0, k1, final, s.plan, s.shared, s.task,
                   self.camera, self.estimate, self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history,
                   self.hand_eye, noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
                   self.joints, self.joint_limits, self.move, self.works[index][0],

@@ -2,8 +2,9 @@
 eigenvalue routines, at random states, rank-deficient stacks included. Shares no formula with drakevs."""
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
-from drakevs.core.stability import step_quantities
+from drakevs.core.stability import StabilityAccumulator, step_quantities
 
 GAIN_PERIOD = 0.5 * 0.02
 
@@ -78,3 +79,46 @@ def test_the_batch_engine_evaluation_gives_the_same_eigenvalues():
         metrics_only = step_quantities(e, J_hat, J, w, M, V_exec=V, full=False)
         np.testing.assert_array_equal(metrics_only["eig6"], full["eig6"])
         assert metrics_only["L"] == full["L"] and np.isnan(metrics_only["radius"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), T=st.integers(1, 40), noise=st.floats(0.0, 2.0))
+def test_the_running_statistics_skip_no_step_that_changes_them(seed, T, noise):
+    """An accumulator that keeps no series skips the eigenvalues of a step inside the running extremes
+    (quantities_one's `_inside`): its minimum and maximum eigenvalue, their times, the failing steps and the first
+    failure equal those of one that decomposes every step, on runs whose stacks wander in and out of the condition
+    (Ĵ = J + noise of a varying level; some steps rank-deficient, some with a NaN row)."""
+    rng = np.random.default_rng(seed)
+    R = 18
+    kept, running = (StabilityAccumulator(1, 0.5, 0.02, keep_series=k, full=False) for k in (True, False))
+    J_base = rng.standard_normal((R, 6))
+    for k in range(T):
+        e, J_hat, J, w, M, V = random_state(rng, R, rng.choice(["full-rank", "few-rows", "dependent-columns"]))
+        J = J_base + 0.1 * J
+        J_hat = J + noise * rng.uniform(0, 1) * (J_hat - J) / 0.3
+        if rng.random() < 0.05:
+            J_hat[int(rng.integers(R))] = np.nan
+        for acc in (kept, running):
+            acc.add([0], [0.02 * k], e[None], J_hat[None], J[None], w[None], V[None], M[None])
+    a, b = kept.summary(0), running.summary(0)
+    scale = max(1.0, abs(a["max_stability_eig"] or 0.0), abs(a["min_stability_eig"] or 0.0))
+    for key in ("min_stability_eig", "max_stability_eig"):
+        assert b[key] == pytest.approx(a[key], abs=1e-12 * scale, nan_ok=True), key
+    for key in ("failing_steps", "first_failure_time_s", "min_stability_eig_time_s", "n_steps",
+                "lyapunov_decrease_fraction"):
+        assert b[key] == a[key], key
+    assert running.metrics(0) == pytest.approx(kept.metrics(0), abs=1e-12 * scale)
+
+
+def test_the_running_statistics_do_skip_steps_inside_the_extremes():
+    """The skip of the test above happens: on a run whose stacks vary a little about one state, most steps after
+    the first few lie inside the running extremes (their eigenvalues are left [inf, NaN, .., −inf])."""
+    rng = np.random.default_rng(3)
+    e, J_hat, J, w, M, V = random_state(rng, 18, "full-rank")
+    running = StabilityAccumulator(1, 0.5, 0.02, keep_series=False, full=False)
+    skipped = 0
+    for k in range(200):
+        step = J_hat + 0.01 * rng.standard_normal(J_hat.shape)
+        running.add([0], [0.02 * k], e[None], step[None], J[None], w[None], V[None], M[None])
+        skipped += running._q[0, 0] == np.inf  # the step's quantities (the accumulator's scratch)
+    assert skipped > 150

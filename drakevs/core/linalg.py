@@ -8,6 +8,7 @@ engine's loop, which calls them, is compiled without numba's reference counting 
     cholesky_solve(F, b, x)         # x = A⁻¹ b from that F (b and x may be the same array)
     spd_rank_ok(F, tolerance)       # smallest pivot > tolerance · largest pivot (a scale-free rank test)
     pseudo_inverse_solve(M, m, y, x, V)   # x = M⁺ y over M's first m rows (M is overwritten; V (6, 6) scratch)
+    orthogonal_columns(M, m, V); apply_pseudo_inverse(M, m, V, rcond, y, x)   # the same in two steps, any rcond
 
 F holds the unit lower factor L below its diagonal, 1/D_j on it and L D above it (F[k, j] = L[j, k]·D_k, k < j).
 Only the lower triangle of A is read. Without square roots and with the pivots inverted once, the factor and the
@@ -72,11 +73,18 @@ PINV_RCOND = 1e-15  # singular values at or below PINV_RCOND · σ_max count as 
 
 @njit(inline=True)
 def pseudo_inverse_solve(M, m, y, x, V):
-    """x (6,) = M⁺ y, the minimum-norm least-squares solution over the first m rows of M (≥ m, 6) and y (m,).
+    """x (6,) = M⁺ y, the minimum-norm least-squares solution over the first m rows of M (≥ m, 6) and y (m,), with
+    the singular values at or below PINV_RCOND · σ_max dropped (`orthogonal_columns`, `apply_pseudo_inverse`). M is
+    overwritten (its columns end as U Σ); V (6, 6) scratch."""
+    orthogonal_columns(M, m, V)
+    apply_pseudo_inverse(M, m, V, PINV_RCOND, y, x)
 
-    One-sided Jacobi (Hestenes): plane rotations of M's column pairs, accumulated in V (6, 6), until the columns
-    are orthogonal, M V = U Σ; then x = Σⱼ (Mⱼ·y / σⱼ²) Vⱼ over the σⱼ = ‖Mⱼ‖ above PINV_RCOND · σ_max. M is
-    overwritten (its columns end as U Σ)."""
+
+@njit(inline=True)
+def orthogonal_columns(M, m, V):
+    """M V = U Σ over the first m rows of M (≥ m, 6), in place, V (6, 6) orthogonal: one-sided Jacobi (Hestenes),
+    plane rotations of M's column pairs, accumulated in V, until the columns are orthogonal. Then M's column j has
+    the norm σ_j, the j-th singular value, and M⁺ = Σ_j V_j (M_j)ᵀ / σ_j²."""
     for i in range(SIZE):
         for j in range(SIZE):
             V[i, j] = 1.0 if i == j else 0.0
@@ -104,6 +112,12 @@ def pseudo_inverse_solve(M, m, y, x, V):
                     V[k, p], V[k, q] = c * a - s * b, s * a + c * b
         if not rotated:
             break
+
+
+@njit(inline=True)
+def apply_pseudo_inverse(M, m, V, rcond, y, x):
+    """x (6,) = M⁺ y from `orthogonal_columns`' M (its first m rows) and V, over the singular values σ_j above
+    rcond · σ_max; y (m,) (any strides)."""
     sigma_max = 0.0
     for j in range(SIZE):
         norm2 = 0.0
@@ -117,6 +131,6 @@ def pseudo_inverse_solve(M, m, y, x, V):
         for k in range(m):
             norm2 += M[k, j] * M[k, j]
             dot += M[k, j] * y[k]
-        if math.sqrt(norm2) > PINV_RCOND * sigma_max:
+        if math.sqrt(norm2) > rcond * sigma_max:
             for i in range(SIZE):
                 x[i] += dot / norm2 * V[i, j]

@@ -31,7 +31,7 @@ from drakevs.core.camera import Intrinsics, view_into
 from drakevs.core.features import RowLayout, interaction_code
 from drakevs.core.jit import compiled_array, njit
 from drakevs.core.law import FULL_STACK
-from drakevs.core.linalg import cholesky_factor, cholesky_solve, spd_rank_ok
+from drakevs.core.linalg import apply_pseudo_inverse, cholesky_factor, cholesky_solve, orthogonal_columns, spd_rank_ok
 from drakevs.core.se3 import compose_into, inverse, log_twist, make_pose
 from drakevs.core.step import _desired_stack_into, _mix_into, _stack_into
 
@@ -237,8 +237,9 @@ QUANTITIES = 19
  _WEIGHTS_VARY, _DOMINANT, _RATIO_STEPS) = range(29)
 _STATE = 29
 # params: [μh, the delay d (periods), full (1: also the rows range and the loop radius, LAPACK; 0: the metrics' and
-# the cheap summary quantities only)].
-_GAIN_PERIOD, _DELAY, _FULL = 0, 1, 2
+# the cheap summary quantities only), running only (1: no per-step series is kept, so a step whose eigenvalues
+# cannot change the running statistics is not decomposed: `_inside`)].
+_GAIN_PERIOD, _DELAY, _FULL, _RUNNING_ONLY = 0, 1, 2, 3
 
 
 def new_state(n_runs: int, n_rows: int) -> np.ndarray:
@@ -256,16 +257,21 @@ def scratch(n_rows: int):
 
 
 @njit
-def quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, q, work, rows):
+def quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, state, q, work, rows):
     """The step's quantities q (QUANTITIES,) of one task (module docstring) from its stacks: e_hat, e_true (R,),
     J_hat, J_true (R, 6) (J_true the true rate of e_hat), w (R,) the weights, M (6, 6), V (6,) the executed twist
-    (NaN: the kept term is NaN); work (6,) and rows (2R + 24, 6) scratch. Rows with weight 0 or NaN drop out (they
-    may hold NaN).
+    (NaN: the kept term is NaN); state: the run's state row (read only); work (6,) and rows (2R + 24, 6) scratch.
+    Rows with weight 0 or NaN drop out (they may hold NaN).
+
+    With params running-only, where every eigenvalue lies strictly between max(0, the running minimum) and the
+    running maximum (`_inside`), the step changes none of the running statistics that depend on them (minimum,
+    maximum, failures): q's eigenvalues are then [inf, NaN, NaN, NaN, NaN, −inf], which `fold_one` folds as such.
 
     P = Ĵ_h⁺ J_h M from the normal equations by the law's Cholesky (core.linalg) unless they are ill-conditioned
-    (NORMAL_TOLERANCE), else by the SVD with the singular values at most RANK_RCOND · σ_max dropped. With params
-    full also the rank and condition number of Ĵ_h (SVD), the rows range and the loop radius (LAPACK, ~100 µs);
-    NaN otherwise.
+    (NORMAL_TOLERANCE), else by core.linalg's one-sided Jacobi SVD with the singular values at most
+    RANK_RCOND · σ_max dropped. The rank, condition number, rows range and loop radius are left NaN
+    (`full_quantities_one` adds them). Allocates nothing (the batch engine's loop runs it without numba's
+    reference counting).
     """
     R = w.shape[0]
     A, B = rows[:R], rows[R:2 * R]  # Ĵ_h and J_h M over the active rows
@@ -285,29 +291,71 @@ def quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, q, work, rows)
     if not finite:  # an active row is not finite
         q[_EIG:_EIG + 6] = math.nan
         return
-    full = params[_FULL] > 0
-    solved = _normal_solve(A, B, m, P, rows[2 * R + 12:2 * R + 18], rows[2 * R + 18:2 * R + 24])
-    if full or not solved:
-        JhM, pinv, rank = np.ascontiguousarray(B[:m]), np.zeros((6, m)), 0  # Ĵ_h⁺ = V diag(1/σ) Uᵀ
-        if m:
-            U, sv, Vt = np.linalg.svd(np.ascontiguousarray(A[:m]), full_matrices=False)
-            while rank < sv.shape[0] and sv[rank] > RANK_RCOND * sv[0]:
-                rank += 1
-            for j in range(rank):
-                for r in range(6):
-                    for i in range(m):
-                        pinv[r, i] += Vt[j, r] * U[i, j] / sv[j]
-            if full:
-                q[_CONDITION] = sv[0] / sv[5] if rank == 6 else math.inf
-        if not solved:
-            P[:] = pinv @ JhM if m else np.zeros((6, 6))
-        if full:
-            q[_RANK] = rank
-            _rows_range_and_radius(JhM, pinv, P, params, q)
+    G, F = rows[2 * R + 12:2 * R + 18], rows[2 * R + 18:2 * R + 24]  # scratch
+    if not _normal_solve(A, B, m, P, G, F):
+        _pseudo_inverse_product(A, B, m, P, G, work[:6])
     for r in range(6):
         for c in range(6):
             S[r, c] = 0.5 * (P[r, c] + P[c, r])
+    if params[_RUNNING_ONLY] > 0 and _inside(S, max(0.0, state[_MIN_EIG]), state[_MAX_EIG], G, F):
+        q[_EIG:_EIG + 6] = math.nan
+        q[_EIG], q[_EIG + 5] = math.inf, -math.inf
+        return
     _symmetric_eigenvalues(S, 6, q[_EIG:_EIG + 6], work[:6])
+
+
+@njit(inline=True)
+def _pseudo_inverse_product(A, B, m, P, V, x):
+    """P = A⁺B over the first m rows of A and B (A overwritten), the singular values at most RANK_RCOND · σ_max
+    dropped (core.linalg); V (6, 6) and x (6,) scratch."""
+    orthogonal_columns(A, m, V)
+    for c in range(6):
+        apply_pseudo_inverse(A, m, V, RANK_RCOND, B[:m, c], x)
+        for r in range(6):
+            P[r, c] = x[r]
+
+
+@njit
+def full_quantities_one(J_hat, J_true, w, M, params, q, rows):
+    """q's rank and condition number of Ĵ_h (LAPACK's SVD), the extreme eigenvalues of sym(J_hMĴ_h⁺) over the
+    active rows and the frozen loop's spectral radius (~100 µs in all), after `quantities_one` on the same
+    arguments (its P is read from `rows`) and before `fold_one`: the runner's full analysis. Allocates."""
+    R = w.shape[0]
+    A, B, P = rows[:R], rows[R:2 * R], rows[2 * R:2 * R + 6]
+    m, finite = _active_rows(J_hat, J_true, w, M, A, B)
+    if not finite:
+        return
+    JhM, pinv, rank = np.ascontiguousarray(B[:m]), np.zeros((6, m)), 0  # Ĵ_h⁺ = V diag(1/σ) Uᵀ
+    if m:
+        U, sv, Vt = np.linalg.svd(np.ascontiguousarray(A[:m]), full_matrices=False)
+        while rank < sv.shape[0] and sv[rank] > RANK_RCOND * sv[0]:
+            rank += 1
+        for j in range(rank):
+            for r in range(6):
+                for i in range(m):
+                    pinv[r, i] += Vt[j, r] * U[i, j] / sv[j]
+        q[_CONDITION] = sv[0] / sv[5] if rank == 6 else math.inf
+    q[_RANK] = rank
+    _rows_range_and_radius(JhM, pinv, P, params, q)
+
+
+@njit(inline=True)
+def _inside(S, lo, hi, A, F):
+    """Whether every eigenvalue of the symmetric S (6, 6) lies in (lo, hi): S − lo·I and hi·I − S both have an
+    L D Lᵀ factorization with positive pivots (core.linalg). False where a bound is not finite or S holds a NaN.
+    In floating point this proves the eigenvalues above lo − ε and below hi + ε, ε ~ 1e-15 ‖S‖: a running minimum
+    may be missed by that much. A, F (6, 6) scratch."""
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return False
+    for r in range(6):
+        for c in range(6):
+            A[r, c] = S[r, c] - (lo if r == c else 0.0)
+    if not cholesky_factor(A, F):
+        return False
+    for r in range(6):
+        for c in range(6):
+            A[r, c] = (hi if r == c else 0.0) - S[r, c]
+    return cholesky_factor(A, F)
 
 
 @njit(inline=True)
@@ -459,7 +507,7 @@ def fold_one(state, q, e_hat, w, t, unsettled):
     state[_STEPS] += 1
 
 
-@njit
+@njit(inline=True)
 def stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_true, s, gains, work, rows):
     """The controller's stack (e_hat, J_hat) and the truth's (e_true, J_true · gains), every row of RowLayout,
     written by the control step's writers (core.step) into work (3R + 2N) and rows (3R + 2N + 4, 6); returns the
@@ -490,7 +538,7 @@ def _stack(interaction, xy, Z, X, goal, s, e, J, e_des, J_des, xy_des, Z_des):
     r = _stack_into(_FULL_RECORD, 0, xy, Z, X, goal, s, e, J)
     if interaction != 0:
         _desired_stack_into(_FULL_RECORD, 0, goal, s, xy_des, Z_des, e_des, J_des)
-        _mix_into(interaction, r, J, J_des.ravel())
+        _mix_into(interaction, r, J, J_des.reshape(J_des.size))
 
 
 @njit(inline=True)
@@ -504,13 +552,18 @@ def _true_view_into(X_WC, points_W, xy, Z):
 
 @njit
 def stability_step_one(t, unsettled, interaction, xy, Z, X_CdesC, w, V, X_WC, M, goal, points_W, X_CdesW,
-                       goal_true, s, gains, params, state, q, work, rows):
+                       goal_true, s, gains, params, state, q, work, rows, report=None):
     """One control step of one task into its state row: stacks_one, quantities_one, fold_one (the arguments are
-    theirs; q (QUANTITIES,) receives the step's quantities; work, rows = scratch(R), one pair per thread)."""
+    theirs; q (QUANTITIES,) receives the step's quantities; work, rows = scratch(R), one pair per thread).
+    report: None (numba then compiles it without the rest, allocation-free: the batch engine), or anything to add
+    `full_quantities_one` where params say full (the runner's report)."""
     R = w.shape[0]
     e_hat, J_hat, e_true, J_true = stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_true,
                                               s, gains, work, rows)
-    quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, q, work[4 * R:], rows[4 * R:])
+    quantities_one(e_hat, J_hat, J_true, w, M, e_true, V, params, state, q, work[4 * R:], rows[4 * R:])
+    if report is not None:
+        if params[_FULL] > 0:
+            full_quantities_one(J_hat, J_true, w, M, params, q, rows[4 * R:])
     fold_one(state, q, e_hat, w, t, unsettled)
 
 
@@ -524,7 +577,7 @@ def _add_views(ids, steps, t, unsettled, interaction, xy, Z, X_CdesC, w, V, X_WC
         b, k = ids[j], steps[j]
         stability_step_one(t[j], unsettled[j], interaction, xy[k], Z[k], X_CdesC[k], w[k, :R], V[k], X_WC[j], M[j],
                            goal[b], points_W[b], X_CdesW[b], goal_true[b], s[b], gains, params, state[b], q[j], work,
-                           rows)
+                           rows, True)
 
 
 @njit
@@ -533,7 +586,9 @@ def _add_stacks(ids, t, unsettled, e_hat, J_hat, J_true, w, V, M, e_true, params
     for j in range(ids.shape[0]):
         for k in range(t.shape[1]):
             quantities_one(e_hat[j, k], J_hat[j, k], J_true[j, k], w[j, k], M[j, k], e_true[j, k], V[j, k], params,
-                           q[j, k], work, rows)
+                           state[ids[j]], q[j, k], work, rows)
+            if params[_FULL] > 0:
+                full_quantities_one(J_hat[j, k], J_true[j, k], w[j, k], M[j, k], params, q[j, k], rows)
             fold_one(state[ids[j]], q[j, k], e_hat[j, k], w[j, k], t[j, k], unsettled[j, k])
 
 
@@ -551,7 +606,7 @@ def step_quantities(e_hat, J_hat, J_true, weights, M=None, e_true=None, V_exec=N
     _add_stacks(np.zeros(1, dtype=np.int64), np.zeros((1, T)), np.ones((1, T), dtype=np.bool_), flat(e_hat, (R,)),
                 flat(J_hat, (R, 6)), flat(J_true, (R, 6)), flat(w, (R,)),
                 flat(np.nan if V_exec is None else V_exec, (6,)), flat(np.eye(6) if M is None else M, (6, 6)),
-                flat(e_hat if e_true is None else e_true, (R,)), np.array([gain_period, delay_steps, float(full)]),
+                flat(e_hat if e_true is None else e_true, (R,)), np.array([gain_period, delay_steps, float(full), 0.0]),
                 new_state(1, R), q, *scratch(R))
     q = q[0].reshape(lead + (QUANTITIES,))
     names = {"rows_min": _ROWS_MIN, "rows_max": _ROWS_MAX, "n_active": _N_ACTIVE, "rank": _RANK,
@@ -591,7 +646,7 @@ class StabilityAccumulator:
                  keep_series: bool = True, applicable: bool = True, reason: str | None = None, full: bool = True):
         self.B, self.delay, self.full = int(n_runs), int(latency_steps), bool(full)
         self.applicable, self.reason = bool(applicable), reason
-        self.params = np.array([float(gain) * float(period), self.delay, float(self.full)])
+        self.params = np.array([float(gain) * float(period), self.delay, float(self.full), float(not keep_series)])
         self.keep_series = keep_series
         self.state = self._scratch = self._q = None  # sized at the first step (the stack's rows)
         self._series = [[] for _ in range(self.B)] if keep_series else None

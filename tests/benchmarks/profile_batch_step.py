@@ -24,6 +24,7 @@ import numpy as np
 import drakevs.batch as batch
 import drakevs.core.step as step
 from drakevs.config import RunConfig
+from drakevs.core.constraints import meets_every_row
 from drakevs.core.jit import FUSED_MULTIPLY_ADD
 from drakevs.scenarios.benchmarks import random_tasks
 
@@ -45,6 +46,10 @@ VARIANTS = {
     # qp, hybrid-qp: the constrained solve never called (the unconstrained twist, as if no row ever bound)
     "no_constrained_solve": ("_law_one", "        bits = constrained_solve(",
                              "        bits = 0\n        if math.isnan(gain): bits = constrained_solve("),
+    # qp, hybrid-qp: only the check of the unconstrained twist (its answer written to the report, never acted on)
+    "check_only": ("_law_one", "        bits = constrained_solve(",
+                   "        bits = 0\n        report[0] = 0.0 if meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q,"
+                   " P, q_limits) else 1.0\n        if math.isnan(gain): bits = constrained_solve("),
 }
 
 
@@ -52,7 +57,7 @@ def _compiled(function: str, text: str, replacement: str):
     """The batch loop with `text` replaced in `function`'s source (the step's inlined callees recompiled too)."""
     options = dict(nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD))
     inline = lambda f=None, **kw: (lambda g: numba.njit(**options, **kw)(g)) if f is None else numba.njit(**options)(f)
-    step_globals = dict(step.__dict__, njit=inline)
+    step_globals = dict(step.__dict__, njit=inline, meets_every_row=meets_every_row)
     for name in ("_stack_into", "_weights_one", "_law_one"):
         source = textwrap.dedent(inspect.getsource(getattr(step, name).py_func))
         source = source.replace("inline=True", "inline='always'")
@@ -79,10 +84,10 @@ def main():
     args = ap.parse_args()
     tasks = random_tasks(args.tasks, seed=0)
     config = RunConfig(method=args.method, duration=args.duration)
-    original = batch._steps_uncounted
+    original = batch._steps
     try:
         for name in args.variants.split(","):
-            batch._steps_uncounted = _compiled(*VARIANTS[name]) if VARIANTS[name] else original
+            batch._steps = _compiled(*VARIANTS[name]) if VARIANTS[name] else original
             batch.evaluate_batch(tasks[:2], config, stability=False)  # compiles the variant
             best = np.inf
             for _ in range(args.repeats):
@@ -94,7 +99,7 @@ def main():
                 best = min(best, cpu / steps)
             print(f"{args.method} {name:15s} {best * 1e9:6.0f} ns per task-step", flush=True)
     finally:
-        batch._steps_uncounted = original
+        batch._steps = original
 
 
 if __name__ == "__main__":
