@@ -48,8 +48,8 @@ VARIANTS = {
                              "        bits = 0\n        if math.isnan(gain): bits = constrained_solve("),
     # qp, hybrid-qp: only the check of the unconstrained twist (its answer written to the report, never acted on)
     "check_only": ("_law_one", "        bits = constrained_solve(",
-                   "        bits = 0\n        report[0] = 0.0 if meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q,"
-                   " P, q_limits) else 1.0\n        if math.isnan(gain): bits = constrained_solve("),
+                   "        bits = 0\n        report[0] = 0.0 if meets_every_row(V, xy, Z, visibility, bounds, "
+                   "qp_shared, q, P, q_limits) else 1.0\n        if math.isnan(gain): bits = constrained_solve("),
 }
 
 
