@@ -30,7 +30,7 @@ from drakevs.config import RunConfig
 from drakevs.errors import BadInput
 from drakevs.core.camera import in_image_one, view, view_into
 from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, occlusion_mask, twist_adjoint
-from drakevs.core.jit import njit, njit_uncounted
+from drakevs.core.jit import njit_uncounted
 from drakevs.core.metrics import SETTLED_PIXEL_ERROR_PX, MetricsAccumulator, accumulate_one, pixel_error_one
 from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_row, transform_points
 from drakevs.core.features import interaction_code
