@@ -36,13 +36,12 @@ from drakevs.core.se3 import compose_into, exp_twist_into, inverse, pose_from_ro
 from drakevs.core.features import interaction_code
 from drakevs.core.stability import (QUANTITIES, STABILITY_METRIC_NAMES, StabilityAccumulator, measurement_gains,
                                     scratch, stability_goal, stability_step_one)
-from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message, \
-    stop_reason
+from drakevs.core.status import REASON_STATUS, RUNNING, final_status, required_points, stop_message, stop_reason
 from drakevs.core.constraints import report_columns
 from drakevs.core.qp import QP_RELAXED
 from drakevs.core.step import ControlStep, _law_one, _weights_one, work_shape
 from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, compute_run_metrics,
-                            estimated_settings, finite_prefix, stability_metrics)
+                            estimated_settings, finite_prefix, result_notes, stability_metrics)
 from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
@@ -432,8 +431,8 @@ class _FreeCameraBatch:
         results = []
         accumulated = self.metrics.metrics_of(range(self.B), None if self.stability else dict.fromkeys(
             STABILITY_METRIC_NAMES)) if logs is None else None
-        stops = self.stop.tolist()
-        notes = run_notes(cfg.method, cfg.robot)
+        stops, constraint_steps = self.stop.tolist(), self.constraint_steps.astype(np.int64).tolist()
+        notes = {}  # result_notes by stability_applicable (a batch's tasks share it)
         for i, task in enumerate(self.tasks):
             reason, stop_step, seen = stops[i]
             steps = stop_step if reason != RUNNING else n_steps
@@ -449,16 +448,19 @@ class _FreeCameraBatch:
                 if self.stability:
                     metrics.update(self.stability_acc.metrics(i))
                 if self.step.constrained:
-                    metrics["constraint_active_steps"] = int(self.constraint_steps[i, 0])
-                    metrics["constraint_relaxed_steps"] = int(self.constraint_steps[i, 1])
+                    metrics["constraint_active_steps"], metrics["constraint_relaxed_steps"] = constraint_steps[i]
             if reason != RUNNING:
                 status, message = REASON_STATUS[reason], stop_message(reason, seen, steps * h)
             else:
                 status, message = final_status(metrics), ""
-            results.append(Result(task=task.name, method=cfg.method, robot=cfg.robot, status=status,
-                                  metrics=metrics, wall_time_s=wall / self.B,
-                                  sim_time_s=float(min(steps * h, cfg.duration)), scale=task.scale,
-                                  message=message, log=log, notes=list(notes)))
+            # (positional: keywords cost twice as much per Result) task, method, robot, status, metrics,
+            # wall_time_s, sim_time_s, scale, message, log, loop, notes
+            applicable = metrics.get("stability_applicable")
+            if applicable not in notes:
+                notes[applicable] = result_notes(cfg, applicable)
+            results.append(Result(task.name, cfg.method, cfg.robot, status, metrics, wall / self.B,
+                                  float(min(steps * h, cfg.duration)), task.scale, message, log, None,
+                                  list(notes[applicable])))
         return results
 
     def _advance(self, stepped: np.ndarray) -> None:

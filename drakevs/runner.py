@@ -206,11 +206,18 @@ def run(task: Task, config: RunConfig, keep_loop: bool = False, observer=None) -
                     wall_time_s=time.perf_counter() - wall0, sim_time_s=min(sim_time, config.duration),
                     scale=task.scale, message=message, log=log, loop=loop if keep_loop else None,
                     simulation_wall_s=simulation_wall, scene=task, config=config,
-                    notes=run_notes(config.method, config.robot))
-    if metrics.get("stability_applicable") is False:
-        result.notes.append(f"min_stability_eig: not applicable, {NOT_ESTIMATED_REASON} (nothing is estimated "
-                            "and the camera executes the commanded twist; docs/stability.md)")
+                    notes=result_notes(config, metrics.get("stability_applicable")))
     return result
+
+
+def result_notes(config: RunConfig, stability_applicable) -> list:
+    """A run's Result.notes, in either engine: what a reader should know about the configuration itself
+    (core.status.run_notes), and why min_stability_eig is None where the condition is not applicable."""
+    notes = run_notes(config.method, config.robot)
+    if stability_applicable is False:
+        notes.append(f"min_stability_eig: not applicable, {NOT_ESTIMATED_REASON} (nothing is estimated and the camera "
+                     "executes the commanded twist; docs/stability.md)")
+    return notes
 
 
 def finite_prefix(log: RunLog) -> RunLog:

@@ -23,6 +23,9 @@ def _runs_in_both_engines(tasks, config):
         _assert_same_run(d, b)
         np.testing.assert_array_equal(b.log.visible, d.log.visible)
         assert s.status == d.status and s.message == d.message
+        for field in ("task", "method", "robot", "scale", "notes", "sim_time_s"):
+            assert getattr(s, field) == getattr(d, field), field
+        assert s.log is None and s.loop is None and s.wall_time_s > 0
         _assert_same_metrics_nan_ok(d.metrics, b.metrics)
         _assert_same_metrics_nan_ok(d.metrics, s.metrics)
         yield d, b, s
@@ -264,20 +267,19 @@ def test_a_rank_deficient_stack_takes_the_same_pseudo_inverse_in_both_engines(st
     ("qp", Faults(pixel_noise_px=0.2)),
     ("hybrid-qp", Faults(latency_steps=1, occlusions=((2, 0.1, 0.4),))),
 ])
-def test_the_loop_with_and_without_reference_counting_gives_the_same_bits(method, faults):
-    """Stability off runs the loop compiled without numba's reference counting, stability on the counted one
-    (core.jit.njit_uncounted): both are the same source, so every status, message and metric but the stability
-    ones must be equal to the bit."""
+def test_the_loop_with_and_without_the_stability_step_gives_the_same_bits(method, faults):
+    """Stability off and on run two compilations of the same loop (with the stability step compiled out, and in):
+    every status, message and metric but the stability ones must be equal to the bit."""
     from drakevs.scenarios.benchmarks import random_tasks
     tasks = random_tasks(300, seed=5)
     config = RunConfig(method=method, duration=0.8, faults=faults)
     seeds = np.arange(300) if faults.pixel_noise_px else None
-    uncounted = evaluate_batch(tasks, config, stability=False, noise_seeds=seeds)
-    counted = evaluate_batch(tasks, config, stability=True, noise_seeds=seeds)
+    off = evaluate_batch(tasks, config, stability=False, noise_seeds=seeds)
+    on = evaluate_batch(tasks, config, stability=True, noise_seeds=seeds)
     stability = {"lyapunov_decrease_fraction", "min_stability_eig", "stability_applicable"}
-    assert [r.status for r in uncounted] == [r.status for r in counted]
-    assert [r.message for r in uncounted] == [r.message for r in counted]
-    for a, b in zip(uncounted, counted):
+    assert [r.status for r in off] == [r.status for r in on]
+    assert [r.message for r in off] == [r.message for r in on]
+    for a, b in zip(off, on):
         assert a.metrics.keys() == b.metrics.keys()
         for key in a.metrics.keys() - stability:
             value = a.metrics[key]
