@@ -472,8 +472,9 @@ except ImportError:  # pragma: no cover - no numba: plain Python
 
 def _entry(dispatcher):
     """The compiled entry point of a B = 1 function for its one signature (compiled, or loaded from numba's cache,
-    on first use). It skips the type dispatch and checks nothing: callers pass exactly the arrays documented
-    (ControlStep's B = 1 methods check their shapes: numba's unboxing trusts the number of dimensions)."""
+    on first use). It skips the type dispatch and checks no types: callers pass float64 arrays with the documented
+    numbers of dimensions (ControlStep's B = 1 methods check them: numba's unboxing trusts them); the functions
+    check the lengths themselves."""
     if dispatcher not in _ENTRIES:
         if _ONE_SIGNATURES is None:  # pragma: no cover
             _ENTRIES[dispatcher] = dispatcher
