@@ -432,7 +432,7 @@ class _FreeCameraBatch:
         accumulated = self.metrics.metrics_of(range(self.B), None if self.stability else dict.fromkeys(
             STABILITY_METRIC_NAMES)) if logs is None else None
         stops, constraint_steps = self.stop.tolist(), self.constraint_steps.astype(np.int64).tolist()
-        notes = {}  # result_notes by stability_applicable (a batch's tasks share it)
+        notes = result_notes(cfg, self.stability_acc.applicable if self.stability else None)  # every task's
         for i, task in enumerate(self.tasks):
             reason, stop_step, seen = stops[i]
             steps = stop_step if reason != RUNNING else n_steps
@@ -455,12 +455,8 @@ class _FreeCameraBatch:
                 status, message = final_status(metrics), ""
             # (positional: keywords cost twice as much per Result) task, method, robot, status, metrics,
             # wall_time_s, sim_time_s, scale, message, log, loop, notes
-            applicable = metrics.get("stability_applicable")
-            if applicable not in notes:
-                notes[applicable] = result_notes(cfg, applicable)
             results.append(Result(task.name, cfg.method, cfg.robot, status, metrics, wall / self.B,
-                                  float(min(steps * h, cfg.duration)), task.scale, message, log, None,
-                                  list(notes[applicable])))
+                                  float(min(steps * h, cfg.duration)), task.scale, message, log, None, list(notes)))
         return results
 
     def _advance(self, stepped: np.ndarray) -> None:
