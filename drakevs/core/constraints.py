@@ -236,11 +236,12 @@ def _fails(excess, bound, spread):
     return not (math.isinf(bound) or excess <= 0.0 or excess <= FEASIBILITY_TOLERANCE * (spread + abs(bound)))
 
 
-@njit
+@njit(inline=True)
 def meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
     """Whether V meets every row `constrained_solve` would write for this camera (`constraint_rows`), within
     core.qp's feasibility tolerance, computed row by row without writing them. Arguments as for
-    `constrained_solve`."""
+    `constrained_solve`. (Compiled into its callers: a call that passes these nine arrays costs about as much as
+    the test itself.)"""
     finite = True
     for c in range(6):
         finite = finite and math.isfinite(V[c])
@@ -352,28 +353,37 @@ def qp_work_size(n_points: int, n_rows: int, n_constraints: int) -> int:
     return 9 * n_constraints + 8 * n_rows + 2 * n_points + qp_scratch_size(n_rows, 6, n_constraints)
 
 
+@njit(inline=True)
+def unconstrained_optimum_holds(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, report):
+    """The constrained laws' first test, at every instant: whether the unconstrained optimum V (the weighted law's
+    twist, ΛJ of full rank) meets every row (`meets_every_row`). Then it is the QP's optimum with no row active:
+    the warm start warm is cleared, report = [0, 0, QP_OPTIMAL], and no row is written. Else `constrained_solve`
+    answers. (Compiled into the step, so that the usual instant makes no call.)"""
+    if not meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
+        return False
+    for j in range(warm.shape[0]):
+        warm[j] = 0
+    report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
+    return True
+
+
 @njit
 def constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, qp_work,
                       unconstrained, F, V, report):
-    """The constrained laws' solve for one camera: V = argmin ‖Λ(J V + μ e)‖² under the rows of
-    `constraint_rows`, from the first r rows of e, J (the method's rows; their weights are w[rows]).
+    """The constrained laws' solve for one camera where the unconstrained optimum does not answer
+    (`unconstrained_optimum_holds` is False, or ΛJ is rank-deficient): V = argmin ‖Λ(J V + μ e)‖² under the rows
+    of `constraint_rows`, from the first r rows of e, J (the method's rows; their weights are w[rows]).
 
     xy (N, 2), Z (N,): normalised points and depth estimates; visibility (N,) > 0 where seen; bounds (N, 4);
     q (nq,), P (nq, 6) and q_limits (3, nq) = [lower + margin, upper − margin, velocity limit] on a robot (nq = 0
     elsewhere); warm (k,) the last active set (updated). report (3,): active rows, relaxation, core.qp status bits.
-    unconstrained: V holds the unconstrained optimum (the weighted law's twist, ΛJ of full rank) and F the
-    L D Lᵀ factor of (ΛJ)ᵀΛJ it was solved with (core.linalg); if V meets every row, it is the answer (the QP's
-    optimum with no row active: `meets_every_row`) and no row is written; else, if the one row the last solve left
-    active is the only active one at the optimum, that is the answer (`_on_the_last_row`); else the QP starts from
-    that factor (core.qp.solve_factored_qp). Otherwise the QP factors ΛJ itself (core.qp.solve_least_squares_qp).
+    unconstrained: V holds the unconstrained optimum (ΛJ of full rank), which fails a row, and F the L D Lᵀ factor
+    of (ΛJ)ᵀΛJ it was solved with (core.linalg); if the one row the last solve left active is the only active one
+    at the optimum, that is the answer (`_on_the_last_row`); else the QP starts from that factor
+    (core.qp.solve_factored_qp). Otherwise the QP factors ΛJ itself (core.qp.solve_least_squares_qp).
     Returns core.qp's status bits.
     """
     k = warm.shape[0]
-    if unconstrained and meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
-        for j in range(k):
-            warm[j] = 0
-        report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
-        return QP_OPTIMAL
     V_row = qp_work[12:18]  # (with the shortcut's g and x before it: no row is written yet)
     if unconstrained and _on_the_last_row(V, F, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
                                           qp_work[0:6], qp_work[6:12], V_row):

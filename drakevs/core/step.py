@@ -52,8 +52,9 @@ import numpy as np
 
 from drakevs.core.camera import Intrinsics, border_distance_one
 from drakevs.core.constraints import (ConstraintParams, QP_SHARED_SIZE, constrained_solve, n_constraint_rows,
-                                      qp_shared_parameters, qp_work_size, visibility_bounds)
-from drakevs.core.qp import QP_FAILED, QP_RELAXED, QP_RIDGE
+                                      qp_shared_parameters, qp_work_size, unconstrained_optimum_holds,
+                                      visibility_bounds)
+from drakevs.core.qp import QP_FAILED, QP_OPTIMAL, QP_RELAXED, QP_RIDGE
 from drakevs.core.features import (RowLayout, interaction_code, log_depth_row_into, point_rows_into,
                                    rotation_rows_into, translation_rows_into)
 from drakevs.core.jit import compiled_array, njit, njit_uncounted
@@ -336,8 +337,11 @@ def _law_one(plan, shared, task, xy, Z, X, w, work, V, qp_shared, visibility, bo
     if not math.isfinite(total):
         status = NOT_FINITE
     elif qp_shared is not None and m[_SOLVE] == _S_QP:  # qp_shared None: compiled without the constrained solve
-        bits = constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
-                                 qp_work, full_rank, L, V, report)
+        bits = QP_OPTIMAL
+        if not (full_rank and unconstrained_optimum_holds(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits,
+                                                          warm, report)):
+            bits = constrained_solve(e, J, w, rows, r, gain, xy, Z, visibility, bounds, qp_shared, q, P, q_limits,
+                                     warm, qp_work, full_rank, L, V, report)
         if bits & QP_FAILED:
             status = NOT_FINITE
         elif bits & QP_RELAXED:

@@ -24,7 +24,6 @@ import numpy as np
 import drakevs.batch as batch
 import drakevs.core.step as step
 from drakevs.config import RunConfig
-from drakevs.core.constraints import meets_every_row
 from drakevs.core.jit import FUSED_MULTIPLY_ADD
 from drakevs.scenarios.benchmarks import random_tasks
 
@@ -43,13 +42,12 @@ VARIANTS = {
                    "            if k < 0: accumulate_one(acc[b]"),
     "camera_frozen": ("_free_camera_steps", "            if move:", "            if move and k < 0:"),
     "theta_u_frozen": ("_stack_into", "theta_u_into(X, tu)", "1.0 + 0.0 * X[0, 0]"),
-    # qp, hybrid-qp: the constrained solve never called (the unconstrained twist, as if no row ever bound)
-    "no_constrained_solve": ("_law_one", "        bits = constrained_solve(",
-                             "        bits = 0\n        if math.isnan(gain): bits = constrained_solve("),
-    # qp, hybrid-qp: only the check of the unconstrained twist (its answer written to the report, never acted on)
-    "check_only": ("_law_one", "        bits = constrained_solve(",
-                   "        bits = 0\n        report[0] = 0.0 if meets_every_row(V, xy, Z, visibility, bounds, "
-                   "qp_shared, q, P, q_limits) else 1.0\n        if math.isnan(gain): bits = constrained_solve("),
+    # qp, hybrid-qp: neither the check of the unconstrained twist nor the constrained solve (as if no row ever bound)
+    "no_constrained_solve": ("_law_one", "        if not (full_rank and unconstrained_optimum_holds(",
+                             "        if math.isnan(gain) and not (full_rank and unconstrained_optimum_holds("),
+    # qp, hybrid-qp: only the check (where it fails, the unconstrained twist is kept and the solve not called)
+    "check_only": ("_law_one", "            bits = constrained_solve(",
+                   "            if math.isnan(gain): bits = constrained_solve("),
 }
 
 
@@ -57,7 +55,7 @@ def _compiled(function: str, text: str, replacement: str):
     """The batch loop with `text` replaced in `function`'s source (the step's inlined callees recompiled too)."""
     options = dict(nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD))
     inline = lambda f=None, **kw: (lambda g: numba.njit(**options, **kw)(g)) if f is None else numba.njit(**options)(f)
-    step_globals = dict(step.__dict__, njit=inline, meets_every_row=meets_every_row)
+    step_globals = dict(step.__dict__, njit=inline)
     for name in ("_stack_into", "_weights_one", "_law_one"):
         source = textwrap.dedent(inspect.getsource(getattr(step, name).py_func))
         source = source.replace("inline=True", "inline='always'")
