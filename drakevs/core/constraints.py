@@ -240,8 +240,8 @@ def _fails(excess, bound, spread):
 def meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
     """Whether V meets every row `constrained_solve` would write for this camera (`constraint_rows`), within
     core.qp's feasibility tolerance, computed row by row without writing them. Arguments as for
-    `constrained_solve`. (Compiled into its callers: a call that passes these nine arrays costs about as much as
-    the test itself.)"""
+    `constrained_solve`. (Compiled into its two callers: a call that passes these nine arrays costs about as much
+    as the test itself.)"""
     finite = True
     for c in range(6):
         finite = finite and math.isfinite(V[c])
@@ -353,12 +353,13 @@ def qp_work_size(n_points: int, n_rows: int, n_constraints: int) -> int:
     return 9 * n_constraints + 8 * n_rows + 2 * n_points + qp_scratch_size(n_rows, 6, n_constraints)
 
 
-@njit(inline=True)
+@njit
 def unconstrained_optimum_holds(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, report):
     """The constrained laws' first test, at every instant: whether the unconstrained optimum V (the weighted law's
     twist, ΛJ of full rank) meets every row (`meets_every_row`). Then it is the QP's optimum with no row active:
     the warm start warm is cleared, report = [0, 0, QP_OPTIMAL], and no row is written. Else `constrained_solve`
-    answers. (Compiled into the step, so that the usual instant makes no call.)"""
+    answers. (Called by the step before `constrained_solve`, so that the usual instant makes only this call, with
+    half of that one's arguments; compiled into the step, it would double the step's compile time.)"""
     if not meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
         return False
     for j in range(warm.shape[0]):
