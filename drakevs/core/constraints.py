@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drakevs.core.camera import Intrinsics
-from drakevs.core.jit import njit
+from drakevs.core.jit import COMPILE_OPTIONS, NoneType as _NoneType, njit, overload as _overload
 from drakevs.core.linalg import cholesky_solve
 from drakevs.core.qp import (FEASIBILITY_TOLERANCE, QP_FAILED, QP_OPTIMAL, QP_RELAXED, qp_scratch_size,
                              solve_factored_qp, solve_least_squares_qp)
@@ -240,8 +240,8 @@ def _fails(excess, bound, spread):
 def meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
     """Whether V meets every row `constrained_solve` would write for this camera (`constraint_rows`), within
     core.qp's feasibility tolerance, computed row by row without writing them. Arguments as for
-    `constrained_solve`. (Compiled into its two callers: a call that passes these nine arrays costs about as much
-    as the test itself.)"""
+    `constrained_solve`. (Compiled into its callers: a call that passes these nine arrays costs about as much as
+    the test itself.)"""
     finite = True
     for c in range(6):
         finite = finite and math.isfinite(V[c])
@@ -353,19 +353,31 @@ def qp_work_size(n_points: int, n_rows: int, n_constraints: int) -> int:
     return 9 * n_constraints + 8 * n_rows + 2 * n_points + qp_scratch_size(n_rows, 6, n_constraints)
 
 
-@njit
 def unconstrained_optimum_holds(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, report):
     """The constrained laws' first test, at every instant: whether the unconstrained optimum V (the weighted law's
     twist, ΛJ of full rank) meets every row (`meets_every_row`). Then it is the QP's optimum with no row active:
     the warm start warm is cleared, report = [0, 0, QP_OPTIMAL], and no row is written. Else `constrained_solve`
-    answers. (Called by the step before `constrained_solve`, so that the usual instant makes only this call, with
-    half of that one's arguments; compiled into the step, it would double the step's compile time.)"""
+    answers.
+
+    Compiled into the step where the step is compiled with the constrained solve (a call that passes these eleven
+    arrays costs about as much as the test itself), and to `False` where qp_shared is None: chosen when numba
+    types the step (`_compiled_unconstrained_optimum_holds`), so that the law without constraints does not
+    compile it."""
     if not meets_every_row(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits):
         return False
     for j in range(warm.shape[0]):
         warm[j] = 0
     report[0], report[1], report[2] = 0.0, 0.0, QP_OPTIMAL
     return True
+
+
+if _overload is not None:
+    @_overload(unconstrained_optimum_holds, inline="always", jit_options=COMPILE_OPTIONS)
+    def _compiled_unconstrained_optimum_holds(V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm,
+                                              report):
+        if isinstance(qp_shared, _NoneType):
+            return lambda V, xy, Z, visibility, bounds, qp_shared, q, P, q_limits, warm, report: False
+        return unconstrained_optimum_holds
 
 
 @njit

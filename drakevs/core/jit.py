@@ -38,13 +38,18 @@ _drop_stale_caches()
 
 try:
     from numba import njit as _numba_njit
+    from numba.extending import overload
+    from numba.types import NoneType
 except ImportError:  # pragma: no cover - numba is a dependency; this keeps a platform without its wheels working
-    _numba_njit = None
+    _numba_njit = overload = NoneType = None
 
 
 # LLVM's `contract` flag alone: a multiply and the add that uses it may become one FMA instruction (a third fewer
 # floating-point operations in the control step's sums; examples/measurements/one_step.md, "Fifth session").
 FUSED_MULTIPLY_ADD = ("contract",)
+# What every compiled function of drakevs is compiled with (`njit`; also a `numba.extending.overload`'s jit_options:
+# `overload` is numba's, for a function whose compiled form depends on its argument types).
+COMPILE_OPTIONS = dict(nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD))
 
 
 def njit(function=None, *, inline: bool = False):
@@ -61,8 +66,7 @@ def njit(function=None, *, inline: bool = False):
         return lambda f: njit(f, inline=inline)
     if _numba_njit is None:  # pragma: no cover
         return function
-    return _numba_njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD),
-                       inline="always" if inline else "never")(function)
+    return _numba_njit(cache=True, inline="always" if inline else "never", **COMPILE_OPTIONS)(function)
 
 
 def njit_uncounted(function):
@@ -79,7 +83,7 @@ def njit_uncounted(function):
                               function.__defaults__, function.__closure__)
     copy.__qualname__ = function.__qualname__ + "_uncounted"
     copy.__doc__ = function.__doc__
-    return _numba_njit(cache=True, nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD), _nrt=False)(copy)
+    return _numba_njit(cache=True, _nrt=False, **COMPILE_OPTIONS)(copy)
 
 
 def compiled_array(a, dtype=float) -> np.ndarray:
