@@ -5,11 +5,12 @@ from hypothesis import given, settings, strategies as st
 
 from drakevs.core.camera import normalize
 from drakevs.core.constraints import (QP_SHARED_SIZE, ConstraintParams, _on_the_last_row, constrained_twist,
-                                      constraint_rows, meets_every_row, n_constraint_rows, visibility_bounds)
+                                      constraint_rows, meets_every_row, n_constraint_rows,
+                                      unconstrained_optimum_holds, visibility_bounds)
 from drakevs.core.linalg import cholesky_factor
 from drakevs.core.features import RowLayout
 from drakevs.core.step import stack
-from drakevs.core.qp import QP_RELAXED, qp_scratch_size, solve_factored_qp
+from drakevs.core.qp import QP_OPTIMAL, QP_RELAXED, qp_scratch_size, solve_factored_qp
 from drakevs.core.se3 import exp_twist, inverse
 from drakevs.scenarios import seed_task
 
@@ -381,8 +382,9 @@ def _meets(G, h, V):
 @settings(max_examples=300, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), nq=st.sampled_from([0, 7]), scale=st.floats(1e-3, 1e3))
 def test_the_check_without_rows_decides_as_the_written_rows_do(seed, nq, scale):
-    """meets_every_row against the feasibility test on the rows constraint_rows writes, for twists on both sides
-    of the rows, on the boundary of one of them and 1e-6 either side of it, and for twists with a NaN or an inf."""
+    """meets_every_row (and the step's first test, unconstrained_optimum_holds) against the feasibility test on the
+    rows constraint_rows writes, for twists on both sides of the rows, on the boundary of one of them and 1e-6
+    either side of it, and for twists with a NaN or an inf."""
     rng = np.random.default_rng(seed)
     (xy, Z, visibility, bounds, shared, q, P, q_limits), (G, h, soft) = _random_rows_case(rng, nq)
     n, k = xy.shape[0], h.shape[0]
@@ -398,7 +400,16 @@ def test_the_check_without_rows_decides_as_the_written_rows_do(seed, nq, scale):
         V[int(rng.integers(6))] = bad
         twists.append(V)
     for V in twists:
-        assert meets_every_row(V, xy, Z, visibility, bounds, shared, q, P, q_limits) == _meets(G, h, V)
+        meets = _meets(G, h, V)
+        assert meets_every_row(V, xy, Z, visibility, bounds, shared, q, P, q_limits) == meets
+        # The step's first test: where V meets every row, the warm start is cleared and the report says no row
+        # is active; elsewhere neither is touched (constrained_solve answers).
+        warm, report = np.ones(k, dtype=np.int64), np.full(3, np.nan)
+        assert unconstrained_optimum_holds(V, xy, Z, visibility, bounds, shared, q, P, q_limits, warm, report) == meets
+        if meets:
+            assert not warm.any() and report.tolist() == [0.0, 0.0, QP_OPTIMAL]
+        else:
+            assert warm.all() and np.isnan(report).all()
 
 
 @settings(max_examples=300, deadline=None)
