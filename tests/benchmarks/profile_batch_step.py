@@ -24,7 +24,7 @@ import numpy as np
 import drakevs.batch as batch
 import drakevs.core.step as step
 from drakevs.config import RunConfig
-from drakevs.core.jit import FUSED_MULTIPLY_ADD
+from drakevs.core.jit import COMPILE_OPTIONS
 from drakevs.scenarios.benchmarks import random_tasks
 
 _LAW = "            status, law[6] = _law_one("
@@ -53,7 +53,7 @@ VARIANTS = {
 
 def _compiled(function: str, text: str, replacement: str):
     """The batch loop with `text` replaced in `function`'s source (the step's inlined callees recompiled too)."""
-    options = dict(nogil=True, error_model="numpy", fastmath=set(FUSED_MULTIPLY_ADD))
+    options = COMPILE_OPTIONS
     inline = lambda f=None, **kw: (lambda g: numba.njit(**options, **kw)(g)) if f is None else numba.njit(**options)(f)
     step_globals = dict(step.__dict__, njit=inline)
     for name in ("_stack_into", "_weights_one", "_law_one"):
