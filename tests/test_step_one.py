@@ -81,7 +81,7 @@ def _misshapen(a):
 def test_b1_methods_refuse_every_misshapen_argument_and_write_nothing(robot):
     """Each argument of weights_one and law_one replaced by each of its wrong shapes (`_misshapen`): a ValueError
     naming the shapes, and neither the output nor the step's own buffer is written. On a robot (7 joints) the
-    joint positions too (the step's own buffer: `one`, its parameters and scratch)."""
+    joint positions too."""
     task, pixels, Z, visible, X = _state(0)
     pix_d, Z_d = task.view(task.X_WC_desired)
     limits = (-np.ones(7), np.ones(7)) if robot else None
@@ -97,8 +97,8 @@ def test_b1_methods_refuse_every_misshapen_argument_and_write_nothing(robot):
             for bad in ([] if a is None else _misshapen(a)):
                 changed = list(args)
                 changed[i] = bad
-                out, one = np.copy(changed[-1]), step.one.copy()
+                out, buf = np.copy(changed[-1]), step.buf.copy()
                 with pytest.raises(ValueError, match="shapes"):
                     call(*changed)
                 np.testing.assert_array_equal(changed[-1], out)
-                np.testing.assert_array_equal(step.one, one)
+                np.testing.assert_array_equal(step.buf, buf)

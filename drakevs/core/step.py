@@ -414,39 +414,21 @@ def law_batch(plan, shared, task, xy, Z, X, w, work, out, qp_shared, visibility,
 
 
 # The B = 1 entry points (one camera: the diagram's weight_computer and hybrid_controller). A B = 1 call is mostly
-# the call itself (numba's type dispatch and the unboxing of each array argument, ~0.2 µs an array here), so these
-# take what a task keeps as one array ControlStep owns (`one`), are called through their compiled entry points
-# (`_entry`: no type dispatch) and are compiled without reference counting (core.jit.njit_uncounted).
-# one = [len(plan), len(const) | plan (its int64 bits) | const | buf], where
-# const = [shared (11) | nq, N, 3N+6 (the shapes a call must have) | joint limits (2 nq) | the task's row] and
+# the call itself (numba's type dispatch and the unboxing of each array argument), so these take what a task keeps
+# as two buffers ControlStep owns (`const`, `buf`), are called through their compiled entry points (`_entry`: no
+# type dispatch) and are compiled without reference counting (core.jit.njit_uncounted).
+# const = [shared (11) | nq, N, 3N+6 (the shapes a call must have) | joint limits (2 nq) | the task's row];
 # buf = [V (6), ‖e‖, status | (N, 2) features | the law's scratch (work_shape, row-major)].
 # Each returns 0, or 1 where an argument's length is not the step's (nothing written): the sizes are checked here,
 # the numbers of dimensions by the caller (numba's unboxing trusts them).
 _SHARED_SIZE = 11
 _NQ, _N, _SIZE, _LIMITS = _SHARED_SIZE, _SHARED_SIZE + 1, _SHARED_SIZE + 2, _SHARED_SIZE + 3
-_ONE_HEADER = 2
-
-
-@njit(inline=True)
-def _one_parts(one):
-    """(plan, const, buf) of a B = 1 step's array `one` (views)."""
-    plan_end = _ONE_HEADER + int(one[0])
-    const_end = plan_end + int(one[1])
-    return one[_ONE_HEADER:plan_end].view(np.int64), one[plan_end:const_end], one[const_end:]
-
-
-def one_array(plan: np.ndarray, const: np.ndarray, buf_size: int) -> np.ndarray:
-    """The array `one` of the B = 1 entry points (the layout above), buf zeroed."""
-    return np.concatenate([[plan.size, const.size], plan.astype(np.int64).view(np.float64), const,
-                           np.zeros(buf_size)])
 
 
 @njit_uncounted
-def weights_one(one, out, pixels, visibility, p, q):
+def weights_one(plan, const, buf, out, pixels, visibility, p, q):
     """One task's row weights and [λ1, λ2] into out (3N+8,); pixels (2N,) [u1, v1, ...], visibility (N,), p (3,)
-    the camera position, q (nq,) the joint positions (empty: none); one: the step's (its buf's features rows are
-    the scratch)."""
-    plan, const, buf = _one_parts(one)
+    the camera position, q (nq,) the joint positions (empty: none); buf: law_one's (its features rows scratch)."""
     nq, n, size = int(const[_NQ]), int(const[_N]), int(const[_SIZE])
     if (pixels.shape[0] != 2 * n or visibility.shape[0] != n or p.shape[0] != 3 or out.shape[0] != size + 2
             or (q.shape[0] != 0 and q.shape[0] != nq)):
@@ -461,10 +443,9 @@ def weights_one(one, out, pixels, visibility, p, q):
 
 
 @njit_uncounted
-def law_one(one, xy, Z, X, w):
-    """One task's law without constraints into buf[:8] = [V (6), ‖e‖, status] of `one`; xy (2N,) [x1, y1, ...],
-    Z (N,), X (4, 4) X_C*C, w (3N+6,). Compiled without the constrained solve (qp_shared None; the others unused)."""
-    plan, const, buf = _one_parts(one)
+def law_one(plan, const, buf, xy, Z, X, w):
+    """One task's law without constraints into buf[:8] = [V (6), ‖e‖, status]; xy (2N,) [x1, y1, ...], Z (N,),
+    X (4, 4) X_C*C, w (3N+6,). Compiled without the constrained solve (qp_shared None; the others unused)."""
     n = int(const[_N])
     if (xy.shape[0] != 2 * n or Z.shape[0] != n or X.shape[0] != 4 or X.shape[1] != 4
             or w.shape[0] != int(const[_SIZE])):
@@ -484,9 +465,11 @@ def law_one(one, xy, Z, X, w):
 _ENTRIES = {}
 try:
     from numba import types as _nb
-    # ControlStep's own array (one) is contiguous; the others may have any strides.
+    # ControlStep's own arrays (plan, const, buf) are contiguous; the others may have any strides.
     _C1, _A1, _A2 = _nb.Array(_nb.float64, 1, "C"), _nb.Array(_nb.float64, 1, "A"), _nb.Array(_nb.float64, 2, "A")
-    _ONE_SIGNATURES = {weights_one: (_C1, _A1, _A1, _A1, _A1, _A1), law_one: (_C1, _A1, _A1, _A2, _A1)}
+    _I1 = _nb.Array(_nb.int64, 1, "C")
+    _ONE_SIGNATURES = {weights_one: (_I1, _C1, _C1, _A1, _A1, _A1, _A1, _A1),
+                       law_one: (_I1, _C1, _C1, _A1, _A1, _A2, _A1)}
 except ImportError:  # pragma: no cover - no numba: plain Python
     _ONE_SIGNATURES = None
 
@@ -543,8 +526,8 @@ class ControlStep:
         self._setup_one()
 
     def _setup_one(self) -> None:
-        """The B = 1 methods' array `one` (weights_one, law_one: the layout of their comment), and a copy of it for
-        a call with other parameters. Their compiled entry points are loaded on the first B = 1 call."""
+        """The B = 1 methods' buffers (weights_one, law_one: const and buf as their comment says, and a copy of
+        const for a call with other parameters). Their compiled entry points are loaded on the first B = 1 call."""
         self._nq = self.q_limits.shape[1]
         self._no_q1 = np.zeros(0)
         self._weights_entry = self._law_entry = None
@@ -552,22 +535,13 @@ class ControlStep:
         self._shape_q = (self._nq,)
         self._shapes_law = ((2 * self.n,), (self.n,), (4, 4), (self.size,))
         if self.batch != 1:  # no B = 1 call
-            self.one = self.out_one = None
+            self.const = self.buf = self.out_one = None
             return
-        const = np.concatenate([self.shared, [self._nq, self.n, self.size], self.q_limits.ravel(), self.task[0]])
-        self.one = one_array(self.plan, const, LAW_COLUMNS + 2 * self.n + self.work.size)
-        self._const_at = _ONE_HEADER + self.plan.size  # where const starts in one
-        self._task_at = self._const_at + _LIMITS + 2 * self._nq  # where the task's row starts in one
-        self._buf_at = self._const_at + const.size
-        self._one_tuned = self.one.copy()
-        self.out_one = self.one[self._buf_at:self._buf_at + LAW_COLUMNS]
-        self._out_tuned = self._one_tuned[self._buf_at:self._buf_at + LAW_COLUMNS]
-
-    def _tuned_one(self) -> np.ndarray:
-        """The copy of `one` with the step's parameters, for a call that replaces some of them."""
-        one = self._one_tuned
-        one[:self._buf_at] = self.one[:self._buf_at]
-        return one
+        self.const = np.concatenate([self.shared, [self._nq, self.n, self.size], self.q_limits.ravel(), self.task[0]])
+        self._const_tuned = self.const.copy()
+        self._task_at = _LIMITS + 2 * self._nq  # where the task's row starts in const
+        self.buf = np.zeros(LAW_COLUMNS + 2 * self.n + self.work.size)
+        self.out_one = self.buf[:LAW_COLUMNS]
 
     def _setup_constraints(self, intrinsics: Intrinsics, xy_des, constraints, period, joint_velocity_limits):
         """The constrained laws' state (docs/qp.md): per-task bounds and warm-start active sets, the shared
@@ -633,17 +607,18 @@ class ControlStep:
         q = self._no_q1 if joint_positions is None or self._nq == 0 else joint_positions
         if self.batch != 1 or not pixels.ndim == visibility.ndim == camera_position.ndim == out.ndim == q.ndim == 1:
             self._bad_weights_shapes(pixels, visibility, camera_position, out, q)
-        one = self.one
+        const = self.const
         if sigma_d is not None or sigma_r is not None:
-            one = self._tuned_one()
+            const = self._const_tuned
+            const[:] = self.const
             if sigma_d is not None:
-                one[self._const_at + _INV_2SD2] = 1.0 / (2.0 * float(sigma_d) ** 2)
+                const[_INV_2SD2] = 1.0 / (2.0 * float(sigma_d) ** 2)
             if sigma_r is not None:
-                one[self._task_at + _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * one[self._task_at + _SCALE]) ** 2)
+                const[self._task_at + _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * const[self._task_at + _SCALE]) ** 2)
         entry = self._weights_entry
         if entry is None:
             entry = self._weights_entry = _entry(weights_one)
-        if entry(one, out, pixels, visibility, camera_position, q):
+        if entry(self.plan, const, self.buf, out, pixels, visibility, camera_position, q):
             self._bad_weights_shapes(pixels, visibility, camera_position, out, q)
 
     def _bad_weights_shapes(self, pixels, visibility, camera_position, out, q):
@@ -655,22 +630,23 @@ class ControlStep:
     def law_one(self, features, depths, X_CdesC, w, gain=None) -> np.ndarray:
         """law_into for one camera (B = 1, the diagram's hybrid_controller) and a method without constraints:
         features (2N,) [x1, y1, ...], depths (N,), X_CdesC (4, 4), w (3N+6,) float64 arrays (any strides; only
-        the shapes are checked). Returns the step's own (8,) [V (6), ‖e‖, status] (`out_one`; with `gain`, its
-        tuned copy's), overwritten by the next call. gain as in law_into."""
+        the shapes are checked). Returns `out_one`, the step's own (8,) [V (6), ‖e‖, status], overwritten by the
+        next call. gain as in law_into."""
         if self.constrained:
             raise ValueError(f"law_one: {self.method.name} is a constrained law (use law_into)")
         if self.batch != 1 or not (features.ndim == depths.ndim == w.ndim == 1 and X_CdesC.ndim == 2):
             self._bad_law_shapes(features, depths, X_CdesC, w)
-        one, out = self.one, self.out_one
+        const = self.const
         if gain is not None:
-            one, out = self._tuned_one(), self._out_tuned
-            one[self._const_at + _GAIN] = float(gain)
+            const = self._const_tuned
+            const[:] = self.const
+            const[_GAIN] = float(gain)
         entry = self._law_entry
         if entry is None:
             entry = self._law_entry = _entry(law_one)
-        if entry(one, features, depths, X_CdesC, w):
+        if entry(self.plan, const, self.buf, features, depths, X_CdesC, w):
             self._bad_law_shapes(features, depths, X_CdesC, w)
-        return out
+        return self.out_one
 
     def _bad_law_shapes(self, features, depths, X_CdesC, w):
         raise ValueError(f"law_one: shapes {self._shapes_law} expected (features, depths, X_CdesC, w), got "

@@ -59,7 +59,7 @@ def law_evaluation_us(repeats: int = 7, number: int = 2000):
     in_loop = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        _compiled_steps(step.one, w_out, pixels, visible, p, np.zeros(0), xy, Z, X, w, 20000)
+        _compiled_steps(step.plan, step.const, step.buf, w_out, pixels, visible, p, np.zeros(0), xy, Z, X, w, 20000)
         in_loop.append((time.perf_counter() - t0) / 20000 * 1e6)
     return (statistics.median(per_call) / 1e3,
             statistics.median(timeit.repeat(per_step, number=number, repeat=repeats)) / number * 1e6, min(in_loop))
@@ -75,12 +75,12 @@ def _compiled_steps(*args):
         from drakevs.core.step import law_one, weights_one
 
         @numba.njit(nogil=True)
-        def loop(one, w_out, pixels, visible, p, q, xy, Z, X, w, count):
+        def loop(plan, const, buf, w_out, pixels, visible, p, q, xy, Z, X, w, count):
             w_out, pixels, visible, p, q = w_out[::1], pixels[::1], visible[::1], p[::1], q[::1]
             xy, Z, X, w = xy[::1], Z[::1], X[::1, ::1], w[::1]
             for _ in range(count):
-                weights_one(one, w_out, pixels, visible, p, q)
-                law_one(one, xy, Z, X, w)
+                weights_one(plan, const, buf, w_out, pixels, visible, p, q)
+                law_one(plan, const, buf, xy, Z, X, w)
         _compiled_loop = loop
     _compiled_loop(*args)
 
