@@ -7,12 +7,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from drakevs.config import check_choice, check_integer, check_real
 from drakevs.core.camera import Intrinsics, in_image, normalize
 from drakevs.core.faults import border_fade
+from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import Method, get_method
 from drakevs.core.step import ControlStep, stack
 from drakevs.core.weights import WeightParams
-from drakevs.errors import BadInput
+from drakevs.errors import BadInput, shown
 
 
 class VisualServo:
@@ -34,11 +36,12 @@ class VisualServo:
       intrinsics: the camera's intrinsics as the controller believes them (drakevs.core.camera.Intrinsics).
       weights: drakevs.core.weights.WeightParams (σ_d, σ_r, σ_q, margins, ρ, kc_h_max).
       segment_start: the camera's position at the start in the desired camera frame (3, m), where the straight
-        path of the hybrid's 3D weight begins; None: the position at the first `compute` call.
+        path of the hybrid's 3D weight begins; None: the position at the first `compute` call with a finite pose.
       interaction: "current", "desired" or "mean" interaction matrices.
       length_scale: the scene's scale s (translation rows are t/s; σ_r is scaled by s).
       reference_point: the point of 2.5d (0-based).
       joint_limits: (lower, upper) (rad) for hybrid-ibvs's joint-limit weight; `compute` then takes the joints.
+    Every argument is checked: BadInput (a ValueError) names the one that is not of its shape or range.
     """
 
     def __init__(self, method: str | Method, desired_pixels=None, desired_depths=None, gain: float = 0.5, *,
@@ -53,21 +56,20 @@ class VisualServo:
         if desired_depths is None:
             raise BadInput("desired_depths is required (the depths of the points at the desired pose, m)")
         if desired_features is None:
-            desired_features = normalize(np.asarray(desired_pixels, dtype=float).reshape(-1, 2), self.intrinsics)
-        self.desired_features = np.asarray(desired_features, dtype=float).reshape(-1, 2)
-        self.desired_depths = np.asarray(desired_depths, dtype=float).ravel()
-        if self.desired_depths.shape[0] != self.desired_features.shape[0]:
-            raise BadInput(f"{self.desired_features.shape[0]} desired points but {self.desired_depths.shape[0]} "
-                             "desired depths")
-        self.n_points = self.desired_features.shape[0]
-        self.gain = float(gain)
-        self.interaction = interaction
-        self.length_scale = float(length_scale)
-        self.reference_point = int(reference_point)
-        self.joint_limits = joint_limits
+            desired_features = normalize(_points("desired_pixels", desired_pixels), self.intrinsics)
+        self.desired_features = _points("desired_features", desired_features)
+        self.n_points = n = self.desired_features.shape[0]
+        self.desired_depths = _vector("desired_depths", desired_depths, n)
+        if not np.all(self.desired_depths > 0):
+            raise BadInput(f"desired_depths must be positive (the points in front of the desired camera), got "
+                           f"{shown(self.desired_depths.tolist())}")
+        self.gain = check_real("gain", gain, 0.0, low_open=True)
+        self.interaction = check_choice("interaction", interaction, INTERACTION_CHOICES)
+        self.length_scale = check_real("length_scale", length_scale, 0.0, low_open=True)
+        self.reference_point = check_integer("reference_point", reference_point, 0, n - 1)
+        self.joint_limits = None if joint_limits is None else _joint_limits(joint_limits)
         self._segment_given = segment_start is not None
-        self._step = self._make_step(np.asarray(segment_start, dtype=float).ravel()) if self._segment_given \
-            else None
+        self._step = self._make_step(_vector("segment_start", segment_start, 3)) if self._segment_given else None
         self.e = self.J = self.row_weights = self.rows = self.V_C = None
         self.lambda1 = self.lambda2 = self.error_norm = float("nan")
         self.status = None
@@ -116,27 +118,33 @@ class VisualServo:
             raise BadInput("give the measurement as pixels or as features (one of them)")
         if depths is None or X_CdesC is None:
             raise BadInput("compute needs the depths and X_CdesC")
+        n = self.n_points
         if pixels is None:
-            xy = np.ascontiguousarray(features, dtype=float).reshape(-1, 2)
+            xy = _points("features", features, n, finite=False)
             pixels = xy * self.intrinsics.focal + self.intrinsics.center
         else:
-            pixels = np.ascontiguousarray(pixels, dtype=float).reshape(-1, 2)
+            pixels = _points("pixels", pixels, n, finite=False)
             xy = normalize(pixels, self.intrinsics)
-        Z = np.ascontiguousarray(depths, dtype=float).ravel()
-        X = X_CdesC.GetAsMatrix4() if hasattr(X_CdesC, "GetAsMatrix4") else np.asarray(X_CdesC, dtype=float)
+        Z = _vector("depths", depths, n, finite=False)
+        X = X_CdesC.GetAsMatrix4() if hasattr(X_CdesC, "GetAsMatrix4") else _array("X_CdesC", X_CdesC, (4, 4), finite=False)
         if visible is None:
             visible = in_image(pixels, Z, self.intrinsics) * border_fade(pixels, self.intrinsics)
-        visible = np.asarray(visible, dtype=float)
-        if self._step is None:  # the straight segment starts where the first call finds the camera
-            self._step = self._make_step(X[:3, 3].copy())
-        q = None if joint_positions is None else np.asarray(joint_positions, dtype=float).reshape(1, -1)
-        w, lambdas = self._step.weights(pixels[None], visible[None], np.ascontiguousarray(X[None, :3, 3]), q)
-        V, error_norm, status = self._step.law(np.ascontiguousarray(xy[None]), Z[None],
-                                               np.ascontiguousarray(X[None]), w)
+        visible = _vector("visible", visible, n, finite=False)
+        if joint_positions is not None and self.joint_limits is None:
+            raise BadInput("joint_positions given, but this VisualServo has no joint_limits")
+        q = None if joint_positions is None else \
+            _vector("joint_positions", joint_positions, self.joint_limits[0].size, finite=False)[None]
+        step = self._step
+        if step is None:  # the straight segment starts where the first call with a finite pose finds the camera
+            step = self._make_step(X[:3, 3].copy())
+            if np.all(np.isfinite(X[:3, 3])):
+                self._step = step
+        w, lambdas = step.weights(pixels[None], visible[None], np.ascontiguousarray(X[None, :3, 3]), q)
+        V, error_norm, status = step.law(np.ascontiguousarray(xy[None]), Z[None], np.ascontiguousarray(X[None]), w)
         self.row_weights, self.lambda1, self.lambda2 = w[0], float(lambdas[0, 0]), float(lambdas[0, 1])
         self.V_C, self.error_norm, self.status = V[0], float(error_norm[0]), int(status[0])
         # e and J of the method's rows, with the step's own writers (the whole stack, then the method's rows).
-        self.rows = np.asarray(self._step.rows)
+        self.rows = np.asarray(step.rows)
         e, J = stack(xy, Z, self.desired_features, self.desired_depths, X, self.interaction, self.length_scale)
         self.e, self.J = e[self.rows], J[self.rows]
         return self.V_C
@@ -145,3 +153,47 @@ class VisualServo:
         """Forget the segment start taken from the first call (when none was given)."""
         if not self._segment_given:
             self._step = None
+
+
+def _array(name: str, value, shape: tuple, finite: bool = True) -> np.ndarray:
+    """value as a float64 array of `shape`, or BadInput naming `name` (its shape, or a non-finite entry)."""
+    try:
+        a = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise BadInput(f"{name} must be an array of numbers, got {shown(value)}") from None
+    if a.shape != shape:
+        raise BadInput(f"{name} must have shape {shape}, got {a.shape}")
+    if finite and not np.all(np.isfinite(a)):
+        raise BadInput(f"{name} must be finite, got {shown(a.tolist())}")
+    return a
+
+
+def _points(name: str, value, n: int | None = None, finite: bool = True) -> np.ndarray:
+    """(N, 2) points (or 2N numbers [x1, y1, ...]); N = n when given, at least one point."""
+    size = np.size(value)
+    if size == 0 or size % 2 or (n is not None and size != 2 * n):
+        expected = "(N, 2) with N >= 1" if n is None else f"({n}, 2)"
+        raise BadInput(f"{name} must have shape {expected}, got {np.shape(value)}")
+    return _array(name, np.reshape(value, (-1, 2)) if np.ndim(value) <= 1 else value, (size // 2, 2), finite)
+
+
+def _vector(name: str, value, n: int, finite: bool = True) -> np.ndarray:
+    """(n,) numbers (any array of n numbers, flattened)."""
+    if np.size(value) != n:
+        raise BadInput(f"{name} must have {n} entries, got shape {np.shape(value)}")
+    return _array(name, np.ravel(value), (n,), finite)
+
+
+def _joint_limits(joint_limits) -> tuple:
+    """(lower, upper) as two (nq,) arrays with lower < upper, or BadInput naming joint_limits."""
+    try:
+        lower, upper = joint_limits
+    except (TypeError, ValueError):
+        raise BadInput(f"joint_limits must be (lower, upper), two arrays of the same length, got "
+                       f"{shown(joint_limits)}") from None
+    lower = _vector("joint_limits lower", lower, max(1, np.size(lower)))
+    upper = _vector("joint_limits upper", upper, lower.size)
+    if not np.all(lower < upper):
+        raise BadInput(f"joint_limits: each lower limit must be below its upper limit, got "
+                       f"{shown(lower.tolist())} and {shown(upper.tolist())}")
+    return lower, upper

@@ -1,5 +1,6 @@
 """ControlStep's B = 1 methods (weights_one, law_one: the diagram's blocks) give what the B = N methods give for
-that one task, to the bit, for every method without constraints, with tuned parameters, and refuse wrong shapes."""
+that one task, to the bit, for every method without constraints, with tuned parameters, and refuse wrong shapes
+(as the B = N methods do)."""
 import numpy as np
 import pytest
 
@@ -102,3 +103,39 @@ def test_b1_methods_refuse_every_misshapen_argument_and_write_nothing(robot):
                     call(*changed)
                 np.testing.assert_array_equal(changed[-1], out)
                 np.testing.assert_array_equal(step.buf, buf)
+
+
+@pytest.mark.parametrize("method, robot", [("hybrid", False), ("hybrid-ibvs", True), ("qp", False),
+                                           ("hybrid-qp", True)])
+def test_batch_methods_refuse_every_misshapen_argument_and_write_nothing(method, robot):
+    """weights_into and law_into with B = 2 tasks: each argument replaced by each of its wrong shapes (`_misshapen`:
+    also B + 1 or B − 1 tasks): a ValueError naming the argument, and the output is not written (the compiled step
+    would read or write as many numbers as the step's shapes say)."""
+    task, pixels, Z, visible, X = _state(0)
+    pix_d, Z_d = task.view(task.X_WC_desired)
+    B, nq = 2, 7 if robot else 0
+    limits = (-np.ones(7), np.ones(7)) if robot else None
+    step = ControlStep(method, np.repeat(normalize(pix_d, task.intrinsics)[None], B, 0), np.repeat(Z_d[None], B, 0),
+                       intrinsics=task.intrinsics, joint_limits=limits)
+    batch = lambda a: np.repeat(np.asarray(a)[None], B, 0)
+    q = batch(np.linspace(-0.5, 0.5, 7)) if robot else None
+    weights_args = dict(pixels=batch(pixels), visibility=batch(visible), camera_position=batch(X[:3, 3]),
+                        joint_positions=q, out=np.zeros((B, step.size + 2)))
+    law_args = dict(features=batch(normalize(pixels, task.intrinsics)), depths=batch(Z), X_CdesC=batch(X),
+                    w=np.ones((B, step.size)), out=np.zeros((B, 11 if step.constrained else 8)))
+    if step.constrained:
+        law_args.update(visibility=batch(visible))
+        if robot:
+            law_args.update(joint_positions=q, joint_velocity_map=batch(np.ones((nq, 6))))
+    step.weights_into(**weights_args)
+    step.law_into(**law_args)
+    for call, args in ((step.weights_into, weights_args), (step.law_into, law_args)):
+        for name, a in args.items():
+            if a is None:
+                continue
+            for bad in _misshapen(a):
+                changed = {**args, name: bad}
+                out = changed["out"].copy()
+                with pytest.raises(ValueError, match=f"wrong shapes: {name} "):
+                    call(**changed)
+                np.testing.assert_array_equal(changed["out"], out)

@@ -5,9 +5,13 @@ import pytest
 import drakevs
 from drakevs.config import RunConfig
 from drakevs.core.camera import view
+from drakevs.core.law import METHODS
+from drakevs.core.step import NOT_FINITE
+from drakevs.errors import BadInput
 from drakevs.core.se3 import exp_twist, inverse
 from drakevs.runner import run
 from drakevs.scenarios import get_task
+from test_step_one import _misshapen
 
 
 def servo_loop(task, servo, steps, period=0.02):
@@ -63,5 +67,88 @@ def test_features_and_pixels_give_the_same_twist():
 def test_bad_arguments_name_the_problem():
     with pytest.raises(ValueError, match="unknown method"):
         drakevs.VisualServo("ibvs2", np.zeros((4, 2)), np.ones(4))
-    with pytest.raises(ValueError, match="desired depths"):
+    with pytest.raises(ValueError, match="desired_depths"):
         drakevs.VisualServo("ibvs", np.zeros((4, 2)), np.ones(3))
+
+
+def _seed2_measurement():
+    task = get_task("seed2")
+    pixels_des, Z_des = task.view(task.X_WC_desired)
+    pixels, Z = task.view(task.X_WC_initial)
+    return task, pixels_des, Z_des, pixels, Z, task.X_CdesC_initial.copy()
+
+
+@pytest.mark.parametrize("robot", [False, True])
+def test_compute_refuses_every_misshapen_argument_naming_it_and_keeps_its_state(robot):
+    """Each argument of compute replaced by each of its wrong shapes (`_misshapen`, and a scalar): BadInput naming
+    the argument, and the servo's last results are those of the call before (nothing was computed). A wrong
+    length of `visible` once read past the array's end."""
+    task, pixels_des, Z_des, pixels, Z, X = _seed2_measurement()
+    limits = (-np.ones(7), np.ones(7)) if robot else None
+    servo = drakevs.VisualServo("hybrid-ibvs" if robot else "hybrid", pixels_des, Z_des, joint_limits=limits)
+    args = dict(pixels=pixels, depths=Z, X_CdesC=X, visible=np.ones(task.n_points))
+    if robot:
+        args["joint_positions"] = np.linspace(-0.5, 0.5, 7)
+    V = servo.compute(**args).copy()
+    for name, value in args.items():
+        for bad in _misshapen(value) + [np.float64(1.0)]:
+            if name != "X_CdesC" and bad.size == value.size and (value.ndim == 1 or bad.ndim == 1):
+                continue  # the same numbers in another layout: N numbers as a row or a column, (N, 2) as 2N
+            with pytest.raises(BadInput, match=name):
+                servo.compute(**{**args, name: bad})
+            np.testing.assert_array_equal(servo.V_C, V)
+
+
+@pytest.mark.parametrize("field, value", [
+    ("gain", 0.0), ("gain", -0.5), ("gain", float("nan")), ("gain", float("inf")), ("gain", "fast"),
+    ("length_scale", 0.0), ("length_scale", -1.0), ("length_scale", float("nan")),
+    ("reference_point", -1), ("reference_point", 6), ("reference_point", 1.5),
+    ("interaction", "Current"), ("interaction", None),
+    ("desired_depths", "negative"), ("desired_depths", "nan"), ("desired_depths", "short"),
+    ("desired_pixels", "empty"), ("desired_pixels", "odd"), ("desired_pixels", "nan"),
+    ("segment_start", np.zeros(2)), ("segment_start", np.full(3, np.nan)),
+    ("joint_limits", (np.zeros(3), np.ones(2))), ("joint_limits", (np.ones(7), np.zeros(7))),
+    ("joint_limits", np.zeros(7)), ("joint_limits", (np.full(7, np.nan), np.ones(7))),
+])
+def test_the_constructor_refuses_each_argument_out_of_its_range_naming_it(field, value):
+    _, pixels_des, Z_des, _, _, _ = _seed2_measurement()
+    special = {"negative": -Z_des, "nan": np.where(np.arange(Z_des.size) == 2, np.nan, Z_des), "short": Z_des[:-1]}
+    if field == "desired_depths":
+        value = special[value]
+    elif field == "desired_pixels":
+        value = {"empty": np.zeros((0, 2)), "odd": pixels_des.ravel()[:-1],
+                 "nan": np.where(np.arange(pixels_des.size).reshape(-1, 2) == 3, np.nan, pixels_des)}[value]
+    kwargs = {"desired_pixels": pixels_des, "desired_depths": Z_des, field: value}
+    with pytest.raises(BadInput, match=field):
+        drakevs.VisualServo("2.5d", **kwargs)
+
+
+def test_joint_positions_without_joint_limits_are_refused():
+    _, pixels_des, Z_des, pixels, Z, X = _seed2_measurement()
+    with pytest.raises(BadInput, match="joint_limits"):
+        drakevs.VisualServo("hybrid-ibvs", pixels_des, Z_des).compute(pixels, Z, X, np.zeros(7))
+
+
+@pytest.mark.parametrize("method", [m for m in METHODS if not METHODS[m].constrained])
+@pytest.mark.parametrize("entry", [None, (0, 3), (1, 3), (2, 3), (0, 0), (1, 2), (2, 1)])
+def test_a_non_finite_pose_gives_a_nan_twist_exactly_where_a_pose_row_is_in_use(method, entry):
+    """X_CdesC with NaN (everywhere, or in one entry of t or R): either the twist is NaN with status NOT_FINITE, or
+    the NaN reached no row in use and the twist is the finite pose's, to the bit. The hybrid and the laws with a
+    pose row at weight one take the pose wherever it is, so a NaN anywhere in it gives NaN (the hybrid once
+    took a NaN path distance as λ1 = 1 and ran as IBVS)."""
+    _, pixels_des, Z_des, pixels, Z, X = _seed2_measurement()
+    reference = drakevs.VisualServo(method, pixels_des, Z_des, segment_start=X[:3, 3]).compute(pixels, Z, X).copy()
+    X_nan = X.copy()
+    if entry is None:
+        X_nan[:] = np.nan
+    else:
+        X_nan[entry] = np.nan
+    servo = drakevs.VisualServo(method, pixels_des, Z_des, segment_start=X[:3, 3])
+    V = servo.compute(pixels, Z, X_nan)
+    if np.all(np.isnan(V)):
+        assert servo.status == NOT_FINITE
+    else:
+        np.testing.assert_array_equal(V, reference)
+        assert servo.status != NOT_FINITE
+    if method in ("pbvs", "kc2011", "hybrid", "hybrid-pbvs"):  # t/s and θu rows in use at a non-zero weight
+        assert np.all(np.isnan(V))

@@ -178,7 +178,11 @@ def theta_u_into(R, tu):
     """
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = (R[0, 0], R[0, 1], R[0, 2], R[1, 0], R[1, 1], R[1, 2],
                                                    R[2, 0], R[2, 1], R[2, 2])
-    cos_t = min(1.0, max(-1.0, (r00 + r11 + r22 - 1.0) / 2.0))
+    cos_t = (r00 + r11 + r22 - 1.0) / 2.0
+    if cos_t > 1.0:  # clamped so, a NaN stays NaN (and θu with it)
+        cos_t = 1.0
+    elif cos_t < -1.0:
+        cos_t = -1.0
     vx, vy, vz = r21 - r12, r02 - r20, r10 - r01
     sin_t = math.sqrt(vx * vx + vy * vy + vz * vz) / 2.0
     theta = math.atan2(sin_t, cos_t)

@@ -584,8 +584,14 @@ class ControlStep:
     def weights_into(self, pixels, visibility, camera_position, joint_positions, out, *, sigma_d=None,
                      sigma_r=None) -> None:
         """The weights into out (B, 3N+8): row weights, then [λ1, λ2] (joint_positions None off a robot).
-        sigma_d (px) and sigma_r (m, times each task's scale) replace the step's `params` for this call."""
+        sigma_d (px) and sigma_r (m, times each task's scale) replace the step's `params` for this call.
+        ValueError (nothing written) where a shape is not the step's (B, N, nq)."""
         q = self._no_q if joint_positions is None or self.q_limits.shape[1] == 0 else joint_positions
+        B, n = self.batch, self.n
+        self._check_shapes("weights_into", (("pixels", pixels, (B, n, 2)), ("visibility", visibility, (B, n)),
+                                            ("camera_position", camera_position, (B, 3)),
+                                            ("joint_positions", q, (B, self.q_limits.shape[1])),
+                                            ("out", out, (B, self.size + 2))))
         pixels, visibility, camera_position, q = (compiled_array(a) for a in (pixels, visibility, camera_position, q))
         shared, task = self.shared, self.task
         if sigma_d is not None:
@@ -597,6 +603,14 @@ class ControlStep:
             task[:] = self.task
             task[:, _INV_2SR2] = 1.0 / (2.0 * (float(sigma_r) * self.task[:, _SCALE]) ** 2)
         weights_batch(self.plan, shared, task, pixels, visibility, camera_position, q, self.q_limits, out)
+
+    @staticmethod
+    def _check_shapes(call: str, named) -> None:
+        """ValueError naming `call` and each argument of `named` ((name, array, expected shape), ...) whose shape
+        is not the expected one (the compiled step reads as many numbers as the step's shapes say)."""
+        wrong = [f"{name} {np.shape(a)} (expected {shape})" for name, a, shape in named if np.shape(a) != shape]
+        if wrong:
+            raise ValueError(f"{call}: wrong shapes: " + ", ".join(wrong))
 
     def weights_one(self, pixels, visibility, camera_position, joint_positions, out, sigma_d=None,
                     sigma_r=None) -> None:
@@ -655,7 +669,7 @@ class ControlStep:
 
     def weights(self, pixels, visibility, camera_position, joint_positions=None):
         """(w (B, 3N+6), lambdas (B, 2)); joint_positions (B, nq) only on a robot with joint_limits."""
-        out = np.empty((pixels.shape[0], self.size + 2))
+        out = np.empty((self.batch, self.size + 2))
         self.weights_into(pixels, visibility, camera_position, joint_positions, out)
         return out[:, :self.size], out[:, self.size:]
 
@@ -667,6 +681,7 @@ class ControlStep:
 
         The constrained laws also read visibility (B, N) (> 0: seen; None: every point) and on a robot
         joint_positions (B, nq) with joint_velocity_map (B, nq, 6): P with q̇ = P V (systems.JointVelocityMap).
+        ValueError (nothing written) where a shape is not the step's (B, N, nq).
         """
         if self.constrained:
             visibility = self._all_seen if visibility is None else visibility
@@ -678,6 +693,15 @@ class ControlStep:
                 q, P = joint_positions, joint_velocity_map
         else:
             visibility, q, P = self._all_seen, self._no_qp_q, self._no_P
+        B, n = self.batch, self.n
+        # (B, 11) also for a law without constraints: its report columns are zeros
+        columns = LAW_COLUMNS_CONSTRAINED if self.constrained or np.shape(out)[1:] == (LAW_COLUMNS_CONSTRAINED,) \
+            else LAW_COLUMNS
+        self._check_shapes("law_into", (("features", features, (B, n, 2)), ("depths", depths, (B, n)),
+                                        ("X_CdesC", X_CdesC, (B, 4, 4)), ("w", w, (B, self.size)),
+                                        ("out", out, (B, columns)), ("visibility", visibility, (B, n)),
+                                        ("joint_positions", q, (B, self.qp_q_limits.shape[1])),
+                                        ("joint_velocity_map", P, (B, self.qp_q_limits.shape[1], 6))))
         features, depths, X_CdesC, w, visibility, q, P = (compiled_array(a) for a in (
             features, depths, X_CdesC, w, visibility, q, P))
         shared = self.shared
@@ -691,7 +715,7 @@ class ControlStep:
     def law(self, features, depths, X_CdesC, w, visibility=None, joint_positions=None, joint_velocity_map=None):
         """(V (B, 6), error_norm (B,), status (B,)) from the measured features, depth estimates and pose. The
         constrained laws' report (B, 3) [active rows, relaxation, core.qp bits] is left in `self.report`."""
-        out = np.empty((features.shape[0], LAW_COLUMNS_CONSTRAINED if self.constrained else LAW_COLUMNS))
+        out = np.empty((self.batch, LAW_COLUMNS_CONSTRAINED if self.constrained else LAW_COLUMNS))
         self.law_into(features, depths, X_CdesC, w, out, visibility, joint_positions, joint_velocity_map)
         self.report = out[:, LAW_COLUMNS:]
         return out[:, :6], out[:, 6], out[:, 7].astype(np.int64)

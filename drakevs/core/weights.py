@@ -87,8 +87,12 @@ def _segment_distances(p, a, b, d):
 
 @njit(inline=True)
 def lambda1_softmax(log_w2d, log_w3d):
-    """λ1 = ω2D/(ω2D + ω3D) as a two-way softmax of the log weights: never divides by zero (λ2 = 1 − λ1)."""
-    return 1.0 / (1.0 + math.exp(min(_EXP_CLIP, max(-_EXP_CLIP, log_w3d - log_w2d))))
+    """λ1 = ω2D/(ω2D + ω3D) as a two-way softmax of the log weights: never divides by zero (λ2 = 1 − λ1). NaN
+    where a log weight is NaN (a NaN camera position: the weights, and so the law, are not finite)."""
+    x = log_w3d - log_w2d
+    if x != x:
+        return math.nan
+    return 1.0 / (1.0 + math.exp(min(_EXP_CLIP, max(-_EXP_CLIP, x))))
 
 
 @njit(inline=True)
