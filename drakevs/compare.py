@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import shutil
 import sys
 from pathlib import Path
 
@@ -10,6 +11,7 @@ from drakevs.config import RunConfig
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
 from drakevs.errors import BadInput
+from drakevs.outputs import PARTIAL_SUFFIX
 from drakevs.runner import run
 from drakevs.scenarios.tasks import SEED_TASKS, Task, seed_task
 
@@ -25,11 +27,16 @@ def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress
             run_dirs=()) -> list:
     """Run every config on the task and read every finished run directory of `run_dirs` (Result.read); write the
     figures, metrics.csv (every metric), metrics.md (key ones) and each run's files under runs/NN-<method>/, from
-    which `drakevs plot` redraws the figures. `task` may be None when every run comes from a directory."""
+    which `drakevs plot` redraws the figures. `task` may be None when every run comes from a directory.
+
+    An out_dir that already holds a compare is overwritten, as `run --out` overwrites a run directory: its runs/
+    is replaced as a whole by this compare's (written beside it and swapped in), so that runs/ and metrics.csv
+    describe exactly this compare; run directories of `run_dirs` inside the old runs/ are read before."""
     from drakevs.outputs import check_output_directory
     from drakevs.runner import Result
     out_dir = check_output_directory(out_dir, "out_dir")  # before the runs, not after
     finished = [(r, r.scene) for r in map(Result.read, run_dirs)]  # a damaged directory: BadInput before the runs
+    check_one_task([r.task for r, _ in finished] + ([task.name] if configs else []))
     results = []
     for k, config in enumerate(configs):
         result = run(task, config)
@@ -40,8 +47,7 @@ def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress
                   f"({result.wall_time_s:.2f} s)", file=sys.stderr)
     results += finished
     out_dir.mkdir(parents=True, exist_ok=True)
-    for label, (result, _) in zip(run_labels([r for r, _ in results]), results):
-        result.write(out_dir / RUNS_DIR / label)
+    write_runs([r for r, _ in results], out_dir)
     write_figures(results, out_dir)
     write_metrics_table([r for r, _ in results], out_dir)
     return [r for r, _ in results]
@@ -55,13 +61,39 @@ def run_labels(results) -> list[str]:
     return [f"{k + 1:02d}-{r.method}" for k, r in enumerate(results)]
 
 
-def write_figures(results, out_dir: Path) -> list[Path]:
-    """compare's figures of (Result, Task) pairs of one task (the task as run; the results carry their config)."""
-    out_dir = Path(out_dir)
-    result, task = results[0]
-    names = sorted({r.task for r, _ in results})
+def write_runs(results, out_dir: Path) -> Path:
+    """out_dir/runs/NN-<method>/ of every result and nothing else: the runs are written into runs.partial/ and
+    swapped in for an existing runs/ (whose stale runs would otherwise be plotted); returns out_dir/runs."""
+    runs, staged, old = (out_dir / (RUNS_DIR + suffix) for suffix in ("", PARTIAL_SUFFIX, ".old" + PARTIAL_SUFFIX))
+    for leftover in (staged, old):  # of a compare killed mid-write
+        if leftover.is_dir():
+            shutil.rmtree(leftover)
+    for label, result in zip(run_labels(results), results):
+        result.write(staged / label)
+    if runs.is_dir():
+        runs.rename(old)
+    staged.rename(runs)
+    if old.is_dir():
+        shutil.rmtree(old)
+    return runs
+
+
+def check_one_task(names) -> None:
+    """BadInput unless the runs to compare (their task names) are of one task."""
+    names = sorted(set(names))
     if len(names) > 1:
         raise BadInput(f"the runs compared are of different tasks ({', '.join(names)})")
+
+
+JOINTS_FIGURE = "joints.png"  # drawn for runs on an arm only
+
+
+def write_figures(results, out_dir: Path) -> list[Path]:
+    """compare's figures of (Result, Task) pairs of one task (the task as run; the results carry their config);
+    a joints.png left in out_dir by an earlier compare on an arm is removed when these runs have no joints."""
+    out_dir = Path(out_dir)
+    result, task = results[0]
+    check_one_task(r.task for r, _ in results)
     weights = result.config.weights if result.config is not None else RunConfig().weights
     written = [
         plots.image_trajectories(results, out_dir / "image_trajectories.png", f"{task.name}: image trajectories",
@@ -73,11 +105,14 @@ def write_figures(results, out_dir: Path) -> list[Path]:
         plots.error_norms(results, out_dir / "errors.png", f"{task.name}: errors to the goal (log scale)"),
         plots.weights_over_time(results, out_dir / "weights.png", f"{task.name}: weights λ1, λ2"),
     ]
+    joints = out_dir / JOINTS_FIGURE
     if result.log.joint_positions is not None:
         from drakevs.robots.arms import get_arm
         arm = get_arm(result.robot).model
-        written.append(plots.joint_positions(results, out_dir / "joints.png", arm.q_lower, arm.q_upper,
+        written.append(plots.joint_positions(results, joints, arm.q_lower, arm.q_upper,
                                              f"{task.name}: joint positions"))
+    elif joints.is_file():  # of an earlier compare on an arm: not a figure of these runs
+        joints.unlink()
     return written
 
 

@@ -94,3 +94,44 @@ def test_bad_plot_and_compare_arguments_are_one_line_exit_2(argv, message, capsy
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1
+
+
+def _compare_cli(methods, out, robot="free"):
+    from drakevs.cli import main
+    return main(["compare", "--task", "seed1", "--methods", methods, "--robot", robot, "--duration", "0.3",
+                 "--out", str(out)])
+
+
+@pytest.mark.parametrize("first, second, robots", [
+    ("ibvs", "pbvs", ("free", "free")),
+    ("ibvs,pbvs,hybrid", "pbvs", ("free", "free")),
+    ("pbvs", "hybrid,ibvs", ("free", "free")),
+    pytest.param("ibvs", "ibvs", ("iiwa", "free"), id="arm-then-free"),
+])
+def test_a_compare_into_an_earlier_compare_replaces_its_runs_and_plot_redraws_its_figures(
+        tmp_path, first, second, robots):
+    out = tmp_path / "c"
+    assert _compare_cli(first, out, robots[0]) == 0
+    (out / "runs.partial" / "01-stale").mkdir(parents=True)  # as a compare killed mid-write leaves it
+    assert _compare_cli(second, out, robots[1]) == 0
+    methods = second.split(",")
+    labels = [f"{k + 1:02d}-{m}" for k, m in enumerate(methods)]
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["runs"]
+    assert sorted(p.name for p in (out / "runs").iterdir()) == labels
+    assert [Result.read(out / "runs" / label).robot for label in labels] == [robots[1]] * len(methods)
+    rows = (out / "metrics.csv").read_text().splitlines()[1:]
+    assert [row.split(",")[0] for row in rows] == methods
+    assert not (out / "joints.png").exists()  # the arm's figure is not one of these free runs
+    written = plot_run_dirs(out, tmp_path / "p")
+    assert sorted(p.name for p in written) == sorted(p.name for p in out.glob("*.png"))
+    for path in written:
+        np.testing.assert_array_equal(imread(path), imread(out / path.name), err_msg=path.name)
+
+
+def test_a_compare_may_read_runs_of_the_compare_it_replaces(tmp_path):
+    out = tmp_path / "c"
+    assert _compare_cli("ibvs,pbvs", out) == 0
+    before = Result.read(out / "runs" / "02-pbvs").to_json()
+    assert _compare_cli(f"hybrid,{out / 'runs' / '02-pbvs'}", out) == 0
+    assert sorted(p.name for p in (out / "runs").iterdir()) == ["01-hybrid", "02-pbvs"]
+    assert Result.read(out / "runs" / "02-pbvs").to_json() == before
