@@ -500,7 +500,7 @@ def cmd_diagram(args) -> int:
 def cmd_sweep(args) -> int:
     from drakevs.sweep import format_summary, run_sweep
     config = config_from_args(args)
-    with OutputPlan(keep={"runs.csv"}) as outputs:  # every row of runs.csv is a finished run: kept
+    with OutputPlan(keep={"runs.csv", "sweep.json"}) as outputs:  # finished runs and their options: kept
         out = outputs.directory(args.out, "--out")
         summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=out, workers=args.workers,
                             scheduler=args.scheduler, progress=not args.quiet, engine=args.engine, config=config)

@@ -19,11 +19,17 @@ Arguments (the `drakevs sweep` CLI maps onto them one to one):
   config     base RunConfig (method and robot are set per run); default RunConfig().
 
 A rerun with the same out_dir skips the (task, method, robot) triples already in runs.csv, so an interrupted
-sweep is completed by running it again; a half-written last line (interrupted mid-write) is dropped.
+sweep is completed by running it again; a half-written last line (interrupted mid-write) is dropped. A rerun may
+add tasks, methods and robots, but it must run with the options the rows were computed with: out_dir/sweep.json
+records them (the engine, the RunConfig but its method and robot, a digest of each task's contents), and a rerun
+with another engine, another option or a task of the same name and other contents is refused (BadInput) before
+any work. A runs.csv with rows and no sweep.json (an older drakevs) is refused too: its options are unknown.
 """
 from __future__ import annotations
 
 import csv
+import hashlib
+import json
 import math
 import os
 import sys
@@ -35,9 +41,12 @@ import numpy as np
 from drakevs.config import RunConfig
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
-from drakevs.errors import BadInput, shown
+from drakevs.errors import BadInput, one_line, shown, shown_path
 
 ENGINES = ("diagram", "batch")
+RUNS_FILE = "runs.csv"
+SETUP_FILE = "sweep.json"  # what the rows of runs.csv were computed with (sweep_setup); kept like runs.csv
+SHOWN_DIFFERENCES = 6  # a refused resume names this many of the options that differ
 RUN_FIELDS = ("task", "method", "robot", "engine", "status", *METRIC_NAMES, "path_length_ratio", "sim_time_s",
               "wall_time_s", "scale", "message")
 SUMMARY_FIELDS = ("method", "runs", "converged_pct", "converged_clean_pct", "converged_visibility_loss_pct",
@@ -78,8 +87,10 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
         raise BadInput("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
 
     out_dir = Path(out_dir)
+    setup = resumed_setup(out_dir, sweep_setup(tasks, base, engine))  # a resume with other options: BadInput
     out_dir.mkdir(parents=True, exist_ok=True)
-    runs_path = out_dir / "runs.csv"
+    write_setup_file(setup, out_dir)
+    runs_path = out_dir / RUNS_FILE
     done = {(r["task"], r["method"], r["robot"]) for r in read_runs(runs_path)}
     todo = [(t, m) for m in methods for t in tasks if (t.name, m, robot) not in done]
     units = _work_units(todo, base, engine, batch_chunk)
@@ -99,6 +110,95 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     summary = summarise([r for r in rows if r["task"] in wanted and r["method"] in methods], methods)
     write_summary(summary, out_dir, title=f"{len(tasks)} tasks on {robot}, {engine} engine")
     return summary
+
+
+# ---------------------------------------------------------------- what a resume must match: sweep.json
+
+def sweep_setup(tasks, base: RunConfig, engine: str) -> dict:
+    """What decides a row besides its (task, method, robot) key, as JSON data: the engine, the RunConfig without
+    its method and robot (set per run), and a digest of each task's contents by task name."""
+    from drakevs.run_files import config_to_dict
+    config = {k: v for k, v in config_to_dict(base).items() if k not in ("method", "robot")}
+    return json.loads(json.dumps({"engine": engine, "config": config,
+                                  "tasks": {t.name: task_digest(t) for t in tasks}}))  # as read back from a file
+
+
+def task_digest(task) -> str:
+    """A digest of what a task's runs depend on: its scene, points, camera and motion (not its description)."""
+    from drakevs.run_files import task_to_dict
+    contents = {k: v for k, v in task_to_dict(task).items() if k not in ("name", "description")}
+    return hashlib.sha256(json.dumps(contents, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def resumed_setup(out_dir: Path, setup: dict) -> dict:
+    """The setup to record in out_dir/sweep.json: `setup`, with the tasks recorded before that it does not name.
+
+    BadInput naming --out if out_dir/runs.csv is not a sweep's, or holds rows computed with another setup (the
+    options that differ, old -> new), or holds rows and no readable sweep.json (an older drakevs's sweep: its
+    rows' options are unknown). A runs.csv without rows takes any setup."""
+    runs_path, setup_path = out_dir / RUNS_FILE, out_dir / SETUP_FILE
+    check_runs_header(runs_path)
+    if not read_runs(runs_path):
+        return setup
+    if not setup_path.is_file():
+        raise BadInput(f"--out {shown_path(out_dir)}: its {RUNS_FILE} has no {SETUP_FILE} beside it (a sweep of "
+                       "an older drakevs), so the options of its rows are unknown; use a new --out")
+    try:
+        recorded = json.loads(setup_path.read_text())
+        differences = setup_differences(recorded, setup)
+    except (ValueError, KeyError, TypeError, AttributeError, OSError) as err:
+        raise BadInput(f"--out {shown_path(setup_path)} is damaged ({type(err).__name__}: "
+                       f"{one_line(str(err), 120)}); use a new --out") from None
+    if differences:
+        more = len(differences) - SHOWN_DIFFERENCES
+        listed = ", ".join(differences[:SHOWN_DIFFERENCES]) + (f" and {more} more" if more > 0 else "")
+        raise BadInput(f"--out {shown_path(runs_path)} was written with other options: {listed}; use a new --out")
+    return {**setup, "tasks": {**recorded["tasks"], **setup["tasks"]}}
+
+
+def setup_differences(recorded: dict, setup: dict) -> list[str]:
+    """'option old → new' for every engine or RunConfig field that differs, then 'task NAME (its contents)' for
+    every task of both whose contents differ."""
+    old, new = _flat({"engine": recorded["engine"], **recorded["config"]}), _flat({"engine": setup["engine"],
+                                                                                   **setup["config"]})
+    missing = "(none)"
+    differences = [f"{k} {_option_text(old.get(k, missing))} → {_option_text(new.get(k, missing))}"
+                   for k in dict.fromkeys([*old, *new]) if old.get(k, missing) != new.get(k, missing)]
+    differences += [f"task {shown(name)} (its contents)" for name, digest in setup["tasks"].items()
+                    if recorded["tasks"].get(name, digest) != digest]
+    return differences
+
+
+def _flat(data: dict, prefix: str = "") -> dict:
+    """{'faults': {'seed': 0}} -> {'faults.seed': 0}."""
+    out = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _option_text(value) -> str:
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, str):
+        return shown(value)[1:-1] if value.isprintable() else shown(value)
+    return shown(value)
+
+
+def write_setup_file(setup: dict, out_dir: Path) -> None:
+    """out_dir/sweep.json, written to a .partial name first and renamed when whole; left as it is if unchanged."""
+    path = out_dir / SETUP_FILE
+    try:
+        if json.loads(path.read_text()) == setup:
+            return
+    except (OSError, ValueError):
+        pass
+    tmp = out_dir / (SETUP_FILE + ".partial")
+    tmp.write_text(json.dumps(setup, indent=1) + "\n")
+    tmp.replace(path)
 
 
 # ---------------------------------------------------------------- work units (picklable, top level)
@@ -250,10 +350,7 @@ class _RunsWriter:
         new = not self.path.exists() or self.path.stat().st_size == 0
         if not new:
             _drop_partial_line(self.path)
-            with open(self.path, newline="") as f:
-                header = next(csv.reader(f), None)
-            if header != list(RUN_FIELDS):
-                raise BadInput(f"{self.path} has other columns than a sweep's runs.csv; use another --out")
+            check_runs_header(self.path)
         self.file = open(self.path, "a", newline="")
         self.writer = csv.writer(self.file)
         if new:
@@ -269,6 +366,16 @@ class _RunsWriter:
 
     def __exit__(self, *exc):
         self.file.close()
+
+
+def check_runs_header(path: Path) -> None:
+    """BadInput naming --out unless `path` is missing, empty or has the columns of a sweep's runs.csv."""
+    if not path.is_file() or path.stat().st_size == 0:
+        return
+    with open(path, newline="") as f:
+        header = next(csv.reader(f), None)
+    if header != list(RUN_FIELDS):
+        raise BadInput(f"--out {shown_path(path)} has other columns than a sweep's {RUNS_FILE}; use another --out")
 
 
 def _drop_partial_line(path: Path) -> None:

@@ -1,9 +1,17 @@
 """Sweeps: the same rows whatever the executor, resumable runs.csv, and the success table."""
+import dataclasses
+import json
+import re
+import shutil
+
+import numpy as np
 import pytest
 
-from drakevs.config import RunConfig
+from drakevs.config import RunConfig, WeightParams
+from drakevs.errors import BadInput
+from drakevs.scenarios import get_task
 from drakevs.scenarios.benchmarks import get_task_set
-from drakevs.sweep import RUN_FIELDS, format_summary, read_runs, run_sweep, summarise
+from drakevs.sweep import RUN_FIELDS, SETUP_FILE, format_summary, read_runs, run_sweep, summarise
 
 SHORT = RunConfig(duration=1.0)  # a second of each run is enough to compare executors and files
 VOLATILE = ("wall_time_s",)
@@ -46,6 +54,7 @@ def test_an_interrupted_sweep_is_completed_and_done_rows_are_skipped(tmp_path):
     part = tmp_path / "part"
     part.mkdir()
     (part / "runs.csv").write_text(lines[0] + kept + lines[2] + lines[3][:25])
+    shutil.copy(full / SETUP_FILE, part / SETUP_FILE)  # written before the first row, as the interrupted one has it
     summary = run_sweep(tasks, methods, out_dir=part, progress=False, config=SHORT, engine="batch")
     rows = read_runs(part / "runs.csv")
     assert len(rows) == 6 and len({(r["task"], r["method"]) for r in rows}) == 6
@@ -121,3 +130,92 @@ def test_unknown_methods_and_engines_are_refused(tmp_path):
     with pytest.raises(ValueError, match="ideal vision"):  # the iiwa batch engine: ideal vision too
         run_sweep("seed1", "ibvs", robot="iiwa", out_dir=tmp_path, progress=False, engine="batch",
                   config=RunConfig(vision="rendered"))
+
+
+def _files(directory):
+    return {p.name: p.read_bytes() for p in directory.iterdir()}
+
+
+def _moved(task, dx):
+    X = np.array(task.X_WC_initial)
+    X[0, 3] += dx
+    return dataclasses.replace(task, X_WC_initial=X)
+
+
+# A resume that would reuse rows computed otherwise: (engine, config, tasks) -> what the refusal names.
+OTHER_SETUPS = [
+    pytest.param("batch", RunConfig(duration=2.0), None, "duration 1 → 2", id="duration"),
+    pytest.param("batch", RunConfig(duration=1.0, gain=0.8), None, "gain 0.5 → 0.8", id="gain"),
+    pytest.param("batch", RunConfig(duration=1.0, weights=WeightParams(sigma_d=0.2)), None, "weights.sigma_d",
+                 id="a-nested-field"),
+    pytest.param("diagram", SHORT, None, "engine batch → diagram", id="engine"),
+    pytest.param("batch", SHORT, [_moved(get_task("seed1"), 0.01)], "task 'seed1' (its contents)",
+                 id="task-contents"),
+]
+
+
+@pytest.mark.parametrize("engine, config, tasks, named", OTHER_SETUPS)
+def test_a_resume_with_other_options_is_refused_before_any_work(tmp_path, engine, config, tasks, named):
+    run_sweep([get_task("seed1")], ["ibvs"], out_dir=tmp_path, progress=False, config=SHORT, engine="batch")
+    before = _files(tmp_path)
+    with pytest.raises(BadInput, match="was written with other options: .*" + re.escape(named)) as err:
+        run_sweep(tasks or [get_task("seed1")], ["ibvs", "pbvs"], out_dir=tmp_path, progress=False,
+                  config=config, engine=engine)
+    assert "use a new --out" in str(err.value) and "\n" not in str(err.value)
+    assert _files(tmp_path) == before  # nothing run, nothing written
+
+
+def test_a_resume_with_the_same_options_may_add_tasks_and_methods(tmp_path):
+    run_sweep("seed1", ["ibvs"], out_dir=tmp_path, progress=False, config=SHORT, engine="batch")
+    (first,) = read_runs(tmp_path / "runs.csv")
+    summary = run_sweep("seed1,seed2", ["ibvs", "pbvs"], out_dir=tmp_path, progress=False, config=SHORT,
+                        engine="batch")
+    rows = read_runs(tmp_path / "runs.csv")
+    assert rows[0] == first and len(rows) == 4 and [s["runs"] for s in summary] == [2, 2]
+    assert set(json.loads((tmp_path / SETUP_FILE).read_text())["tasks"]) == {"seed1", "seed2"}
+    # The tasks recorded stay recorded: a later resume of seed1 alone with another seed2 is checked against them.
+    with pytest.raises(BadInput, match="task 'seed2' \\(its contents\\)"):
+        run_sweep([_moved(get_task("seed2"), 0.01)], ["ibvs"], out_dir=tmp_path, progress=False, config=SHORT,
+                  engine="batch")
+
+
+@pytest.mark.parametrize("setup_text, named", [
+    (None, "no sweep.json beside it"),
+    ("not json", "is damaged"),
+    ("{}", "is damaged"),
+    ("[]", "is damaged"),
+    ('{"engine": "batch", "config": 3, "tasks": {}}', "is damaged"),
+])
+def test_rows_whose_options_are_unknown_are_not_resumed(tmp_path, setup_text, named):
+    run_sweep("seed1", ["ibvs"], out_dir=tmp_path, progress=False, config=SHORT, engine="batch")
+    (tmp_path / SETUP_FILE).unlink()
+    if setup_text is not None:  # None: a sweep of an older drakevs, which wrote no sweep.json
+        (tmp_path / SETUP_FILE).write_text(setup_text)
+    before = _files(tmp_path)
+    with pytest.raises(BadInput, match=named):
+        run_sweep("seed1", ["ibvs"], out_dir=tmp_path, progress=False, config=SHORT, engine="batch")
+    assert _files(tmp_path) == before
+
+
+def test_a_runs_csv_without_rows_takes_any_options(tmp_path):
+    (tmp_path / "runs.csv").write_text(",".join(RUN_FIELDS) + "\n")  # as a sweep interrupted before its first row
+    (tmp_path / SETUP_FILE).write_text("{}")
+    run_sweep("seed1", ["ibvs"], out_dir=tmp_path, progress=False, config=SHORT, engine="batch")
+    assert len(read_runs(tmp_path / "runs.csv")) == 1
+    assert json.loads((tmp_path / SETUP_FILE).read_text())["engine"] == "batch"
+
+
+def test_the_command_line_refuses_a_resume_with_other_options_in_one_line(tmp_path, capsys):
+    from drakevs.cli import main
+    out = str(tmp_path / "s")
+    assert main(["sweep", "--tasks", "seed1", "--methods", "ibvs", "--duration", "1", "--out", out, "--quiet"]) == 0
+    before = _files(tmp_path / "s")
+    capsys.readouterr()
+    assert main(["sweep", "--tasks", "seed1", "--methods", "ibvs", "--duration", "5", "--pixel-noise", "3",
+                 "--engine", "batch", "--out", out]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.count("\n") == 1 and captured.out == ""
+    for named in ("runs.csv was written with other options", "engine diagram → batch", "duration 1 → 5",
+                  "faults.pixel_noise_px 0 → 3", "use a new --out"):
+        assert named in captured.err, captured.err
+    assert _files(tmp_path / "s") == before
