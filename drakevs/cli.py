@@ -456,8 +456,8 @@ def cmd_plot(args) -> int:
     from drakevs.compare import plot_run_dirs
     if not args.run_dir.is_dir():
         raise BadInput(f"plot: {shown_path(args.run_dir)}: no such directory")
-    with OutputPlan() as outputs:
-        out = outputs.directory(args.out, "--out") if args.out is not None else None
+    with OutputPlan() as outputs:  # in place too: a failure leaves no figure of a partial set in DIR
+        out = outputs.directory(args.run_dir if args.out is None else args.out, "DIR" if args.out is None else "--out")
         written = plot_run_dirs(args.run_dir, out)
     print(f"{len(written)} figures written to {written[0].parent}")
     return EXIT_OK

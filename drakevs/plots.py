@@ -39,6 +39,16 @@ METHOD_COLORS = {"ibvs": "tab:blue", "pbvs": "tab:orange", "2.5d": "tab:green", 
 SAFE_BAND_COLOR = "#f4a259"
 # Two runs coincide when their camera poses and pixels agree to this (relative to the scene scale, px).
 COINCIDE_TOL = 1e-9
+MISSING_METRIC = "n/a"  # what a figure shows for a metric a run left undefined (None after a divergence)
+
+
+def metric_text(metrics: dict, name: str, spec: str, unit: str = "") -> str:
+    """metrics[name] formatted with `spec` and followed by its unit, or MISSING_METRIC when the run left the
+    metric undefined (absent, None as read back from result.json, or not finite)."""
+    value = metrics.get(name)
+    if value is None or isinstance(value, bool) or not np.isfinite(value):
+        return MISSING_METRIC
+    return f"{value:{spec}}" + (f" {unit}" if unit else "")
 
 
 def method_color(method: str, k: int = 0) -> str:
@@ -112,8 +122,8 @@ def image_trajectories(results, path: Path, title: str = "", margins: tuple | No
         ax.set_ylim(hi[1], lo[1])
         ax.set_aspect("equal")
         border = res.metrics.get("min_border_distance_px")
-        detail = f"min border {border:.0f} px" if border is not None and np.isfinite(border) else ""
         name = res.method + (f" (= {results[same[k]][0].method})" if k in same else "")
+        detail = f"min border {metric_text(res.metrics, 'min_border_distance_px', '.0f', 'px')}"
         ax.set_title(f"{name}: {_status_text(res)}\n{detail}", fontsize=9,
                      color="firebrick" if border is not None and border < 0 else "black")
         ax.set_xlabel("u (px)", fontsize=8)
@@ -161,7 +171,7 @@ def velocity_screw(results, path: Path, title: str = "") -> Path:
         for j in range(6):
             ax.plot(res.log.t, res.log.V_C[:, j], color=colors[j], ls="-" if j < 3 else "--", lw=1.3)
         name = res.method + (f" (= {results[same[k]][0].method})" if k in same else "")
-        ax.set_title(f"{name}: max |vz| {res.metrics['max_abs_vz']:.3f} m/s", fontsize=9)
+        ax.set_title(f"{name}: max |vz| {metric_text(res.metrics, 'max_abs_vz', '.3f', 'm/s')}", fontsize=9)
         ax.set_xlabel("t (s)", fontsize=8)
         ax.set_ylabel("m/s (v), rad/s (ω)", fontsize=8)
         ax.tick_params(labelsize=7)
@@ -187,8 +197,9 @@ def camera_paths(results, path: Path, title: str = "") -> Path:
     centre, half = (lo + hi) / 2, max(float(np.max(hi - lo)) / 2, 0.02 * task.scale) * 1.15
     ax.plot(*np.stack([p0, p1]).T, color="k", ls=":", lw=1.5, label="straight segment")
     for k, ((res, _), p) in enumerate(zip(results, paths)):
+        deviation = metric_text(res.metrics, "max_path_deviation_m", ".3f", "m")
         ax.plot(*p.T, color=method_color(res.method, k), **_line_style(k, same),
-                label=_run_label(results, k, same, f"deviation {res.metrics['max_path_deviation_m']:.3f} m"))
+                label=_run_label(results, k, same, f"deviation {deviation}"))
     same_ends = np.linalg.norm(p1 - p0) < 1e-9 * task.scale
     ax.scatter(*p0, marker="o", s=70, facecolors="none", edgecolors="k", linewidths=1.5, zorder=5,
                label="start = goal" if same_ends else "start")
@@ -229,8 +240,9 @@ def retreat(results, path: Path, title: str = "") -> Path:
     fig, ax = plt.subplots(figsize=(8.6, 4.4), layout="constrained")
     for k, (res, _) in enumerate(results):
         s = optical_axis_position(res.log)
+        retreat_m = metric_text(res.metrics, "camera_retreat_m", ".3f", "m")
         ax.plot(res.log.t, s, color=method_color(res.method, k), **_line_style(k, same),
-                label=_run_label(results, k, same, f"retreat {res.metrics['camera_retreat_m']:.3f} m"))
+                label=_run_label(results, k, same, f"retreat {retreat_m}"))
     goal = float((task.X_WC_desired[:3, 3] - task.X_WC_initial[:3, 3]) @ task.X_WC_initial[:3, 2])
     ax.axhline(goal, color="k", ls=":", lw=1.2, label=f"goal ({goal:+.3f} m)")
     deepest = min(range(len(results)), key=lambda k: float(np.nanmin(optical_axis_position(results[k][0].log))))
@@ -341,7 +353,7 @@ def joint_positions(results, path: Path, lower: np.ndarray, upper: np.ndarray, t
             ax.axhline(lower[j], color=c, ls=":", lw=0.8)
             ax.axhline(upper[j], color=c, ls=":", lw=0.8)
         name = res.method + (f" (= {results[same[k]][0].method})" if k in same else "")
-        ax.set_title(f"{name}: min margin {res.metrics['min_joint_margin_rad']:.2f} rad", fontsize=9)
+        ax.set_title(f"{name}: min margin {metric_text(res.metrics, 'min_joint_margin_rad', '.2f', 'rad')}", fontsize=9)
         ax.set_xlabel("t (s)", fontsize=8)
         ax.set_ylabel("rad", fontsize=8)
         ax.tick_params(labelsize=7)

@@ -1,8 +1,13 @@
 """Figures and tables: what they show is what the runs did (legends, safe area, retreat, coinciding runs)."""
+import dataclasses
+import json
+import shutil
+
 import numpy as np
 import pytest
 
 from drakevs import plots
+from drakevs.cli import main
 from drakevs.compare import KEY_COLUMNS, status_label, write_metrics_table
 from drakevs.config import RunConfig
 from drakevs.runner import run
@@ -104,3 +109,88 @@ def test_a_convergence_with_a_point_out_of_the_image_is_told_apart(seed2_pbvs, t
     assert "| hybrid | converged |" in table[3]
     csv_head = (tmp_path / "metrics.csv").read_text().splitlines()[0].split(",")
     assert len(csv_head) > len(KEY_COLUMNS) + 2  # every metric stays in the CSV
+
+
+# ---- A metric a run left undefined (None after a divergence, NaN, absent) is drawn as n/a, never a failure.
+FORMATTED_METRICS = {  # figure function -> the metrics it writes into titles and legends
+    "image_trajectories": ("min_border_distance_px",), "velocity_screw": ("max_abs_vz",),
+    "camera_paths": ("max_path_deviation_m",), "retreat": ("camera_retreat_m",),
+}
+UNDEFINED = [None, float("nan"), float("inf"), "absent"]
+
+
+def _without_metric(runs, name, value):
+    out = []
+    for res, task in runs:
+        metrics = {k: v for k, v in res.metrics.items() if k != name}
+        if value != "absent":
+            metrics[name] = value
+        out.append((dataclasses.replace(res, metrics=metrics), task))
+    return out
+
+
+@pytest.mark.parametrize("value", UNDEFINED, ids=repr)
+@pytest.mark.parametrize("figure,name", [(f, n) for f, names in FORMATTED_METRICS.items() for n in names])
+def test_an_undefined_metric_is_drawn_as_not_available(seed1_runs, figures, tmp_path, figure, name, value):
+    path = getattr(plots, figure)(_without_metric(seed1_runs, name, value), tmp_path / f"{figure}.png")
+    assert path.stat().st_size > 10_000
+    fig = figures[0]
+    texts = _texts(fig) + [ax.get_title() for ax in fig.axes]
+    assert any(plots.MISSING_METRIC in t for t in texts), texts
+
+
+@pytest.mark.parametrize("value", UNDEFINED[:3] + [True], ids=repr)
+def test_metric_text_of_an_undefined_metric(value):
+    assert plots.metric_text({"m": value}, "m", ".3f", "m") == plots.MISSING_METRIC
+    assert plots.metric_text({}, "m", ".3f") == plots.MISSING_METRIC
+    assert plots.metric_text({"m": 0.12345}, "m", ".3f", "m") == "0.123 m"
+
+
+@pytest.fixture(scope="module")
+def diverged_run(tmp_path_factory):
+    """A finished run that diverged on its first step: its max_abs_vz and others are null in result.json."""
+    out = tmp_path_factory.mktemp("diverged") / "run"
+    assert main(["run", "--duration", "0.1", "--gain", "1e308", "--out", str(out)]) == 0
+    assert json.loads((out / "result.json").read_text())["metrics"]["max_abs_vz"] is None
+    return out
+
+
+def _copy(run_dir, tmp_path):
+    copy = tmp_path / "run"
+    shutil.copytree(run_dir, copy)
+    return copy
+
+
+@pytest.mark.parametrize("where", ["in-place", "--out", "compare-dir", "compare-run-dir"])
+def test_figures_of_a_diverged_run_are_drawn(diverged_run, tmp_path, capsys, where):
+    run = _copy(diverged_run, tmp_path)
+    out = tmp_path / "figures"
+    if where == "in-place":
+        argv, out = ["plot", str(run)], run
+    elif where == "--out":
+        argv = ["plot", str(run), "--out", str(out)]
+    elif where == "compare-run-dir":
+        argv = ["compare", "--methods", f"ibvs,{run}", "--duration", "0.1", "--out", str(out)]
+    else:
+        assert main(["compare", "--methods", f"ibvs,{run}", "--duration", "0.1", "--out", str(tmp_path / "c")]) == 0
+        argv = ["plot", str(tmp_path / "c"), "--out", str(out)]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 0, err[-1500:]
+    assert {p.name for p in out.glob("*.png")} >= {f"{f}.png" for f in ("image_trajectories", "velocity_screw",
+                                                                        "retreat", "errors", "weights")}
+
+
+@pytest.mark.parametrize("failing", ["velocity_screw", "weights_over_time"])
+@pytest.mark.parametrize("in_place", [True, False])
+def test_a_failed_plot_leaves_no_figure_behind(diverged_run, tmp_path, capsys, monkeypatch, failing, in_place):
+    run = _copy(diverged_run, tmp_path)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("a figure that fails")
+
+    monkeypatch.setattr(plots, failing, broken)
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    code = main(["plot", str(run)] + ([] if in_place else ["--out", str(tmp_path / "figures")]))
+    assert code == 1, capsys.readouterr().err[-1500:]
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
