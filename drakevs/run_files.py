@@ -90,12 +90,15 @@ def is_run_dir(path) -> bool:
 
 
 def read_log_csv(path: Path, n_points: int):
-    """The RunLog of a log.csv (see the module docstring for what it cannot hold)."""
+    """The RunLog of a log.csv (see the module docstring for what it cannot hold). ValueError if the file holds no
+    control step (empty, or its header line only): every finished run logs at least its initial step."""
     from drakevs.runner import EXTRA_SIGNALS, RunLog
     with open(path, newline="") as f:
         reader = csv.reader(f)
-        names = next(reader)
+        names = next(reader, None)
         rows = [[float(x) for x in row] for row in reader]
+    if not names or not rows:
+        raise ValueError(f"{Path(path).name} holds no control step ({'its header only' if names else 'empty'})")
     data = np.array(rows, dtype=float).reshape(len(rows), len(names))
     col = {name: k for k, name in enumerate(names)}
 

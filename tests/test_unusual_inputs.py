@@ -272,6 +272,9 @@ DAMAGES = [
     ("setup-json-not-utf8", "setup.json", b"\xff\xfe", "damaged"),
     ("setup-json-bad-task", "setup.json", None, "coincide"),
     ("log-csv-missing", "log.csv", "", "no finished run"),
+    ("log-csv-empty", "log.csv", "", "damaged"),
+    ("log-csv-header-only", "log.csv", None, "damaged"),
+    ("log-csv-header-and-blank-lines", "log.csv", None, "damaged"),
 ]
 
 
@@ -292,6 +295,9 @@ def test_a_damaged_run_directory_is_bad_input(tmp_path, capsys, finished_run, co
     path = run / file
     if name == "log-csv-missing":
         path.unlink()
+    elif name.startswith("log-csv-header"):
+        header = path.read_text().splitlines()[0] + "\n"
+        path.write_text(header + ("\n\n" if name.endswith("blank-lines") else ""))
     elif name == "log-csv-text-cells":
         path.write_text(path.read_text().replace("0.0", "zero", 1))
     elif name == "setup-json-bad-task":
