@@ -19,8 +19,8 @@ import sys
 import traceback
 from pathlib import Path
 
-from drakevs.config import DEFAULT_PLANT_TIME_STEP, DEPTH_MODELS, POSE_MODES, RENDERERS, ROBOTS, VISION_MODES, \
-    RunConfig
+from drakevs.config import DEFAULT_PLANT_TIME_STEP, DEPTH_MODELS, MAX_DIAGRAM_DEPTH, POSE_MODES, RENDERERS, ROBOTS, \
+    VISION_MODES, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.errors import BadInput, one_line, shown, shown_path
@@ -83,7 +83,8 @@ def _path(text: str) -> Path:
 _path.__name__ = "path"
 
 
-def _count(low: int):
+def _count(low: int, high: int | None = None):
+    """An option type: an integer in [low, high] (no upper bound if high is None)."""
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -91,6 +92,8 @@ def _count(low: int):
             raise argparse.ArgumentTypeError(f"expected an integer, got {shown(text)}") from None
         if value < low:
             raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be at most {high}, got {shown(value)}")
         return value
     parse.__name__ = "integer"
     return parse
@@ -313,8 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_option(p)
     add_vision_options(p)
     p.add_argument("--out", type=_path, required=True, metavar="DIR", help="write the .dot and .svg into DIR")
-    p.add_argument("--max-depth", type=_count(0), default=1, metavar="N",
-                   help="levels of nested diagrams to expand, >= 0 (default 1)")
+    p.add_argument("--max-depth", type=_count(0, MAX_DIAGRAM_DEPTH), default=1, metavar="N",
+                   help=f"levels of nested diagrams to expand, 0 to {MAX_DIAGRAM_DEPTH} (default 1; a depth past the "
+                   "nesting expands every level)")
     p.add_argument("--loggers", action="store_true", help="also draw the log sinks")
     _add_common(p)
 

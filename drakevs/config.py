@@ -52,6 +52,9 @@ MAX_LATENCY_STEPS = 10**6
 MAX_SEED = 2**63 - 1
 MAX_HAND_EYE_M = 1e3      # faults.hand_eye translation: a mount error beyond a kilometre is a typo
 MAX_HAND_EYE_RAD = 1e4    # faults.hand_eye angles
+# The deepest max_depth of a block diagram (drakevs diagram): Drake's GetGraphvizString takes a C int. The loop
+# nests a few levels; any depth past its nesting expands every level.
+MAX_DIAGRAM_DEPTH = 2**31 - 1
 # WeightParams ranges: (low, high), low exclusive for sigmas. Outside them G(d; σ) under- or overflows.
 WEIGHT_RANGES = {"sigma_d": (1e-3, 1e6), "sigma_r": (1e-6, 1e6), "sigma_q": (1e-6, 1e3),
                  "margin_u": (0.0, 1e6), "margin_v": (0.0, 1e6), "rho": (0.0, 0.5), "kc_h_max": (1e-6, 1e9)}

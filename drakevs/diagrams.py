@@ -6,7 +6,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from drakevs.config import RunConfig
+from drakevs.config import MAX_DIAGRAM_DEPTH, RunConfig, check_integer
 from drakevs.errors import BadInput
 from drakevs.scenarios.tasks import Task
 
@@ -17,8 +17,10 @@ _BOOKKEEPING = re.compile(r"name=(log_\w+|camera_pose_vector|X_CdesC_vector|\w+_
 
 
 def closed_loop_dot(task: Task, config: RunConfig, max_depth: int = 1, loggers: bool = False) -> str:
-    """The Graphviz text of the closed loop for this task and configuration."""
+    """The Graphviz text of the closed loop for this task and configuration, nested diagrams expanded `max_depth`
+    levels deep (an integer in [0, MAX_DIAGRAM_DEPTH]; BadInput otherwise)."""
     from drakevs.loop import build_closed_loop
+    max_depth = check_integer("max_depth", max_depth, 0, MAX_DIAGRAM_DEPTH)
     if config.robot != "free":  # as runner.run does: the scene scaled and placed in the robot's workspace
         from drakevs.robots.arms import place_for_arm
         task = place_for_arm(task, config.robot)

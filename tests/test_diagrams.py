@@ -4,8 +4,9 @@ import shutil
 import pytest
 
 from drakevs.cli import main
-from drakevs.config import RunConfig
+from drakevs.config import MAX_DIAGRAM_DEPTH, RunConfig
 from drakevs.diagrams import closed_loop_dot, write_diagram
+from drakevs.errors import BadInput
 from drakevs.scenarios.tasks import seed_task
 
 BLOCKS = ("camera_model", "feature_extractor", "pose_estimator", "weight_computer", "hybrid_controller",
@@ -63,3 +64,16 @@ def test_cli_diagram_of_an_unbuilt_loop_fails_in_one_line(tmp_path, capsys, monk
     assert main(["diagram", "--robot", "iiwa", "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "not wired yet" in err
+
+
+def test_the_deepest_max_depth_expands_every_level():
+    task, config = seed_task("seed1"), RunConfig()
+    deepest, deep, flat = (closed_loop_dot(task, config, max_depth=d) for d in (MAX_DIAGRAM_DEPTH, 50, 0))
+    assert deepest.count("subgraph") == deep.count("subgraph") > flat.count("subgraph")
+    assert len(deepest.splitlines()) == len(deep.splitlines())
+
+
+@pytest.mark.parametrize("depth", [-1, MAX_DIAGRAM_DEPTH + 1, 3_000_000_000, 10**30, 1.5, True, "2"], ids=repr)
+def test_a_max_depth_outside_a_c_int_is_bad_input(depth):
+    with pytest.raises(BadInput, match="max_depth"):
+        closed_loop_dot(seed_task("seed1"), RunConfig(), max_depth=depth)

@@ -201,6 +201,8 @@ CASES += [
     ("compare-unknown-method", ["compare", "--methods", "ibvs,magic", "--out", OUT], {}, "magic"),
     ("diagram-max-depth-negative", ["diagram", "--max-depth", "-1", "--out", OUT], {}, "--max-depth"),
     ("diagram-max-depth-text", ["diagram", "--max-depth", "deep", "--out", OUT], {}, "--max-depth"),
+    *[(f"diagram-max-depth-{depth}", ["diagram", "--max-depth", str(depth), "--out", OUT], {}, "--max-depth")
+      for depth in (2**31, 3_000_000_000, 99_999_999_999, 10**30)],
     ("diagram-takes-no-gain", ["diagram", "--gain", "1", "--out", OUT], {}, "--gain"),
     ("sweep-workers-zero", SWEEP + ["seed1", "--workers", "0"], {}, "--workers"),
     ("sweep-workers-negative", SWEEP + ["seed1", "--workers", "-3"], {}, "--workers"),
