@@ -413,8 +413,35 @@ def _task_and_config(args, methods=(None,)):
 
 # ---------------------------------------------------------------- commands
 
+def _same_file(a, b) -> bool:
+    """Whether paths a and b name one file (the same path once resolved, or one file under two names)."""
+    try:
+        a, b = Path(a), Path(b)
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except (OSError, RuntimeError):  # a path too long to resolve, a symlink loop: not one the run reads or writes
+        return False
+
+
+def _check_html(args) -> None:
+    """run --html must name a file of its own: BadInput if it is the task file, a robot file or one of the files
+    the run writes into --out (each would be overwritten by the replay page)."""
+    from drakevs.run_files import RUN_FILES
+    if args.html is None:
+        return
+    inputs = {"the task file": args.task if str(args.task).endswith((".yaml", ".yml")) else None,
+              "the robot file": args.robot if args.robot not in (None, *ROBOTS) else None}
+    for what, path in inputs.items():
+        if path is not None and _same_file(args.html, path):
+            raise BadInput(f"--html {shown_path(args.html)} is {what}; give the replay page a file of its own")
+    for name in RUN_FILES if args.out is not None else ():
+        if _same_file(args.html, args.out / name):
+            raise BadInput(f"--html {shown_path(args.html)} is one of the run's outputs ({name} of --out); give the "
+                           "replay page a file of its own")
+
+
 def cmd_run(args) -> int:
     from drakevs.runner import run
+    _check_html(args)
     task, (config,) = _task_and_config(args)
     if args.meshcat and not (math.isfinite(args.rate) and args.rate >= 0):
         raise BadInput(f"--rate must be a non-negative number of simulated seconds per second, got {args.rate}")

@@ -24,6 +24,7 @@ from drakevs.core.se3 import rotation_from_theta_u
 from drakevs.errors import BadInput, one_line, shown_path
 
 SETUP_FILE = "setup.json"
+RUN_FILES = ("log.csv", "result.json", SETUP_FILE)  # what a run directory holds (Result.write)
 
 
 def task_to_dict(task) -> dict:
@@ -84,7 +85,7 @@ def read_setup(run_dir: Path):
 def is_run_dir(path) -> bool:
     path = Path(path)
     try:
-        return all((path / name).is_file() for name in ("log.csv", "result.json", SETUP_FILE))
+        return all((path / name).is_file() for name in RUN_FILES)
     except OSError:  # a name too long to be a path, and the like: not a run directory
         return False
 

@@ -76,3 +76,13 @@ def test_the_api_check_names_the_option():
     from drakevs.outputs import check_output_directory
     with pytest.raises(BadInput, match="--out is empty"):
         check_output_directory("")
+
+
+@pytest.mark.parametrize("name", ["replay.html", "log.html", "task.yaml.html"])
+def test_a_replay_page_beside_the_run_files_and_the_task_file_is_written(tmp_path, name):
+    task = tmp_path / "task.yaml"
+    task.write_text("initial_camera: [0.0, -1.7, 0.0, 0.0, 0.0, -1.57]\n"
+                    "desired_camera: [0.0, -1.5, 0.0, 0.0, 0.0, -1.57]\n")
+    out = tmp_path / "out"
+    assert main(["run", "--task", str(task), "--duration", "0.1", "--out", str(out), "--html", str(out / name)]) == 0
+    assert (out / name).stat().st_size > 1000 and (out / "log.csv").exists()

@@ -52,6 +52,15 @@ CASES += [
     ("run-html-unwritable", RUN + ["--html", "/proc/drakevs/replay.html"], {}, "cannot write"),
     ("run-out-blank", ["run", "--out", "   "] + SHORT, {}, "--out"),
 ]
+# --html never overwrites what the run reads (its task file, a robot file) or writes (--out's files), however spelt.
+CASES += [(f"run-html-is-the-task-file-{k}", RUN + ["--task", TASK, "--html", html], _task(""), "is the task file")
+          for k, html in enumerate([TASK, "task.yaml", "{tmp}/./task.yaml", "{tmp}/out/../task.yaml"])]
+CASES += [(f"run-html-is-the-robot-file-{k}", RUN + ["--robot", "{tmp}/arm.urdf", "--html", html],
+           {"arm.urdf": "<robot/>\n"}, "is the robot file") for k, html in enumerate(["{tmp}/arm.urdf", "arm.urdf"])]
+CASES += [(f"run-html-is-{name}-of-out{'-relative' if relative else ''}", RUN + ["--html", html], {},
+           "one of the run's outputs")
+          for name in ("log.csv", "result.json", "setup.json") for relative in (False, True)
+          for html in [f"out/./{name}" if relative else f"{OUT}/{name}"]]
 
 # ---- 2. Messages that name the file, the field and the value.
 CASES += [
