@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drakevs.config import RunConfig
+from drakevs.config import MAX_LATENCY_STEPS, RunConfig, check_integer
 from drakevs.errors import BadInput, shown
 
 # name: (how it sets a RunConfig, default grid, log axis)
@@ -37,8 +37,9 @@ STATUS_LETTERS = {"converged": "C", "timeout": "T", "features_lost": "L", "diver
                   "error": "E"}
 
 
-def parse_grid(name: str, text: str | None) -> tuple:
-    """The values of a map parameter: the default grid, or a comma-separated list."""
+def parse_grid(name: str, text: str | None, option: str = "--grid") -> tuple:
+    """The values of a map parameter: the default grid, or a comma-separated list given as `option` (named in a
+    BadInput). latency_steps values must be whole numbers of periods, as --latency's: never truncated."""
     if name not in MAP_PARAMETERS:
         raise BadInput(f"unknown map parameter {shown(name)}; expected one of {', '.join(MAP_PARAMETERS)}")
     if text is None:
@@ -46,19 +47,26 @@ def parse_grid(name: str, text: str | None) -> tuple:
     try:
         values = tuple(float(v) for v in text.split(","))
     except ValueError:
-        raise BadInput(f"--grid for {name}: expected comma-separated numbers, got {shown(text)}") from None
+        raise BadInput(f"{option} for {name}: expected comma-separated numbers, got {shown(text)}") from None
     if not values or not all(math.isfinite(v) for v in values):
-        raise BadInput(f"--grid for {name}: expected finite numbers, got {shown(text)}")
+        raise BadInput(f"{option} for {name}: expected finite numbers, got {shown(text)}")
     if name == "latency_steps":
-        values = tuple(int(v) for v in values)
+        values = tuple(check_integer(f"{option} value for latency_steps", v, 0, MAX_LATENCY_STEPS) for v in values)
     return values
 
 
 def check_map(config: RunConfig, name1: str, name2: str, text1: str | None = None, text2: str | None = None):
-    """The two grids of a map (parse_grid), every cell's configuration checked (BadInput before any work)."""
+    """The two grids of a map (parse_grid of --grid1 and --grid2), each value checked as its parameter's own option
+    checks it (BadInput naming the grid and the value), then every cell's configuration, before any work."""
     if name1 == name2:
         raise BadInput(f"--map needs two different parameters, got {name1} twice")
-    values1, values2 = parse_grid(name1, text1), parse_grid(name2, text2)
+    values1, values2 = parse_grid(name1, text1, "--grid1"), parse_grid(name2, text2, "--grid2")
+    for option, name, values in (("--grid1", name1, values1), ("--grid2", name2, values2)):
+        for value in values:
+            try:
+                configure(config, name, value)
+            except BadInput as err:
+                raise BadInput(f"{option} value {value:g} for {name}: {err}") from None
     if len(values1) * len(values2) > MAX_CELLS:
         raise BadInput(f"the map has {len(values1) * len(values2)} cells, more than {MAX_CELLS}")
     for a in values1:

@@ -188,6 +188,22 @@ CASES += [
     ("gain-negative-zero", RUN + ["--gain", "-0.0"], {}, "gain"),
 ]
 
+# Each value of a stability map's grid is checked as its parameter's own option checks it, never truncated.
+BAD_GRID_VALUES = {"latency_steps": ("2.7", "-0.9", "1.5", "0.5", "-1", "2000000"), "gain": ("-1", "0"),
+                   "depth_scale": ("-1", "0", "1e9"), "focal_scale": ("0", "1e-9"),
+                   "pixel_noise_px": ("-1", "1e300"), "hand_eye_angle": ("1e308", "-1e5")}
+for param, bad_values in BAD_GRID_VALUES.items():
+    other = "gain" if param != "gain" else "depth_scale"
+    for value in bad_values:
+        for option in ("--grid1", "--grid2"):
+            names, grids = ((param, other), (f"0,{value}", "1")) if option == "--grid1" else ((other, param),
+                                                                                              ("1", f"0,{value}"))
+            if param in ("gain", "depth_scale", "focal_scale"):  # their 0 is itself out of range: a valid first
+                grids = tuple(g.replace("0,", "1,") for g in grids)
+            CASES.append((f"map-{param}{option}-{value}", ["report", "--duration", "0.1", "--out", OUT, "--map",
+                                                           *names, f"--grid1={grids[0]}", f"--grid2={grids[1]}"],
+                          {}, f"{option} value"))
+
 # ---- 6. Bounded work: a limit on control steps, the period against the duration.
 CASES += [
     _run_file("run: {period: 1.0e-9}\n", "period", "period-nanosecond"),
