@@ -16,7 +16,9 @@ from drakevs.robots.free_camera import FreeFlyingCamera
 from drakevs.robots.iiwa.station import CameraPoseSelector
 from drakevs.runner import run
 from drakevs.scenarios import get_task
-from drakevs.scenarios.target_motion import TargetMotion, desired_camera_at
+from drakevs.errors import BadInput
+from drakevs.scenarios.target_motion import MAX_ANGULAR_SPEED_RAD_S, MAX_LINEAR_SPEED_M_S, TargetMotion, \
+    desired_camera_at
 from dataclasses import replace
 from pathlib import Path
 
@@ -100,10 +102,31 @@ def test_the_stability_truth_of_a_moving_target_is_relative_to_the_object(method
 
 
 def test_target_motion_rows_are_checked():
-    with pytest.raises(ValueError, match="target_motion.linear_velocity must be 3 finite numbers"):
+    with pytest.raises(ValueError, match=re.escape("target_motion.linear_velocity[1] must be finite")):
         TargetMotion(linear_velocity=(0.0, float("nan"), 0.0))
     with pytest.raises(ValueError, match="target_motion.until_s"):
         TargetMotion(until_s=-1.0)
+
+
+VELOCITY_BOUNDS = {"linear_velocity": MAX_LINEAR_SPEED_M_S, "angular_velocity": MAX_ANGULAR_SPEED_RAD_S}
+
+
+@pytest.mark.parametrize("k", range(3))
+@pytest.mark.parametrize("name", VELOCITY_BOUNDS)
+@pytest.mark.parametrize("factor", [1.000001, 10.0, 1e290, -1.000001, -1e290])
+def test_a_velocity_past_its_bound_is_refused_naming_the_component(name, k, factor):
+    velocity = [0.0, 0.0, 0.0]
+    velocity[k] = factor * VELOCITY_BOUNDS[name]
+    with pytest.raises(BadInput, match=re.escape(f"target_motion.{name}[{k}] must be at most")
+                       if factor > 0 else re.escape(f"target_motion.{name}[{k}] must be at least")):
+        TargetMotion(**{name: tuple(velocity)})
+
+
+@pytest.mark.parametrize("name", VELOCITY_BOUNDS)
+def test_a_velocity_at_its_bound_is_accepted(name):
+    bound = VELOCITY_BOUNDS[name]
+    motion = TargetMotion(**{name: (bound, -bound, 0.0)})
+    assert getattr(motion, name) == (bound, -bound, 0.0)
 
 
 def test_a_moving_target_is_refused_with_rendered_vision():
@@ -116,6 +139,9 @@ def test_a_moving_target_is_refused_with_rendered_vision():
     ("{linear_velocity: [0.1, 0.0]}", "target_motion.linear_velocity must have 3 numbers, got 2"),
     ("{angular_velocity: [0.1, 0.0, x]}", "target_motion.angular_velocity[2] must be a number"),
     ("{until_s: -2.0}", "target_motion.until_s must be a non-negative finite time"),
+    ("{linear_velocity: [1.0e+300, 0.0, 0]}", "target_motion.linear_velocity[0] must be at most 1e+06"),
+    ("{angular_velocity: [0.0, -1.0e+5, 0]}", "target_motion.angular_velocity[1] must be at least -10000"),
+    ("{linear_velocity: [0.0, 0.0, .inf]}", "target_motion.linear_velocity[2] must be finite"),
     ("{speed: 1.0}", "unknown field 'target_motion.speed'"),
 ])
 def test_a_bad_target_motion_in_a_task_file_is_one_line_naming_the_field(tmp_path, motion, message):

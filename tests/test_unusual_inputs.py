@@ -178,6 +178,12 @@ CASES += [
     ("pose-row-huge", RUN + ["--task", TASK], {"task.yaml": "initial_camera: [0, -1.7, 1.0e+300, 0, 0, -1.57]\n"
                                                + DESIRED}, "initial_camera[2]"),
     _run_file("placement: [0, 0, 0, 1.0e+30, 0, 0]\n", "placement[3]", "angle-huge"),
+    _run_file("target_motion: {linear_velocity: [1.0e+300, 0.0, 0]}\n", "target_motion.linear_velocity[0]",
+              "target-speed-1e300"),
+    _run_file("target_motion: {linear_velocity: [0, -2.0e+6, 0]}\n", "target_motion.linear_velocity[1]",
+              "target-speed-past-the-bound"),
+    _run_file("target_motion: {angular_velocity: [0, 0, 1.0e+200]}\n", "target_motion.angular_velocity[2]",
+              "target-spin-1e200"),
     # The points are right of the optical axis: all inside the image while the principal point is not (ideal
     # vision runs it; rendered vision cannot render it).
     ("principal-point-outside-rendered", RUN + ["--task", TASK, "--vision", "rendered"],

@@ -13,13 +13,20 @@ from drakevs.core.metrics import pixel_errors
 from drakevs.core.se3 import inverse, rotation_from_theta_u
 from drakevs.errors import BadInput
 
+# Bounds on each component of the velocities: the task's own bounds (scenarios.tasks.MAX_LENGTH_M = 1e6 m on a
+# coordinate, MAX_ANGLE_RAD = 1e4 rad on an angle) covered in one second. 1e6 m/s is a three-hundredth of the
+# speed of light, 1e4 rad/s some 1600 turns a second: beyond them a velocity is a typo, and its poses overflow.
+MAX_LINEAR_SPEED_M_S = 1e6
+MAX_ANGULAR_SPEED_RAD_S = 1e4
+
 
 @dataclass(frozen=True)
 class TargetMotion:
     """The object moves with a constant velocity in the scene frame W from t = 0 until `until_s`, then stops.
 
-    linear_velocity: of the object's origin, in W (m/s). angular_velocity: in W, about the object's origin
-    (rad/s). until_s: when the motion stops (s); None: it never does.
+    linear_velocity: of the object's origin, in W (m/s), each component within ±MAX_LINEAR_SPEED_M_S.
+    angular_velocity: in W, about the object's origin (rad/s), each within ±MAX_ANGULAR_SPEED_RAD_S. until_s: when
+    the motion stops (s); None: it never does. BadInput naming target_motion.<field>[k] otherwise.
     """
 
     linear_velocity: tuple = (0.0, 0.0, 0.0)
@@ -27,10 +34,12 @@ class TargetMotion:
     until_s: float | None = None
 
     def __post_init__(self):
-        for name in ("linear_velocity", "angular_velocity"):
-            value = tuple(float(x) for x in getattr(self, name))
-            if len(value) != 3 or not np.all(np.isfinite(value)):
+        from drakevs.config import check_real
+        for name, bound in (("linear_velocity", MAX_LINEAR_SPEED_M_S), ("angular_velocity", MAX_ANGULAR_SPEED_RAD_S)):
+            given = tuple(getattr(self, name))
+            if len(given) != 3:
                 raise BadInput(f"target_motion.{name} must be 3 finite numbers, got {getattr(self, name)}")
+            value = tuple(check_real(f"target_motion.{name}[{k}]", x, -bound, bound) for k, x in enumerate(given))
             object.__setattr__(self, name, value)
         if self.until_s is not None and not (np.isfinite(self.until_s) and self.until_s >= 0):
             raise BadInput(f"target_motion.until_s must be a non-negative finite time, got {self.until_s}")
