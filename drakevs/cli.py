@@ -270,7 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "sigma_d and sigma_r, a button per method and a stop button; closes when the run ends")
     g.add_argument("--keep-open", action="store_true",
                    help="with --meshcat: keep serving the page after the run, until Ctrl-C or its stop button")
-    g.add_argument("--rate", type=float, default=1.0, metavar="R",
+    g.add_argument("--rate", type=float, metavar="R",
                    help="with --meshcat: simulated seconds per wall second (default 1: real time; 0: as fast as "
                         "it goes)")
     g.add_argument("--html", type=_path, metavar="FILE", help="write a self-contained 3D replay page of the run")
@@ -304,10 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--map", nargs=2, metavar=("PARAM1", "PARAM2"),
                    help="instead of one run, a grid over two error parameters (depth_scale, focal_scale, "
                         "hand_eye_angle, latency_steps, pixel_noise_px, gain): writes map.csv, map.png, map.md")
-    g.add_argument("--grid1", metavar="V,V,...", help="values of PARAM1 (default: its built-in grid)")
-    g.add_argument("--grid2", metavar="V,V,...", help="values of PARAM2 (default: its built-in grid)")
-    g.add_argument("--engine", default="diagram", choices=("diagram", "batch"),
-                   help="what runs each cell (default diagram; batch: free camera, ideal vision, true pose only)")
+    g.add_argument("--grid1", metavar="V,V,...", help="with --map: values of PARAM1 (default: its built-in grid)")
+    g.add_argument("--grid2", metavar="V,V,...", help="with --map: values of PARAM2 (default: its built-in grid)")
+    g.add_argument("--engine", choices=("diagram", "batch"),
+                   help="with --map: what runs each cell (default diagram; batch: free camera, ideal vision, true "
+                   "pose only)")
     _add_common(p)
 
     p = sub.add_parser("diagram", help="the closed loop's block diagram as .dot and .svg")
@@ -439,18 +440,31 @@ def _check_html(args) -> None:
                            "replay page a file of its own")
 
 
+def _only_with(args, option: str, dependents: dict) -> None:
+    """BadInput naming the first of `dependents` (argparse dest -> option name) given while `option` is not: an
+    option that would do nothing is refused, not ignored."""
+    if getattr(args, option.lstrip("-").replace("-", "_")):
+        return
+    for dest, name in dependents.items():
+        value = getattr(args, dest)
+        if value is not None and value is not False:
+            raise BadInput(f"{name} is only used with {option}{'' if value is True else f' (got {shown(value)})'}")
+
+
 def cmd_run(args) -> int:
     from drakevs.runner import run
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate >= 0):
+        raise BadInput(f"--rate must be a non-negative number of simulated seconds per second, got {args.rate}")
+    _only_with(args, "--meshcat", {"keep_open": "--keep-open", "rate": "--rate"})
     _check_html(args)
     task, (config,) = _task_and_config(args)
-    if args.meshcat and not (math.isfinite(args.rate) and args.rate >= 0):
-        raise BadInput(f"--rate must be a non-negative number of simulated seconds per second, got {args.rate}")
     with OutputPlan() as outputs:
         out = outputs.directory(args.out, "--out")
         html = outputs.file(args.html, "--html")
         if args.meshcat:
             from drakevs.live import run_live
-            result, _ = run_live(task, config, rate=args.rate or None, keep_open=args.keep_open,
+            rate = 1.0 if args.rate is None else args.rate  # 0: as fast as it goes
+            result, _ = run_live(task, config, rate=rate or None, keep_open=args.keep_open,
                                  out=lambda line: print(line, file=sys.stderr))
         else:
             result = run(task, config)
@@ -496,18 +510,19 @@ def cmd_plot(args) -> int:
 
 def cmd_report(args) -> int:
     from drakevs.report import make_report
+    _only_with(args, "--map", {"grid1": "--grid1", "grid2": "--grid2", "engine": "--engine"})
     task, (config,) = _task_and_config(args)
     if args.map:  # the grid checked before any output exists
         from drakevs.stability_map import check_map, stability_map
-        (a, b), grids = args.map, (args.grid1, args.grid2)
+        (a, b), engine = args.map, args.engine or "diagram"
         values = check_map(config, a, b, args.grid1, args.grid2)
-        if args.engine == "batch":
+        if engine == "batch":
             from drakevs.batch import check_batch_config
             check_batch_config(config)
     with OutputPlan() as outputs:
         out_dir = outputs.directory(args.out, "--out")
         if args.map:
-            out = stability_map(task, config, a, b, values[0], values[1], out_dir, engine=args.engine,
+            out = stability_map(task, config, a, b, values[0], values[1], out_dir, engine=engine,
                                 progress=lambda line: print(line, file=sys.stderr))
             s = out["summary"]
             print(f"stability map written to {args.out}/map.png, map.csv and map.md: condition held in "

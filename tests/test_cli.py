@@ -138,3 +138,36 @@ def test_a_huge_value_is_echoed_at_bounded_length(capsys):
     assert main(["run", "--method", "x" * 100_000]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and len(err) < 500 and "method" in err
+
+
+@pytest.mark.parametrize("extra,rate,keep_open", [([], 1.0, False), (["--rate", "0"], None, False),
+                                                  (["--rate", "2.5", "--keep-open"], 2.5, True)])
+def test_meshcat_options_reach_the_live_run(tmp_path, monkeypatch, extra, rate, keep_open):
+    import drakevs.live
+    from drakevs.runner import run
+    seen = {}
+
+    def live(task, config, rate, keep_open, out):
+        seen.update(rate=rate, keep_open=keep_open)
+        return run(task, config), None
+
+    monkeypatch.setattr(drakevs.live, "run_live", live)
+    assert main(["run", "--duration", "0.1", "--meshcat", *extra]) == 0
+    assert seen == {"rate": rate, "keep_open": keep_open}
+
+
+@pytest.mark.parametrize("extra,engine", [([], "diagram"), (["--engine", "batch"], "batch"),
+                                          (["--grid1", "0,1", "--grid2", "0.5", "--engine", "diagram"], "diagram")])
+def test_map_options_reach_the_stability_map(tmp_path, monkeypatch, extra, engine):
+    import drakevs.stability_map
+    seen = {}
+
+    def stability_map(task, config, a, b, values1, values2, out_dir, engine, progress):
+        seen.update(engine=engine, values=(values1, values2))
+        return {"summary": {"condition_holds": 0, "cells": 0, "converged": 0}}
+
+    monkeypatch.setattr(drakevs.stability_map, "stability_map", stability_map)
+    assert main(["report", "--out", str(tmp_path / "r"), "--map", "latency_steps", "gain", *extra]) == 0
+    assert seen["engine"] == engine
+    if "--grid1" in extra:
+        assert seen["values"] == ((0, 1), (0.5,))

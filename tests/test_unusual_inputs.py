@@ -210,6 +210,17 @@ for param, bad_values in BAD_GRID_VALUES.items():
                                                            *names, f"--grid1={grids[0]}", f"--grid2={grids[1]}"],
                           {}, f"{option} value"))
 
+# An option that would do nothing without another is refused, naming both; --rate is checked with or without it.
+REPORT = ["report", "--duration", "0.1", "--out", OUT]
+CASES += [(f"run-{'-'.join(extra).lstrip('-')}-without-meshcat", RUN + extra, {},
+           f"{extra[0].split('=')[0]} is only used with --meshcat")
+          for extra in (["--keep-open"], ["--rate", "2"], ["--rate", "0"], ["--rate=1"])]
+CASES += [(f"run-rate-{rate}{'-meshcat' if meshcat else ''}", RUN + [f"--rate={rate}"] + meshcat, {},
+           "--rate must be") for rate in ("-1", "-1e-9", "nan", "inf", "-inf") for meshcat in ([], ["--meshcat"])]
+CASES += [(f"report-{'-'.join(extra).lstrip('-')}-without-map", REPORT + extra, {},
+           f"{extra[0].split('=')[0]} is only used with --map") for extra in (["--grid1", "1,2"], ["--grid2", "0.5"], ["--engine", "batch"],
+                                  ["--engine", "diagram"], ["--grid1=1", "--grid2=2"])]
+
 # ---- 6. Bounded work: a limit on control steps, the period against the duration.
 CASES += [
     _run_file("run: {period: 1.0e-9}\n", "period", "period-nanosecond"),
