@@ -19,8 +19,8 @@ import sys
 import traceback
 from pathlib import Path
 
-from drakevs.config import DEFAULT_PLANT_TIME_STEP, DEPTH_MODELS, POSE_MODES, RENDERERS, ROBOTS, VISION_MODES, \
-    RunConfig
+from drakevs.config import DEFAULT_PLANT_TIME_STEP, DEPTH_MODELS, MAX_DIAGRAM_DEPTH, POSE_MODES, RENDERERS, ROBOTS, \
+    VISION_MODES, RunConfig
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.errors import BadInput, one_line, shown, shown_path
@@ -83,7 +83,8 @@ def _path(text: str) -> Path:
 _path.__name__ = "path"
 
 
-def _count(low: int):
+def _count(low: int, high: int | None = None):
+    """An option type: an integer in [low, high] (no upper bound if high is None)."""
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -91,6 +92,8 @@ def _count(low: int):
             raise argparse.ArgumentTypeError(f"expected an integer, got {shown(text)}") from None
         if value < low:
             raise argparse.ArgumentTypeError(f"must be at least {low}, got {value}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"must be at most {high}, got {shown(value)}")
         return value
     parse.__name__ = "integer"
     return parse
@@ -267,7 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "sigma_d and sigma_r, a button per method and a stop button; closes when the run ends")
     g.add_argument("--keep-open", action="store_true",
                    help="with --meshcat: keep serving the page after the run, until Ctrl-C or its stop button")
-    g.add_argument("--rate", type=float, default=1.0, metavar="R",
+    g.add_argument("--rate", type=float, metavar="R",
                    help="with --meshcat: simulated seconds per wall second (default 1: real time; 0: as fast as "
                         "it goes)")
     g.add_argument("--html", type=_path, metavar="FILE", help="write a self-contained 3D replay page of the run")
@@ -301,10 +304,11 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--map", nargs=2, metavar=("PARAM1", "PARAM2"),
                    help="instead of one run, a grid over two error parameters (depth_scale, focal_scale, "
                         "hand_eye_angle, latency_steps, pixel_noise_px, gain): writes map.csv, map.png, map.md")
-    g.add_argument("--grid1", metavar="V,V,...", help="values of PARAM1 (default: its built-in grid)")
-    g.add_argument("--grid2", metavar="V,V,...", help="values of PARAM2 (default: its built-in grid)")
-    g.add_argument("--engine", default="diagram", choices=("diagram", "batch"),
-                   help="what runs each cell (default diagram; batch: free camera, ideal vision, true pose only)")
+    g.add_argument("--grid1", metavar="V,V,...", help="with --map: values of PARAM1 (default: its built-in grid)")
+    g.add_argument("--grid2", metavar="V,V,...", help="with --map: values of PARAM2 (default: its built-in grid)")
+    g.add_argument("--engine", choices=("diagram", "batch"),
+                   help="with --map: what runs each cell (default diagram; batch: free camera, ideal vision, true "
+                   "pose only)")
     _add_common(p)
 
     p = sub.add_parser("diagram", help="the closed loop's block diagram as .dot and .svg")
@@ -313,8 +317,9 @@ def build_parser() -> argparse.ArgumentParser:
     add_robot_option(p)
     add_vision_options(p)
     p.add_argument("--out", type=_path, required=True, metavar="DIR", help="write the .dot and .svg into DIR")
-    p.add_argument("--max-depth", type=_count(0), default=1, metavar="N",
-                   help="levels of nested diagrams to expand, >= 0 (default 1)")
+    p.add_argument("--max-depth", type=_count(0, MAX_DIAGRAM_DEPTH), default=1, metavar="N",
+                   help=f"levels of nested diagrams to expand, 0 to {MAX_DIAGRAM_DEPTH} (default 1; a depth past the "
+                   "nesting expands every level)")
     p.add_argument("--loggers", action="store_true", help="also draw the log sinks")
     _add_common(p)
 
@@ -409,17 +414,57 @@ def _task_and_config(args, methods=(None,)):
 
 # ---------------------------------------------------------------- commands
 
+def _same_file(a, b) -> bool:
+    """Whether paths a and b name one file (the same path once resolved, or one file under two names)."""
+    try:
+        a, b = Path(a), Path(b)
+        return a.resolve() == b.resolve() or (a.exists() and b.exists() and a.samefile(b))
+    except (OSError, RuntimeError):  # a path too long to resolve, a symlink loop: not one the run reads or writes
+        return False
+
+
+def _check_html(args) -> None:
+    """run --html must name a file of its own: BadInput if it is the task file, a robot file or one of the files
+    the run writes into --out (each would be overwritten by the replay page)."""
+    from drakevs.run_files import RUN_FILES
+    if args.html is None:
+        return
+    inputs = {"the task file": args.task if str(args.task).endswith((".yaml", ".yml")) else None,
+              "the robot file": args.robot if args.robot not in (None, *ROBOTS) else None}
+    for what, path in inputs.items():
+        if path is not None and _same_file(args.html, path):
+            raise BadInput(f"--html {shown_path(args.html)} is {what}; give the replay page a file of its own")
+    for name in RUN_FILES if args.out is not None else ():
+        if _same_file(args.html, args.out / name):
+            raise BadInput(f"--html {shown_path(args.html)} is one of the run's outputs ({name} of --out); give the "
+                           "replay page a file of its own")
+
+
+def _only_with(args, option: str, dependents: dict) -> None:
+    """BadInput naming the first of `dependents` (argparse dest -> option name) given while `option` is not: an
+    option that would do nothing is refused, not ignored."""
+    if getattr(args, option.lstrip("-").replace("-", "_")):
+        return
+    for dest, name in dependents.items():
+        value = getattr(args, dest)
+        if value is not None and value is not False:
+            raise BadInput(f"{name} is only used with {option}{'' if value is True else f' (got {shown(value)})'}")
+
+
 def cmd_run(args) -> int:
     from drakevs.runner import run
-    task, (config,) = _task_and_config(args)
-    if args.meshcat and not (math.isfinite(args.rate) and args.rate >= 0):
+    if args.rate is not None and not (math.isfinite(args.rate) and args.rate >= 0):
         raise BadInput(f"--rate must be a non-negative number of simulated seconds per second, got {args.rate}")
+    _only_with(args, "--meshcat", {"keep_open": "--keep-open", "rate": "--rate"})
+    _check_html(args)
+    task, (config,) = _task_and_config(args)
     with OutputPlan() as outputs:
         out = outputs.directory(args.out, "--out")
         html = outputs.file(args.html, "--html")
         if args.meshcat:
             from drakevs.live import run_live
-            result, _ = run_live(task, config, rate=args.rate or None, keep_open=args.keep_open,
+            rate = 1.0 if args.rate is None else args.rate  # 0: as fast as it goes
+            result, _ = run_live(task, config, rate=rate or None, keep_open=args.keep_open,
                                  out=lambda line: print(line, file=sys.stderr))
         else:
             result = run(task, config)
@@ -456,8 +501,8 @@ def cmd_plot(args) -> int:
     from drakevs.compare import plot_run_dirs
     if not args.run_dir.is_dir():
         raise BadInput(f"plot: {shown_path(args.run_dir)}: no such directory")
-    with OutputPlan() as outputs:
-        out = outputs.directory(args.out, "--out") if args.out is not None else None
+    with OutputPlan() as outputs:  # in place too: a failure leaves no figure of a partial set in DIR
+        out = outputs.directory(args.run_dir if args.out is None else args.out, "DIR" if args.out is None else "--out")
         written = plot_run_dirs(args.run_dir, out)
     print(f"{len(written)} figures written to {written[0].parent}")
     return EXIT_OK
@@ -465,18 +510,19 @@ def cmd_plot(args) -> int:
 
 def cmd_report(args) -> int:
     from drakevs.report import make_report
+    _only_with(args, "--map", {"grid1": "--grid1", "grid2": "--grid2", "engine": "--engine"})
     task, (config,) = _task_and_config(args)
     if args.map:  # the grid checked before any output exists
         from drakevs.stability_map import check_map, stability_map
-        (a, b), grids = args.map, (args.grid1, args.grid2)
+        (a, b), engine = args.map, args.engine or "diagram"
         values = check_map(config, a, b, args.grid1, args.grid2)
-        if args.engine == "batch":
+        if engine == "batch":
             from drakevs.batch import check_batch_config
             check_batch_config(config)
     with OutputPlan() as outputs:
         out_dir = outputs.directory(args.out, "--out")
         if args.map:
-            out = stability_map(task, config, a, b, values[0], values[1], out_dir, engine=args.engine,
+            out = stability_map(task, config, a, b, values[0], values[1], out_dir, engine=engine,
                                 progress=lambda line: print(line, file=sys.stderr))
             s = out["summary"]
             print(f"stability map written to {args.out}/map.png, map.csv and map.md: condition held in "

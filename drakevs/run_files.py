@@ -24,6 +24,7 @@ from drakevs.core.se3 import rotation_from_theta_u
 from drakevs.errors import BadInput, one_line, shown_path
 
 SETUP_FILE = "setup.json"
+RUN_FILES = ("log.csv", "result.json", SETUP_FILE)  # what a run directory holds (Result.write)
 
 
 def task_to_dict(task) -> dict:
@@ -84,18 +85,21 @@ def read_setup(run_dir: Path):
 def is_run_dir(path) -> bool:
     path = Path(path)
     try:
-        return all((path / name).is_file() for name in ("log.csv", "result.json", SETUP_FILE))
+        return all((path / name).is_file() for name in RUN_FILES)
     except OSError:  # a name too long to be a path, and the like: not a run directory
         return False
 
 
 def read_log_csv(path: Path, n_points: int):
-    """The RunLog of a log.csv (see the module docstring for what it cannot hold)."""
+    """The RunLog of a log.csv (see the module docstring for what it cannot hold). ValueError if the file holds no
+    control step (empty, or its header line only): every finished run logs at least its initial step."""
     from drakevs.runner import EXTRA_SIGNALS, RunLog
     with open(path, newline="") as f:
         reader = csv.reader(f)
-        names = next(reader)
+        names = next(reader, None)
         rows = [[float(x) for x in row] for row in reader]
+    if not names or not rows:
+        raise ValueError(f"{Path(path).name} holds no control step ({'its header only' if names else 'empty'})")
     data = np.array(rows, dtype=float).reshape(len(rows), len(names))
     col = {name: k for k, name in enumerate(names)}
 

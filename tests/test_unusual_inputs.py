@@ -52,6 +52,15 @@ CASES += [
     ("run-html-unwritable", RUN + ["--html", "/proc/drakevs/replay.html"], {}, "cannot write"),
     ("run-out-blank", ["run", "--out", "   "] + SHORT, {}, "--out"),
 ]
+# --html never overwrites what the run reads (its task file, a robot file) or writes (--out's files), however spelt.
+CASES += [(f"run-html-is-the-task-file-{k}", RUN + ["--task", TASK, "--html", html], _task(""), "is the task file")
+          for k, html in enumerate([TASK, "task.yaml", "{tmp}/./task.yaml", "{tmp}/out/../task.yaml"])]
+CASES += [(f"run-html-is-the-robot-file-{k}", RUN + ["--robot", "{tmp}/arm.urdf", "--html", html],
+           {"arm.urdf": "<robot/>\n"}, "is the robot file") for k, html in enumerate(["{tmp}/arm.urdf", "arm.urdf"])]
+CASES += [(f"run-html-is-{name}-of-out{'-relative' if relative else ''}", RUN + ["--html", html], {},
+           "one of the run's outputs")
+          for name in ("log.csv", "result.json", "setup.json") for relative in (False, True)
+          for html in [f"out/./{name}" if relative else f"{OUT}/{name}"]]
 
 # ---- 2. Messages that name the file, the field and the value.
 CASES += [
@@ -169,6 +178,12 @@ CASES += [
     ("pose-row-huge", RUN + ["--task", TASK], {"task.yaml": "initial_camera: [0, -1.7, 1.0e+300, 0, 0, -1.57]\n"
                                                + DESIRED}, "initial_camera[2]"),
     _run_file("placement: [0, 0, 0, 1.0e+30, 0, 0]\n", "placement[3]", "angle-huge"),
+    _run_file("target_motion: {linear_velocity: [1.0e+300, 0.0, 0]}\n", "target_motion.linear_velocity[0]",
+              "target-speed-1e300"),
+    _run_file("target_motion: {linear_velocity: [0, -2.0e+6, 0]}\n", "target_motion.linear_velocity[1]",
+              "target-speed-past-the-bound"),
+    _run_file("target_motion: {angular_velocity: [0, 0, 1.0e+200]}\n", "target_motion.angular_velocity[2]",
+              "target-spin-1e200"),
     # The points are right of the optical axis: all inside the image while the principal point is not (ideal
     # vision runs it; rendered vision cannot render it).
     ("principal-point-outside-rendered", RUN + ["--task", TASK, "--vision", "rendered"],
@@ -178,6 +193,33 @@ CASES += [
     ("gain-nan", RUN + ["--gain", "nan"], {}, "gain"),
     ("gain-negative-zero", RUN + ["--gain", "-0.0"], {}, "gain"),
 ]
+
+# Each value of a stability map's grid is checked as its parameter's own option checks it, never truncated.
+BAD_GRID_VALUES = {"latency_steps": ("2.7", "-0.9", "1.5", "0.5", "-1", "2000000"), "gain": ("-1", "0"),
+                   "depth_scale": ("-1", "0", "1e9"), "focal_scale": ("0", "1e-9"),
+                   "pixel_noise_px": ("-1", "1e300"), "hand_eye_angle": ("1e308", "-1e5")}
+for param, bad_values in BAD_GRID_VALUES.items():
+    other = "gain" if param != "gain" else "depth_scale"
+    for value in bad_values:
+        for option in ("--grid1", "--grid2"):
+            names, grids = ((param, other), (f"0,{value}", "1")) if option == "--grid1" else ((other, param),
+                                                                                              ("1", f"0,{value}"))
+            if param in ("gain", "depth_scale", "focal_scale"):  # their 0 is itself out of range: a valid first
+                grids = tuple(g.replace("0,", "1,") for g in grids)
+            CASES.append((f"map-{param}{option}-{value}", ["report", "--duration", "0.1", "--out", OUT, "--map",
+                                                           *names, f"--grid1={grids[0]}", f"--grid2={grids[1]}"],
+                          {}, f"{option} value"))
+
+# An option that would do nothing without another is refused, naming both; --rate is checked with or without it.
+REPORT = ["report", "--duration", "0.1", "--out", OUT]
+CASES += [(f"run-{'-'.join(extra).lstrip('-')}-without-meshcat", RUN + extra, {},
+           f"{extra[0].split('=')[0]} is only used with --meshcat")
+          for extra in (["--keep-open"], ["--rate", "2"], ["--rate", "0"], ["--rate=1"])]
+CASES += [(f"run-rate-{rate}{'-meshcat' if meshcat else ''}", RUN + [f"--rate={rate}"] + meshcat, {},
+           "--rate must be") for rate in ("-1", "-1e-9", "nan", "inf", "-inf") for meshcat in ([], ["--meshcat"])]
+CASES += [(f"report-{'-'.join(extra).lstrip('-')}-without-map", REPORT + extra, {},
+           f"{extra[0].split('=')[0]} is only used with --map") for extra in (["--grid1", "1,2"], ["--grid2", "0.5"], ["--engine", "batch"],
+                                  ["--engine", "diagram"], ["--grid1=1", "--grid2=2"])]
 
 # ---- 6. Bounded work: a limit on control steps, the period against the duration.
 CASES += [
@@ -201,6 +243,8 @@ CASES += [
     ("compare-unknown-method", ["compare", "--methods", "ibvs,magic", "--out", OUT], {}, "magic"),
     ("diagram-max-depth-negative", ["diagram", "--max-depth", "-1", "--out", OUT], {}, "--max-depth"),
     ("diagram-max-depth-text", ["diagram", "--max-depth", "deep", "--out", OUT], {}, "--max-depth"),
+    *[(f"diagram-max-depth-{depth}", ["diagram", "--max-depth", str(depth), "--out", OUT], {}, "--max-depth")
+      for depth in (2**31, 3_000_000_000, 99_999_999_999, 10**30)],
     ("diagram-takes-no-gain", ["diagram", "--gain", "1", "--out", OUT], {}, "--gain"),
     ("sweep-workers-zero", SWEEP + ["seed1", "--workers", "0"], {}, "--workers"),
     ("sweep-workers-negative", SWEEP + ["seed1", "--workers", "-3"], {}, "--workers"),
@@ -272,6 +316,9 @@ DAMAGES = [
     ("setup-json-not-utf8", "setup.json", b"\xff\xfe", "damaged"),
     ("setup-json-bad-task", "setup.json", None, "coincide"),
     ("log-csv-missing", "log.csv", "", "no finished run"),
+    ("log-csv-empty", "log.csv", "", "damaged"),
+    ("log-csv-header-only", "log.csv", None, "damaged"),
+    ("log-csv-header-and-blank-lines", "log.csv", None, "damaged"),
 ]
 
 
@@ -292,6 +339,9 @@ def test_a_damaged_run_directory_is_bad_input(tmp_path, capsys, finished_run, co
     path = run / file
     if name == "log-csv-missing":
         path.unlink()
+    elif name.startswith("log-csv-header"):
+        header = path.read_text().splitlines()[0] + "\n"
+        path.write_text(header + ("\n\n" if name.endswith("blank-lines") else ""))
     elif name == "log-csv-text-cells":
         path.write_text(path.read_text().replace("0.0", "zero", 1))
     elif name == "setup-json-bad-task":
