@@ -126,7 +126,8 @@ class VisualServo:
             pixels = _points("pixels", pixels, n, finite=False)
             xy = normalize(pixels, self.intrinsics)
         Z = _vector("depths", depths, n, finite=False)
-        X = X_CdesC.GetAsMatrix4() if hasattr(X_CdesC, "GetAsMatrix4") else _array("X_CdesC", X_CdesC, (4, 4), finite=False)
+        X = X_CdesC.GetAsMatrix4() if hasattr(X_CdesC, "GetAsMatrix4") else \
+            _array("X_CdesC", X_CdesC, (4, 4), finite=False)
         if visible is None:
             visible = in_image(pixels, Z, self.intrinsics) * border_fade(pixels, self.intrinsics)
         visible = _vector("visible", visible, n, finite=False)

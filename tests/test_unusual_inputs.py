@@ -218,8 +218,9 @@ CASES += [(f"run-{'-'.join(extra).lstrip('-')}-without-meshcat", RUN + extra, {}
 CASES += [(f"run-rate-{rate}{'-meshcat' if meshcat else ''}", RUN + [f"--rate={rate}"] + meshcat, {},
            "--rate must be") for rate in ("-1", "-1e-9", "nan", "inf", "-inf") for meshcat in ([], ["--meshcat"])]
 CASES += [(f"report-{'-'.join(extra).lstrip('-')}-without-map", REPORT + extra, {},
-           f"{extra[0].split('=')[0]} is only used with --map") for extra in (["--grid1", "1,2"], ["--grid2", "0.5"], ["--engine", "batch"],
-                                  ["--engine", "diagram"], ["--grid1=1", "--grid2=2"])]
+           f"{extra[0].split('=')[0]} is only used with --map")
+          for extra in (["--grid1", "1,2"], ["--grid2", "0.5"], ["--engine", "batch"], ["--engine", "diagram"],
+                        ["--grid1=1", "--grid2=2"])]
 
 # ---- 6. Bounded work: a limit on control steps, the period against the duration.
 CASES += [
