@@ -26,8 +26,8 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
-from drakevs.config import RunConfig
-from drakevs.errors import BadInput
+from drakevs.config import MAX_SEED, RunConfig, check_integer, check_run
+from drakevs.errors import BadInput, shown
 from drakevs.core.camera import in_image_one, view, view_into
 from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, occlusion_mask, twist_adjoint
 from drakevs.core.jit import njit_uncounted
@@ -88,24 +88,33 @@ def _collector_paused():
 
 
 def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds, threads):
+    if not isinstance(config, RunConfig):
+        raise BadInput(f"config must be a drakevs RunConfig, got {type(config).__name__}")
     check_batch_config(config)
-    moving = [t.name for t in tasks if t.target_motion is not None]
-    if moving:
-        raise ValueError(f"task {moving[0]}: the batch engine has no moving targets (target_motion); use the "
-                         "diagram engine")
-    for point, _, _ in config.faults.occlusions:
-        for task in tasks:
-            if point >= task.n_points:  # as the diagram's FaultInjector refuses it
-                raise BadInput(f"faults: occluded point {point} (0-based) does not exist (the task has "
-                               f"{task.n_points})")
+    if not isinstance(tasks, (list, tuple)):
+        raise BadInput(f"tasks must be a list of drakevs Tasks, got {type(tasks).__name__}")
+    max_batch, threads = check_integer("max_batch", max_batch, 1), check_integer("threads", threads, 1)
+    for name, flag in (("keep_logs", keep_logs), ("stability", stability)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise BadInput(f"{name} must be True or False, got {shown(flag)}")
+    for task in tasks:
+        if not isinstance(task, Task):
+            raise BadInput(f"tasks must be drakevs Tasks, got a {type(task).__name__}: {shown(task)}")
+        if task.target_motion is not None:
+            raise BadInput(f"task {task.name}: the batch engine has no moving targets (target_motion); use the "
+                           "diagram engine")
     if noise_seeds is not None:
-        noise_seeds = np.asarray(noise_seeds, dtype=np.int64)
-        if noise_seeds.shape != (len(tasks),):
-            raise ValueError(f"noise_seeds: one seed per task expected, got shape {noise_seeds.shape}")
+        seeds = np.asarray(noise_seeds)
+        if seeds.shape != (len(tasks),):
+            raise BadInput(f"noise_seeds: one seed per task expected ({len(tasks)}), got shape {seeds.shape}")
+        noise_seeds = np.array([check_integer(f"noise_seeds[{i}]", seed, 0, MAX_SEED)
+                                for i, seed in enumerate(seeds.tolist())], dtype=np.int64)
     groups: dict[tuple, list[int]] = {}
     for i, task in enumerate(tasks):  # keyed by plain numbers: hashing and comparing Intrinsics costs more
         c = task.intrinsics
         groups.setdefault((task.points_O.shape[0], c.fx, c.fy, c.cx, c.cy, c.width, c.height), []).append(i)
+    for indices in groups.values():  # the diagram's checks of a run (they read the points' count and the camera)
+        check_run(tasks[indices[0]], config)
     # With threads (and no logs), a batch is cut into chunks of at least PIPELINE_TASKS tasks, four at most, whose
     # compiled loops run in turn in a background thread while this thread builds the next chunk and the previous
     # chunk's results (the loop releases the GIL): the Python per task then overlaps the loop.

@@ -15,7 +15,7 @@ import numpy as np
 
 from pydrake.systems.framework import InputPort, OutputPort
 
-from drakevs.config import RunConfig
+from drakevs.config import RunConfig, check_run
 from drakevs.core.camera import normalize
 from drakevs.errors import BadInput
 from drakevs.systems.camera_model import CameraModel
@@ -114,9 +114,15 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     """
     from drakevs.scenarios import get_task
     from drakevs.scenarios.tasks import Task
+    taken = [name for name in VISION_CHAIN if builder.HasSubsystemNamed(name)]
+    if taken:  # Build() would abort the process on the duplicate names
+        raise BadInput(f"the builder already holds a vision chain (a system named {taken[0]!r}): one per builder")
     if not isinstance(task, Task):
         task = get_task(task)
+    if config is not None and not isinstance(config, RunConfig):
+        check_run(task, config)  # names the wrong type
     config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
+    check_run(task, config)
     if config.vision == "rendered" and task.target_motion is not None:
         raise BadInput("target_motion: a moving target needs vision: ideal (the rendered marker object stands "
                          "still)")

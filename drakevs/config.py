@@ -269,6 +269,12 @@ class RunConfig:
 def check_run(task, config: RunConfig) -> None:
     """The checks of a run that need its task (BadInput naming the field): point indices within the task's
     points, the safe area inside the image, and what rendered vision needs of the camera."""
+    from drakevs.scenarios.tasks import Task
+    if not isinstance(task, Task):
+        raise BadInput(f"task must be a drakevs Task (drakevs.scenarios.get_task gives one by name), got "
+                       f"{type(task).__name__}")
+    if not isinstance(config, RunConfig):
+        raise BadInput(f"config must be a drakevs RunConfig, got {type(config).__name__}")
     n = task.n_points
     if config.reference_point >= n:
         raise BadInput(f"reference_point (0-based) is {config.reference_point}, but the task has {n} points "

@@ -142,13 +142,17 @@ def make_simulator(loop: ClosedLoop) -> Simulator:
     return simulator
 
 
-def run(task: Task, config: RunConfig, keep_loop: bool = False, observer=None) -> Result:
-    """Build, simulate for config.duration and report. A run that fails mid-way returns its status.
+def run(task: Task | str, config: RunConfig, keep_loop: bool = False, observer=None) -> Result:
+    """Build, simulate for config.duration and report. A run that fails mid-way returns its status. task: a Task
+    or a task name (drakevs.scenarios.get_task).
 
     observer (e.g. drakevs.live.LiveView): `observer.started(loop, context)` once the simulator is initialized,
     `observer.step(context)` after each control period; a True from `step` ends the run there (its status is
     then what the metrics say, with a message)."""
     wall0 = time.perf_counter()
+    if isinstance(task, str):
+        from drakevs.scenarios import get_task
+        task = get_task(task)
     check_run(task, config)  # BadInput before any work
     if config.robot != "free":  # the scene scaled and placed in the arm's workspace
         from drakevs.robots.arms import place_for_arm

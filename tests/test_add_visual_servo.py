@@ -133,3 +133,24 @@ def test_the_closed_loop_diagram_exports_its_ports():
     context = loop.diagram.CreateDefaultContext()
     pixels = loop.diagram.GetOutputPort("pixels").Eval(context).reshape(-1, 2)
     np.testing.assert_allclose(pixels, get_task("seed2").view(get_task("seed2").X_WC_initial)[0], atol=1e-9)
+
+
+def test_a_second_vision_chain_on_one_builder_is_refused_before_build():
+    """Build() would abort the process on the duplicate system names."""
+    builder = DiagramBuilder()
+    drakevs.add_visual_servo(builder, "seed2")
+    with pytest.raises(drakevs.errors.BadInput, match="already holds a vision chain"):
+        drakevs.add_visual_servo(builder, "seed2")
+
+
+@pytest.mark.parametrize("config, named", [({"method": "ibvs"}, "RunConfig"), ("hybrid", "RunConfig"),
+                                           (RunConfig(method="2.5d", reference_point=6), "reference_point")])
+def test_add_visual_servo_and_run_check_the_run_as_the_command_line_does(config, named):
+    with pytest.raises(drakevs.errors.BadInput, match=named):
+        drakevs.add_visual_servo(DiagramBuilder(), "seed2", config)
+    with pytest.raises(drakevs.errors.BadInput, match=named):
+        run(get_task("seed2"), config)
+
+
+def test_run_takes_a_task_name():
+    assert run("seed1", RunConfig(duration=0.1)).task == "seed1"

@@ -6,6 +6,8 @@ from drakevs.batch import evaluate_batch
 from drakevs.config import Estimation, Faults, RunConfig
 from drakevs.core.faults import border_fade
 from drakevs.core.law import METHODS
+from drakevs.core.weights import WeightParams
+from drakevs.errors import BadInput
 from drakevs.runner import run
 from drakevs.scenarios.benchmarks import get_task_set
 from drakevs.scenarios.tasks import seed_task
@@ -102,10 +104,32 @@ def test_batch_results_do_not_depend_on_batch_composition():
 def test_batch_refuses_what_it_does_not_model():
     with pytest.raises(ValueError, match="diagram engine"):
         evaluate_batch([seed_task("seed1")], RunConfig(robot="iiwa"))
-    with pytest.raises(ValueError, match=r"occluded point 8 \(0-based\)"):
+    with pytest.raises(ValueError, match=r"point 8 \(0-based\) does not exist"):
         evaluate_batch([seed_task("seed1")], RunConfig(faults=Faults(occlusions=((8, 1.0, 2.0),))))
     with pytest.raises(ValueError, match="noise_seeds"):
         evaluate_batch([seed_task("seed1")], RunConfig(), noise_seeds=[1, 2])
+
+
+
+@pytest.mark.parametrize("keyword, value, named", [
+    ("max_batch", 0, "max_batch"), ("max_batch", -1, "max_batch"), ("max_batch", 1.5, "max_batch"),
+    ("max_batch", "10", "max_batch"), ("threads", 0, "threads"), ("threads", -3, "threads"),
+    ("threads", 2.5, "threads"), ("threads", "2", "threads"), ("keep_logs", "no", "keep_logs"),
+    ("stability", None, "stability"), ("noise_seeds", [1.7, 2.2], r"noise_seeds\[0\]"),
+    ("noise_seeds", [-1, 2], r"noise_seeds\[0\]"), ("noise_seeds", ["a", "b"], r"noise_seeds\[0\]"),
+    ("noise_seeds", [2**64, 1], r"noise_seeds\[0\]"), ("noise_seeds", [[1, 2]], "noise_seeds"),
+    ("config", None, "config"), ("config", {"method": "ibvs"}, "config"), ("tasks", "seed1", "tasks"),
+    ("tasks", [None, None], "tasks"), ("tasks", (t for t in ()), "tasks"),
+    ("config", RunConfig(method="2.5d", reference_point=6), "reference_point"),
+    ("config", RunConfig(weights=WeightParams(margin_u=400.0)), "margin_u"),
+])
+def test_batch_refuses_each_bad_argument_naming_it_as_the_diagram_does(keyword, value, named):
+    """BadInput naming the argument before any work (the None results of max_batch=-1 were silent), and the
+    diagram's own checks of a run (core.config.check_run) for each batch of tasks."""
+    arguments = {"tasks": [seed_task("seed1"), seed_task("seed2")], "config": RunConfig(duration=0.1),
+                 keyword: value}
+    with pytest.raises(BadInput, match=named):
+        evaluate_batch(**arguments)
 
 
 # Issue 8: every fault and estimation error, at levels that change the run (statuses: see the comments).
