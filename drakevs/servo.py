@@ -49,6 +49,9 @@ class VisualServo:
                  segment_start=None, interaction: str = "current", length_scale: float = 1.0,
                  reference_point: int = 0, joint_limits=None):
         self.method = method if isinstance(method, Method) else get_method(method)
+        for name, value, kind in (("intrinsics", intrinsics, Intrinsics), ("weights", weights, WeightParams)):
+            if value is not None and not isinstance(value, kind):
+                raise BadInput(f"{name} must be a drakevs {kind.__name__}, got {type(value).__name__}")
         self.intrinsics = intrinsics or Intrinsics()
         self.params = weights or WeightParams()
         if (desired_pixels is None) == (desired_features is None):
@@ -84,6 +87,8 @@ class VisualServo:
         from drakevs.scenarios.tasks import Task
         if not isinstance(task, Task):
             task = get_task(task)
+        if config is not None and not isinstance(config, RunConfig):
+            raise BadInput(f"config must be a drakevs RunConfig, got {type(config).__name__}")
         config = (config or RunConfig()).replace(**run_parameters) if run_parameters else (config or RunConfig())
         xy_des, Z_des = desired_features(task, config)
         est = config.estimation

@@ -109,6 +109,7 @@ def test_compute_refuses_every_misshapen_argument_naming_it_and_keeps_its_state(
     ("segment_start", np.zeros(2)), ("segment_start", np.full(3, np.nan)),
     ("joint_limits", (np.zeros(3), np.ones(2))), ("joint_limits", (np.ones(7), np.zeros(7))),
     ("joint_limits", np.zeros(7)), ("joint_limits", (np.full(7, np.nan), np.ones(7))),
+    ("intrinsics", "cam"), ("intrinsics", {"fx": 800.0}), ("weights", {"sigma_d": 30.0}),
 ])
 def test_the_constructor_refuses_each_argument_out_of_its_range_naming_it(field, value):
     _, pixels_des, Z_des, _, _, _ = _seed2_measurement()
@@ -121,6 +122,11 @@ def test_the_constructor_refuses_each_argument_out_of_its_range_naming_it(field,
     kwargs = {"desired_pixels": pixels_des, "desired_depths": Z_des, field: value}
     with pytest.raises(BadInput, match=field):
         drakevs.VisualServo("2.5d", **kwargs)
+
+
+def test_for_task_refuses_a_config_that_is_not_a_run_config():
+    with pytest.raises(BadInput, match="RunConfig"):
+        drakevs.VisualServo.for_task("seed2", {"method": "ibvs"})
 
 
 def test_joint_positions_without_joint_limits_are_refused():
