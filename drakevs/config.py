@@ -10,14 +10,13 @@ runs.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 
 from drakevs.core.constraints import ConstraintParams
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
-from drakevs.core.weights import WeightParams
-from drakevs.errors import BadInput, shown
+from drakevs.core.weights import WEIGHT_RANGES, WeightParams  # noqa: F401 (WEIGHT_RANGES re-exported)
+from drakevs.errors import BadInput, check_integer, check_real, shown  # noqa: F401 (check_* re-exported)
 
 ROBOTS = ("free", "iiwa", "ur5e")  # and any robot description / model file (drakevs.robots.arms)
 # RunConfig.robot may also name a robot description or model file, or a task file's robot section (#robot).
@@ -55,54 +54,12 @@ MAX_HAND_EYE_RAD = 1e4    # faults.hand_eye angles
 # The deepest max_depth of a block diagram (drakevs diagram): Drake's GetGraphvizString takes a C int. The loop
 # nests a few levels; any depth past its nesting expands every level.
 MAX_DIAGRAM_DEPTH = 2**31 - 1
-# WeightParams ranges: (low, high), low exclusive for sigmas. Outside them G(d; σ) under- or overflows.
-WEIGHT_RANGES = {"sigma_d": (1e-3, 1e6), "sigma_r": (1e-6, 1e6), "sigma_q": (1e-6, 1e3),
-                 "margin_u": (0.0, 1e6), "margin_v": (0.0, 1e6), "rho": (0.0, 0.5), "kc_h_max": (1e-6, 1e9)}
-
-
-def check_real(where: str, value, low=None, high=None, *, low_open=False, high_open=False) -> float:
-    """value as a float, or BadInput naming `where` if it is not a finite real number in [low, high]."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_real(value):
-        raise BadInput(f"{where} must be a number, got {shown(value)}")
-    try:
-        x = float(value)
-    except OverflowError:  # an int past float's range
-        raise BadInput(f"{where} = {shown(value)} is out of range") from None
-    if not math.isfinite(x):
-        raise BadInput(f"{where} must be finite, got {shown(value)}")
-    if low is not None and (x < low or (low_open and x == low)):
-        raise BadInput(f"{where} must be {'above' if low_open else 'at least'} {low:g}, got {shown(value)}")
-    if high is not None and (x > high or (high_open and x == high)):
-        raise BadInput(f"{where} must be {'below' if high_open else 'at most'} {high:g}, got {shown(value)}")
-    return x
-
-
-def check_integer(where: str, value, low=None, high=None) -> int:
-    """value as an int, or BadInput naming `where` if it is not an integer in [low, high]."""
-    if isinstance(value, bool):
-        raise BadInput(f"{where} must be an integer, got {shown(value)}")
-    if isinstance(value, float) or _is_numpy_real(value):
-        if not (math.isfinite(float(value)) and float(value) == int(value)):
-            raise BadInput(f"{where} must be an integer, got {shown(value)}")
-        value = int(value)
-    if not isinstance(value, int):
-        raise BadInput(f"{where} must be an integer, got {shown(value)}")
-    if low is not None and value < low:
-        raise BadInput(f"{where} must be at least {low}, got {shown(value)}")
-    if high is not None and value > high:
-        raise BadInput(f"{where} must be at most {high}, got {shown(value)}")
-    return value
 
 
 def check_choice(where: str, value, choices) -> str:
     if not isinstance(value, str) or value not in choices:
         raise BadInput(f"unknown {where} {shown(value)}; expected one of {', '.join(choices)}")
     return value
-
-
-def _is_numpy_real(value) -> bool:
-    import numpy as np
-    return isinstance(value, (np.integer, np.floating))
 
 
 @dataclass(frozen=True)
@@ -248,9 +205,6 @@ class RunConfig:
         if self.method == "2.5d" and self.depth_model in ("desired", "fixed"):
             raise BadInput(f"estimation.depth: {self.depth_model} gives 2.5d a constant log(Z/Z*) row; it needs a "
                            "measured depth (true or pnp)")
-        for name, (low, high) in WEIGHT_RANGES.items():
-            check_real(f"weights.{name}", getattr(self.weights, name), low, high, low_open=name.startswith("sigma"),
-                       high_open=name == "rho")
 
     @property
     def depth_model(self) -> str:

@@ -6,8 +6,12 @@ before any work starts; any other exception is a bug and is reported as an inter
 `BadInput` derives from ValueError, so `except ValueError` in user code keeps catching it.
 
 Messages name the field or option and the value; `shown(value)` cuts a value to a length that fits one line.
+`check_real` and `check_integer` are the checkers of numbers; they live here, not in drakevs.config, so that the
+core modules (which drakevs.config imports) can check their own parameters.
 """
 from __future__ import annotations
+
+import math
 
 SHOWN_CHARS = 60  # a value echoed in a message is cut to about this many characters
 
@@ -35,3 +39,44 @@ def one_line(text: str, limit: int = 400) -> str:
     lines = str(text).strip().splitlines()
     line = lines[0] if lines else ""
     return line if len(line) <= limit else line[:limit] + "…"
+
+
+def check_real(where: str, value, low=None, high=None, *, low_open=False, high_open=False) -> float:
+    """value as a float, or BadInput naming `where` if it is not a finite real number in [low, high]."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) and not _is_numpy_real(value):
+        raise BadInput(f"{where} must be a number, got {shown(value)}")
+    try:
+        x = float(value)
+    except OverflowError:  # an int past float's range
+        raise BadInput(f"{where} = {shown(value)} is out of range") from None
+    if not math.isfinite(x):
+        raise BadInput(f"{where} must be finite, got {shown(value)}")
+    if low is not None and (x < low or (low_open and x == low)):
+        raise BadInput(f"{where} must be {'above' if low_open else 'at least'} {low:g}, got {shown(value)}")
+    if high is not None and (x > high or (high_open and x == high)):
+        raise BadInput(f"{where} must be {'below' if high_open else 'at most'} {high:g}, got {shown(value)}")
+    return x
+
+
+def check_integer(where: str, value, low=None, high=None) -> int:
+    """value as an int, or BadInput naming `where` if it is not an integer in [low, high] (a float with no fraction,
+    such as 640.0, counts; the message echoes the value given)."""
+    given = value
+    if isinstance(value, bool):
+        raise BadInput(f"{where} must be an integer, got {shown(given)}")
+    if isinstance(value, float) or _is_numpy_real(value):
+        if not (math.isfinite(float(value)) and float(value) == int(value)):
+            raise BadInput(f"{where} must be an integer, got {shown(given)}")
+        value = int(value)
+    if not isinstance(value, int):
+        raise BadInput(f"{where} must be an integer, got {shown(given)}")
+    if low is not None and value < low:
+        raise BadInput(f"{where} must be at least {low}, got {shown(given)}")
+    if high is not None and value > high:
+        raise BadInput(f"{where} must be at most {high}, got {shown(given)}")
+    return value
+
+
+def _is_numpy_real(value) -> bool:
+    import numpy as np
+    return isinstance(value, (np.integer, np.floating))

@@ -5,6 +5,7 @@ import pytest
 from drakevs.core.camera import Intrinsics, border_distance, in_image, normalize, project
 from drakevs.core.se3 import (exp_twist, inverse, pose_from_row, rot_x, rot_y, rot_z, rotation_from_theta_u,
                               theta_u, transform_points)
+from drakevs.errors import BadInput
 from drakevs.scenarios import seed_task
 
 
@@ -85,9 +86,9 @@ def test_transform_points_batch():
 
 
 def test_bad_intrinsics_are_rejected():
-    with pytest.raises(ValueError, match="fx"):
+    with pytest.raises(BadInput, match="fx"):
         Intrinsics(fx=0)
-    with pytest.raises(ValueError, match="cy"):
+    with pytest.raises(BadInput, match="cy"):
         Intrinsics(cy=float("nan"))
 
 

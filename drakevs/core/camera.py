@@ -8,6 +8,13 @@ import numpy as np
 
 from drakevs.core.jit import compiled_array, njit
 from drakevs.core.se3 import transform_points_inverse
+from drakevs.errors import BadInput, check_integer, check_real
+
+# Ranges of the intrinsics (the API and task files alike; drakevs.scenarios.tasks re-exports them): beyond them
+# the projections under- or overflow in double precision.
+FOCAL_RANGE_PX = (1.0, 1e7)  # fx, fy
+MAX_PRINCIPAL_PX = 1e7       # |cx|, |cy|
+IMAGE_SIZE_RANGE_PX = (2, 100_000)  # width, height (whole numbers)
 
 
 @dataclass(frozen=True)
@@ -22,13 +29,16 @@ class Intrinsics:
     height: int = 480
 
     def __post_init__(self):
-        for name in ("fx", "fy", "cx", "cy", "width", "height"):
-            value = getattr(self, name)
-            if not np.isfinite(value):
-                raise ValueError(f"intrinsics.{name} is not finite ({value})")
-        for name in ("fx", "fy", "width", "height"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"intrinsics.{name} must be positive, got {getattr(self, name)}")
+        """Each field in range (fx, fy in FOCAL_RANGE_PX, |cx|, |cy| <= MAX_PRINCIPAL_PX, width and height whole
+        numbers in IMAGE_SIZE_RANGE_PX), stored as float or int; else BadInput naming intrinsics.<field>."""
+        for name in ("fx", "fy"):
+            object.__setattr__(self, name, check_real(f"intrinsics.{name}", getattr(self, name), *FOCAL_RANGE_PX))
+        for name in ("cx", "cy"):
+            object.__setattr__(self, name, check_real(f"intrinsics.{name}", getattr(self, name), -MAX_PRINCIPAL_PX,
+                                                      MAX_PRINCIPAL_PX))
+        for name in ("width", "height"):
+            object.__setattr__(self, name, check_integer(f"intrinsics.{name}", getattr(self, name),
+                                                         *IMAGE_SIZE_RANGE_PX))
         # Cached arrays: the hot path uses them at every control step.
         object.__setattr__(self, "focal", np.array([self.fx, self.fy], dtype=float))
         object.__setattr__(self, "center", np.array([self.cx, self.cy], dtype=float))
@@ -39,9 +49,13 @@ class Intrinsics:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     def with_errors(self, focal_scale: float = 1.0, principal_offset_px=(0.0, 0.0)) -> "Intrinsics":
-        """The intrinsics a miscalibrated camera model would report."""
-        return Intrinsics(self.fx * focal_scale, self.fy * focal_scale, self.cx + principal_offset_px[0],
-                          self.cy + principal_offset_px[1], self.width, self.height)
+        """The intrinsics a miscalibrated camera model would report (BadInput if they leave the ranges)."""
+        try:
+            return Intrinsics(self.fx * focal_scale, self.fy * focal_scale, self.cx + principal_offset_px[0],
+                              self.cy + principal_offset_px[1], self.width, self.height)
+        except BadInput as err:
+            raise BadInput(f"the estimated intrinsics (estimation.focal_scale {focal_scale!r}, principal_offset_px "
+                           f"{tuple(principal_offset_px)!r}): {err}") from None
 
 
 def points_in_camera(X_WC: np.ndarray, p_WP: np.ndarray) -> np.ndarray:

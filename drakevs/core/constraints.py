@@ -26,17 +26,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drakevs.core.camera import Intrinsics
+from drakevs.core.camera import IMAGE_SIZE_RANGE_PX, Intrinsics
 from drakevs.core.jit import COMPILE_OPTIONS, NoneType as _NoneType, njit, overload as _overload
 from drakevs.core.linalg import cholesky_solve
 from drakevs.core.qp import (FEASIBILITY_TOLERANCE, QP_FAILED, QP_OPTIMAL, QP_RELAXED, qp_scratch_size,
                              solve_factored_qp, solve_least_squares_qp)
-from drakevs.errors import BadInput  # a ValueError: a parameter the user can fix
+from drakevs.errors import BadInput, check_real  # a ValueError: a parameter the user can fix
 
 JOINT_SLACK_RAD = 0.01  # a joint-position row relaxed by 1 unit of slack moves its bound by this much
 ROWS_PER_POINT = 4
 TWIST_ROWS = 12
 ROWS_PER_JOINT = 4
+MAX_JOINT_MARGIN_RAD = 1e4  # ConstraintParams.joint_margin_rad (the largest angle a task file takes)
 
 
 @dataclass(frozen=True)
@@ -62,18 +63,24 @@ class ConstraintParams:
     slack_penalty: float = 1e6
 
     def __post_init__(self):
-        for name in ("margin_px", "joint_margin_rad"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0):
-                raise BadInput(f"constraints: {name} must be a non-negative finite number, got {value!r}")
+        """Each field a number in its range (stored as a float), or BadInput naming constraints: <field>: margin_px
+        in [0, IMAGE_SIZE_RANGE_PX[1]] (the widest image), joint_margin_rad in [0, MAX_JOINT_MARGIN_RAD], the two
+        rates in (0, 1], the twist bounds positive (inf: none) and slack_penalty positive and finite."""
+        set_ = object.__setattr__
+        ranges = {"margin_px": (0.0, float(IMAGE_SIZE_RANGE_PX[1])), "joint_margin_rad": (0.0, MAX_JOINT_MARGIN_RAD)}
+        for name, (low, high) in ranges.items():
+            set_(self, name, check_real(f"constraints: {name}", getattr(self, name), low, high))
         for name in ("visibility_rate", "joint_rate"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and 0 < value <= 1):
+            value = check_real(f"constraints: {name}", getattr(self, name))
+            if not 0 < value <= 1:
                 raise BadInput(f"constraints: {name} must be in (0, 1], got {value!r}")
-        for name in ("max_linear_speed", "max_angular_speed", "slack_penalty"):
+            set_(self, name, value)
+        for name in ("max_linear_speed", "max_angular_speed"):
             value = getattr(self, name)
-            if math.isnan(value) or not value > 0:
-                raise BadInput(f"constraints: {name} must be positive, got {value!r}")
+            if not (isinstance(value, (float, np.floating)) and value == math.inf):  # inf: no bound
+                value = check_real(f"constraints: {name}", value, 0.0, low_open=True)
+            set_(self, name, float(value))
+        set_(self, "slack_penalty", check_real("constraints: slack_penalty", self.slack_penalty, 0.0, low_open=True))
 
     def twist_limits(self) -> np.ndarray:
         return np.array([self.max_linear_speed] * 3 + [self.max_angular_speed] * 3, dtype=float)

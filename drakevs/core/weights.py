@@ -7,11 +7,18 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from drakevs.core.jit import compiled_array, njit
+from drakevs.errors import check_real
+
+# WeightParams ranges (low, high): low exclusive for the sigmas, high exclusive for rho. Outside them G(d; σ)
+# under- or overflows. The sigmas' lower bounds keep core.step's 1/(2σ²) finite (σ_r times a task scale of at
+# least 1e-6 included: 1/(2·(1e-12)²) = 5e23): a σ of 1e-300 would make σ² 0 and that division fail.
+WEIGHT_RANGES = {"sigma_d": (1e-3, 1e6), "sigma_r": (1e-6, 1e6), "sigma_q": (1e-6, 1e3),
+                 "margin_u": (0.0, 1e6), "margin_v": (0.0, 1e6), "rho": (0.0, 0.5), "kc_h_max": (1e-6, 1e9)}
 
 
 @dataclass(frozen=True)
 class WeightParams:
-    """Weight parameters, with the reason for each default.
+    """Weight parameters, with the reason for each default (each checked against WEIGHT_RANGES when built).
 
     sigma_d: px. The visibility weight G(d; σ_d) must stay negligible while every point is well inside the safe
         area and take over within ~2σ_d of its border: 30 px gives 1e-6 at 160 px, 0.6 at 30 px, 1 at the border.
@@ -36,17 +43,12 @@ class WeightParams:
     kc_h_max: float = 50.0
 
     def __post_init__(self):
+        """Each field a finite number in WEIGHT_RANGES (stored as a float), or BadInput naming weights.<field>."""
         for f in fields(self):
-            value = getattr(self, f.name)
-            if not np.isfinite(value):
-                raise ValueError(f"weight parameter {f.name} is not finite ({value})")
-            if f.name.startswith("sigma") or f.name == "kc_h_max":
-                if value <= 0:
-                    raise ValueError(f"weight parameter {f.name} must be positive, got {value}")
-            elif value < 0:
-                raise ValueError(f"weight parameter {f.name} must be non-negative, got {value}")
-        if not self.rho < 0.5:
-            raise ValueError(f"weight parameter rho must be below 0.5, got {self.rho}")
+            low, high = WEIGHT_RANGES[f.name]
+            value = check_real(f"weights.{f.name}", getattr(self, f.name), low, high,
+                               low_open=f.name.startswith("sigma"), high_open=f.name == "rho")
+            object.__setattr__(self, f.name, value)
 
 
 # The compiled pieces of docs/law.md that core.step's weights are made of (scalars in, scalar out).

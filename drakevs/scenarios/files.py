@@ -257,12 +257,12 @@ def _register_robot(robot: "RobotFile", path: Path) -> str:
 def _section(name, cls, given):
     from drakevs.config import WEIGHT_RANGES, check_real
     try:
-        if cls is WeightParams:  # range-checked here: WeightParams itself only checks signs
+        if cls is WeightParams:  # checked here too, so that the message names the file's key (sigma_d)
             for key, value in given.items():
                 low, high = WEIGHT_RANGES[key]
                 check_real(key, value, low, high, low_open=key.startswith("sigma"), high_open=key == "rho")
         return cls(**given)
-    except ValueError as err:  # BadInput from drakevs.config, ValueError from core's WeightParams
+    except ValueError as err:  # BadInput from the section's own checks
         raise BadInput(f"{name}: {err}") from None
 
 

@@ -7,21 +7,24 @@ import math
 
 import numpy as np
 
-from drakevs.core.camera import Intrinsics, in_image, view
+from drakevs.core.camera import (FOCAL_RANGE_PX, IMAGE_SIZE_RANGE_PX, MAX_PRINCIPAL_PX,  # noqa: F401 (re-exported)
+                                 Intrinsics, in_image, view)
 from drakevs.core.se3 import inverse, pose_from_row, transform_points
 from drakevs.scenarios.target_motion import TargetMotion
-from drakevs.errors import BadInput, shown
+from drakevs.errors import BadInput, check_real, shown
 
 # Ranges a task's numbers are checked against (task files and the API): beyond them the projections and the
 # weights under- or overflow in double precision.
 MAX_LENGTH_M = 1e6           # any coordinate of a pose row or an object point
 MAX_ANGLE_RAD = 1e4          # any angle of a pose row
 SCALE_RANGE = (1e-6, 1e6)    # Task.scaled, a task file's `scale`
-FOCAL_RANGE_PX = (1.0, 1e7)  # intrinsics fx, fy
-MAX_PRINCIPAL_PX = 1e7       # |cx|, |cy|
-IMAGE_SIZE_RANGE_PX = (2, 100_000)  # intrinsics width, height
+# FOCAL_RANGE_PX, MAX_PRINCIPAL_PX, IMAGE_SIZE_RANGE_PX: the intrinsics' ranges (drakevs.core.camera).
 # Object points closer than this fraction of the object's extent are taken to coincide.
 COINCIDENT_FRACTION = 1e-9
+# A pose is rigid when its rotation block R has |RᵀR − I| and |det R − 1| within this, and its bottom row is
+# [0, 0, 0, 1] within it.
+RIGID_TOLERANCE = 1e-6
+POSE_FIELDS = ("X_WC_initial", "X_WC_desired", "X_WO", "X_RW")
 
 # docs/conventions.md: the seed scene (paper Tables 1 and 2).
 SEED_OBJECT_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, -1.57)
@@ -60,6 +63,9 @@ class Task:
     target_motion: TargetMotion | None = None  # a moving object (X_WO is then its pose at t = 0)
 
     def __post_init__(self):
+        """Array-likes become float arrays (poses and points_O), then `check_task`."""
+        for name in POSE_FIELDS + ("points_O",):
+            object.__setattr__(self, name, _float_array(name, getattr(self, name)))
         check_task(self)
 
     @property
@@ -92,17 +98,15 @@ class Task:
         return replace(self, X_WC_initial=scale_pose(self.X_WC_initial), X_WC_desired=scale_pose(self.X_WC_desired),
                        points_O=self.points_O * s, scale=self.scale * s,
                        target_motion=None if self.target_motion is None else self.target_motion.scaled(s),
-                       X_RW=self.X_RW if X_RW is None else np.asarray(X_RW, dtype=float))
+                       X_RW=self.X_RW if X_RW is None else X_RW)
 
 
 def check_scale(where: str, s) -> float:
-    from drakevs.config import check_real
     return check_real(where, s, *SCALE_RANGE)
 
 
 def check_pose_row(where: str, row) -> tuple:
     """A pose row (Tx, Ty, Tz, R, P, Y) with its lengths and angles in range, or BadInput naming `where`."""
-    from drakevs.config import check_real
     row = tuple(row)
     if len(row) != 6:
         raise BadInput(f"{where} must have 6 numbers (Tx, Ty, Tz, R, P, Y), got {len(row)}")
@@ -111,36 +115,62 @@ def check_pose_row(where: str, row) -> tuple:
 
 
 def check_intrinsics(cls, given: dict) -> Intrinsics:
-    """Intrinsics from field values, each range-checked (BadInput naming intrinsics.<field>)."""
-    from drakevs.config import check_integer, check_real
-    values = {}
-    for name, value in given.items():
-        where = f"intrinsics.{name}"
-        if name in ("fx", "fy"):
-            values[name] = check_real(where, value, *FOCAL_RANGE_PX)
-        elif name in ("cx", "cy"):
-            values[name] = check_real(where, value, -MAX_PRINCIPAL_PX, MAX_PRINCIPAL_PX)
-        else:
-            values[name] = check_integer(where, value, *IMAGE_SIZE_RANGE_PX)
+    """Intrinsics from field values, each range-checked by Intrinsics itself (BadInput naming intrinsics.<field>)."""
+    return cls(**given)
+
+
+def _float_array(where: str, value) -> np.ndarray:
+    """value as a float array, or BadInput naming `where` if it is not an array of numbers."""
     try:
-        return cls(**values)
-    except ValueError as err:
-        raise BadInput(str(err)) from None
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # a ragged list
+        array = None
+    if array is None or array.dtype.kind not in "iuf":  # also strings, None, booleans and objects
+        got = f"an array of {value.dtype}" if isinstance(value, np.ndarray) else shown(value)  # (repr: lines)
+        raise BadInput(f"{where} must be an array of numbers, got {got}")
+    return array.astype(float, copy=False)
+
+
+def check_pose(where: str, X: np.ndarray) -> None:
+    """A 4x4 rigid transform (RIGID_TOLERANCE), finite and within MAX_LENGTH_M, or BadInput naming `where`."""
+    if X.shape != (4, 4):
+        raise BadInput(f"{where} must be a 4x4 pose, got shape {X.shape}")
+    if not np.all(np.isfinite(X)):
+        raise BadInput(f"{where} has a non-finite value")
+    if np.max(np.abs(X[:3, 3])) > MAX_LENGTH_M:
+        raise BadInput(f"{where} has a value beyond {MAX_LENGTH_M:g} m ({np.max(np.abs(X[:3, 3])):.3g})")
+    if np.max(np.abs(X[3] - (0.0, 0.0, 0.0, 1.0))) > RIGID_TOLERANCE:
+        raise BadInput(f"{where} is not a rigid transform: its bottom row is {X[3].tolist()}, not [0, 0, 0, 1]")
+    R = X[:3, :3]
+    if (np.max(np.abs(R.T @ R - np.eye(3))) > RIGID_TOLERANCE
+            or abs(np.linalg.det(R) - 1.0) > RIGID_TOLERANCE):
+        raise BadInput(f"{where} is not a rigid transform: its rotation block is not orthonormal with determinant 1 "
+                       f"(tolerance {RIGID_TOLERANCE:g})")
 
 
 def check_task(task: Task) -> None:
-    """Reject a task whose geometry the methods cannot start from, naming the problem (BadInput)."""
-    P = np.asarray(task.points_O)
+    """Reject a task the methods cannot start from, naming the problem (BadInput): name a non-empty string,
+    intrinsics an Intrinsics, scale in SCALE_RANGE, the poses rigid 4x4 transforms (`check_pose`), points_O (N, 3)
+    with N >= 4 distinct points, all in range, and every point in front of the camera and in the image at the
+    initial and desired poses."""
+    if not isinstance(task.name, str) or not task.name:
+        raise BadInput(f"task name must be a non-empty string, got {shown(task.name)}")
+    if not isinstance(task.intrinsics, Intrinsics):
+        raise BadInput(f"intrinsics must be a drakevs.core.camera.Intrinsics, got {type(task.intrinsics).__name__}")
+    check_scale("scale", task.scale)
+    if task.target_motion is not None and not isinstance(task.target_motion, TargetMotion):
+        raise BadInput(f"target_motion must be a TargetMotion or None, got {type(task.target_motion).__name__}")
+    for name in POSE_FIELDS:
+        check_pose(name, getattr(task, name))
+    P = task.points_O
     if P.ndim != 2 or P.shape[1] != 3:
         raise BadInput(f"object_points must be a list of [x, y, z] points, got shape {P.shape}")
     if P.shape[0] < 4:
         raise BadInput(f"object_points has {P.shape[0]} points; every method needs at least 4")
-    for name in ("X_WC_initial", "X_WC_desired", "X_WO", "X_RW", "points_O"):
-        value = np.asarray(getattr(task, name), dtype=float)
-        if not np.all(np.isfinite(value)):
-            raise BadInput(f"{name} has a non-finite value")
-        if np.max(np.abs(value)) > MAX_LENGTH_M:
-            raise BadInput(f"{name} has a value beyond {MAX_LENGTH_M:g} m ({np.max(np.abs(value)):.3g})")
+    if not np.all(np.isfinite(P)):
+        raise BadInput("points_O has a non-finite value")
+    if np.max(np.abs(P)) > MAX_LENGTH_M:
+        raise BadInput(f"points_O has a value beyond {MAX_LENGTH_M:g} m ({np.max(np.abs(P)):.3g})")
     extent = float(np.max(np.ptp(P, axis=0)))
     from scipy.spatial import cKDTree  # nearest neighbours in O(N log N): a task may have 10^5 points
     distance, nearest = cKDTree(P).query(P, k=2)
