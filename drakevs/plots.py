@@ -138,7 +138,9 @@ def image_trajectories(results, path: Path, title: str = "", margins: tuple | No
                 Patch(fc="0.9", ec="k", lw=1.4, label="image border (grey: outside)"),
                 Patch(color=SAFE_BAND_COLOR, alpha=0.35, label=f"outside the safe area (m0 = {m0:g}, "
                                                                f"n0 = {n0:g} px)")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8, frameon=False)
+    # One row under three panels or more; under one or two, two or five columns (one row was wider than them).
+    ncol = len(handles) if cols >= 3 else 2 if cols == 1 else -(-len(handles) // 2)
+    fig.legend(handles=handles, loc="outside lower center", ncol=ncol, fontsize=8, frameon=False)
     return _save(fig, path, title or "Image trajectories")
 
 
