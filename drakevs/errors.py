@@ -6,8 +6,8 @@ before any work starts; any other exception is a bug and is reported as an inter
 `BadInput` derives from ValueError, so `except ValueError` in user code keeps catching it.
 
 Messages name the field or option and the value; `shown(value)` cuts a value to a length that fits one line.
-`check_real` and `check_integer` are the checkers of numbers; they live here, not in drakevs.config, so that the
-core modules (which drakevs.config imports) can check their own parameters.
+`check_real` and `check_integer` are the checkers of numbers, `check_array` that of arrays of numbers; they live
+here, not in drakevs.config, so that the core modules (which drakevs.config imports) can check their own parameters.
 """
 from __future__ import annotations
 
@@ -75,6 +75,26 @@ def check_integer(where: str, value, low=None, high=None) -> int:
     if high is not None and value > high:
         raise BadInput(f"{where} must be at most {high}, got {shown(given)}")
     return value
+
+
+def check_array(where: str, value, shape: tuple | None = None, *, finite: bool = True, bools: bool = False):
+    """value as a float64 array, or BadInput naming `where` if it is not an array of numbers (strings, also numeric
+    ones such as "1.0", None, objects, complex numbers, ragged lists; booleans unless `bools`, for a mask), not of
+    `shape` (when given) or, with `finite`, holds NaN or ±inf."""
+    import numpy as np
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):  # a ragged list
+        array = None
+    if array is None or array.dtype.kind not in ("iufb" if bools else "iuf"):
+        got = f"an array of {array.dtype}" if isinstance(value, np.ndarray) else shown(value)
+        raise BadInput(f"{where} must be an array of numbers{' or booleans' if bools else ''}, got {got}")
+    array = array.astype(float)  # a copy: the caller's array is never the one kept
+    if shape is not None and array.shape != tuple(shape):
+        raise BadInput(f"{where} must have shape {tuple(shape)}, got {array.shape}")
+    if finite and not np.all(np.isfinite(array)):
+        raise BadInput(f"{where} must be finite, got {shown(array.tolist())}")
+    return array
 
 
 def _is_numpy_real(value) -> bool:

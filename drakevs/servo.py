@@ -142,9 +142,10 @@ class VisualServo:
             _vector("joint_positions", joint_positions, self.joint_limits[0].size, finite=False)[None]
         step = self._step
         if step is None:  # the straight segment starts where the first call with a finite pose finds the camera
-            step = self._make_step(X[:3, 3].copy())
             if np.all(np.isfinite(X[:3, 3])):
-                self._step = step
+                step = self._step = self._make_step(X[:3, 3].copy())
+            else:  # no position: the path weight reads NaN at any segment start (the step refuses a NaN one)
+                step = self._make_step(np.zeros(3))
         w, lambdas = step.weights(pixels[None], visible[None], np.ascontiguousarray(X[None, :3, 3]), q)
         V, error_norm, status = step.law(np.ascontiguousarray(xy[None]), Z[None], np.ascontiguousarray(X[None]), w)
         self.row_weights, self.lambda1, self.lambda2 = w[0], float(lambdas[0, 0]), float(lambdas[0, 1])

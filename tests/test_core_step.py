@@ -161,3 +161,92 @@ def test_full_stack_equals_the_oracle(interaction):
         e_ref, J_ref = reference.stack(*args, X_CdesC, task.scale, interaction)
         np.testing.assert_allclose(e, e_ref, rtol=1e-12, atol=1e-14)
         np.testing.assert_allclose(J, J_ref, rtol=1e-12, atol=1e-12)
+
+
+# --- the constructor's arguments: BadInput naming the argument, for every class of bad value
+
+_N = 6
+_XY = np.linspace(-0.2, 0.2, 2 * _N).reshape(1, _N, 2)
+_Z = np.linspace(0.8, 1.2, _N)[None]
+_NAN_XY, _INF_Z = _XY.copy(), _Z.copy()
+_NAN_XY[0, 2, 1], _INF_Z[0, 3] = np.nan, np.inf
+_BAD_ARGUMENTS = {
+    "method": ["ibvs2", "", None, 3, ["ibvs"], METHODS["ibvs"].record],
+    "features_desired": [_NAN_XY, _XY * np.inf, _XY.astype(str), _XY.astype(str).tolist(), _XY.astype(bool),
+                         _XY[0], _XY[..., :1], np.concatenate([_XY, _XY[..., :1]], axis=2), np.zeros((1, 0, 2)),
+                         [[[0.0, 0.0], [0.1]]], None, "xy"],
+    "depths_desired": [np.where(np.arange(_N) == 1, np.nan, _Z), _INF_Z, np.zeros((1, _N)), -_Z, _Z.astype(str),
+                       _Z.astype(bool), _Z[:, :-1], _Z[0], [[1.0] * (_N - 1) + ["1.0"]], None],
+    "gain": [np.nan, np.inf, -np.inf, 0.0, -0.5, "0.5", True, None, [0.5], 1 + 0j],
+    "interaction": ["Current", "", None, 0, ["current"], True],
+    "reference_point": [-1, _N, 1.5, "0", True, np.nan, None, [0]],
+    "segment_start": [np.full(3, np.nan), np.array([0.0, np.inf, 0.0]), np.zeros(2), np.zeros((1, 4)),
+                      np.zeros((2, 3)), np.zeros((1, 1, 3)), ["0", "0", "0"], np.zeros(3, dtype=bool), "origin",
+                      [[0.0, 0.0], [0.0]]],
+    "length_scale": [0.0, -1.0, np.nan, np.inf, "1", True, None, np.ones(2), np.ones((1, 1)), [], [1.0, "1"]],
+    "period": [0.0, -0.02, np.nan, np.inf, "0.02", True, None, [0.02]],
+    "joint_limits": [(np.zeros(3), np.ones(2)), (np.ones(7), np.zeros(7)), (np.zeros(7), np.zeros(7)),
+                     (np.full(7, np.nan), np.ones(7)), (-np.ones(7), np.full(7, np.inf)), np.zeros(7),
+                     (np.zeros(0), np.zeros(0)), (-np.ones(7), np.ones(7), np.ones(7)), ("-1", "1"),
+                     (np.full(7, "-1"), np.full(7, "1")), (np.zeros(7, bool), np.ones(7, bool)), 3.0, "limits",
+                     ([[-1.0, -1.0], [-1.0]], np.ones(3))],
+    "joint_velocity_limits": [np.full(7, np.nan), np.full(7, np.inf), np.zeros(7), -np.ones(7), np.ones(6),
+                              np.ones(8), np.ones((1, 7)), 1.0, np.ones(0), np.full(7, "1.0"), np.ones(7, bool),
+                              [1.0] * 6 + [[1.0]], "fast"],
+    "intrinsics": ["cam", {"fx": 800.0}, (800.0, 800.0, 320.0, 240.0)],
+    "params": [{"sigma_d": 30.0}, "default", 1.0],
+    "constraints": [{"margin_px": 10.0}, "qp", 1.0],
+}
+
+
+def _case_id(name, k, value):
+    return f"{name}-{k}-{type(value).__name__}"
+
+
+@pytest.mark.parametrize("name, value", [pytest.param(name, value, id=_case_id(name, k, value))
+                                         for name, values in _BAD_ARGUMENTS.items()
+                                         for k, value in enumerate(values)])
+def test_the_constructor_refuses_each_bad_argument_with_bad_input_naming_it(name, value):
+    """NaN goals, a gain or scale that is NaN, infinite or not positive, numbers as strings, wrong shapes: all once
+    accepted or a plain ValueError/TypeError; BadInput now, one line naming the argument (a goal's shapes are
+    named together), before anything is computed."""
+    from drakevs.errors import BadInput
+    args = dict(method="hybrid-ibvs", features_desired=_XY, depths_desired=_Z, joint_limits=Q_LIMITS)
+    args[name] = value
+    method, xy, Z = args.pop("method"), args.pop("features_desired"), args.pop("depths_desired")
+    with pytest.raises(BadInput) as err:
+        ControlStep(method, xy, Z, **args)
+    message = str(err.value)
+    named = {"features_desired": "features_desired", "depths_desired": "depths_desired"}.get(name, name)
+    assert "\n" not in message and len(message) <= 300 and named in message, message
+    if name in ("gain", "period", "reference_point", "interaction") and isinstance(value, (str, float)):
+        assert repr(value) in message or f"{value:g}" in message, message
+
+
+@pytest.mark.parametrize("name, value", [
+    ("gain", np.float32(0.5)), ("gain", 2), ("reference_point", np.int64(5)), ("reference_point", 2.0),
+    ("segment_start", np.zeros(3)), ("segment_start", [[0.0, 0.0, 1.0]]), ("segment_start", None),
+    ("length_scale", 3), ("length_scale", np.float32(0.2)), ("length_scale", [2.0]),
+    ("joint_limits", np.stack(Q_LIMITS)), ("joint_limits", [list(Q_LIMITS[0]), list(Q_LIMITS[1])]),
+    ("joint_limits", None), ("joint_velocity_limits", np.full(7, 1.5)), ("joint_velocity_limits", [1] * 7),
+    ("period", 0.001), ("method", METHODS["qp"]),
+])
+def test_the_constructor_accepts_every_good_form_of_an_argument(name, value):
+    args = dict(method="hybrid-ibvs", features_desired=_XY, depths_desired=_Z, joint_limits=Q_LIMITS)
+    args[name] = value
+    step = ControlStep(args.pop("method"), args.pop("features_desired"), args.pop("depths_desired"), **args)
+    assert step.batch == 1 and step.n == _N
+    if name == "joint_limits" and value is not None:
+        np.testing.assert_array_equal(step.q_limits, np.stack(Q_LIMITS))
+
+
+def test_a_batch_takes_one_segment_start_and_scale_per_task_or_one_for_all():
+    xy, Z = np.repeat(_XY, 3, axis=0), np.repeat(_Z, 3, axis=0)
+    step = ControlStep("hybrid", xy, Z, segment_start=np.zeros((3, 3)), length_scale=[1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(step.task[:, 0], [1.0, 2.0, 3.0])
+    ControlStep("hybrid", xy, Z, segment_start=np.zeros(3), length_scale=2.0)
+    from drakevs.errors import BadInput
+    with pytest.raises(BadInput, match=r"length_scale must be a number or one per task \(3\)"):
+        ControlStep("hybrid", xy, Z, length_scale=[1.0, 2.0])
+    with pytest.raises(BadInput, match=r"segment_start must have shape \(3,\) or \(3, 3\)"):
+        ControlStep("hybrid", xy, Z, segment_start=np.zeros((2, 3)))

@@ -13,6 +13,7 @@ from enum import IntEnum
 import numpy as np
 
 from drakevs.core.features import RowLayout
+from drakevs.errors import BadInput, shown
 
 
 class Points(IntEnum):
@@ -109,10 +110,10 @@ FULL_STACK = Method("full-stack", "every row of the stack", Points.ALL, PointWei
 
 
 def get_method(name: str) -> Method:
-    try:
-        return METHODS[name]
-    except KeyError:
-        raise ValueError(f"unknown method {name!r}; expected one of {', '.join(METHODS)}") from None
+    """The method of that name; BadInput (a ValueError) naming the value if there is none."""
+    if not isinstance(name, str) or name not in METHODS:
+        raise BadInput(f"unknown method {shown(name)}; expected one of {', '.join(METHODS)}")
+    return METHODS[name]
 
 
 def method_rows(method: Method, n_points: int, reference_point: int = 0) -> np.ndarray:

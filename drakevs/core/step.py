@@ -55,14 +55,15 @@ from drakevs.core.constraints import (ConstraintParams, QP_SHARED_SIZE, constrai
                                       qp_shared_parameters, qp_work_size, unconstrained_optimum_holds,
                                       visibility_bounds)
 from drakevs.core.qp import QP_FAILED, QP_OPTIMAL, QP_RELAXED, QP_RIDGE
-from drakevs.core.features import (RowLayout, interaction_code, log_depth_row_into, point_rows_into,
-                                   rotation_rows_into, translation_rows_into)
+from drakevs.core.features import (INTERACTION_CHOICES, RowLayout, interaction_code, log_depth_row_into,
+                                   point_rows_into, rotation_rows_into, translation_rows_into)
 from drakevs.core.jit import compiled_array, njit, njit_uncounted
 from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWeight, PoseWeight, Solve,
                               get_method, method_rows)
 from drakevs.core.linalg import cholesky_factor, cholesky_solve, pseudo_inverse_solve, spd_rank_ok
 from drakevs.core.se3 import theta_u_into
 from drakevs.core.weights import WeightParams, kc2011_h, lambda1_softmax, segment_distance_squared
+from drakevs.errors import BadInput, check_array, check_integer, check_real, shown
 
 # The law's statuses. The constrained laws (Solve.CONSTRAINED_QP) add CONSTRAINED (the QP's optimum with at least
 # one constraint active: there V is not −μ (ΛJ)⁺ Λe) and RELAXED (infeasible: the soft rows were relaxed).
@@ -489,6 +490,91 @@ def _entry(dispatcher):
     return _ENTRIES[dispatcher]
 
 
+def check_step_arguments(method, features_desired, depths_desired, intrinsics, params, gain, interaction,
+                         reference_point, segment_start, length_scale, joint_limits, constraints, period,
+                         joint_velocity_limits) -> tuple:
+    """ControlStep's arguments checked and converted (in its order; intrinsics and params with their defaults
+    filled in), or BadInput naming the first that is not of its type, shape or range: the goal (B, N, 2) and
+    (B, N), finite, depths positive, B and N at least 1; gain and period positive and finite; interaction one of
+    INTERACTION_CHOICES; reference_point a point (0..N-1); segment_start None or finite, (3,) or (B, 3);
+    length_scale positive and finite, a number or (B,); joint_limits None or (lower, upper) (check_joint_limits);
+    joint_velocity_limits None or positive finite, one per joint (check_joint_velocity_limits)."""
+    if isinstance(method, str):
+        method = get_method(method)
+    elif not isinstance(method, Method):
+        raise BadInput(f"method must be a method name or a drakevs.core.law.Method, got {type(method).__name__}")
+    intrinsics = _instance("intrinsics", Intrinsics() if intrinsics is None else intrinsics, Intrinsics)
+    params = _instance("params", WeightParams() if params is None else params, WeightParams)
+    if constraints is not None:
+        _instance("constraints", constraints, ConstraintParams)
+    xy_des = check_array("features_desired", features_desired)
+    Z_des = check_array("depths_desired", depths_desired)
+    if xy_des.ndim != 3 or xy_des.shape[2] != 2 or 0 in xy_des.shape or Z_des.shape != xy_des.shape[:2]:
+        raise BadInput(f"features_desired (B, N, 2) and depths_desired (B, N) expected (B, N >= 1), got "
+                       f"{xy_des.shape} and {Z_des.shape}")
+    if not np.all(Z_des > 0):
+        raise BadInput(f"depths_desired must be positive (the points in front of the desired camera), got "
+                       f"{shown(Z_des.tolist())}")
+    batch, n = xy_des.shape[:2]
+    gain = check_real("gain", gain, 0.0, low_open=True)
+    if not isinstance(interaction, str) or interaction not in INTERACTION_CHOICES:
+        raise BadInput(f"unknown interaction {shown(interaction)}; expected one of {', '.join(INTERACTION_CHOICES)}")
+    reference_point = check_integer("reference_point", reference_point, 0, n - 1)
+    if segment_start is not None:
+        segment_start = check_array("segment_start", segment_start)
+        if segment_start.shape not in ((3,), (1, 3), (batch, 3)):
+            raise BadInput(f"segment_start must have shape (3,) or ({batch}, 3), got {segment_start.shape}")
+    length_scale = check_array("length_scale", length_scale)
+    if length_scale.shape not in ((), (1,), (batch,)):
+        raise BadInput(f"length_scale must be a number or one per task ({batch}), got shape {length_scale.shape}")
+    if not np.all(length_scale > 0):
+        raise BadInput(f"length_scale must be positive, got {shown(length_scale.tolist())}")
+    period = check_real("period", period, 0.0, low_open=True)
+    if joint_limits is not None:
+        joint_limits = check_joint_limits("joint_limits", joint_limits)
+    if joint_velocity_limits is not None:  # without joint_limits (a step of no joints) only its values
+        joint_velocity_limits = check_joint_velocity_limits(
+            "joint_velocity_limits", joint_velocity_limits, None if joint_limits is None else joint_limits.shape[1])
+    return (method, xy_des, Z_des, intrinsics, params, gain, reference_point, segment_start, length_scale,
+            joint_limits, constraints, period, joint_velocity_limits)
+
+
+def check_joint_limits(where: str, joint_limits) -> np.ndarray:
+    """(lower, upper) joint limits (rad) as a (2, nq) array, nq >= 1, finite, each lower below its upper; or
+    BadInput naming `where` (also a (2, nq) array)."""
+    try:
+        lower, upper = joint_limits
+    except (TypeError, ValueError):
+        raise BadInput(f"{where} must be (lower, upper), two arrays of one entry per joint, got "
+                       f"{shown(joint_limits)}") from None
+    lower, upper = check_array(f"{where} lower", lower).ravel(), check_array(f"{where} upper", upper).ravel()
+    if lower.size == 0 or upper.size != lower.size:
+        raise BadInput(f"{where} must be (lower, upper) of one entry per joint, at least one, got {lower.size} and "
+                       f"{upper.size} entries")
+    if not np.all(lower < upper):
+        raise BadInput(f"{where}: each lower limit must be below its upper limit, got {shown(lower.tolist())} and "
+                       f"{shown(upper.tolist())}")
+    return np.stack([lower, upper])
+
+
+def check_joint_velocity_limits(where: str, value, n_joints: int | None) -> np.ndarray:
+    """Joint velocity limits (rad/s) as an (nq,) array, positive and finite (no limit is None for the whole argument,
+    not inf), n_joints entries when given; or BadInput naming `where`."""
+    limits = check_array(where, value)
+    if limits.ndim != 1 or limits.size == 0 or (n_joints is not None and limits.size != n_joints):
+        expected = "one entry per joint" if n_joints is None else f"{n_joints} entries, one per joint"
+        raise BadInput(f"{where} must have {expected}, got shape {limits.shape}")
+    if not np.all(limits > 0):
+        raise BadInput(f"{where} must be positive, got {shown(limits.tolist())}")
+    return limits
+
+
+def _instance(where: str, value, cls):
+    if not isinstance(value, cls):
+        raise BadInput(f"{where} must be a {cls.__module__}.{cls.__name__}, got {type(value).__name__}")
+    return value
+
+
 class ControlStep:
     """The compiled control step of one method for B tasks sharing N, the intrinsics estimate, the weight
     parameters, gain, interaction and reference point (see the module docstring for shapes and meaning)."""
@@ -498,31 +584,28 @@ class ControlStep:
                  interaction: str = "current", reference_point: int = 0, segment_start=None, length_scale=1.0,
                  joint_limits: tuple | None = None, constraints: ConstraintParams | None = None,
                  period: float = 0.02, joint_velocity_limits=None):
-        self.method = get_method(method) if isinstance(method, str) else method
-        self.params = WeightParams() if params is None else params
-        xy_des, Z_des = np.asarray(features_desired, dtype=float), np.asarray(depths_desired, dtype=float)
-        if xy_des.ndim != 3 or Z_des.shape != xy_des.shape[:2]:
-            raise ValueError(f"features_desired (B, N, 2) and depths_desired (B, N) expected, got "
-                             f"{xy_des.shape} and {Z_des.shape}")
+        """Every argument is checked before anything is computed: BadInput (a ValueError) names the one that is
+        not of its type, shape or range (check_step_arguments)."""
+        (self.method, xy_des, Z_des, intrinsics, self.params, gain, reference_point, segment_start, length_scale,
+         joint_limits, constraints, period, joint_velocity_limits) = check_step_arguments(
+            method, features_desired, depths_desired, intrinsics, params, gain, interaction, reference_point,
+            segment_start, length_scale, joint_limits, constraints, period, joint_velocity_limits)
         self.batch, self.n = xy_des.shape[:2]
-        if not 0 <= reference_point < self.n:
-            raise ValueError(f"reference_point {reference_point} is not a point of the task (0..{self.n - 1})")
-        self.shared = step_parameters(intrinsics or Intrinsics(), self.params, float(gain), interaction,
-                                      int(reference_point))
+        self.shared = step_parameters(intrinsics, self.params, gain, interaction, reference_point)
         self.rows = method_rows(self.method, self.n, reference_point)
         self.plan = np.concatenate([self.method.record, self.rows])
         self.task = task_parameters(xy_des, Z_des, segment_start, length_scale, self.params)
         if interaction != "current":  # the desired interaction rows, constant: once per task (_mix_into)
             J_des = np.zeros((self.batch, len(self.rows), 6))
-            _desired_stacks(self.plan, int(reference_point), self.task, J_des)
+            _desired_stacks(self.plan, reference_point, self.task, J_des)
             self.task = np.concatenate([self.task, J_des.reshape(self.batch, -1)], axis=1)
         self.work = np.zeros(work_shape(len(self.rows)))
-        self.q_limits = np.zeros((2, 0)) if joint_limits is None else np.array(joint_limits, dtype=float)
+        self.q_limits = np.zeros((2, 0)) if joint_limits is None else joint_limits
         self._no_q = np.zeros((self.batch, 0))
         self.size = RowLayout(self.n).size
         # Scratch copies for a call with other gain or weight parameters (overwritten by every such call).
         self._shared_tuned, self._task_tuned = self.shared.copy(), self.task.copy()
-        self._setup_constraints(intrinsics or Intrinsics(), xy_des, constraints, period, joint_velocity_limits)
+        self._setup_constraints(intrinsics, xy_des, constraints, period, joint_velocity_limits)
         self._setup_one()
 
     def _setup_one(self) -> None:
