@@ -12,9 +12,9 @@ from drakevs.core.camera import Intrinsics, in_image, normalize
 from drakevs.core.faults import border_fade
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import Method, get_method
-from drakevs.core.step import ControlStep, stack
+from drakevs.core.step import ControlStep, check_joint_limits, stack
 from drakevs.core.weights import WeightParams
-from drakevs.errors import BadInput, shown
+from drakevs.errors import BadInput, check_array, shown
 
 
 class VisualServo:
@@ -135,7 +135,7 @@ class VisualServo:
             _array("X_CdesC", X_CdesC, (4, 4), finite=False)
         if visible is None:
             visible = in_image(pixels, Z, self.intrinsics) * border_fade(pixels, self.intrinsics)
-        visible = _vector("visible", visible, n, finite=False)
+        visible = _vector("visible", visible, n, finite=False, bools=True)
         if joint_positions is not None and self.joint_limits is None:
             raise BadInput("joint_positions given, but this VisualServo has no joint_limits")
         q = None if joint_positions is None else \
@@ -162,45 +162,31 @@ class VisualServo:
             self._step = None
 
 
-def _array(name: str, value, shape: tuple, finite: bool = True) -> np.ndarray:
-    """value as a float64 array of `shape`, or BadInput naming `name` (its shape, or a non-finite entry)."""
-    try:
-        a = np.array(value, dtype=float)
-    except (TypeError, ValueError):
-        raise BadInput(f"{name} must be an array of numbers, got {shown(value)}") from None
-    if a.shape != shape:
-        raise BadInput(f"{name} must have shape {shape}, got {a.shape}")
-    if finite and not np.all(np.isfinite(a)):
-        raise BadInput(f"{name} must be finite, got {shown(a.tolist())}")
-    return a
+def _array(name: str, value, shape: tuple, finite: bool = True, bools: bool = False) -> np.ndarray:
+    """value as a float64 array of `shape`, or BadInput naming `name`: not an array of numbers (strings, also
+    numeric ones, None, ragged lists; booleans unless `bools`, for the `visible` mask), of another shape, or
+    (with `finite`) with a non-finite entry."""
+    return check_array(name, value, shape, finite=finite, bools=bools)
 
 
 def _points(name: str, value, n: int | None = None, finite: bool = True) -> np.ndarray:
     """(N, 2) points (or 2N numbers [x1, y1, ...]); N = n when given, at least one point."""
-    size = np.size(value)
-    if size == 0 or size % 2 or (n is not None and size != 2 * n):
+    a = check_array(name, value, finite=False)
+    if a.size == 0 or a.size % 2 or (n is not None and a.size != 2 * n):
         expected = "(N, 2) with N >= 1" if n is None else f"({n}, 2)"
-        raise BadInput(f"{name} must have shape {expected}, got {np.shape(value)}")
-    return _array(name, np.reshape(value, (-1, 2)) if np.ndim(value) <= 1 else value, (size // 2, 2), finite)
+        raise BadInput(f"{name} must have shape {expected}, got {a.shape}")
+    return _array(name, a.reshape(-1, 2) if a.ndim <= 1 else a, (a.size // 2, 2), finite)
 
 
-def _vector(name: str, value, n: int, finite: bool = True) -> np.ndarray:
+def _vector(name: str, value, n: int, finite: bool = True, bools: bool = False) -> np.ndarray:
     """(n,) numbers (any array of n numbers, flattened)."""
-    if np.size(value) != n:
-        raise BadInput(f"{name} must have {n} entries, got shape {np.shape(value)}")
-    return _array(name, np.ravel(value), (n,), finite)
+    a = check_array(name, value, finite=False, bools=bools)
+    if a.size != n:
+        raise BadInput(f"{name} must have {n} entries, got shape {a.shape}")
+    return _array(name, a.ravel(), (n,), finite)
 
 
 def _joint_limits(joint_limits) -> tuple:
     """(lower, upper) as two (nq,) arrays with lower < upper, or BadInput naming joint_limits."""
-    try:
-        lower, upper = joint_limits
-    except (TypeError, ValueError):
-        raise BadInput(f"joint_limits must be (lower, upper), two arrays of the same length, got "
-                       f"{shown(joint_limits)}") from None
-    lower = _vector("joint_limits lower", lower, max(1, np.size(lower)))
-    upper = _vector("joint_limits upper", upper, lower.size)
-    if not np.all(lower < upper):
-        raise BadInput(f"joint_limits: each lower limit must be below its upper limit, got "
-                       f"{shown(lower.tolist())} and {shown(upper.tolist())}")
+    lower, upper = check_joint_limits("joint_limits", joint_limits)
     return lower, upper

@@ -158,3 +158,94 @@ def test_a_non_finite_pose_gives_a_nan_twist_exactly_where_a_pose_row_is_in_use(
         assert servo.status != NOT_FINITE
     if method in ("pbvs", "kc2011", "hybrid", "hybrid-pbvs"):  # t/s and θu rows in use at a non-zero weight
         assert np.all(np.isnan(V))
+
+
+def _as_strings(value):
+    """The numbers of `value` as strings, in every form a caller could pass them: a numpy array of numeric
+    strings, the same as nested lists, one string for a single number, and one of the numbers turned into a
+    string among floats (a mixed list)."""
+    a = np.asarray(value, dtype=float)
+    texts = a.astype(str)
+    mixed = a.astype(object)
+    mixed.flat[0] = str(a.flat[0])
+    return {"numpy-strings": texts, "list-of-strings": texts.tolist(), "one-string": str(a.ravel()[0]),
+            "mixed-list": mixed.tolist(), "bytes": texts.astype(bytes)}
+
+
+CONSTRUCTOR_ARRAYS = ("desired_pixels", "desired_features", "desired_depths", "segment_start", "joint_limits")
+COMPUTE_ARRAYS = ("pixels", "features", "depths", "X_CdesC", "visible", "joint_positions")
+STRING_FORMS = ("numpy-strings", "list-of-strings", "one-string", "mixed-list", "bytes")
+
+
+def _constructor_args(task, pixels_des, Z_des):
+    xy_des = (pixels_des - task.intrinsics.center) / task.intrinsics.focal
+    return {"desired_pixels": pixels_des, "desired_features": xy_des, "desired_depths": Z_des,
+            "segment_start": task.X_CdesC_initial[:3, 3], "joint_limits": (-np.ones(7), np.ones(7))}
+
+
+@pytest.mark.parametrize("form", STRING_FORMS)
+@pytest.mark.parametrize("name", CONSTRUCTOR_ARRAYS + ("joint_limits lower", "joint_limits upper"))
+def test_the_constructor_refuses_numbers_given_as_strings(name, form):
+    """Numeric strings ("1.0", ["1", "2"]) were read as numbers by VisualServo's array checks."""
+    task, pixels_des, Z_des, _, _, _ = _seed2_measurement()
+    args = _constructor_args(task, pixels_des, Z_des)
+    goal = "desired_pixels" if name != "desired_features" else "desired_features"
+    kwargs = {goal: args[goal], "desired_depths": Z_des, "joint_limits": args["joint_limits"]}
+    if name.startswith("joint_limits "):
+        lower, upper = args["joint_limits"]
+        bad = _as_strings(lower if name.endswith("lower") else upper)[form]
+        kwargs["joint_limits"] = (bad, upper) if name.endswith("lower") else (lower, bad)
+    else:
+        kwargs[name] = _as_strings(args[name])[form] if name != "joint_limits" else tuple(
+            _as_strings(limit)[form] for limit in args[name])
+    with pytest.raises(BadInput) as err:
+        drakevs.VisualServo("hybrid-ibvs", **kwargs)
+    message = str(err.value)
+    assert "\n" not in message and name.split()[0] in message and "array of numbers" in message, message
+
+
+@pytest.mark.parametrize("form", STRING_FORMS)
+@pytest.mark.parametrize("name", COMPUTE_ARRAYS)
+def test_compute_refuses_numbers_given_as_strings_and_keeps_its_state(name, form):
+    task, pixels_des, Z_des, pixels, Z, X = _seed2_measurement()
+    servo = drakevs.VisualServo("hybrid-ibvs", pixels_des, Z_des, joint_limits=(-np.ones(7), np.ones(7)))
+    args = dict(pixels=pixels, depths=Z, X_CdesC=X, visible=np.ones(task.n_points),
+                joint_positions=np.linspace(-0.5, 0.5, 7))
+    V = servo.compute(**args).copy()
+    if name == "features":
+        args["features"] = (args.pop("pixels") - task.intrinsics.center) / task.intrinsics.focal
+    with pytest.raises(BadInput) as err:
+        servo.compute(**{**args, name: _as_strings(args[name])[form]})
+    message = str(err.value)
+    assert "\n" not in message and name in message and "array of numbers" in message, message
+    np.testing.assert_array_equal(servo.V_C, V)
+
+
+@pytest.mark.parametrize("value, kind", [
+    ([1.0, None, 1.0, 1.0, 1.0, 1.0], "a None"), ([[1.0, 1.0], [1.0]], "ragged"),
+    ([1 + 0j] * 6, "complex"), (np.ones(6, dtype=bool), "booleans"), ([object()] * 6, "objects")])
+def test_desired_depths_that_are_not_an_array_of_numbers_are_refused(value, kind):
+    """Also the other non-numbers: None (once read as NaN), complex numbers (once cast to their real part),
+    booleans for a depth (a mask is only `visible`), ragged lists (once a raw numpy error)."""
+    _, pixels_des, _, _, _, _ = _seed2_measurement()
+    with pytest.raises(BadInput, match="desired_depths must be an array of numbers"):
+        drakevs.VisualServo("hybrid", pixels_des, value)
+
+
+@pytest.mark.parametrize("name", ["pixels", "depths", "X_CdesC"])
+def test_compute_refuses_booleans_where_a_measurement_is_a_number(name):
+    _, pixels_des, Z_des, pixels, Z, X = _seed2_measurement()
+    args = dict(pixels=pixels, depths=Z, X_CdesC=X)
+    with pytest.raises(BadInput, match=f"{name} must be an array of numbers"):
+        drakevs.VisualServo("hybrid", pixels_des, Z_des).compute(**{**args, name: np.ones_like(args[name], bool)})
+
+
+def test_visible_as_a_boolean_mask_is_the_same_as_zeros_and_ones():
+    task, pixels_des, Z_des, pixels, Z, X = _seed2_measurement()
+    mask = np.arange(task.n_points) != 2
+    servo = drakevs.VisualServo("hybrid", pixels_des, Z_des, segment_start=X[:3, 3])
+    V_mask = servo.compute(pixels, Z, X, visible=mask).copy()
+    V_list = servo.compute(pixels, Z, X, visible=mask.tolist()).copy()
+    V_float = servo.compute(pixels, Z, X, visible=mask.astype(float))
+    np.testing.assert_array_equal(V_mask, V_float)
+    np.testing.assert_array_equal(V_list, V_float)
