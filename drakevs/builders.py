@@ -13,10 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pydrake.systems.framework import InputPort, OutputPort
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 
 from drakevs.config import RunConfig, check_run
 from drakevs.core.camera import normalize
+from drakevs.core.step import check_joint_limits, check_joint_velocity_limits
 from drakevs.errors import BadInput
 from drakevs.systems.camera_model import CameraModel
 from drakevs.systems.feature_extractor import FeatureExtractor
@@ -102,18 +103,28 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         (it fixes the straight segment of the path weight).
       config: a drakevs.config.RunConfig (default: its defaults): method, gain, period, weights, interaction,
         estimation errors, faults, vision and pose modes.
-      joint_limits: (lower, upper) joint limits (rad) of the arm carrying the camera: adds the weight computer's
+      joint_limits: (lower, upper) joint limits (rad) of the arm carrying the camera, finite, each lower below its
+        upper, one pair per joint (of the station's arm when a station is given): adds the weight computer's
         `joint_positions` input (the joint-limit weight of hybrid-ibvs).
       station: rendered vision on a robot only: the object holding the robot's `scene_graph`, `plant` and
         `camera_frame` (drakevs.robots.iiwa.IiwaStation), which renders the image.
-      joint_velocity_limits: (rad/s) the arm's, for the joint-velocity rows of the constrained laws.
+      joint_velocity_limits: (rad/s) the arm's, positive and finite, one per joint, for the joint-velocity rows
+        of the constrained laws; with joint_limits only.
       run_parameters: RunConfig fields that override `config`'s (method="pbvs", gain=0.8, ...).
+
+    Every argument is checked before the builder is touched: BadInput (a ValueError) names the one at fault, and
+    the builder is left as it was.
 
     Returns: VisualServoPorts. The block names are VISION_CHAIN (plus fault_injector, and the rendering blocks in
     rendered mode), so a builder holds one vision chain.
     """
     from drakevs.scenarios import get_task
     from drakevs.scenarios.tasks import Task
+    # Every argument is checked before the builder is touched: a refused call adds nothing to it.
+    if not isinstance(builder, DiagramBuilder):
+        raise BadInput(f"builder must be a pydrake DiagramBuilder, got {type(builder).__name__}")
+    if builder.already_built():
+        raise BadInput("builder is already built (Build() was called): add the vision chain before building")
     taken = [name for name in VISION_CHAIN if builder.HasSubsystemNamed(name)]
     if taken:  # Build() would abort the process on the duplicate names
         raise BadInput(f"the builder already holds a vision chain (a system named {taken[0]!r}): one per builder")
@@ -126,9 +137,14 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     if config.vision == "rendered" and task.target_motion is not None:
         raise BadInput("target_motion: a moving target needs vision: ideal (the rendered marker object stands "
                          "still)")
+    joint_limits, joint_velocity_limits = _check_joints(joint_limits, joint_velocity_limits, station, config)
+    taken = [name for name in _names_added(config, station, joint_limits) if builder.HasSubsystemNamed(name)]
+    if taken:
+        raise BadInput(f"the builder already holds a system named {taken[0]!r}, a name the vision chain adds")
     n = task.n_points
     intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
                                                       config.estimation.principal_offset_px)
+    xy_des, Z_des = desired_features(task, config)  # rendered: a marker the desired view misses is BadInput
     systems = {}
     # The camera model stays in every mode: the log's true pixels and the true depths come from it.
     camera = systems["camera_model"] = builder.AddNamedSystem(
@@ -149,7 +165,6 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
     weights = systems["weight_computer"] = builder.AddNamedSystem("weight_computer", WeightComputer(
         config.method, n, intrinsics_estimate, config.weights, task.X_CdesC_initial[:3, 3], path_scale=task.scale,
         reference_point=config.reference_point, joint_limits=joint_limits))
-    xy_des, Z_des = desired_features(task, config)
     controller = systems["hybrid_controller"] = builder.AddNamedSystem("hybrid_controller", HybridController(
         config.method, xy_des, Z_des, config.gain, config.period, config.interaction, length_scale=task.scale,
         reference_point=config.reference_point, intrinsics=intrinsics_estimate, constraints=config.constraints,
@@ -160,7 +175,7 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
         builder.Connect(measured_visible, controller.GetInputPort("visible"))
         if joint_limits is not None:  # q for both the weights and the joint rows
             from pydrake.systems.primitives import PassThrough
-            fan_out = builder.AddNamedSystem("joint_positions", PassThrough(len(joint_limits[0])))
+            fan_out = builder.AddNamedSystem("joint_positions", PassThrough(joint_limits.shape[1]))
             builder.Connect(fan_out.get_output_port(), weights.GetInputPort("joint_positions"))
             builder.Connect(fan_out.get_output_port(), controller.GetInputPort("joint_positions"))
             joint_positions = fan_out.get_input_port()
@@ -188,6 +203,58 @@ def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_li
                             if constrained and joint_limits is not None else None),
         constraint_report=controller.GetOutputPort("constraint_report") if constrained else None,
         systems=systems)
+
+
+def _check_joints(joint_limits, joint_velocity_limits, station, config: RunConfig) -> tuple:
+    """add_visual_servo's joint_limits ((2, nq) array or None) and joint_velocity_limits ((nq,) or None), checked
+    with the station when one is given; BadInput naming the argument otherwise: joint_limits finite, lower below
+    upper, one pair per joint of the station's arm; joint_velocity_limits positive and finite, one per joint, and
+    only with joint_limits (they bound the constrained laws' joint rows, which need the joints)."""
+    n_station = None
+    if station is not None:
+        from pydrake.geometry import SceneGraph
+        from pydrake.multibody.plant import MultibodyPlant
+        from pydrake.multibody.tree import Frame
+        plant, frame = getattr(station, "plant", None), getattr(station, "camera_frame", None)
+        if not (isinstance(plant, MultibodyPlant) and isinstance(frame, Frame)):
+            raise BadInput(f"station must hold the robot's plant (a MultibodyPlant) and camera_frame (a Frame), as "
+                           f"drakevs.robots.iiwa.add_arm_station's does; got {type(station).__name__}")
+        if config.vision == "rendered" and not isinstance(getattr(station, "scene_graph", None), SceneGraph):
+            raise BadInput("station: rendered vision draws into the station's scene_graph, which it does not hold "
+                           "(add_arm_station(scene_graph=True) gives one)")
+        positions = getattr(station, "joint_positions", None)
+        n_station = positions.size() if isinstance(positions, OutputPort) else None
+    if joint_limits is not None:
+        joint_limits = check_joint_limits("joint_limits", joint_limits)
+        if n_station is not None and joint_limits.shape[1] != n_station:
+            raise BadInput(f"joint_limits has {joint_limits.shape[1]} joints, but the station's arm has {n_station}")
+    if joint_velocity_limits is not None:
+        if joint_limits is None:
+            raise BadInput("joint_velocity_limits is only used with joint_limits (the constrained laws' joint rows)")
+        joint_velocity_limits = check_joint_velocity_limits("joint_velocity_limits", joint_velocity_limits,
+                                                            joint_limits.shape[1])
+    return joint_limits, joint_velocity_limits
+
+
+def _names_added(config: RunConfig, station, joint_limits) -> list:
+    """The names of the systems add_visual_servo adds under `config` besides VISION_CHAIN (the builder may hold
+    none of them: Build() aborts the process on a duplicate name)."""
+    from drakevs.core.law import get_method
+    names = ["fault_injector"] if config.vision == "ideal" else []
+    if config.vision == "rendered" and station is None:
+        names += ["camera_pose", "scene_graph"]
+    if joint_limits is not None and get_method(config.method).constrained:
+        names.append("joint_positions")
+    model = config.depth_model
+    if model == "pnp" and config.pose != "pnp":
+        names.append("depth_estimator")
+    elif model in ("desired", "fixed"):
+        names.append("depth_model")
+    if config.faults.latency_steps > 0:
+        names.append("latency")
+    if any(config.faults.hand_eye):
+        names.append("hand_eye_error")
+    return names
 
 
 def _depth_source(builder, task, config: RunConfig, measured_pixels, measured_visible, pose_depths):

@@ -154,3 +154,126 @@ def test_add_visual_servo_and_run_check_the_run_as_the_command_line_does(config,
 
 def test_run_takes_a_task_name():
     assert run("seed1", RunConfig(duration=0.1)).task == "seed1"
+
+
+# --- every argument checked before the builder is touched (BadInput naming it; the builder left as it was)
+
+LIMITS = (-np.ones(7), np.ones(7))
+BAD_JOINT_LIMITS = {
+    "ragged": (np.zeros(3), np.ones(2)), "lower-above-upper": (np.ones(7), -np.ones(7)),
+    "lower-equals-upper": (np.zeros(7), np.zeros(7)), "nan": (np.full(7, np.nan), np.ones(7)),
+    "inf": (-np.ones(7), np.full(7, np.inf)), "minus-inf": (np.full(7, -np.inf), np.ones(7)),
+    "one-array": np.zeros(7), "empty": (np.zeros(0), np.zeros(0)), "three-arrays": (LIMITS[0], LIMITS[1], LIMITS[1]),
+    "strings": (np.full(7, "-1"), np.full(7, "1")), "string-lists": (["-1"] * 7, ["1"] * 7),
+    "booleans": (np.zeros(7, bool), np.ones(7, bool)), "none-inside": ([None] * 7, np.ones(7)),
+    "ragged-inside": ([[-1.0, -1.0], [-1.0]], np.ones(3)), "scalar": 1.0, "string": "limits", "dict": {"lo": 0},
+}
+BAD_VELOCITY_LIMITS = {
+    "nan": np.full(7, np.nan), "inf": np.full(7, np.inf), "zero": np.zeros(7), "negative": -np.ones(7),
+    "too-few": np.ones(6), "too-many": np.ones(8), "two-d": np.ones((1, 7)), "scalar": 1.0, "empty": np.ones(0),
+    "strings": np.full(7, "1.0"), "booleans": np.ones(7, bool), "ragged": [1.0] * 6 + [[1.0]],
+    "none-inside": [None] * 7, "string": "fast",
+}
+
+
+def _refused(builder, *args, words=(), **kwargs):
+    """add_visual_servo(builder, ...) raises BadInput in one line holding `words`, and adds nothing to builder."""
+    before = len(builder.GetSystems())
+    with pytest.raises(drakevs.errors.BadInput) as err:
+        drakevs.add_visual_servo(builder, *args, **kwargs)
+    message = str(err.value)
+    assert "\n" not in message and len(message) <= 300, message
+    for word in words:
+        assert word in message, (word, message)
+    assert len(builder.GetSystems()) == before
+    return message
+
+
+@pytest.mark.parametrize("method", ["hybrid-ibvs", "qp"])
+@pytest.mark.parametrize("kind", list(BAD_JOINT_LIMITS))
+def test_bad_joint_limits_are_refused_naming_them(kind, method):
+    """Ragged lengths were raw numpy errors, lower > upper and NaN/inf limits were accepted."""
+    _refused(DiagramBuilder(), "seed2", method=method, joint_limits=BAD_JOINT_LIMITS[kind], words=("joint_limits",))
+
+
+@pytest.mark.parametrize("kind", list(BAD_VELOCITY_LIMITS))
+def test_bad_joint_velocity_limits_are_refused_naming_them(kind):
+    _refused(DiagramBuilder(), "seed2", method="qp", joint_limits=LIMITS,
+             joint_velocity_limits=BAD_VELOCITY_LIMITS[kind], words=("joint_velocity_limits",))
+
+
+def test_joint_velocity_limits_without_joint_limits_are_refused():
+    _refused(DiagramBuilder(), "seed2", method="qp", joint_velocity_limits=np.ones(7),
+             words=("joint_velocity_limits", "joint_limits"))
+
+
+def test_joint_limits_of_another_number_of_joints_than_the_stations_arm_are_refused():
+    from drakevs.robots.iiwa import add_arm_station
+    builder = DiagramBuilder()
+    station = add_arm_station(builder)
+    for limits in [(-np.ones(6), np.ones(6)), (-np.ones(8), np.ones(8))]:
+        _refused(builder, "seed2", joint_limits=limits, station=station,
+                 words=("joint_limits", f"{limits[0].size} joints", "has 7"))
+
+
+@pytest.mark.parametrize("builder, word", [(None, "NoneType"), ("builder", "str"), (object(), "object")],
+                         ids=["none", "string", "object"])
+def test_a_builder_that_is_not_a_diagram_builder_is_refused(builder, word):
+    with pytest.raises(drakevs.errors.BadInput, match=f"builder must be a pydrake DiagramBuilder, got {word}"):
+        drakevs.add_visual_servo(builder, "seed2")
+
+
+def test_a_builder_already_built_is_refused():
+    from pydrake.systems.primitives import ConstantVectorSource
+    builder = DiagramBuilder()
+    builder.AddSystem(ConstantVectorSource([0.0]))
+    builder.Build()
+    with pytest.raises(drakevs.errors.BadInput, match="builder is already built"):
+        drakevs.add_visual_servo(builder, "seed2")
+
+
+@pytest.mark.parametrize("task", [["seed2"], 3, None, {"name": "seed2"}, b"seed2", ""], ids=repr)
+def test_a_task_that_is_neither_a_task_nor_a_task_name_is_refused(task):
+    _refused(DiagramBuilder(), task, words=("unknown task",))
+
+
+def test_a_station_without_a_plant_and_camera_frame_is_refused():
+    from types import SimpleNamespace
+    _refused(DiagramBuilder(), "seed2", station=object(), words=("station", "MultibodyPlant"))
+    _refused(DiagramBuilder(), "seed2", station=SimpleNamespace(plant=None, camera_frame=None), words=("station",))
+
+
+def test_rendered_vision_on_a_station_without_a_scene_graph_is_refused():
+    from types import SimpleNamespace
+    from pydrake.multibody.plant import MultibodyPlant
+    plant = MultibodyPlant(0.0)
+    plant.Finalize()
+    station = SimpleNamespace(plant=plant, camera_frame=plant.world_frame(), scene_graph=None)
+    _refused(DiagramBuilder(), "seed2", vision="rendered", station=station, words=("station", "scene_graph"))
+
+
+@pytest.mark.parametrize("name, config", [
+    ("depth_model", RunConfig(estimation=drakevs.config.Estimation(depth="desired"))),
+    ("latency", RunConfig(faults=drakevs.config.Faults(latency_steps=2))),
+    ("hand_eye_error", RunConfig(faults=drakevs.config.Faults(hand_eye=(0.01, 0, 0, 0, 0, 0)))),
+    ("fault_injector", RunConfig()),
+    ("scene_graph", RunConfig(vision="rendered")), ("camera_pose", RunConfig(vision="rendered")),
+], ids=lambda v: v if isinstance(v, str) else None)
+def test_a_builder_holding_a_name_the_chain_adds_is_refused_before_build_aborts(name, config):
+    """Build() aborts the process on a duplicate system name; the names a call adds besides VISION_CHAIN are
+    checked too (only those it adds: a user's `scene_graph` is fine with ideal vision)."""
+    from pydrake.systems.primitives import ConstantVectorSource
+    builder = DiagramBuilder()
+    builder.AddNamedSystem(name, ConstantVectorSource([0.0]))
+    _refused(builder, "seed2", config, words=(repr(name),))
+    if name == "scene_graph":
+        drakevs.add_visual_servo(builder, "seed2")  # ideal vision adds no scene_graph
+
+
+def test_good_joint_limits_in_any_array_form_give_the_joint_ports():
+    limits = [list(LIMITS[0]), list(LIMITS[1])]
+    servo = drakevs.add_visual_servo(DiagramBuilder(), "seed2", method="qp", joint_limits=limits,
+                                     joint_velocity_limits=[1.5] * 7)
+    assert servo.joint_positions.size() == 7 and servo.joint_velocity_map.size() == 42
+    servo = drakevs.add_visual_servo(DiagramBuilder(), "seed2", method="hybrid-ibvs", joint_limits=np.stack(LIMITS))
+    assert servo.joint_positions.size() == 7 and servo.joint_velocity_map is None
