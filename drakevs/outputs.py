@@ -27,11 +27,16 @@ CLEAN_DEPTH = 3
 
 def _problem(path: Path) -> str | None:
     """Why `path` cannot become a directory, or None."""
-    if path.exists():
-        return None if path.is_dir() else "is an existing file, not a directory"
-    for parent in path.parents:
-        if parent.exists():
-            return None if parent.is_dir() else f"is below {shown_path(parent)}, which is a file"
+    if "\0" in str(path):
+        return "holds a NUL byte, which no path may hold"
+    try:
+        if path.exists():
+            return None if path.is_dir() else "is an existing file, not a directory"
+        for parent in path.parents:
+            if parent.exists():
+                return None if parent.is_dir() else f"is below {shown_path(parent)}, which is a file"
+    except OSError as err:  # a name too long, a directory that may not be looked into
+        return f"cannot be looked up ({err.strerror or err})"
     return None
 
 
@@ -72,7 +77,7 @@ class OutputPlan:
                 self.created.append(p)
             self._probe(path, option)
         except OSError as err:
-            self._remove_created()
+            self.remove_created()
             raise BadInput(f"{option} {shown_path(path)}: cannot write there ({err.strerror or err})") from None
         self.directories.append(path)
         return path
@@ -117,7 +122,7 @@ class OutputPlan:
             subs = [d for d in _walk(directory, CLEAN_DEPTH) if d.is_dir()]
             for sub in sorted(subs, key=lambda d: -len(d.parts)):
                 _rmdir_if_empty(sub, self.started_ns)
-        self._remove_created()
+        self.remove_created()
 
     def _delete_if_written(self, path: Path) -> None:
         try:
@@ -128,7 +133,8 @@ class OutputPlan:
         except OSError:
             pass
 
-    def _remove_created(self) -> None:
+    def remove_created(self) -> None:
+        """Remove the directories this plan created, innermost first, those left empty only."""
         for p in reversed(self.created):
             try:
                 p.rmdir()  # only if empty: never a finished file

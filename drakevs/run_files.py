@@ -69,10 +69,15 @@ def config_from_dict(data: dict):
     return RunConfig(**values)
 
 
+def setup_text(task, config) -> str:
+    """The text of setup.json: the task and the config, as read_setup reads them."""
+    return json.dumps({"task": task_to_dict(task), "config": config_to_dict(config)}, indent=1) + "\n"
+
+
 def write_setup(task, config, out_dir: Path) -> None:
     out_dir = Path(out_dir)
     tmp = out_dir / (SETUP_FILE + ".partial")
-    tmp.write_text(json.dumps({"task": task_to_dict(task), "config": config_to_dict(config)}, indent=1) + "\n")
+    tmp.write_text(setup_text(task, config))
     tmp.replace(out_dir / SETUP_FILE)
 
 

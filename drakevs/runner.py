@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 import time
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -18,6 +19,7 @@ from drakevs.core.metrics import compute_metrics
 from drakevs.core.se3 import theta_u
 from drakevs.core.status import (REASON_STATUS, RUNNING, final_status, required_points, run_notes, stop_message,
                                  stop_reason)
+from drakevs.errors import BadInput, shown
 from drakevs.loop import ClosedLoop, build_closed_loop
 from drakevs.scenarios.target_motion import desired_camera_at, tracking_metrics
 from drakevs.scenarios.tasks import Task
@@ -107,20 +109,38 @@ class Result:
         return out
 
     def write(self, out_dir: Path) -> None:
-        """log.csv, setup.json (the task and config, when known) and result.json, last; each written to a
-        temporary name first so a crash leaves nothing half-written."""
-        out_dir = Path(out_dir)
-        out_dir.mkdir(parents=True, exist_ok=True)
+        """log.csv, setup.json (the task and config, when known) and result.json into `out_dir`, a directory
+        (created with its parents if missing).
+
+        BadInput (one line naming the path), before anything is written, when out_dir is None, empty, not a path,
+        or cannot be a writable directory: an existing file, below a file, without permission to write, holding a
+        NUL byte, a name too long. Each file is written to a temporary `<name>.partial` first; they are renamed
+        into place only once all are written, result.json last. A failure part-way (a full disk, an interrupt)
+        removes the temporaries and the directories this call made, and leaves the files of an earlier run in
+        out_dir as they were."""
+        from drakevs.outputs import PARTIAL_SUFFIX, OutputPlan
+        from drakevs.run_files import SETUP_FILE, setup_text
+        if out_dir is None or not isinstance(out_dir, (str, os.PathLike)):
+            raise BadInput(f"out_dir must be a directory path (str or Path), got {shown(out_dir)}")
+        plan = OutputPlan()
+        out_dir = plan.directory(out_dir, "out_dir")
+        writers, staged = [], []
         if self.log is not None:
-            tmp = out_dir / "log.csv.partial"
-            self.log.write_csv(tmp)
-            tmp.replace(out_dir / "log.csv")
+            writers.append(("log.csv", self.log.write_csv))
         if self.scene is not None and self.config is not None:  # what Result.read needs besides the log
-            from drakevs.run_files import write_setup
-            write_setup(self.scene, self.config, out_dir)
-        tmp = out_dir / "result.json.partial"
-        tmp.write_text(json.dumps(self.to_json(), indent=2) + "\n")
-        tmp.replace(out_dir / "result.json")
+            writers.append((SETUP_FILE, lambda path: path.write_text(setup_text(self.scene, self.config))))
+        writers.append(("result.json", lambda path: path.write_text(json.dumps(self.to_json(), indent=2) + "\n")))
+        try:
+            for name, write in writers:
+                staged.append(out_dir / (name + PARTIAL_SUFFIX))
+                write(staged[-1])
+            for (name, _), tmp in zip(writers, staged):
+                tmp.replace(out_dir / name)
+        except BaseException:
+            for tmp in staged:
+                tmp.unlink(missing_ok=True)
+            plan.remove_created()
+            raise
 
 
 def _finite_or_none(v):
