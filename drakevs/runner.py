@@ -115,7 +115,8 @@ class Result:
         BadInput (one line naming the path), before anything is written, when out_dir is None, empty, not a path,
         or cannot be a writable directory: an existing file, below a file, without permission to write, holding a
         NUL byte, a name too long. Each file is written to a temporary `<name>.partial` first; they are renamed
-        into place only once all are written, result.json last. A failure part-way (a full disk, an interrupt)
+        into place only once all are written, result.json last; an earlier run's log.csv or setup.json that this
+        result has no counterpart of is removed (Result.read would read it as this run's). A failure part-way (a full disk, an interrupt)
         removes the temporaries and the directories this call made, and leaves the files of an earlier run in
         out_dir as they were."""
         from drakevs.outputs import PARTIAL_SUFFIX, OutputPlan
@@ -134,8 +135,12 @@ class Result:
             for name, write in writers:
                 staged.append(out_dir / (name + PARTIAL_SUFFIX))
                 write(staged[-1])
-            for (name, _), tmp in zip(writers, staged):
+            for (name, _), tmp in zip(writers[:-1], staged):
                 tmp.replace(out_dir / name)
+            for name in ("log.csv", SETUP_FILE):  # an earlier run's, which Result.read would pair with this result
+                if name not in {name for name, _ in writers}:
+                    (out_dir / name).unlink(missing_ok=True)
+            staged[-1].replace(out_dir / "result.json")
         except BaseException:
             for tmp in staged:
                 tmp.unlink(missing_ok=True)

@@ -179,8 +179,19 @@ def test_result_write_makes_a_deep_tree_and_whole_files_only(tmp_path):
     _result().write(str(out))
     assert sorted(p.name for p in out.iterdir()) == ["log.csv", "result.json", "setup.json"]
     assert json.loads((out / "result.json").read_text())["metrics"] == {"final_error_px": 0.5}
-    _result(scene=None, log=None).write(out)  # again, over the first: result.json replaced, the others left
-    assert sorted(p.name for p in out.iterdir()) == ["log.csv", "result.json", "setup.json"]
+
+
+@pytest.mark.parametrize("missing", [("log",), ("scene",), ("config",), ("log", "scene"), ("log", "config")])
+def test_result_write_over_an_earlier_run_leaves_none_of_its_files_this_result_lacks(tmp_path, missing):
+    """A result without a log, a task or a config written where another run was: that run's log.csv or
+    setup.json goes (Result.read would pair it with this result), result.json is this one's."""
+    out = tmp_path / "run"
+    _result(metrics={"final_error_px": 9.0}).write(out)
+    _result(**dict.fromkeys(missing)).write(out)
+    expected = {"result.json"} | ({"log.csv"} if "log" not in missing else set()) | (
+        {"setup.json"} if not {"scene", "config"} & set(missing) else set())
+    assert {p.name for p in out.iterdir()} == expected
+    assert json.loads((out / "result.json").read_text())["metrics"] == {"final_error_px": 0.5}
 
 
 @pytest.mark.parametrize("failure", [OSError(28, "No space left on device"), KeyboardInterrupt(),
