@@ -250,3 +250,26 @@ def test_a_batch_takes_one_segment_start_and_scale_per_task_or_one_for_all():
         ControlStep("hybrid", xy, Z, length_scale=[1.0, 2.0])
     with pytest.raises(BadInput, match=r"segment_start must have shape \(3,\) or \(3, 3\)"):
         ControlStep("hybrid", xy, Z, segment_start=np.zeros((2, 3)))
+
+
+@pytest.mark.parametrize("method", ["qp", "hybrid-qp"])
+@pytest.mark.parametrize("half_range, margin, refused", [
+    (2.9, 2.9, True), (2.9, 3.0, True), (2.9, 1e4, True), (2.9, 2.9 - 1e-9, False), (2.9, 0.2, False),
+    (0.1, 0.1, True), (0.1, 0.0999, False), (0.1, 0.0, False), (2.0 ** -20, 2.0 ** -20, True)])
+@pytest.mark.parametrize("narrow_joint", [0, 6])
+def test_a_joint_margin_that_leaves_a_joint_no_room_is_refused_naming_it(method, half_range, margin, refused,
+                                                                          narrow_joint):
+    """constraints.joint_margin_rad at or past half of a joint's range empties that joint's box (no position
+    meets it): BadInput naming the field and the joint, when the step is built; below it, the step is built."""
+    from drakevs.core.constraints import ConstraintParams
+    from drakevs.errors import BadInput
+    lower, upper = -np.full(7, 1e4 + 1.0), np.full(7, 1e4 + 1.0)  # the other joints: room for any margin
+    lower[narrow_joint], upper[narrow_joint] = 0.5 - half_range, 0.5 + half_range
+    build = lambda: ControlStep(method, _XY, _Z, joint_limits=(lower, upper),
+                                constraints=ConstraintParams(joint_margin_rad=margin))
+    if not refused:
+        build()
+        return
+    with pytest.raises(BadInput, match=rf"^constraints\.joint_margin_rad = .* leaves joint {narrow_joint + 1} no "
+                                       r"room[^\n]*$"):
+        build()

@@ -650,6 +650,11 @@ class ControlStep:
         # The goal's pixels through the controller's own camera model: their bounds (every goal is feasible).
         self.bounds[:] = visibility_bounds(xy_des * intrinsics.focal + intrinsics.center, intrinsics, c.margin_px)
         if nq:
+            narrow = np.flatnonzero(~(2.0 * c.joint_margin_rad < self.q_limits[1] - self.q_limits[0]))
+            if narrow.size:  # an empty box: no joint position meets it
+                j = int(narrow[0])
+                raise BadInput(f"constraints.joint_margin_rad = {c.joint_margin_rad:g} rad leaves joint {j + 1} no "
+                               f"room: its limits are {self.q_limits[0, j]:g} and {self.q_limits[1, j]:g} rad")
             self.qp_q_limits[0] = self.q_limits[0] + c.joint_margin_rad
             self.qp_q_limits[1] = self.q_limits[1] - c.joint_margin_rad
             self.qp_q_limits[2] = np.inf if joint_velocity_limits is None else joint_velocity_limits
