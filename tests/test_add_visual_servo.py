@@ -277,3 +277,24 @@ def test_good_joint_limits_in_any_array_form_give_the_joint_ports():
     assert servo.joint_positions.size() == 7 and servo.joint_velocity_map.size() == 42
     servo = drakevs.add_visual_servo(DiagramBuilder(), "seed2", method="hybrid-ibvs", joint_limits=np.stack(LIMITS))
     assert servo.joint_positions.size() == 7 and servo.joint_velocity_map is None
+
+
+_ESTIMATION, _FAULTS = drakevs.config.Estimation, drakevs.config.Faults
+
+
+@pytest.mark.parametrize("method", ["hybrid", "qp", "hybrid-ibvs"])
+@pytest.mark.parametrize("estimation", [_ESTIMATION(), _ESTIMATION(depth="desired"), _ESTIMATION(depth="fixed", fixed_depth_m=0.5),
+                                        _ESTIMATION(depth="pnp")], ids=["true", "desired", "fixed", "pnp"])
+@pytest.mark.parametrize("faults", [_FAULTS(), _FAULTS(latency_steps=2), _FAULTS(hand_eye=(0.01, 0, 0, 0, 0, 0))],
+                         ids=["none", "latency", "hand-eye"])
+@pytest.mark.parametrize("with_joints", [False, True])
+def test_the_names_checked_before_adding_are_the_names_added(method, estimation, faults, with_joints):
+    """The duplicate-name check reads a list of the systems a call adds (builders._names_added, kept by hand):
+    every system the call adds is in it, or in VISION_CHAIN, and nothing else is."""
+    from drakevs.builders import VISION_CHAIN, _names_added
+    config = RunConfig(method=method, estimation=estimation, faults=faults)
+    joint_limits = np.stack(LIMITS) if with_joints else None
+    builder = DiagramBuilder()
+    drakevs.add_visual_servo(builder, "seed2", config, joint_limits=joint_limits)
+    added = {system.get_name() for system in builder.GetSystems()}
+    assert added == set(VISION_CHAIN) | set(_names_added(config, None, joint_limits))
