@@ -8,8 +8,9 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Multiplexer, VectorLogSink
 
 from drakevs.builders import VISION_CHAIN, add_visual_servo, desired_features  # noqa: F401 (re-exported)
-from drakevs.config import RunConfig
+from drakevs.config import ROBOTS, RunConfig
 from drakevs.core.se3 import inverse
+from drakevs.errors import BadInput, shown_path
 from drakevs.robots.free_camera import FreeFlyingCamera
 from drakevs.scenarios.tasks import Task
 from drakevs.systems.pose_vector import PoseVector
@@ -86,8 +87,16 @@ def build_closed_loop(task: Task, config: RunConfig, *, tracking_log_period: flo
         from pydrake.math import RigidTransform
         # Seed the start's IK from the goal's so both sit on the same branch of the arm's redundancy.
         arm = get_arm(config.robot).model
-        q_desired = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_desired), arm.q_home, arm=arm)
-        q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired, arm=arm)
+        try:
+            which = "desired"
+            q_desired = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_desired), arm.q_home, arm=arm)
+            which = "initial"
+            q_initial = solve_camera_ik(RigidTransform(task.X_RW @ task.X_WC_initial), q_desired, arm=arm)
+        except BadInput as err:  # name the robot and the pose: the file's camera_offset, scale or desired_camera
+            reason = str(err).split(": ", 1)[-1]
+            hint = "" if config.robot in ROBOTS else "the robot file's camera_offset, desired_camera and scale, or "
+            raise BadInput(f"robot {shown_path(config.robot)}: the task's {which} camera pose is out of reach "
+                           f"({reason}); check {hint}the task's placement") from None
         # The camera pose comes out in the scene frame straight from the station; its SceneGraph only when
         # something renders (each system in the diagram costs time at every 1 ms plant step).
         station = add_arm_station(builder, config.plant_time_step, arm=arm, control_period=period,

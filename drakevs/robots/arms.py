@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drakevs.errors import BadInput
+from drakevs.errors import BadInput, check_real, shown, shown_path
 from drakevs.robots.iiwa.model import IIWA14, MODELS_DIR, ArmModel
 
 MODEL_SUFFIXES = (".urdf", ".sdf", ".dmd.yaml")
@@ -90,15 +90,42 @@ def register_description(key: str, description: RobotDescription) -> str:
 
 
 def description_from_dict(data: dict, source: str = "") -> RobotDescription:
+    """The RobotDescription of a description's plain data (a YAML file's, or a task file's `robot:` section), every
+    field checked before any model is loaded: BadInput "robot description SOURCE: FIELD ..." for an unknown or
+    missing field, a value of the wrong type (a string for a number, a nested list, null), a pose row that is not
+    6 numbers within the task files' ranges (lengths ±1e6 m, angles ±1e4 rad), a scale outside
+    drakevs.scenarios.tasks.SCALE_RANGE, a home that is not finite numbers, or an empty model path."""
+    from drakevs.scenarios.files import RobotFile, check_schema
+    from drakevs.scenarios.tasks import MAX_ANGLE_RAD, check_name, check_pose_row, check_scale
     known = RobotDescription.__dataclass_fields__
+    where = f"robot description {shown_path(source)}" if source else "robot"
+    if not isinstance(data, dict):
+        raise BadInput(f"{where}: the top level must be a mapping of fields, got {shown(data)}")
     extra = [k for k in data if k not in known or k == "source"]
-    where = f"robot description {source}" if source else "robot"
     if extra:
-        raise BadInput(f"{where}: unknown field {extra[0]!r} (expected one of: "
-                         f"{', '.join(k for k in known if k != 'source')})")
+        raise BadInput(f"{where}: unknown field {shown(extra[0])} (expected one of: "
+                       f"{', '.join(k for k in known if k != 'source')})")
     if "model" not in data:
         raise BadInput(f"{where}: missing field 'model' (a URDF, SDFormat or .dmd.yaml file)")
-    values = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+    plain = {k: [list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, (tuple, list)) else v
+             for k, v in data.items()}
+    try:
+        check_schema(plain, RobotFile)
+        if not plain["model"].strip():
+            raise BadInput("model is empty; give a .urdf, .sdf or .dmd.yaml file")
+        values = dict(plain)
+        values["camera_offset"] = check_pose_row("camera_offset", plain.get("camera_offset", (0.0,) * 6))
+        if plain.get("desired_camera") is not None:
+            values["desired_camera"] = check_pose_row("desired_camera", plain["desired_camera"])
+        if plain.get("home") is not None:
+            values["home"] = tuple(check_real(f"home[{k}]", q, -MAX_ANGLE_RAD, MAX_ANGLE_RAD)
+                                   for k, q in enumerate(plain["home"]))
+        if "scale" in plain:
+            values["scale"] = check_scale("scale", plain["scale"])
+        if plain.get("name"):
+            check_name("name", plain["name"])
+    except BadInput as err:
+        raise BadInput(f"{where}: {err}") from None
     return RobotDescription(**values, source=source)
 
 
@@ -108,13 +135,10 @@ def _arm_of(path: str) -> Arm:
     if not p.is_file():
         raise BadInput(f"robot {path}: no such file")
     if str(p).endswith(DESCRIPTION_SUFFIXES) and not str(p).endswith(".dmd.yaml"):
-        from pydrake.common.yaml import yaml_load
-        try:
-            data = yaml_load(filename=str(p))
-        except Exception as err:
-            raise BadInput(f"robot description {path}: not valid YAML ({str(err).splitlines()[0]})") from None
-        if not isinstance(data, dict):
-            raise BadInput(f"robot description {path}: the top level must be a mapping of fields")
+        from drakevs.scenarios.files import read_yaml  # the task files' reader: duplicate keys refused, merges kept
+        data = read_yaml(p, "robot description")
+        if isinstance(data, dict):  # as Drake's loader: top-level keys starting with '_' are private (templates)
+            data = {k: v for k, v in data.items() if not (isinstance(k, str) and k.startswith("_"))}
         return _arm_from_description(description_from_dict(data, source=str(p)))
     return _arm_from_description(RobotDescription(model=str(p), source=""))
 
@@ -126,7 +150,7 @@ def _arm_from_description(d: RobotDescription) -> Arm:
     from pydrake.multibody.plant import MultibodyPlant
 
     from drakevs.core.se3 import pose_from_row
-    where = f"robot description {d.source}" if d.source else f"robot {d.model}"
+    where = f"robot description {shown_path(d.source)}" if d.source else f"robot {shown_path(d.model)}"
     model_path = Path(d.model)
     if not model_path.is_absolute() and d.source:
         model_path = Path(d.source).parent / model_path
@@ -134,11 +158,6 @@ def _arm_from_description(d: RobotDescription) -> Arm:
         raise BadInput(f"{where}: model {d.model!r}: no such file")
     if not str(model_path).endswith(MODEL_SUFFIXES):
         raise BadInput(f"{where}: model {d.model!r} must be a .urdf, .sdf or .dmd.yaml file")
-    for name, row, n in (("camera_offset", d.camera_offset, 6), ("desired_camera", d.desired_camera, 6)):
-        if row is not None and (len(row) != n or not np.all(np.isfinite(np.asarray(row, dtype=float)))):
-            raise BadInput(f"{where}: {name} must be {n} finite numbers (a pose row), got {list(row)}")
-    if not (np.isfinite(d.scale) and d.scale > 0):
-        raise BadInput(f"{where}: scale must be a positive number, got {d.scale}")
     plant = MultibodyPlant(0.0)
     try:
         models = Parser(plant).AddModels(str(model_path))
@@ -178,8 +197,13 @@ def _arm_from_description(d: RobotDescription) -> Arm:
                          "<transmission> per joint)")
     effort = plant.GetEffortUpperLimits()
     home = np.asarray(d.home, dtype=float) if d.home is not None else 0.5 * (lower + upper)
-    if home.shape != (n,) or np.any(home < lower) or np.any(home > upper):
-        raise BadInput(f"{where}: home must be {n} joint positions within the limits, got {list(home)}")
+    if home.shape != (n,):
+        raise BadInput(f"{where}: home must have {n} joint positions (rad or m), one per joint, got {len(home)}")
+    outside = [k for k in range(n) if not lower[k] <= home[k] <= upper[k]]
+    if outside:
+        k = outside[0]
+        raise BadInput(f"{where}: home[{k}] = {home[k]:g} is outside joint {names[k]!r}'s limits "
+                       f"[{lower[k]:g}, {upper[k]:g}]")
     name = d.name or model_path.name.split(".")[0]
     arm = ArmModel(name=name, model_file=model_path.resolve(), base_frame=d.base_frame, camera_frame="camera",
                    q_lower=lower, q_upper=upper, v_limit=v_limit, effort_limit=effort, q_home=home,

@@ -268,13 +268,20 @@ def _section(name, cls, given):
 
 # --- Reading YAML: once, safely, with positions.
 
+MERGE_TAG = "tag:yaml.org,2002:merge"
+
+
 class _Loader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
-    """Safe YAML (no Python tags) with LibYAML's parser when available, rejecting duplicate keys."""
+    """Safe YAML (no Python tags) with LibYAML's parser when available, rejecting duplicate keys. Merge keys
+    (`<<: *anchor`, or a list of anchors) are YAML's: the mapping's own keys override the merged ones, and only
+    its own keys are checked for duplicates."""
 
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
             seen = {}
             for key_node, _ in node.value:
+                if key_node.tag == MERGE_TAG:  # flattened by the base class (SafeConstructor.flatten_mapping)
+                    continue
                 key = self.construct_object(key_node, deep=True)
                 try:
                     first = seen.setdefault(key, key_node)
@@ -339,6 +346,12 @@ def _build(value, schema):
 
 
 # --- The walk of the plain YAML against the schema: one message per problem, naming the field.
+
+def check_schema(value, schema) -> None:
+    """BadInput naming the field (dotted, as `camera_offset[2]`) if the plain data `value` does not fit the
+    dataclass `schema` (unknown or missing fields, wrong types, wrong list lengths)."""
+    _check(value, schema, "")
+
 
 def _check(value, schema, where: str, length=None) -> None:
     origin = typing.get_origin(schema)

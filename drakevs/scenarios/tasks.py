@@ -148,13 +148,27 @@ def check_pose(where: str, X: np.ndarray) -> None:
                        f"(tolerance {RIGID_TOLERANCE:g})")
 
 
+def check_name(where: str, name) -> str:
+    """A name printed in one-line summaries and written in CSV rows: BadInput naming `where` unless it is a string
+    that is not blank, not "." or "..", and holds no control character (tab, newline, NUL, ...) and no line or
+    paragraph separator (U+0085, U+2028, U+2029)."""
+    import unicodedata
+    if not isinstance(name, str) or not name.strip():
+        raise BadInput(f"{where} must be a non-blank string, got {shown(name)}")
+    if name in (".", ".."):
+        raise BadInput(f"{where} must be a name, not {name!r}")
+    bad = [c for c in name if unicodedata.category(c) in ("Cc", "Zl", "Zp")]
+    if bad:
+        raise BadInput(f"{where} holds the control or line-separator character {bad[0]!r}: {shown(name)}")
+    return name
+
+
 def check_task(task: Task) -> None:
-    """Reject a task the methods cannot start from, naming the problem (BadInput): name a non-empty string,
+    """Reject a task the methods cannot start from, naming the problem (BadInput): name as `check_name` takes,
     intrinsics an Intrinsics, scale in SCALE_RANGE, the poses rigid 4x4 transforms (`check_pose`), points_O (N, 3)
     with N >= 4 distinct points, all in range, and every point in front of the camera and in the image at the
     initial and desired poses."""
-    if not isinstance(task.name, str) or not task.name:
-        raise BadInput(f"task name must be a non-empty string, got {shown(task.name)}")
+    check_name("task name", task.name)
     if not isinstance(task.intrinsics, Intrinsics):
         raise BadInput(f"intrinsics must be a drakevs.core.camera.Intrinsics, got {type(task.intrinsics).__name__}")
     check_scale("scale", task.scale)
