@@ -136,11 +136,13 @@ def get_task_set(spec: str, _including=()) -> list[Task]:
 
     A YAML file either is a single task file (loaded by drakevs.scenarios.files.load_task_file) or holds
     `tasks: [...]`, each entry a spec string of its own (a task name, a set, or a task file path relative to
-    the list file). A list that includes itself, directly or not, is refused (BadInput), as is any malformed
+    the list file). A spec that is as a whole an existing .yaml file is that one file, commas in its path and all. A list that includes itself, directly or not, is refused (BadInput), as is any malformed
     list; both kinds of file are read by drakevs.scenarios.files.read_yaml (one parse, positions in errors).
     """
     tasks: list[Task] = []
-    for part in (p.strip() for p in str(spec).split(",")):
+    whole = str(spec).strip()
+    is_one_file = whole.endswith((".yaml", ".yml")) and Path(whole).is_file()  # a path with a comma in it
+    for part in [whole] if is_one_file else (p.strip() for p in str(spec).split(",")):
         if not part:
             continue
         tasks.extend(_task_set_part(part, _including))

@@ -26,6 +26,7 @@ from drakevs.scenarios.tasks import (SEED_OBJECT_POINTS, SEED_OBJECT_POSE, Task,
 
 REQUIRED = "required"  # field metadata: the file must give it
 LENGTH = "length"      # field metadata: exact length of a list (pose rows 6, points 3)
+INF_IS_NONE = "inf_is_none"  # field metadata: a bound where .inf means no bound (the twist bounds)
 
 
 def _row(length, default=MISSING, required=False):
@@ -84,12 +85,12 @@ class FaultsFile:
 @dataclass
 class ConstraintsFile:
     """drakevs.core.constraints.ConstraintParams (the constrained laws qp, hybrid-qp), field for field; twist
-    bounds are off unless given (YAML: .inf is none)."""
+    bounds (m/s, rad/s) are off unless given, and .inf is none too."""
 
     margin_px: Optional[float] = None
     visibility_rate: Optional[float] = None
-    max_linear_speed: Optional[float] = None
-    max_angular_speed: Optional[float] = None
+    max_linear_speed: Optional[float] = field(default=None, metadata={INF_IS_NONE: True})
+    max_angular_speed: Optional[float] = field(default=None, metadata={INF_IS_NONE: True})
     joint_margin_rad: Optional[float] = None
     joint_rate: Optional[float] = None
     slack_penalty: Optional[float] = None
@@ -189,9 +190,26 @@ def load_task_data(raw, path) -> tuple[Task, dict]:
             if spec.run.robot is not None:
                 raise BadInput("robot: the file gives both a robot section and run.robot; keep one")
             overrides["robot"] = _register_robot(spec.robot, path)
-        return task_from_spec(spec, default_name=path.stem), overrides
+        task = task_from_spec(spec, default_name=path.stem)
+        _check_points_of_run(task, overrides)
+        return task, overrides
     except BadInput as err:
         raise BadInput(f"{prefix}: {err}") from None
+
+
+def _check_points_of_run(task: Task, overrides: dict) -> None:
+    """The file's run section against its own task: run.reference_point and run.faults.occlusions name points
+    (0-based) the task has (BadInput naming the field; drakevs.config.check_run checks the final config too)."""
+    n = task.n_points
+    point = overrides.get("reference_point")
+    if point is not None and point >= n:
+        raise BadInput(f"run.reference_point (0-based) is {shown(point)}, but the task has {n} points "
+                       f"(0 to {n - 1})")
+    faults = overrides.get("faults")
+    for k, (point, _, _) in enumerate(faults.occlusions if faults is not None else ()):
+        if point >= n:
+            raise BadInput(f"run.faults.occlusions[{k}]: point {point} (0-based) does not exist; the task has {n} "
+                           f"points (0 to {n - 1})")
 
 
 def task_from_spec(spec: TaskFile, default_name: str = "task") -> Task:
@@ -353,13 +371,13 @@ def check_schema(value, schema) -> None:
     _check(value, schema, "")
 
 
-def _check(value, schema, where: str, length=None) -> None:
+def _check(value, schema, where: str, length=None, inf_is_none=False) -> None:
     origin = typing.get_origin(schema)
     if origin is typing.Union:  # Optional[X]: null is allowed
         if value is None:
             return
         (inner,) = [a for a in typing.get_args(schema) if a is not type(None)]
-        return _check(value, inner, where, length)
+        return _check(value, inner, where, length, inf_is_none)
     if is_dataclass(schema):
         if not isinstance(value, dict):
             raise BadInput(f"{where or 'the file'} must be a mapping of fields, got {_kind(value)}")
@@ -374,7 +392,8 @@ def _check(value, schema, where: str, length=None) -> None:
                 if f.metadata.get(REQUIRED):
                     raise BadInput(f"missing field {_join(where, name)!r}")
                 continue
-            _check(value[name], hints[name], _join(where, name), f.metadata.get(LENGTH))
+            _check(value[name], hints[name], _join(where, name), f.metadata.get(LENGTH),
+                   f.metadata.get(INF_IS_NONE, False))
         return
     if origin is list:
         (item,) = typing.get_args(schema)
@@ -398,8 +417,9 @@ def _check(value, schema, where: str, length=None) -> None:
             finite = math.isfinite(value)
         except OverflowError:  # an integer past float's range
             finite = False
-        if not finite:
-            raise BadInput(f"{where} must be finite, got {shown(value)}")
+        if not finite and not (inf_is_none and value == math.inf):
+            raise BadInput(f"{where} must be finite{' or .inf (no bound)' if inf_is_none else ''}, "
+                           f"got {shown(value)}")
         return
     if schema is int:
         if isinstance(value, bool) or not isinstance(value, int):
