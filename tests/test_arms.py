@@ -81,7 +81,7 @@ def test_a_model_that_cannot_work_is_one_line_naming_the_problem(tmp_path, make,
 @pytest.mark.parametrize("field, value, message", [
     ("camera_parent", "tool9", "camera_parent 'tool9' is not a frame of the model"),
     ("base_frame", "floor", "base_frame 'floor' is not a frame of the model"),
-    ("camera_offset", "[0, 0, 0.05]", "camera_offset must be 6 finite numbers"),
+    ("camera_offset", "[0, 0, 0.05]", "camera_offset must have 6 numbers"),
     ("wheels", "4", "unknown field 'wheels'"),
 ])
 def test_a_bad_robot_description_field_is_named(tmp_path, field, value, message):
