@@ -31,6 +31,9 @@ EXIT_INTERNAL_ERROR = 1
 EXIT_BAD_INPUT = 2
 EXIT_INTERRUPTED = 130
 INTERNAL_ERROR = "internal error, please report; rerun with --debug for the traceback"
+# run --meshcat --rate: 0 (as fast as it goes) or at least this many simulated seconds per wall second (below it
+# a short run takes hours, and the wall-clock deadlines of Meshcat's pacing overflow).
+MIN_RATE = 1e-3
 
 UsageError = BadInput  # the former name
 
@@ -271,8 +274,8 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--keep-open", action="store_true",
                    help="with --meshcat: keep serving the page after the run, until Ctrl-C or its stop button")
     g.add_argument("--rate", type=float, metavar="R",
-                   help="with --meshcat: simulated seconds per wall second (default 1: real time; 0: as fast as "
-                        "it goes)")
+                   help=f"with --meshcat: simulated seconds per wall second, 0 or at least {MIN_RATE:g} (default 1: "
+                        "real time; 0: as fast as it goes)")
     g.add_argument("--html", type=_path, metavar="FILE", help="write a self-contained 3D replay page of the run")
     _add_common(p)
 
@@ -409,7 +412,43 @@ def _task_and_config(args, methods=(None,)):
     configs = [config_from_args(args, method=m, file_overrides=overrides) for m in methods]
     for config in configs:
         check_run(task, config)
+    _refuse_unused_options(args, [c.method for c in configs], [c.robot for c in configs], [c.vision for c in configs])
     return task, configs
+
+
+# Options of the constrained laws (docs/qp.md): argparse dest -> option.
+CONSTRAINT_OPTIONS = {"margin_px": "--margin-px", "visibility_rate": "--visibility-rate",
+                      "max_linear_speed": "--max-linear-speed", "max_angular_speed": "--max-angular-speed",
+                      "joint_margin": "--joint-margin"}
+
+
+def _refuse_unused_options(args, methods, robots, visions) -> None:
+    """BadInput naming an option given on the command line that none of the runs would use (an option that would
+    do nothing is refused, not ignored): --renderer without rendered vision, --plant-time-step on the free camera,
+    the constraint options without a constrained method (qp, hybrid-qp), --joint-margin on the free camera.
+    methods, robots, visions: those of the runs (RunConfig.method, .robot, .vision), after the task file's
+    `run:` section. run --meshcat switches methods live, so there every method counts."""
+    from drakevs.core.law import METHODS as METHOD_TABLE
+    def given(dest):
+        return getattr(args, dest, None) is not None
+
+    if given("renderer") and "rendered" not in visions:
+        raise BadInput(f"--renderer {shown(args.renderer)} is only used with --vision rendered (this run's vision "
+                       f"is {visions[0] if visions else 'none'})")
+    on_arm = any(robot != "free" for robot in robots)
+    if given("plant_time_step") and not on_arm:
+        raise BadInput(f"--plant-time-step {args.plant_time_step:g} is only used on a robot (--robot iiwa, ur5e or "
+                       "your arm); the free camera has no plant step")
+    live = bool(getattr(args, "meshcat", False))  # any method may be picked in the page
+    constrained = [(m, r) for m, r in zip(methods, robots) if live or METHOD_TABLE[m].constrained]
+    for dest, option in CONSTRAINT_OPTIONS.items():
+        if given(dest) and not constrained:
+            raise BadInput(f"{option} {getattr(args, dest):g} is only used by the constrained methods "
+                           f"({', '.join(m for m in METHOD_TABLE if METHOD_TABLE[m].constrained)}); the method here "
+                           f"is {', '.join(dict.fromkeys(methods))}")
+    if given("joint_margin") and not any(r != "free" for _, r in constrained):
+        raise BadInput(f"--joint-margin {args.joint_margin:g} is only used on a robot (--robot iiwa, ur5e or your "
+                       "arm); the free camera has no joints")
 
 
 # ---------------------------------------------------------------- commands
@@ -451,10 +490,16 @@ def _only_with(args, option: str, dependents: dict) -> None:
             raise BadInput(f"{name} is only used with {option}{'' if value is True else f' (got {shown(value)})'}")
 
 
+def check_rate(rate) -> None:
+    """run --rate: None (not given), 0 (as fast as it goes) or at least MIN_RATE simulated s per wall s."""
+    if rate is not None and not (math.isfinite(rate) and (rate == 0 or rate >= MIN_RATE)):
+        raise BadInput(f"--rate must be 0 (as fast as it goes) or at least {MIN_RATE:g} simulated seconds per "
+                       f"second, got {shown(rate)}")
+
+
 def cmd_run(args) -> int:
     from drakevs.runner import run
-    if args.rate is not None and not (math.isfinite(args.rate) and args.rate >= 0):
-        raise BadInput(f"--rate must be a non-negative number of simulated seconds per second, got {args.rate}")
+    check_rate(args.rate)
     _only_with(args, "--meshcat", {"keep_open": "--keep-open", "rate": "--rate"})
     _check_html(args)
     task, (config,) = _task_and_config(args)
@@ -546,6 +591,7 @@ def cmd_diagram(args) -> int:
 def cmd_sweep(args) -> int:
     from drakevs.sweep import format_summary, run_sweep
     config = config_from_args(args)
+    _refuse_unused_options(args, args.methods, [config.robot] * len(args.methods), [config.vision])
     with OutputPlan(keep={"runs.csv", "sweep.json"}) as outputs:  # finished runs and their options: kept
         out = outputs.directory(args.out, "--out")
         summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=out, workers=args.workers,

@@ -37,10 +37,16 @@ def x_display_available() -> bool:
 
 # Where the controller's depth estimates come from (docs/stability.md, "Estimation models").
 DEPTH_MODELS = ("true", "desired", "fixed", "pnp")
-MAX_FIXED_DEPTH_M = 1e6
+# estimation.fixed_depth_m (m): below a millimetre the assumed depths scale the law's translation like a
+# depth_scale past ESTIMATION_SCALE_RANGE (the run diverges at once); beyond MAX_LENGTH_M of a task it is a typo.
+FIXED_DEPTH_RANGE_M = (1e-3, 1e6)
+MAX_FIXED_DEPTH_M = FIXED_DEPTH_RANGE_M[1]
 # The robot plant's time step (s) unless a run asks for another: the 1 ms discrete MultibodyPlant. 0 selects
 # the continuous plant (error-controlled RK3).
 DEFAULT_PLANT_TIME_STEP = 1e-3
+# The shortest discrete plant step (s): the iiwa's joint reference ramps over a few ms in steps of it, with a dense
+# (n, n) matrix of n = ramp / step (1e-7 s would take 27 GB).
+MIN_PLANT_TIME_STEP_S = 1e-5
 
 DEFAULT_MAX_CONTROL_STEPS = 100_000  # 2000 s at the default 0.02 s period; RunConfig.max_control_steps
 MAX_CONTROL_STEPS_LIMIT = 10**9      # the largest max_control_steps accepted
@@ -95,7 +101,7 @@ class Estimation:
             if self.fixed_depth_m is None:
                 raise BadInput("estimation.depth: fixed needs estimation.fixed_depth_m (m)")
             object.__setattr__(self, "fixed_depth_m", check_real("estimation.fixed_depth_m", self.fixed_depth_m,
-                                                                 0.0, MAX_FIXED_DEPTH_M, low_open=True))
+                                                                 *FIXED_DEPTH_RANGE_M))
         elif self.fixed_depth_m is not None:
             raise BadInput(f"estimation.fixed_depth_m = {shown(self.fixed_depth_m)} is only used with "
                            "estimation.depth: fixed")
@@ -188,8 +194,9 @@ class RunConfig:
                                                       MAX_CONTROL_STEPS_LIMIT))
         step = check_real("plant_time_step", self.plant_time_step, 0.0)
         set_(self, "plant_time_step", step)
-        if not (step == 0.0 or step <= self.period / 2):
-            raise BadInput(f"plant_time_step must be 0 (continuous) or a step in (0, period/2] s, got {shown(step)}")
+        if not (step == 0.0 or MIN_PLANT_TIME_STEP_S <= step <= self.period / 2):
+            raise BadInput(f"plant_time_step must be 0 (continuous) or a step in [{MIN_PLANT_TIME_STEP_S:g}, "
+                           f"period/2 = {self.period / 2:g}] s, got {shown(step)}")
         if self.period > self.duration:
             raise BadInput(f"period {self.period:g} s is longer than the duration {self.duration:g} s")
         steps = self.duration / self.period
