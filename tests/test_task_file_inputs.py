@@ -112,3 +112,14 @@ def test_the_cli_prefixes_the_file_too(tmp_path, capsys):
     assert main(["run", "--task", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"task file {path}: run.reference_point" in err[0]
+
+
+# --- The hint of a number written as text says what to write.
+
+@pytest.mark.parametrize("value, hint", [("1e3", "1.0e+3"), ("-2E-4", "1.0e+3"), ('"0.2"', "quotes"),
+                                         ("'3'", "quotes"), ("inf", ".inf"), ('"-inf"', ".inf"), ("nan", ".nan")])
+def test_a_number_written_as_text_gets_the_right_hint(tmp_path, value, hint):
+    path = _task_file(tmp_path, ROWS + f"run: {{gain: {value}}}\n")
+    with pytest.raises(BadInput, match=r"run\.gain must be a number") as info:
+        load_run_file(path)
+    assert hint in str(info.value)

@@ -411,7 +411,13 @@ def _check(value, schema, where: str, length=None, inf_is_none=False) -> None:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             hint = ""
             if isinstance(value, str) and _looks_numeric(value):
-                hint = " (YAML reads 1e3 as text: write 1.0e+3)"
+                exponent_only = "e" in value.lower() and "." not in value  # YAML 1.1: 1e3 is text, 1.0e+3 a number
+                if value.strip().lstrip("+-").lower() in ("inf", "infinity", "nan"):
+                    hint = " (YAML spells these .inf, -.inf and .nan)"
+                elif exponent_only:
+                    hint = " (YAML reads 1e3 as text: write 1.0e+3)"
+                else:
+                    hint = " (a number in quotes is text: drop the quotes)"
             raise BadInput(f"{where} must be a number, got {_kind(value)}{hint}")
         try:
             finite = math.isfinite(value)
