@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drakevs.config import RunConfig
+from drakevs.config import RunConfig, check_run
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
 from drakevs.errors import BadInput, one_line, shown, shown_path
@@ -70,12 +70,6 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     if engine not in ENGINES:
         raise BadInput(f"unknown engine {shown(engine)}; expected one of {', '.join(ENGINES)}")
     base = (config or RunConfig()).replace(robot=robot)
-    if engine == "batch":
-        if base.robot == "iiwa":
-            from drakevs.arm_batch import check_arm_batch_config as check_batch_config
-        else:
-            from drakevs.batch import check_batch_config
-        check_batch_config(base)
     if workers < 1:
         raise BadInput(f"workers must be at least 1, got {workers}")
     if scheduler is not None:
@@ -85,6 +79,7 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
         raise BadInput("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
+    check_sweep_runs(tasks, methods, base, engine)
 
     out_dir = Path(out_dir)
     setup = resumed_setup(out_dir, sweep_setup(tasks, base, engine))  # a resume with other options: BadInput
@@ -110,6 +105,41 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     summary = summarise([r for r in rows if r["task"] in wanted and r["method"] in methods], methods)
     write_summary(summary, out_dir, title=f"{len(tasks)} tasks on {robot}, {engine} engine")
     return summary
+
+
+def check_sweep_runs(tasks, methods, base: RunConfig, engine: str) -> None:
+    """BadInput, before any work, if `drakevs run` would refuse one of the sweep's (task, method) runs; the message
+    names the task and the field. Checked: drakevs.config.check_run (point indices, the safe area, rendered
+    vision), the batch engine's RunConfig and its lack of moving targets, and, with pose pnp and ideal vision,
+    PnP on the desired view (analytic, so cheap). Not checked up front: whether an arm reaches a task's start and
+    goal (IK, up to 0.2 s a task), nor the rendered desired view; such a task gets an `error` row."""
+    configs = [base.replace(method=m) for m in methods]
+    if engine == "batch":
+        if base.robot == "iiwa":
+            from drakevs.arm_batch import check_arm_batch_config as check_batch_config
+        else:
+            from drakevs.batch import check_batch_config
+        for config in configs:
+            check_batch_config(config)
+    for task in tasks:
+        if engine == "batch" and task.target_motion is not None:
+            raise BadInput(f"task {shown(task.name)}: the batch engine has no moving targets (target_motion); use "
+                           "the diagram engine")
+        for config in configs:
+            try:
+                check_run(task, config)
+            except BadInput as err:
+                raise BadInput(f"task {shown(task.name)}, method {config.method}: {err}") from None
+        if base.pose == "pnp" and base.vision == "ideal":
+            from drakevs.systems.rendered_vision import desired_view
+            placed = task
+            if base.robot != "free":  # the run's task: scaled and placed in the arm's workspace
+                from drakevs.robots.arms import place_for_arm
+                placed = place_for_arm(task, base.robot)
+            try:
+                desired_view(placed, configs[0])  # method-independent
+            except BadInput as err:
+                raise BadInput(f"task {shown(task.name)}, pose pnp: {err}") from None
 
 
 # ---------------------------------------------------------------- what a resume must match: sweep.json

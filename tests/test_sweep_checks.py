@@ -1,0 +1,69 @@
+"""A sweep refuses, before any work and leaving no files, what `drakevs run` refuses; its options are checked."""
+from pathlib import Path
+
+import pytest
+
+from drakevs.config import Faults, RunConfig
+from drakevs.errors import BadInput
+from drakevs.sweep import run_sweep
+
+REPO = Path(__file__).resolve().parents[1]
+SHORT = RunConfig(duration=0.1)
+TINY_POINTS = """initial_camera: [0.0, -1.7, 0.0, 0.0, 0.0, -1.57]
+desired_camera: [0.0, -1.5, 0.0, 0.0, 0.0, -1.57]
+object_points: [[0,0,0],[1.0e-7,0,0],[0,1.0e-7,0],[1.0e-7,1.0e-7,1.0e-7]]
+"""
+
+
+def _tiny_points_task(tmp_path):
+    path = tmp_path / "pts_tiny.yaml"
+    path.write_text(TINY_POINTS)
+    return str(path)
+
+
+# (tasks, methods, engine, config, what the message names): each a run `drakevs run` refuses
+REFUSED_RUNS = [
+    pytest.param(str(REPO / "examples" / "moving_target.yaml"), "ibvs", "batch", SHORT,
+                 ("moving_target", "no moving targets"), id="moving-target-batch"),
+    pytest.param("seed1", "2.5d", "diagram", SHORT.replace(reference_point=7), ("seed1", "reference_point"),
+                 id="reference-point"),
+    pytest.param("seed1", "ibvs", "batch", SHORT.replace(reference_point=6), ("seed1", "reference_point"),
+                 id="reference-point-batch"),
+    pytest.param("seed1,seed2", "ibvs,hybrid", "diagram", SHORT.replace(faults=Faults(occlusions=((9, 0.0, 1.0),))),
+                 ("seed1", "faults.occlusions[0]"), id="occluded-point"),
+    pytest.param("seed1", "ibvs", "batch", SHORT.replace(faults=Faults(occlusions=((6, 0.0, 1.0),))),
+                 ("seed1", "faults.occlusions[0]"), id="occluded-point-batch"),
+    pytest.param("tiny", "pbvs", "diagram", SHORT.replace(pose="pnp"), ("pts_tiny", "pose pnp", "PnP failed"),
+                 id="pnp-on-the-desired-view"),
+    pytest.param("seed1", "ibvs", "batch", SHORT.replace(pose="pnp"), ("batch engine",), id="pnp-batch"),
+]
+
+
+@pytest.mark.parametrize("tasks, methods, engine, config, named", REFUSED_RUNS)
+def test_a_sweep_refuses_a_run_that_run_refuses_before_any_work(tmp_path, tasks, methods, engine, config, named):
+    if tasks == "tiny":
+        tasks = _tiny_points_task(tmp_path)
+    out = tmp_path / "out"
+    with pytest.raises(BadInput) as refused:
+        run_sweep(tasks, methods, out_dir=out, progress=False, engine=engine, config=config)
+    message = str(refused.value)
+    assert "\n" not in message
+    for text in named:
+        assert text in message, message
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("options, named", [
+    (["--tasks", str(REPO / "examples" / "moving_target.yaml"), "--engine", "batch"], "no moving targets"),
+    (["--tasks", "seed1", "--methods", "2.5d", "--reference-point", "7"], "reference_point"),
+    (["--tasks", "seed1", "--occlude", "9:0:1"], "faults.occlusions[0]"),
+])
+def test_the_sweep_command_refuses_them_with_exit_2_in_one_line_and_no_files(tmp_path, capsys, options, named):
+    from drakevs.cli import main
+    out = tmp_path / "out"
+    argv = ["sweep", "--methods", "ibvs", "--duration", "0.1", *options, "--out", str(out), "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and named in err, err
+    assert not out.exists()
+
