@@ -334,7 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("execution")
     g.add_argument("--out", type=_path, required=True, metavar="DIR",
                    help="write runs.csv, summary.md and summary.csv into DIR; a rerun skips finished runs")
-    g.add_argument("--workers", type=_count(1), default=1, metavar="K", help="local worker processes (default 1)")
+    g.add_argument("--workers", type=_count(1), metavar="K",
+                   help="local worker processes (default 1; not with --scheduler)")
     g.add_argument("--scheduler", metavar="ADDRESS",
                    help="address of a running Dask distributed scheduler (tcp://host:port)")
     g.add_argument("--engine", default="diagram", metavar="ENGINE",
@@ -545,10 +546,13 @@ def cmd_diagram(args) -> int:
 
 def cmd_sweep(args) -> int:
     from drakevs.sweep import format_summary, run_sweep
+    if args.scheduler is not None and args.workers is not None:
+        raise BadInput(f"--workers {args.workers} is only used without --scheduler (the Dask cluster's workers run "
+                       "the sweep)")
     config = config_from_args(args)
     with OutputPlan(keep={"runs.csv", "sweep.json"}) as outputs:  # finished runs and their options: kept
         out = outputs.directory(args.out, "--out")
-        summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=out, workers=args.workers,
+        summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=out, workers=args.workers or 1,
                             scheduler=args.scheduler, progress=not args.quiet, engine=args.engine, config=config)
     print(format_summary(summary))
     return EXIT_OK

@@ -72,6 +72,9 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     base = (config or RunConfig()).replace(robot=robot)
     if workers < 1:
         raise BadInput(f"workers must be at least 1, got {workers}")
+    if scheduler is not None and workers != 1:
+        raise BadInput(f"workers ({shown(workers)}) is only used without a scheduler: the Dask cluster's workers run "
+                       "the sweep")
     if scheduler is not None:
         _require_dask()
         if isinstance(scheduler, str):
@@ -301,22 +304,46 @@ def _require_dask() -> None:
 SCHEDULER_CONNECT_TIMEOUT_S = 5.0
 
 
-def check_scheduler_reachable(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT_S) -> None:
-    """BadInput, within `timeout` seconds, if nothing listens at a scheduler address 'tcp://host:port'."""
+def check_scheduler_reachable(address: str, timeout: float | None = None) -> None:
+    """BadInput naming --scheduler, within about 2 x `timeout` seconds (None: SCHEDULER_CONNECT_TIMEOUT_S), unless
+    a Dask scheduler answers at the address 'tcp://host:port' (or 'tls://...'): a malformed address, nothing
+    listening there, or a server there that does not answer Dask's identity request in time (another kind of
+    server) are all refused."""
+    timeout = SCHEDULER_CONNECT_TIMEOUT_S if timeout is None else timeout
+    import asyncio
     import socket
     from urllib.parse import urlsplit
+    expected = f"--scheduler {shown(address)}: expected an address tcp://host:port"
     try:
         parts = urlsplit(address if "://" in address else f"tcp://{address}")
-        host, port = parts.hostname, parts.port
-    except ValueError:
-        host, port = None, None
-    if parts.scheme not in ("tcp", "tls") or not host or not port:
-        raise BadInput(f"--scheduler {shown(address)}: expected an address tcp://host:port")
+        scheme, host, port = parts.scheme, parts.hostname, parts.port
+    except ValueError:  # an unclosed '[', a port out of range
+        raise BadInput(expected) from None
+    if scheme not in ("tcp", "tls") or not host or not port:
+        raise BadInput(expected)
     try:
         socket.create_connection((host, port), timeout=timeout).close()
     except OSError as err:
         raise BadInput(f"--scheduler {shown(address)}: no scheduler reachable there "
                        f"({err.strerror or type(err).__name__})") from None
+    try:
+        identity = asyncio.run(asyncio.wait_for(_scheduler_identity(f"{scheme}://{parts.netloc}", timeout), timeout))
+    except Exception as err:  # a timeout, a closed stream, an undecodable answer: not a Dask scheduler
+        raise BadInput(f"--scheduler {shown(address)}: no Dask scheduler answers there within {timeout:g} s "
+                       f"({type(err).__name__})") from None
+    if not (isinstance(identity, dict) and identity.get("type") == "Scheduler"):
+        raise BadInput(f"--scheduler {shown(address)}: the server there is not a Dask scheduler")
+
+
+async def _scheduler_identity(address: str, timeout: float):
+    """The answer of the Dask server at `address` to an identity request (a dict with type 'Scheduler')."""
+    from distributed.comm import connect
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
 
 
 def _execute_dask(units, scheduler):

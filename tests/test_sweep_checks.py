@@ -67,3 +67,75 @@ def test_the_sweep_command_refuses_them_with_exit_2_in_one_line_and_no_files(tmp
     assert err.count("\n") == 1 and named in err, err
     assert not out.exists()
 
+
+
+# ---------------------------------------------------------------- --scheduler and --workers
+
+@pytest.mark.parametrize("address", ["tcp://[::1", "tcp://127.0.0.1:99999", "tcp://127.0.0.1", "http://127.0.0.1:8786",
+                                     "tcp://:8786", "tcp://[::1]:x"])
+def test_a_malformed_scheduler_address_is_refused_naming_it(address):
+    pytest.importorskip("distributed")
+    from drakevs.sweep import check_scheduler_reachable
+    with pytest.raises(BadInput, match=r"^--scheduler .*expected an address tcp://host:port$"):
+        check_scheduler_reachable(address)
+
+
+def _server(kind):
+    """A local server that is not a Dask scheduler: 'silent' accepts and never answers, 'http' answers HTTP."""
+    import http.server
+    import socket
+    import threading
+    if kind == "http":
+        server = http.server.HTTPServer(("127.0.0.1", 0), http.server.BaseHTTPRequestHandler)
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        return server.server_address[1], server.shutdown
+    listener = socket.create_server(("127.0.0.1", 0))
+    accepted = []
+    threading.Thread(target=lambda: accepted.append(listener.accept()), daemon=True).start()
+    return listener.getsockname()[1], listener.close
+
+
+@pytest.mark.parametrize("kind", ["silent", "http"])
+def test_a_server_that_is_not_a_dask_scheduler_is_refused_within_the_timeout(kind):
+    pytest.importorskip("distributed")
+    import time
+    from drakevs.sweep import check_scheduler_reachable
+    port, stop = _server(kind)
+    try:
+        start = time.perf_counter()
+        with pytest.raises(BadInput, match=r"^--scheduler 'tcp://127\.0\.0\.1:\d+': no Dask scheduler"):
+            check_scheduler_reachable(f"tcp://127.0.0.1:{port}", timeout=0.5)
+        assert time.perf_counter() - start < 5.0
+    finally:
+        stop()
+
+
+def test_the_sweep_command_refuses_a_non_dask_server_with_exit_2_and_no_files(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed")
+    import drakevs.sweep
+    from drakevs.cli import main
+    monkeypatch.setattr(drakevs.sweep, "SCHEDULER_CONNECT_TIMEOUT_S", 0.5)
+    port, stop = _server("silent")
+    out = tmp_path / "out"
+    try:
+        assert main(["sweep", "--tasks", "rotz-30", "--methods", "ibvs", "--duration", "0.1", "--engine", "batch",
+                     "--out", str(out), "--scheduler", f"tcp://127.0.0.1:{port}", "--quiet"]) == 2
+    finally:
+        stop()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--scheduler" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("workers", ["1", "3"])
+def test_workers_with_a_scheduler_are_refused(tmp_path, capsys, workers):
+    from drakevs.cli import main
+    out = tmp_path / "out"
+    assert main(["sweep", "--tasks", "rotz-30", "--methods", "ibvs", "--duration", "0.1", "--out", str(out),
+                 "--scheduler", "tcp://127.0.0.1:1", "--workers", workers]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--workers {workers} is only used without --scheduler" in err, err
+    assert not out.exists()
+    with pytest.raises(BadInput, match="workers"):
+        run_sweep("rotz-30", "ibvs", out_dir=out, workers=int(workers) + 1, scheduler="tcp://127.0.0.1:1",
+                  progress=False)
