@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import hashlib
+import io
 import json
 import math
 import os
@@ -426,31 +427,62 @@ class _RunsWriter:
 
 
 def check_runs_header(path: Path) -> None:
-    """BadInput naming --out unless `path` is missing, empty or has the columns of a sweep's runs.csv."""
-    if not path.is_file() or path.stat().st_size == 0:
+    """BadInput naming --out unless `path` is missing, empty or a file with the columns of a sweep's runs.csv."""
+    if not path.exists():
         return
-    with open(path, newline="") as f:
-        header = next(csv.reader(f), None)
+    text = _runs_text(path)
+    if not text:
+        return
+    header = next(csv.reader(io.StringIO(text, newline="")), None)
     if header != list(RUN_FIELDS):
         raise BadInput(f"--out {shown_path(path)} has other columns than a sweep's {RUNS_FILE}; use another --out")
 
 
+def _runs_text(path: Path) -> str:
+    """The text of a runs.csv file; BadInput naming --out if it is not a regular file or not UTF-8 (damaged)."""
+    if not path.is_file():
+        raise BadInput(f"--out {shown_path(path)} is not a file (a sweep's {RUNS_FILE} is); use another --out")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise BadInput(f"--out {shown_path(path)} is damaged (not UTF-8 text at byte {err.start}); use another "
+                       "--out") from None
+
+
+def _complete_records(text: str) -> str:
+    """The longest start of CSV text that ends at a record's end: a line end outside quotes (a quoted field may
+    hold line ends; CSV doubles a quote inside a field, so outside quotes the count of '"' so far is even)."""
+    end, quotes = len(text), text.count('"')  # quotes: the count in text[:end]
+    while end > 0:
+        if text[end - 1] == "\n" and quotes % 2 == 0:
+            return text[:end]
+        start = text.rfind("\n", 0, end - 1) + 1
+        quotes -= text.count('"', start, end)
+        end = start
+    return ""
+
+
 def _drop_partial_line(path: Path) -> None:
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        path.write_bytes(data[:data.rfind(b"\n") + 1])
+    """Cut a half-written last record (an interruption mid-write) off runs.csv."""
+    text = _runs_text(path)
+    complete = _complete_records(text)
+    if complete != text:
+        with open(path, "r+b") as f:
+            f.truncate(len(complete.encode("utf-8")))
 
 
 def read_runs(path) -> list[dict]:
-    """The complete rows of a runs.csv (strings; empty for None); missing file: no rows."""
+    """The complete rows of a runs.csv (strings; empty for None); missing file: no rows. Records are parsed as
+    CSV (a quoted task name may hold a line end); a half-written last record does not count. BadInput naming
+    --out if the file is not a regular UTF-8 file or not CSV."""
     path = Path(path)
     if not path.exists():
         return []
-    with open(path, newline="") as f:
-        text = f.read()
-    if text and not text.endswith("\n"):
-        text = text[:text.rfind("\n") + 1]  # the half-written last line does not count
-    rows = list(csv.DictReader(text.splitlines()))
+    text = _complete_records(_runs_text(path))
+    try:
+        rows = list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as err:
+        raise BadInput(f"--out {shown_path(path)} is damaged ({one_line(str(err), 120)}); use another --out") from None
     return [r for r in rows if r.get("status") and None not in r.values()]
 
 

@@ -5,7 +5,7 @@ import pytest
 
 from drakevs.config import Faults, RunConfig
 from drakevs.errors import BadInput
-from drakevs.sweep import run_sweep
+from drakevs.sweep import RUNS_FILE, read_runs, run_sweep
 
 REPO = Path(__file__).resolve().parents[1]
 SHORT = RunConfig(duration=0.1)
@@ -139,3 +139,63 @@ def test_workers_with_a_scheduler_are_refused(tmp_path, capsys, workers):
     with pytest.raises(BadInput, match="workers"):
         run_sweep("rotz-30", "ibvs", out_dir=out, workers=int(workers) + 1, scheduler="tcp://127.0.0.1:1",
                   progress=False)
+
+
+# ---------------------------------------------------------------- runs.csv: parsed as CSV, damage refused
+
+ODD_NAMES = ["a\nb", "a\r\nb", "a\u2028b", "a\u0085b", 'a,"b"', "a\rb"]
+
+
+def _named_tasks(names):
+    import dataclasses
+    from drakevs.scenarios import get_task
+    return [dataclasses.replace(get_task("seed1"), name=name) for name in names]
+
+
+def test_task_names_with_line_ends_and_quotes_survive_runs_csv_and_a_resume(tmp_path):
+    tasks = _named_tasks(ODD_NAMES)
+    summary = run_sweep(tasks, "ibvs", out_dir=tmp_path, progress=False, engine="batch", config=SHORT)
+    assert summary[0]["runs"] == len(ODD_NAMES)
+    assert sorted(r["task"] for r in read_runs(tmp_path / RUNS_FILE)) == sorted(ODD_NAMES)
+    before = (tmp_path / RUNS_FILE).read_bytes()
+    summary = run_sweep(tasks, "ibvs", out_dir=tmp_path, progress=False, engine="batch", config=SHORT)
+    assert summary[0]["runs"] == len(ODD_NAMES)
+    assert (tmp_path / RUNS_FILE).read_bytes() == before  # nothing run again, no duplicate rows
+
+
+@pytest.mark.parametrize("tail", ['seed1,ibvs,free,batch,conv', '"a\nb",ibvs,free,batch,converged,', '"a\nb"\n',
+                                  '"a\u2028b",ibvs'])
+def test_a_half_written_last_record_is_dropped_even_inside_a_quoted_line_end(tmp_path, tail):
+    tasks = _named_tasks(["a\nb", "seed1"])
+    run_sweep(tasks[:1], "ibvs", out_dir=tmp_path, progress=False, engine="batch", config=SHORT)
+    with open(tmp_path / RUNS_FILE, "a", newline="") as f:
+        f.write(tail)  # as an interruption mid-write leaves it
+    assert [r["task"] for r in read_runs(tmp_path / RUNS_FILE)] == ["a\nb"]
+    run_sweep(tasks, "ibvs", out_dir=tmp_path, progress=False, engine="batch", config=SHORT)
+    assert [r["task"] for r in read_runs(tmp_path / RUNS_FILE)] == ["a\nb", "seed1"]
+
+
+def _damage(kind, path):
+    if kind == "directory":
+        path.unlink()
+        path.mkdir()
+    else:
+        with open(path, "ab") as f:
+            f.write({"invalid-utf8": b"\xff\xfe", "invalid-utf8-row": b"seed2,ibvs,\xe9\n"}[kind])
+
+
+@pytest.mark.parametrize("kind, named", [("invalid-utf8", "is damaged"), ("invalid-utf8-row", "is damaged"),
+                                         ("directory", "is not a file")])
+def test_a_damaged_runs_csv_is_refused_on_resume_naming_out_and_changing_nothing(tmp_path, capsys, kind, named):
+    from drakevs.cli import main
+    out = tmp_path / "out"
+    argv = ["sweep", "--tasks", "rotz-30", "--methods", "ibvs", "--duration", "0.1", "--engine", "batch",
+            "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    _damage(kind, out / RUNS_FILE)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    capsys.readouterr()
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"--out {out / RUNS_FILE} {named}" in err and "another --out" in err, err
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
