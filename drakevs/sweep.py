@@ -21,9 +21,9 @@ Arguments (the `drakevs sweep` CLI maps onto them one to one):
 A rerun with the same out_dir skips the (task, method, robot) triples already in runs.csv, so an interrupted
 sweep is completed by running it again; a half-written last line (interrupted mid-write) is dropped. A rerun may
 add tasks, methods and robots, but it must run with the options the rows were computed with: out_dir/sweep.json
-records them (the engine, the RunConfig but its method and robot, a digest of each task's contents), and a rerun
-with another engine, another option or a task of the same name and other contents is refused (BadInput) before
-any work. A runs.csv with rows and no sweep.json (an older drakevs) is refused too: its options are unknown.
+records them (the engine, the RunConfig but its method and robot, a digest of each task's contents and of each
+robot file's and its model file's), and a rerun with another engine, another option, a task of the same name and
+other contents or an edited robot file is refused (BadInput) before any work. A runs.csv with rows and no sweep.json (an older drakevs) is refused too: its options are unknown.
 """
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drakevs.config import RunConfig, check_run
+from drakevs.config import ROBOTS, RunConfig, check_run
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
 from drakevs.errors import BadInput, one_line, shown, shown_path
@@ -150,11 +150,25 @@ def check_sweep_runs(tasks, methods, base: RunConfig, engine: str) -> None:
 
 def sweep_setup(tasks, base: RunConfig, engine: str) -> dict:
     """What decides a row besides its (task, method, robot) key, as JSON data: the engine, the RunConfig without
-    its method and robot (set per run), and a digest of each task's contents by task name."""
+    its method and robot (set per run), a digest of a robot file's contents (robot_digest; none for the bundled
+    robots) by robot name, and a digest of each task's contents by task name."""
     from drakevs.run_files import config_to_dict
     config = {k: v for k, v in config_to_dict(base).items() if k not in ("method", "robot")}
-    return json.loads(json.dumps({"engine": engine, "config": config,
+    robots = {} if base.robot in ROBOTS else {base.robot: robot_digest(base.robot)}
+    return json.loads(json.dumps({"engine": engine, "config": config, "robots": robots,
                                   "tasks": {t.name: task_digest(t) for t in tasks}}))  # as read back from a file
+
+
+def robot_digest(robot: str) -> str:
+    """A digest of the files an arm of the user's is read from: its robot description (or the task file whose
+    `robot:` section it is, for a key 'FILE#robot') and its model file. (Files the model itself includes, such
+    as meshes, are not read.)"""
+    from drakevs.robots.arms import get_arm
+    described = Path(robot[:-len("#robot")] if robot.endswith("#robot") else robot)
+    digest = hashlib.sha256()
+    for path in dict.fromkeys([described.resolve(), Path(get_arm(robot).model.model_file).resolve()]):
+        digest.update(str(path).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
 
 
 def task_digest(task) -> str:
@@ -187,17 +201,21 @@ def resumed_setup(out_dir: Path, setup: dict) -> dict:
         more = len(differences) - SHOWN_DIFFERENCES
         listed = ", ".join(differences[:SHOWN_DIFFERENCES]) + (f" and {more} more" if more > 0 else "")
         raise BadInput(f"--out {shown_path(runs_path)} was written with other options: {listed}; use a new --out")
-    return {**setup, "tasks": {**recorded["tasks"], **setup["tasks"]}}
+    return {**setup, "robots": {**recorded.get("robots", {}), **setup["robots"]},
+            "tasks": {**recorded["tasks"], **setup["tasks"]}}
 
 
 def setup_differences(recorded: dict, setup: dict) -> list[str]:
-    """'option old → new' for every engine or RunConfig field that differs, then 'task NAME (its contents)' for
-    every task of both whose contents differ."""
+    """'option old → new' for every engine or RunConfig field that differs, then 'robot NAME (...)' for every
+    robot file of both whose contents differ, then 'task NAME (its contents)' for every task of both whose
+    contents differ."""
     old, new = _flat({"engine": recorded["engine"], **recorded["config"]}), _flat({"engine": setup["engine"],
                                                                                    **setup["config"]})
     missing = "(none)"
     differences = [f"{k} {_option_text(old.get(k, missing))} → {_option_text(new.get(k, missing))}"
                    for k in dict.fromkeys([*old, *new]) if old.get(k, missing) != new.get(k, missing)]
+    differences += [f"robot {shown(name)} (the contents of its files)" for name, digest in setup["robots"].items()
+                    if recorded.get("robots", {}).get(name, digest) != digest]
     differences += [f"task {shown(name)} (its contents)" for name, digest in setup["tasks"].items()
                     if recorded["tasks"].get(name, digest) != digest]
     return differences

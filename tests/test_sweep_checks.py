@@ -199,3 +199,56 @@ def test_a_damaged_runs_csv_is_refused_on_resume_naming_out_and_changing_nothing
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and f"--out {out / RUNS_FILE} {named}" in err and "another --out" in err, err
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+
+
+# ---------------------------------------------------------------- a resume compares the robot file's contents
+
+def _robot_files(tmp_path):
+    import shutil
+    model = tmp_path / "arm.urdf"
+    shutil.copy(REPO / "drakevs" / "robots" / "models" / "ur5e.urdf", model)
+    description = tmp_path / "arm.yaml"
+    # a name of its own: drakevs.robots.arms caches arms by their description's fields, not by its file
+    description.write_text(f"name: {tmp_path.name}\nmodel: arm.urdf\nbase_frame: base_link\ncamera_parent: tool0\n"
+                           "camera_offset: [0.0, 0.0, 0.05, 0.0, 0.0, 0.0]\n"
+                           "desired_camera: [0.45, -0.2, 0.4, -1.5708, 0.0, -1.1]\nscale: 0.2\n")
+    return description, model
+
+
+def _a_finished_sweep_on(robot, out):
+    """out holds one finished row on `robot` and the sweep.json a sweep of seed1 with SHORT would record."""
+    import csv
+    import json
+    from drakevs.scenarios.benchmarks import get_task_set
+    from drakevs.sweep import RUN_FIELDS, SETUP_FILE, sweep_setup
+    out.mkdir()
+    with open(out / RUNS_FILE, "w", newline="") as f:
+        csv.writer(f).writerows([RUN_FIELDS, ["seed1", "pbvs", robot, "diagram", "converged"] +
+                                 ["1"] * (len(RUN_FIELDS) - 5)])
+    (out / SETUP_FILE).write_text(json.dumps(sweep_setup(get_task_set("seed1"), SHORT.replace(robot=robot),
+                                                         "diagram")))
+
+
+@pytest.mark.parametrize("edited", ["description", "model"])
+def test_a_resume_with_an_edited_robot_file_is_refused_before_any_work(tmp_path, edited):
+    description, model = _robot_files(tmp_path)
+    robot = str(description)
+    out = tmp_path / "out"
+    _a_finished_sweep_on(robot, out)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    if edited == "description":
+        description.write_text(description.read_text().replace("0.05, 0.0, 0.0, 0.0]", "0.15, 0.0, 0.0, 0.3]"))
+    else:
+        model.write_text(model.read_text() + "<!-- edited -->\n")
+    with pytest.raises(BadInput, match=r"was written with other options: robot '.*\(the contents of its files\); use "
+                                       r"a new --out$"):
+        run_sweep("seed1", "pbvs", robot=robot, out_dir=out, progress=False, config=SHORT)
+    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+
+
+def test_a_resume_with_the_same_robot_file_runs_nothing_again(tmp_path):
+    description, _ = _robot_files(tmp_path)
+    out = tmp_path / "out"
+    _a_finished_sweep_on(str(description), out)
+    summary = run_sweep("seed1", "pbvs", robot=str(description), out_dir=out, progress=False, config=SHORT)
+    assert summary[0]["runs"] == 1 and len(read_runs(out / RUNS_FILE)) == 1
