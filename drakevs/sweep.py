@@ -5,7 +5,9 @@
 
 Arguments (the `drakevs sweep` CLI maps onto them one to one):
   tasks      a task-set spec ('canonical', 'seed', 'random:N', 'random:N:SEED', a .yaml file, or several joined
-             by commas; drakevs.scenarios.benchmarks.get_task_set) or a list of Task objects.
+             by commas; drakevs.scenarios.benchmarks.get_task_set) or a list of Task objects. A task file's
+             `run:` section must agree with the sweep's options and a `robot:` section is refused, as a sweep
+             would ignore them (check_task_file_sections).
   methods    method names (list, or a comma-separated string; 'all' for every method of drakevs.core.law).
   robot      'free', 'iiwa', 'ur5e' or a robot file (drakevs.robots.arms).
   out_dir    holds runs.csv (one row per finished run, flushed row by row), summary.csv and summary.md.
@@ -23,11 +25,13 @@ sweep is completed by running it again; a half-written last line (interrupted mi
 add tasks, methods and robots, but it must run with the options the rows were computed with: out_dir/sweep.json
 records them (the engine, the RunConfig but its method and robot, a digest of each task's contents and of each
 robot file's and its model file's), and a rerun with another engine, another option, a task of the same name and
-other contents or an edited robot file is refused (BadInput) before any work. A runs.csv with rows and no sweep.json (an older drakevs) is refused too: its options are unknown.
+other contents or an edited robot file is refused (BadInput) before any work. A runs.csv with rows and no
+sweep.json (an older drakevs) is refused too: its options are unknown.
 """
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
 import io
 import json
@@ -66,11 +70,12 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     """Run the missing (task, method) pairs, append them to out_dir/runs.csv, write and return the summary."""
     from drakevs.outputs import check_output_directory
     check_output_directory(out_dir, "out_dir")
-    tasks = _resolve_tasks(tasks)
+    tasks, sections = _resolve_tasks(tasks)
     methods = _resolve_methods(methods)
     if engine not in ENGINES:
         raise BadInput(f"unknown engine {shown(engine)}; expected one of {', '.join(ENGINES)}")
     base = (config or RunConfig()).replace(robot=robot)
+    check_task_file_sections(sections, base)
     if workers < 1:
         raise BadInput(f"workers must be at least 1, got {workers}")
     if scheduler is not None and workers != 1:
@@ -593,10 +598,36 @@ def write_summary(summary: list[dict], out_dir, title: str = "") -> None:
 # ---------------------------------------------------------------- helpers
 
 def _resolve_tasks(tasks):
+    """(the Tasks of a task-set spec or a list of Tasks, {task name: (task file, its run overrides)} for the task
+    files that give a `run:` or `robot:` section; see check_task_file_sections)."""
+    sections: dict = {}
     if isinstance(tasks, str):
         from drakevs.scenarios.benchmarks import get_task_set
-        return get_task_set(tasks)
-    return list(tasks)
+        return get_task_set(tasks, sections=sections), sections
+    return list(tasks), sections
+
+
+def check_task_file_sections(sections: dict, base: RunConfig) -> None:
+    """BadInput naming the file, the section and the field for a task file whose `run:` section sets an option
+    to another value than the sweep's, or that has a `robot:` section: a sweep runs every task with its own
+    options (where `drakevs run` applies the file's), so the file's would be ignored. A run section's `method` is
+    not compared: the sweep's methods are what it runs over."""
+    for path, overrides in sections.values():
+        robot = overrides.get("robot")
+        if str(robot).endswith("#robot"):
+            raise BadInput(f"task file {shown_path(path)}: a sweep does not apply a task file's robot: section; give "
+                           "the arm as --robot (a robot description file) and remove the section")
+        for name, value in overrides.items():
+            swept = getattr(base, name)
+            if name == "method" or swept == value:
+                continue
+            if dataclasses.is_dataclass(value):  # a run.weights / estimation / faults / constraints section
+                name, value, swept = next((f"{name}.{f.name}", getattr(value, f.name), getattr(swept, f.name))
+                                          for f in dataclasses.fields(value)
+                                          if getattr(value, f.name) != getattr(swept, f.name))
+            raise BadInput(f"task file {shown_path(path)}: run.{name} is {_option_text(value)}, but the sweep runs "
+                           f"{_option_text(swept)}; a sweep does not apply a task file's run: section: give it as a "
+                           "sweep option or remove it from the file")
 
 
 def _resolve_methods(methods) -> list[str]:

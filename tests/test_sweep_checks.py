@@ -252,3 +252,42 @@ def test_a_resume_with_the_same_robot_file_runs_nothing_again(tmp_path):
     _a_finished_sweep_on(str(description), out)
     summary = run_sweep("seed1", "pbvs", robot=str(description), out_dir=out, progress=False, config=SHORT)
     assert summary[0]["runs"] == 1 and len(read_runs(out / RUNS_FILE)) == 1
+
+
+# ---------------------------------------------------------------- a task file's run: and robot: sections
+
+POSES = "initial_camera: [0.0, -1.7, 0.0, 0.0, 0.0, -1.57]\ndesired_camera: [0.0, -1.5, 0.0, 0.0, 0.0, -1.57]\n"
+ROBOT_SECTION = (f"robot:\n  model: {REPO / 'drakevs' / 'robots' / 'models' / 'ur5e.urdf'}\n  base_frame: base_link\n"
+                 "  camera_parent: tool0\n  desired_camera: [0.45, -0.2, 0.4, -1.5708, 0.0, -1.1]\n")
+
+
+@pytest.mark.parametrize("section, named", [
+    ("run: {gain: 3.0}\n", "run.gain is 3, but the sweep runs 0.5"),
+    ("run: {duration: 0.4, method: ibvs}\n", "run.duration is 0.4, but the sweep runs 0.1"),
+    ("run: {faults: {pixel_noise_px: 2.0}}\n", "run.faults.pixel_noise_px is 2, but the sweep runs 0"),
+    ("run: {weights: {sigma_d: 10}}\n", "run.weights.sigma_d is 10, but the sweep runs 30"),
+    ("run: {robot: iiwa}\n", "run.robot is iiwa, but the sweep runs free"),
+    (ROBOT_SECTION, "robot: section; give the arm as --robot"),
+])
+@pytest.mark.parametrize("listed", [False, True])
+def test_a_task_file_section_a_sweep_would_ignore_is_refused_naming_file_and_field(tmp_path, section, named, listed):
+    task_file = tmp_path / "task.yaml"
+    task_file.write_text(POSES + section)
+    spec = str(task_file)
+    if listed:  # inside a task list, next to a named task
+        (tmp_path / "list.yaml").write_text("tasks: [seed1, task.yaml]\n")
+        spec = str(tmp_path / "list.yaml")
+    out = tmp_path / "out"
+    with pytest.raises(BadInput) as refused:
+        run_sweep(spec, "ibvs", out_dir=out, progress=False, engine="batch", config=SHORT)
+    assert str(refused.value) == (f"task file {task_file}: " + str(refused.value).split(": ", 1)[1])
+    assert named in str(refused.value) and "\n" not in str(refused.value)
+    assert not out.exists()
+
+
+def test_a_run_section_that_matches_the_sweeps_options_is_accepted(tmp_path):
+    task_file = tmp_path / "task.yaml"
+    task_file.write_text(POSES + "run: {method: hybrid, gain: 0.5, duration: 0.1, faults: {seed: 0}}\n")
+    summary = run_sweep(str(task_file), "ibvs,pbvs", out_dir=tmp_path / "out", progress=False, engine="batch",
+                        config=SHORT)
+    assert [s["runs"] for s in summary] == [1, 1]

@@ -131,19 +131,23 @@ def random_tasks(n: int, seed: int = DEFAULT_RANDOM_SEED, **kwargs) -> list[Task
     return [random_task(i, seed, **kwargs) for i in range(n)]
 
 
-def get_task_set(spec: str, _including=()) -> list[Task]:
+def get_task_set(spec: str, _including=(), sections: dict | None = None) -> list[Task]:
     """Tasks named by `spec`: canonical | seed | random:N[:SEED] | a .yaml file, or several joined by commas.
 
     A YAML file either is a single task file (loaded by drakevs.scenarios.files.load_task_file) or holds
     `tasks: [...]`, each entry a spec string of its own (a task name, a set, or a task file path relative to
     the list file). A list that includes itself, directly or not, is refused (BadInput), as is any malformed
     list; both kinds of file are read by drakevs.scenarios.files.read_yaml (one parse, positions in errors).
+
+    sections: a dict to receive, for each task file that gives a `run:` or `robot:` section, task name -> (the
+    file's path, its run overrides as drakevs.scenarios.files.load_run_file returns them); a task set itself
+    keeps only the tasks.
     """
     tasks: list[Task] = []
     for part in (p.strip() for p in str(spec).split(",")):
         if not part:
             continue
-        tasks.extend(_task_set_part(part, _including))
+        tasks.extend(_task_set_part(part, _including, sections))
     if not tasks:
         raise BadInput(f"task set {shown(spec)} names no task")
     names = [t.name for t in tasks]
@@ -153,7 +157,7 @@ def get_task_set(spec: str, _including=()) -> list[Task]:
     return tasks
 
 
-def _task_set_part(part: str, including=()) -> list[Task]:
+def _task_set_part(part: str, including=(), sections=None) -> list[Task]:
     if part == "canonical":
         return canonical_tasks()
     if part == "seed":
@@ -174,12 +178,12 @@ def _task_set_part(part: str, including=()) -> list[Task]:
             raise BadInput(f"random task set must read random:N or random:N:SEED, got {shown(part)}") from None
         return random_tasks(n, seed)
     if part.endswith((".yaml", ".yml")):
-        return _load_yaml_set(Path(part), including)
+        return _load_yaml_set(Path(part), including, sections)
     raise BadInput(f"unknown task set {shown(part)}; expected canonical, seed, random:N[:SEED], a task name "
                    "or a .yaml file")
 
 
-def _load_yaml_set(path: Path, including=()) -> list[Task]:
+def _load_yaml_set(path: Path, including=(), sections=None) -> list[Task]:
     from drakevs.scenarios.files import load_task_data, read_yaml
     key = path.resolve()
     if key in including:
@@ -198,6 +202,9 @@ def _load_yaml_set(path: Path, including=()) -> list[Task]:
                 raise BadInput(f"task list {path}: tasks[{k}] must be a task name, set or file, got {shown(entry)}")
             if entry.endswith((".yaml", ".yml")) and not Path(entry).is_absolute():
                 entry = str(path.parent / entry)
-            tasks.extend(get_task_set(entry, (*including, key)))
+            tasks.extend(get_task_set(entry, (*including, key), sections))
         return tasks
-    return [load_task_data(data, path)[0]]
+    task, overrides = load_task_data(data, path)
+    if sections is not None and overrides:
+        sections[task.name] = (path, overrides)
+    return [task]
