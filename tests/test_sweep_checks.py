@@ -21,9 +21,16 @@ def _tiny_points_task(tmp_path):
     return str(path)
 
 
+def _moving_target_task(tmp_path):
+    """examples/moving_target.yaml without its run: section (which a sweep would refuse first)."""
+    path = tmp_path / "moving_target.yaml"
+    path.write_text((REPO / "examples" / "moving_target.yaml").read_text().split("\nrun:")[0] + "\n")
+    return str(path)
+
+
 # (tasks, methods, engine, config, what the message names): each a run `drakevs run` refuses
 REFUSED_RUNS = [
-    pytest.param(str(REPO / "examples" / "moving_target.yaml"), "ibvs", "batch", SHORT,
+    pytest.param("moving", "ibvs", "batch", SHORT,
                  ("moving_target", "no moving targets"), id="moving-target-batch"),
     pytest.param("seed1", "2.5d", "diagram", SHORT.replace(reference_point=7), ("seed1", "reference_point"),
                  id="reference-point"),
@@ -41,8 +48,7 @@ REFUSED_RUNS = [
 
 @pytest.mark.parametrize("tasks, methods, engine, config, named", REFUSED_RUNS)
 def test_a_sweep_refuses_a_run_that_run_refuses_before_any_work(tmp_path, tasks, methods, engine, config, named):
-    if tasks == "tiny":
-        tasks = _tiny_points_task(tmp_path)
+    tasks = {"tiny": _tiny_points_task, "moving": _moving_target_task}.get(tasks, lambda _: tasks)(tmp_path)
     out = tmp_path / "out"
     with pytest.raises(BadInput) as refused:
         run_sweep(tasks, methods, out_dir=out, progress=False, engine=engine, config=config)
@@ -54,13 +60,14 @@ def test_a_sweep_refuses_a_run_that_run_refuses_before_any_work(tmp_path, tasks,
 
 
 @pytest.mark.parametrize("options, named", [
-    (["--tasks", str(REPO / "examples" / "moving_target.yaml"), "--engine", "batch"], "no moving targets"),
+    (["--tasks", "moving", "--engine", "batch"], "no moving targets"),
     (["--tasks", "seed1", "--methods", "2.5d", "--reference-point", "7"], "reference_point"),
     (["--tasks", "seed1", "--occlude", "9:0:1"], "faults.occlusions[0]"),
 ])
 def test_the_sweep_command_refuses_them_with_exit_2_in_one_line_and_no_files(tmp_path, capsys, options, named):
     from drakevs.cli import main
     out = tmp_path / "out"
+    options = [_moving_target_task(tmp_path) if option == "moving" else option for option in options]
     argv = ["sweep", "--methods", "ibvs", "--duration", "0.1", *options, "--out", str(out), "--quiet"]
     assert main(argv) == 2
     err = capsys.readouterr().err
