@@ -120,8 +120,9 @@ def check_sweep_runs(tasks, methods, base: RunConfig, engine: str) -> None:
     """BadInput, before any work, if `drakevs run` would refuse one of the sweep's (task, method) runs; the message
     names the task and the field. Checked: drakevs.config.check_run (point indices, the safe area, rendered
     vision), the batch engine's RunConfig and its lack of moving targets, and, with pose pnp and ideal vision,
-    PnP on the desired view (analytic, so cheap). Not checked up front: whether an arm reaches a task's start and
-    goal (IK, up to 0.2 s a task), nor the rendered desired view; such a task gets an `error` row."""
+    PnP on the desired view (analytic, so cheap), and on an arm the IK of its desired camera pose, where every
+    task without a placement of its own has its goal (one solve). Not checked up front: whether an arm reaches each
+    task's start (IK, up to 0.2 s a task), nor the rendered desired view; such a task gets an `error` row."""
     configs = [base.replace(method=m) for m in methods]
     if engine == "batch":
         if base.robot == "iiwa":
@@ -149,6 +150,23 @@ def check_sweep_runs(tasks, methods, base: RunConfig, engine: str) -> None:
                 desired_view(placed, configs[0])  # method-independent
             except BadInput as err:
                 raise BadInput(f"task {shown(task.name)}, pose pnp: {err}") from None
+    if base.robot != "free" and any(t.scale == 1.0 and np.allclose(t.X_RW, np.eye(4)) for t in tasks):
+        _check_arm_goal(base.robot)  # drakevs.scenarios.placement.place_for_robot's test of a task's own placement
+
+
+def _check_arm_goal(robot: str) -> None:
+    """BadInput naming the robot if its desired camera pose (drakevs.robots.arms.Arm.X_RCdes, where
+    drakevs.scenarios.placement.place_for_robot puts a task's goal) is out of its reach, IK seeded as a run's."""
+    from pydrake.math import RigidTransform
+
+    from drakevs.robots.arms import get_arm
+    from drakevs.robots.iiwa import solve_camera_ik
+    arm = get_arm(robot)
+    try:
+        solve_camera_ik(RigidTransform(np.asarray(arm.X_RCdes, dtype=float)), arm.model.q_home, arm=arm.model)
+    except BadInput as err:
+        raise BadInput(f"robot {shown_path(robot)}: its desired camera pose, where the sweep's tasks have their "
+                       f"goal, is unreachable ({err})") from None
 
 
 # ---------------------------------------------------------------- what a resume must match: sweep.json

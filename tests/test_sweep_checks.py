@@ -298,3 +298,14 @@ def test_a_run_section_that_matches_the_sweeps_options_is_accepted(tmp_path):
     summary = run_sweep(str(task_file), "ibvs,pbvs", out_dir=tmp_path / "out", progress=False, engine="batch",
                         config=SHORT)
     assert [s["runs"] for s in summary] == [1, 1]
+
+
+@pytest.mark.parametrize("desired_camera", ["[50.0, 0.0, 0.4, -1.5708, 0.0, -1.1]", "[0.0, 0.0, -5.0, 0.0, 0.0, 0.0]"])
+def test_an_arm_whose_desired_camera_pose_is_out_of_reach_is_refused_before_any_work(tmp_path, desired_camera):
+    description, _ = _robot_files(tmp_path)
+    description.write_text(description.read_text().replace("[0.45, -0.2, 0.4, -1.5708, 0.0, -1.1]", desired_camera))
+    out = tmp_path / "out"
+    with pytest.raises(BadInput, match=r"^robot .*arm\.yaml: its desired camera pose, where the sweep's tasks have "
+                                       r"their goal, is unreachable \(solve_camera_ik: .*\)$"):
+        run_sweep("seed1,seed2", "ibvs,pbvs", robot=str(description), out_dir=out, progress=False, config=SHORT)
+    assert not out.exists()
