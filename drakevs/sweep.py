@@ -5,7 +5,9 @@
 
 Arguments (the `drakevs sweep` CLI maps onto them one to one):
   tasks      a task-set spec ('canonical', 'seed', 'random:N', 'random:N:SEED', a .yaml file, or several joined
-             by commas; drakevs.scenarios.benchmarks.get_task_set) or a list of Task objects.
+             by commas; drakevs.scenarios.benchmarks.get_task_set) or a list of Task objects. A task file's
+             `run:` section must agree with the sweep's options and a `robot:` section is refused, as a sweep
+             would ignore them (check_task_file_sections).
   methods    method names (list, or a comma-separated string; 'all' for every method of drakevs.core.law).
   robot      'free', 'iiwa', 'ur5e' or a robot file (drakevs.robots.arms).
   out_dir    holds runs.csv (one row per finished run, flushed row by row), summary.csv and summary.md.
@@ -21,14 +23,17 @@ Arguments (the `drakevs sweep` CLI maps onto them one to one):
 A rerun with the same out_dir skips the (task, method, robot) triples already in runs.csv, so an interrupted
 sweep is completed by running it again; a half-written last line (interrupted mid-write) is dropped. A rerun may
 add tasks, methods and robots, but it must run with the options the rows were computed with: out_dir/sweep.json
-records them (the engine, the RunConfig but its method and robot, a digest of each task's contents), and a rerun
-with another engine, another option or a task of the same name and other contents is refused (BadInput) before
-any work. A runs.csv with rows and no sweep.json (an older drakevs) is refused too: its options are unknown.
+records them (the engine, the RunConfig but its method and robot, a digest of each task's contents and of each
+robot file's and its model file's), and a rerun with another engine, another option, a task of the same name and
+other contents or an edited robot file is refused (BadInput) before any work. A runs.csv with rows and no
+sweep.json (an older drakevs) is refused too: its options are unknown.
 """
 from __future__ import annotations
 
 import csv
+import dataclasses
 import hashlib
+import io
 import json
 import math
 import os
@@ -38,7 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drakevs.config import RunConfig
+from drakevs.config import ROBOTS, RunConfig, check_run
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
 from drakevs.errors import BadInput, one_line, shown, shown_path
@@ -65,19 +70,17 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     """Run the missing (task, method) pairs, append them to out_dir/runs.csv, write and return the summary."""
     from drakevs.outputs import check_output_directory
     check_output_directory(out_dir, "out_dir")
-    tasks = _resolve_tasks(tasks)
+    tasks, sections = _resolve_tasks(tasks)
     methods = _resolve_methods(methods)
     if engine not in ENGINES:
         raise BadInput(f"unknown engine {shown(engine)}; expected one of {', '.join(ENGINES)}")
     base = (config or RunConfig()).replace(robot=robot)
-    if engine == "batch":
-        if base.robot == "iiwa":
-            from drakevs.arm_batch import check_arm_batch_config as check_batch_config
-        else:
-            from drakevs.batch import check_batch_config
-        check_batch_config(base)
+    check_task_file_sections(sections, base)
     if workers < 1:
         raise BadInput(f"workers must be at least 1, got {workers}")
+    if scheduler is not None and workers != 1:
+        raise BadInput(f"workers ({shown(workers)}) is only used without a scheduler: the Dask cluster's workers run "
+                       "the sweep")
     if scheduler is not None:
         _require_dask()
         if isinstance(scheduler, str):
@@ -85,6 +88,7 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     names = [t.name for t in tasks]
     if len(set(names)) != len(names):
         raise BadInput("the sweep's tasks must have distinct names (runs.csv is keyed by task name)")
+    check_sweep_runs(tasks, methods, base, engine)
 
     out_dir = Path(out_dir)
     setup = resumed_setup(out_dir, sweep_setup(tasks, base, engine))  # a resume with other options: BadInput
@@ -112,15 +116,82 @@ def run_sweep(tasks, methods, robot: str = "free", out_dir="sweep", workers: int
     return summary
 
 
+def check_sweep_runs(tasks, methods, base: RunConfig, engine: str) -> None:
+    """BadInput, before any work, if `drakevs run` would refuse one of the sweep's (task, method) runs; the message
+    names the task and the field. Checked: drakevs.config.check_run (point indices, the safe area, rendered
+    vision), the batch engine's RunConfig and its lack of moving targets, and, with pose pnp and ideal vision,
+    PnP on the desired view (analytic, so cheap), and on an arm the IK of its desired camera pose, where every
+    task without a placement of its own has its goal (one solve). Not checked up front: whether an arm reaches each
+    task's start (IK, up to 0.2 s a task), nor the rendered desired view; such a task gets an `error` row."""
+    configs = [base.replace(method=m) for m in methods]
+    if engine == "batch":
+        if base.robot == "iiwa":
+            from drakevs.arm_batch import check_arm_batch_config as check_batch_config
+        else:
+            from drakevs.batch import check_batch_config
+        for config in configs:
+            check_batch_config(config)
+    for task in tasks:
+        if engine == "batch" and task.target_motion is not None:
+            raise BadInput(f"task {shown(task.name)}: the batch engine has no moving targets (target_motion); use "
+                           "the diagram engine")
+        for config in configs:
+            try:
+                check_run(task, config)
+            except BadInput as err:
+                raise BadInput(f"task {shown(task.name)}, method {config.method}: {err}") from None
+        if base.pose == "pnp" and base.vision == "ideal":
+            from drakevs.systems.rendered_vision import desired_view
+            placed = task
+            if base.robot != "free":  # the run's task: scaled and placed in the arm's workspace
+                from drakevs.robots.arms import place_for_arm
+                placed = place_for_arm(task, base.robot)
+            try:
+                desired_view(placed, configs[0])  # method-independent
+            except BadInput as err:
+                raise BadInput(f"task {shown(task.name)}, pose pnp: {err}") from None
+    if base.robot != "free" and any(t.scale == 1.0 and np.allclose(t.X_RW, np.eye(4)) for t in tasks):
+        _check_arm_goal(base.robot)  # drakevs.scenarios.placement.place_for_robot's test of a task's own placement
+
+
+def _check_arm_goal(robot: str) -> None:
+    """BadInput naming the robot if its desired camera pose (drakevs.robots.arms.Arm.X_RCdes, where
+    drakevs.scenarios.placement.place_for_robot puts a task's goal) is out of its reach, IK seeded as a run's."""
+    from pydrake.math import RigidTransform
+
+    from drakevs.robots.arms import get_arm
+    from drakevs.robots.iiwa import solve_camera_ik
+    arm = get_arm(robot)
+    try:
+        solve_camera_ik(RigidTransform(np.asarray(arm.X_RCdes, dtype=float)), arm.model.q_home, arm=arm.model)
+    except BadInput as err:
+        raise BadInput(f"robot {shown_path(robot)}: its desired camera pose, where the sweep's tasks have their "
+                       f"goal, is unreachable ({err})") from None
+
+
 # ---------------------------------------------------------------- what a resume must match: sweep.json
 
 def sweep_setup(tasks, base: RunConfig, engine: str) -> dict:
     """What decides a row besides its (task, method, robot) key, as JSON data: the engine, the RunConfig without
-    its method and robot (set per run), and a digest of each task's contents by task name."""
+    its method and robot (set per run), a digest of a robot file's contents (robot_digest; none for the bundled
+    robots) by robot name, and a digest of each task's contents by task name."""
     from drakevs.run_files import config_to_dict
     config = {k: v for k, v in config_to_dict(base).items() if k not in ("method", "robot")}
-    return json.loads(json.dumps({"engine": engine, "config": config,
+    robots = {} if base.robot in ROBOTS else {base.robot: robot_digest(base.robot)}
+    return json.loads(json.dumps({"engine": engine, "config": config, "robots": robots,
                                   "tasks": {t.name: task_digest(t) for t in tasks}}))  # as read back from a file
+
+
+def robot_digest(robot: str) -> str:
+    """A digest of the files an arm of the user's is read from: its robot description (or the task file whose
+    `robot:` section it is, for a key 'FILE#robot') and its model file. (Files the model itself includes, such
+    as meshes, are not read.)"""
+    from drakevs.robots.arms import get_arm
+    described = Path(robot[:-len("#robot")] if robot.endswith("#robot") else robot)
+    digest = hashlib.sha256()
+    for path in dict.fromkeys([described.resolve(), Path(get_arm(robot).model.model_file).resolve()]):
+        digest.update(str(path).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()[:16]
 
 
 def task_digest(task) -> str:
@@ -153,17 +224,21 @@ def resumed_setup(out_dir: Path, setup: dict) -> dict:
         more = len(differences) - SHOWN_DIFFERENCES
         listed = ", ".join(differences[:SHOWN_DIFFERENCES]) + (f" and {more} more" if more > 0 else "")
         raise BadInput(f"--out {shown_path(runs_path)} was written with other options: {listed}; use a new --out")
-    return {**setup, "tasks": {**recorded["tasks"], **setup["tasks"]}}
+    return {**setup, "robots": {**recorded.get("robots", {}), **setup["robots"]},
+            "tasks": {**recorded["tasks"], **setup["tasks"]}}
 
 
 def setup_differences(recorded: dict, setup: dict) -> list[str]:
-    """'option old → new' for every engine or RunConfig field that differs, then 'task NAME (its contents)' for
-    every task of both whose contents differ."""
+    """'option old → new' for every engine or RunConfig field that differs, then 'robot NAME (...)' for every
+    robot file of both whose contents differ, then 'task NAME (its contents)' for every task of both whose
+    contents differ."""
     old, new = _flat({"engine": recorded["engine"], **recorded["config"]}), _flat({"engine": setup["engine"],
                                                                                    **setup["config"]})
     missing = "(none)"
     differences = [f"{k} {_option_text(old.get(k, missing))} → {_option_text(new.get(k, missing))}"
                    for k in dict.fromkeys([*old, *new]) if old.get(k, missing) != new.get(k, missing)]
+    differences += [f"robot {shown(name)} (the contents of its files)" for name, digest in setup["robots"].items()
+                    if recorded.get("robots", {}).get(name, digest) != digest]
     differences += [f"task {shown(name)} (its contents)" for name, digest in setup["tasks"].items()
                     if recorded["tasks"].get(name, digest) != digest]
     return differences
@@ -271,22 +346,46 @@ def _require_dask() -> None:
 SCHEDULER_CONNECT_TIMEOUT_S = 5.0
 
 
-def check_scheduler_reachable(address: str, timeout: float = SCHEDULER_CONNECT_TIMEOUT_S) -> None:
-    """BadInput, within `timeout` seconds, if nothing listens at a scheduler address 'tcp://host:port'."""
+def check_scheduler_reachable(address: str, timeout: float | None = None) -> None:
+    """BadInput naming --scheduler, within about 2 x `timeout` seconds (None: SCHEDULER_CONNECT_TIMEOUT_S), unless
+    a Dask scheduler answers at the address 'tcp://host:port' (or 'tls://...'): a malformed address, nothing
+    listening there, or a server there that does not answer Dask's identity request in time (another kind of
+    server) are all refused."""
+    timeout = SCHEDULER_CONNECT_TIMEOUT_S if timeout is None else timeout
+    import asyncio
     import socket
     from urllib.parse import urlsplit
+    expected = f"--scheduler {shown(address)}: expected an address tcp://host:port"
     try:
         parts = urlsplit(address if "://" in address else f"tcp://{address}")
-        host, port = parts.hostname, parts.port
-    except ValueError:
-        host, port = None, None
-    if parts.scheme not in ("tcp", "tls") or not host or not port:
-        raise BadInput(f"--scheduler {shown(address)}: expected an address tcp://host:port")
+        scheme, host, port = parts.scheme, parts.hostname, parts.port
+    except ValueError:  # an unclosed '[', a port out of range
+        raise BadInput(expected) from None
+    if scheme not in ("tcp", "tls") or not host or not port:
+        raise BadInput(expected)
     try:
         socket.create_connection((host, port), timeout=timeout).close()
     except OSError as err:
         raise BadInput(f"--scheduler {shown(address)}: no scheduler reachable there "
                        f"({err.strerror or type(err).__name__})") from None
+    try:
+        identity = asyncio.run(asyncio.wait_for(_scheduler_identity(f"{scheme}://{parts.netloc}", timeout), timeout))
+    except Exception as err:  # a timeout, a closed stream, an undecodable answer: not a Dask scheduler
+        raise BadInput(f"--scheduler {shown(address)}: no Dask scheduler answers there within {timeout:g} s "
+                       f"({type(err).__name__})") from None
+    if not (isinstance(identity, dict) and identity.get("type") == "Scheduler"):
+        raise BadInput(f"--scheduler {shown(address)}: the server there is not a Dask scheduler")
+
+
+async def _scheduler_identity(address: str, timeout: float):
+    """The answer of the Dask server at `address` to an identity request (a dict with type 'Scheduler')."""
+    from distributed.comm import connect
+    comm = await connect(address, timeout=timeout)
+    try:
+        await comm.write({"op": "identity", "reply": True})
+        return await comm.read()
+    finally:
+        comm.abort()
 
 
 def _execute_dask(units, scheduler):
@@ -369,31 +468,62 @@ class _RunsWriter:
 
 
 def check_runs_header(path: Path) -> None:
-    """BadInput naming --out unless `path` is missing, empty or has the columns of a sweep's runs.csv."""
-    if not path.is_file() or path.stat().st_size == 0:
+    """BadInput naming --out unless `path` is missing, empty or a file with the columns of a sweep's runs.csv."""
+    if not path.exists():
         return
-    with open(path, newline="") as f:
-        header = next(csv.reader(f), None)
+    text = _runs_text(path)
+    if not text:
+        return
+    header = next(csv.reader(io.StringIO(text, newline="")), None)
     if header != list(RUN_FIELDS):
         raise BadInput(f"--out {shown_path(path)} has other columns than a sweep's {RUNS_FILE}; use another --out")
 
 
+def _runs_text(path: Path) -> str:
+    """The text of a runs.csv file; BadInput naming --out if it is not a regular file or not UTF-8 (damaged)."""
+    if not path.is_file():
+        raise BadInput(f"--out {shown_path(path)} is not a file (a sweep's {RUNS_FILE} is); use another --out")
+    try:
+        return path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise BadInput(f"--out {shown_path(path)} is damaged (not UTF-8 text at byte {err.start}); use another "
+                       "--out") from None
+
+
+def _complete_records(text: str) -> str:
+    """The longest start of CSV text that ends at a record's end: a line end outside quotes (a quoted field may
+    hold line ends; CSV doubles a quote inside a field, so outside quotes the count of '"' so far is even)."""
+    end, quotes = len(text), text.count('"')  # quotes: the count in text[:end]
+    while end > 0:
+        if text[end - 1] == "\n" and quotes % 2 == 0:
+            return text[:end]
+        start = text.rfind("\n", 0, end - 1) + 1
+        quotes -= text.count('"', start, end)
+        end = start
+    return ""
+
+
 def _drop_partial_line(path: Path) -> None:
-    data = path.read_bytes()
-    if data and not data.endswith(b"\n"):
-        path.write_bytes(data[:data.rfind(b"\n") + 1])
+    """Cut a half-written last record (an interruption mid-write) off runs.csv."""
+    text = _runs_text(path)
+    complete = _complete_records(text)
+    if complete != text:
+        with open(path, "r+b") as f:
+            f.truncate(len(complete.encode("utf-8")))
 
 
 def read_runs(path) -> list[dict]:
-    """The complete rows of a runs.csv (strings; empty for None); missing file: no rows."""
+    """The complete rows of a runs.csv (strings; empty for None); missing file: no rows. Records are parsed as
+    CSV (a quoted task name may hold a line end); a half-written last record does not count. BadInput naming
+    --out if the file is not a regular UTF-8 file or not CSV."""
     path = Path(path)
     if not path.exists():
         return []
-    with open(path, newline="") as f:
-        text = f.read()
-    if text and not text.endswith("\n"):
-        text = text[:text.rfind("\n") + 1]  # the half-written last line does not count
-    rows = list(csv.DictReader(text.splitlines()))
+    text = _complete_records(_runs_text(path))
+    try:
+        rows = list(csv.DictReader(io.StringIO(text, newline="")))
+    except csv.Error as err:
+        raise BadInput(f"--out {shown_path(path)} is damaged ({one_line(str(err), 120)}); use another --out") from None
     return [r for r in rows if r.get("status") and None not in r.values()]
 
 
@@ -486,10 +616,36 @@ def write_summary(summary: list[dict], out_dir, title: str = "") -> None:
 # ---------------------------------------------------------------- helpers
 
 def _resolve_tasks(tasks):
+    """(the Tasks of a task-set spec or a list of Tasks, {task name: (task file, its run overrides)} for the task
+    files that give a `run:` or `robot:` section; see check_task_file_sections)."""
+    sections: dict = {}
     if isinstance(tasks, str):
         from drakevs.scenarios.benchmarks import get_task_set
-        return get_task_set(tasks)
-    return list(tasks)
+        return get_task_set(tasks, sections=sections), sections
+    return list(tasks), sections
+
+
+def check_task_file_sections(sections: dict, base: RunConfig) -> None:
+    """BadInput naming the file, the section and the field for a task file whose `run:` section sets an option
+    to another value than the sweep's, or that has a `robot:` section: a sweep runs every task with its own
+    options (where `drakevs run` applies the file's), so the file's would be ignored. A run section's `method` is
+    not compared: the sweep's methods are what it runs over."""
+    for path, overrides in sections.values():
+        robot = overrides.get("robot")
+        if str(robot).endswith("#robot"):
+            raise BadInput(f"task file {shown_path(path)}: a sweep does not apply a task file's robot: section; give "
+                           "the arm as --robot (a robot description file) and remove the section")
+        for name, value in overrides.items():
+            swept = getattr(base, name)
+            if name == "method" or swept == value:
+                continue
+            if dataclasses.is_dataclass(value):  # a run.weights / estimation / faults / constraints section
+                name, value, swept = next((f"{name}.{f.name}", getattr(value, f.name), getattr(swept, f.name))
+                                          for f in dataclasses.fields(value)
+                                          if getattr(value, f.name) != getattr(swept, f.name))
+            raise BadInput(f"task file {shown_path(path)}: run.{name} is {_option_text(value)}, but the sweep runs "
+                           f"{_option_text(swept)}; a sweep does not apply a task file's run: section: give it as a "
+                           "sweep option or remove it from the file")
 
 
 def _resolve_methods(methods) -> list[str]:
