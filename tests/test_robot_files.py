@@ -120,3 +120,17 @@ def test_a_task_files_robot_section_gets_the_same_checks(tmp_path, name, value):
                     "desired_camera: [0.0, -1.5, 0.0, 0.0, 0.0, -1.57]\nrobot:\n" + section)
     with pytest.raises(BadInput, match=rf"task file .*: robot[.:] ?.*{name}"):
         load_run_file(path)
+
+
+@pytest.mark.parametrize("relative_model", ["arm.urdf", "./arm.urdf", "models/../arm.urdf"])
+def test_equal_descriptions_in_two_folders_are_the_arms_of_their_own_model_files(tmp_path, relative_model):
+    """Descriptions compare equal without their file: two files of the same fields naming the same relative model
+    in two folders once gave the first folder's arm (and model file) for both."""
+    import shutil
+    arms = []
+    for folder in ("a", "b"):
+        (tmp_path / folder / "models").mkdir(parents=True)
+        shutil.copy(UR5E_URDF, tmp_path / folder / "arm.urdf")
+        arms.append(get_arm(str(_write(tmp_path / folder, {**GOOD, "model": relative_model}))))
+    files = [arm.model.model_file for arm in arms]
+    assert [str(f) for f in files] == [str((tmp_path / folder / "arm.urdf").resolve()) for folder in ("a", "b")]

@@ -143,17 +143,24 @@ def _arm_of(path: str) -> Arm:
     return _arm_from_description(RobotDescription(model=str(p), source=""))
 
 
-@functools.lru_cache(maxsize=32)
 def _arm_from_description(d: RobotDescription) -> Arm:
+    """The arm of a description, its model path resolved first: descriptions compare equal without their source
+    file, so two files of the same fields naming a relative model in different folders are two arms."""
+    model_path = Path(d.model)
+    if not model_path.is_absolute() and d.source:
+        model_path = Path(d.source).parent / model_path
+    return _arm_of_model(d, str(model_path.resolve()))
+
+
+@functools.lru_cache(maxsize=32)
+def _arm_of_model(d: RobotDescription, model_file: str) -> Arm:
     from pydrake.math import RigidTransform
     from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import MultibodyPlant
 
     from drakevs.core.se3 import pose_from_row
     where = f"robot description {shown_path(d.source)}" if d.source else f"robot {shown_path(d.model)}"
-    model_path = Path(d.model)
-    if not model_path.is_absolute() and d.source:
-        model_path = Path(d.source).parent / model_path
+    model_path = Path(model_file)
     if not model_path.is_file():
         raise BadInput(f"{where}: model {d.model!r}: no such file")
     if not str(model_path).endswith(MODEL_SUFFIXES):
