@@ -9,7 +9,8 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from drakevs.core.camera import Intrinsics, in_image_one, view_into
 from drakevs.core.jit import njit
 from drakevs.core.se3 import transform_points
-from drakevs.systems.ports import as_pose_matrix, pose_value, to_matrix, to_rigid_transform
+from drakevs.systems.ports import (as_pose_matrix, check_intrinsics, check_points, pose_value, to_matrix,
+                                   to_rigid_transform)
 
 
 class CameraModel(LeafSystem):
@@ -39,16 +40,20 @@ class CameraModel(LeafSystem):
       X_CO     AbstractValue[RigidTransform]: the true pose of O in C (what a perfect pose estimator measures).
 
     Args:
-      points_O: (N, 3) object points in O (m).
+      points_O: (N, 3) object points in O (m), N >= 1, finite.
       intrinsics: the true intrinsics (drakevs.core.camera.Intrinsics).
-      X_WO: the object's pose in W when the X_WO input is not connected (RigidTransform or 4x4; default the
-        identity, so points given in W can be passed as points_O).
+      X_WO: the object's pose in W when the X_WO input is not connected (RigidTransform or 4x4 rigid transform;
+        default the identity, so points given in W can be passed as points_O).
+    BadInput (a ValueError) names the argument that is not of its type, shape or range.
     """
 
     def __init__(self, points_O: np.ndarray, intrinsics: Intrinsics, X_WO=None):
+        points_O = check_points("points_O", points_O)
+        intrinsics = check_intrinsics("intrinsics", intrinsics)
+        X_WO_fixed = np.eye(4) if X_WO is None else as_pose_matrix(X_WO, "X_WO")
         super().__init__()
-        self._points_O = np.asarray(points_O, dtype=float).reshape(-1, 3)
-        self._X_WO_fixed = np.eye(4) if X_WO is None else as_pose_matrix(X_WO, "X_WO")
+        self._points_O = points_O
+        self._X_WO_fixed = X_WO_fixed
         self._X_WO_fixed_rt = to_rigid_transform(self._X_WO_fixed)
         # Unconnected X_WO: the points in W once (the object's fixed pose), as the projection reads them.
         self._points_W = np.ascontiguousarray(transform_points(self._X_WO_fixed, self._points_O)

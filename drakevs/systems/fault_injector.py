@@ -18,6 +18,8 @@ from drakevs.core.camera import Intrinsics
 from drakevs.core.faults import FADE_BAND_PX, fault_noise, measured_view_into, occlusion_mask, twist_adjoint
 from drakevs.core.jit import njit
 from drakevs.core.se3 import pose_from_row
+from drakevs.errors import BadInput
+from drakevs.systems.ports import check_instance, check_intrinsics, check_n_points, check_period
 
 
 class FaultInjector(LeafSystem):
@@ -41,16 +43,25 @@ class FaultInjector(LeafSystem):
     order, and any number of evaluations, gives the same measurement.
 
     Without pixel noise and the NaN fault (`changes_pixels` False) the measured pixels are the input's, bit for
-    bit: the pixels output then copies its input, and `add_faults` hands the source's pixels port downstream."""
+    bit: the pixels output then copies its input, and `add_faults` hands the source's pixels port downstream.
+
+    Args: n_points N (an integer, at least 1), intrinsics (the camera's, Intrinsics), faults (drakevs.config.Faults;
+    each occluded point one of the N), period (the control period, s, positive). BadInput (a ValueError) names the
+    argument that is not of its type or range."""
 
     def __init__(self, n_points: int, intrinsics: Intrinsics, faults: Faults, period: float):
-        super().__init__()
+        n_points = check_n_points("n_points", n_points)
+        intrinsics = check_intrinsics("intrinsics", intrinsics)
+        check_instance("faults", faults, Faults)
+        period = check_period("period", period)
         for point, _, _ in faults.occlusions:
             if point >= n_points:
-                raise ValueError(f"faults: occluded point {point} (0-based) does not exist (the task has {n_points})")
+                raise BadInput(f"faults.occlusions: occluded point {point} (0-based) does not exist (there are "
+                               f"{n_points} points)")
+        super().__init__()
         self._intrinsics = intrinsics
         self._faults = faults
-        self._period = float(period)
+        self._period = period
         n = self._n = n_points
         self._size = np.array([intrinsics.width, intrinsics.height, FADE_BAND_PX], dtype=float)
         # What does not change from step to step without the faults that need it: no noise, no occlusion.

@@ -6,6 +6,7 @@ from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.camera import Intrinsics
 from drakevs.core.jit import njit
+from drakevs.systems.ports import check_depth_scale, check_intrinsics, check_n_points
 
 
 class FeatureExtractor(LeafSystem):
@@ -35,19 +36,22 @@ class FeatureExtractor(LeafSystem):
                        the extractor (add_visual_servo reads them from their source).
 
     Args:
-      n_points: N. intrinsics_estimate: the intrinsics the controller believes (Intrinsics).
-      depth_scale: the depth estimate's error factor (1: exact).
+      n_points: N (an integer, at least 1). intrinsics_estimate: the intrinsics the controller believes (Intrinsics).
+      depth_scale: the depth estimate's error factor (1: exact), in drakevs.config.ESTIMATION_SCALE_RANGE.
+      BadInput (a ValueError) names the argument that is not of its type or range.
 
     With depth_scale 1 (`scales_depths` False) depth_estimates equals the depths input bit for bit, and
     add_visual_servo wires the depth source itself to the blocks downstream.
     """
 
     def __init__(self, n_points: int, intrinsics_estimate: Intrinsics, depth_scale: float = 1.0):
+        n = check_n_points("n_points", n_points)
+        intrinsics_estimate = check_intrinsics("intrinsics_estimate", intrinsics_estimate)
+        depth_scale = check_depth_scale("depth_scale", depth_scale)
         super().__init__()
         self._intrinsics = intrinsics_estimate
-        self._depth_scale = float(depth_scale)
+        self._depth_scale = depth_scale
         self.scales_depths = self._depth_scale != 1.0
-        n = n_points
         # normalize's (pixels − c) / f on the flat [u1, v1, ...]: the same operations, element for element.
         self._center, self._focal = np.tile(intrinsics_estimate.center, n), np.tile(intrinsics_estimate.focal, n)
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)

@@ -6,6 +6,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from drakevs.core.law import METHODS, Method
 from drakevs.core.step import LAW_COLUMNS, LAW_COLUMNS_CONSTRAINED, ControlStep
+from drakevs.errors import BadInput, check_array
 from drakevs.systems.ports import as_method, pose_value
 
 # Indices into a 4x4 pose raveled row-major: p, then R row by row (drakevs.systems.pose_vector's layout).
@@ -61,7 +62,9 @@ class HybridController(LeafSystem):
         (core.constraints.ConstraintParams), joint_limits (lower, upper) and joint_velocity_limits (rad, rad/s)
         on a robot.
 
-    The law is the compiled control step's (drakevs.core.step.ControlStep.law, B = 1).
+    The law is the compiled control step's (drakevs.core.step.ControlStep.law, B = 1). Every argument is checked
+    (features_desired (N, 2) with N >= 1, depths_desired (N,), the rest by ControlStep): BadInput (a ValueError)
+    names the one that is not of its type, shape or range.
 
     Parameters (one numeric parameter vector in the context; the next update reads it): [gain, method]: μ (1/s,
     default the constructor's) and an index into `method_names()` (0 = the constructor's method; the other
@@ -74,10 +77,17 @@ class HybridController(LeafSystem):
                  gain: float, period: float, interaction: str = "current", length_scale: float = 1.0,
                  reference_point: int = 0, intrinsics=None, constraints=None, joint_limits=None,
                  joint_velocity_limits=None):
-        super().__init__()
         method = as_method(method)
-        xy_des = np.asarray(features_desired, dtype=float).reshape(1, -1, 2)
-        n = xy_des.shape[1]
+        xy_des = check_array("features_desired", features_desired, finite=False)
+        if xy_des.ndim != 2 or xy_des.shape[1] != 2 or xy_des.shape[0] == 0:
+            raise BadInput(f"features_desired must be (N, 2) points with N >= 1, got shape {xy_des.shape}")
+        n = xy_des.shape[0]
+        Z_des = check_array("depths_desired", depths_desired, finite=False)
+        if Z_des.shape != (n,):
+            raise BadInput(f"depths_desired must have shape ({n},), one per point of features_desired, got "
+                           f"{Z_des.shape}")
+        xy_des, Z_des = xy_des[None], Z_des[None]
+        super().__init__()
         self._constrained = method.constrained
         self._out = np.zeros((1, LAW_COLUMNS_CONSTRAINED if self._constrained else LAW_COLUMNS))
         # The law half of the compiled control step, B = 1 (the weights come in on row_weights): one step per
@@ -86,7 +96,6 @@ class HybridController(LeafSystem):
         # unconstrained one selects among the unconstrained methods.
         self._methods = (method,) + tuple(m for m in METHODS.values() if m.name != method.name
                                           and (self._constrained or not m.constrained))
-        Z_des = np.asarray(depths_desired, dtype=float).reshape(1, n)
         self._steps = [ControlStep(m, xy_des, Z_des, gain=gain, interaction=interaction,
                                    reference_point=reference_point, length_scale=length_scale,
                                    intrinsics=intrinsics, constraints=constraints if m.constrained else None,

@@ -17,6 +17,9 @@ from pydrake.systems.sensors import ImageRgba8U
 
 from drakevs.config import Faults
 from drakevs.core.camera import Intrinsics, normalize
+from drakevs.errors import BadInput, shown
+from drakevs.systems.ports import check_depth_scale, check_instance, check_intrinsics, check_n_points, check_period
+from drakevs.vision.markers import MarkerColor
 from drakevs.vision.tracking import measure_image_tracked
 
 
@@ -42,20 +45,41 @@ class ImageFeatureExtractor(LeafSystem):
     with the border fade; 0 where not found or occluded). Faults (noise, occlusion, NaN) are applied to the
     detections with the fault injector's own model, at the step of the update. Discrete state: the measured pixels
     and visibility, and each marker's blob box (the next image's search region).
+
+    Args: n_points N (an integer, at least 1), colors (N drakevs.vision.markers.MarkerColor, one per point),
+    intrinsics (the camera's) and intrinsics_estimate (the controller's), Intrinsics; period (s, positive);
+    depth_scale (drakevs.config.ESTIMATION_SCALE_RANGE); faults (drakevs.config.Faults or None). BadInput (a
+    ValueError) names the argument that is not of its type or range.
     """
 
     def __init__(self, n_points: int, colors, intrinsics: Intrinsics, intrinsics_estimate: Intrinsics,
                  period: float, depth_scale: float = 1.0, faults: Faults | None = None):
+        n = check_n_points("n_points", n_points)
+        try:
+            colors = tuple(colors)
+        except TypeError:
+            raise BadInput(f"colors must be a sequence of MarkerColor, got {shown(colors)}") from None
+        if len(colors) != n:
+            raise BadInput(f"colors must have n_points = {n} marker colours, got {len(colors)}")
+        for k, color in enumerate(colors):
+            check_instance(f"colors[{k}]", color, MarkerColor)
+        intrinsics = check_intrinsics("intrinsics", intrinsics)
+        intrinsics_estimate = check_intrinsics("intrinsics_estimate", intrinsics_estimate)
+        period = check_period("period", period)
+        depth_scale = check_depth_scale("depth_scale", depth_scale)
+        check_instance("faults", faults, Faults, allow_none=True)
+        if faults is not None:
+            for point, _, _ in faults.occlusions:
+                if point >= n:
+                    raise BadInput(f"faults.occlusions: occluded point {point} (0-based) does not exist (there are "
+                                   f"{n} points)")
         super().__init__()
-        self._colors = tuple(colors)
-        if len(self._colors) != n_points:
-            raise ValueError(f"{n_points} points but {len(self._colors)} marker colours")
+        self._colors = colors
         self._intrinsics = intrinsics
         self._estimate = intrinsics_estimate
-        self._period = float(period)
-        self._depth_scale = float(depth_scale)
+        self._period = period
+        self._depth_scale = depth_scale
         self._faults = faults or Faults()
-        n = n_points
         self._image = self.DeclareAbstractInputPort("color_image", AbstractValue.Make(ImageRgba8U()))
         self._depths = self.DeclareVectorInputPort("depths", n)
         # Before the first update nothing has been seen.

@@ -8,6 +8,8 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Frame, JacobianWrtVariable
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from drakevs.systems.ports import check_instance
+
 # This project's twists are [v; ω]; Drake's spatial-velocity Jacobians have rows [ω; v].
 _VW = np.array([3, 4, 5, 0, 1, 2])
 
@@ -20,9 +22,14 @@ class JointVelocityMap(LeafSystem):
     Input:  ``joint_positions`` (nv, rad).
     Output: ``joint_velocity_map`` (6 nv: P row-major, rad/s per (m/s, rad/s)), computed from the current q (no
     delay), so a controller updated at t_k sees P(q(t_k)).
+
+    Args: plant (a MultibodyPlant), camera_frame (a Frame of that plant). BadInput (a ValueError) names the argument
+    that is not of its type.
     """
 
     def __init__(self, plant: MultibodyPlant, camera_frame: Frame):
+        check_instance("plant", plant, MultibodyPlant)
+        check_instance("camera_frame", camera_frame, Frame)
         super().__init__()
         self._plant, self._frame, self._world = plant, camera_frame, plant.world_frame()
         nv = plant.num_velocities()

@@ -3,7 +3,8 @@ from __future__ import annotations
 
 from pydrake.systems.framework import LeafSystem
 
-from drakevs.systems.ports import as_pose_matrix, pose_value, to_rigid_transform
+from drakevs.scenarios.target_motion import TargetMotion
+from drakevs.systems.ports import as_pose_matrix, check_instance, pose_value, to_rigid_transform
 
 
 class ObjectMotion(LeafSystem):
@@ -19,12 +20,15 @@ class ObjectMotion(LeafSystem):
       X_WO  AbstractValue[RigidTransform]: the object frame O in the scene frame W at the context's time (m).
 
     Args:
-      X_WO_initial: the object's pose at t = 0 (RigidTransform or 4x4). motion: a TargetMotion.
+      X_WO_initial: the object's pose at t = 0 (RigidTransform or 4x4 rigid transform). motion: a TargetMotion.
+    BadInput (a ValueError) names the argument that is not of its type or shape.
     """
 
     def __init__(self, X_WO_initial, motion):
+        X_WO = as_pose_matrix(X_WO_initial, "X_WO_initial")
+        check_instance("motion", motion, TargetMotion)
         super().__init__()
-        self._X_WO = as_pose_matrix(X_WO_initial, "X_WO_initial")
+        self._X_WO = X_WO
         self._motion = motion
         self.DeclareAbstractOutputPort("X_WO", pose_value, self._calc, {self.time_ticket()})
 

@@ -6,7 +6,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from drakevs.core.camera import Intrinsics
-from drakevs.systems.ports import pose_value, to_rigid_transform
+from drakevs.systems.ports import (as_pose_matrix, check_intrinsics, check_n_points, check_period, check_points,
+                                   pose_value, to_rigid_transform)
 from drakevs.vision.tracking import camera_in_desired, depths_under, track_pose
 
 
@@ -33,15 +34,24 @@ class PnpPoseEstimator(LeafSystem):
     updated at the control period from the value the outputs show at that instant, and the pixels, visibility
     and success of that estimate: until the measurement changes, the outputs show that same estimate (one PnP
     solve a period, not a second one seeded with its own result).
+
+    Args: n_points N (an integer, at least 1), points_O ((N, 3) model points in O, m), intrinsics_estimate (the
+    controller's Intrinsics), X_CdesO (the object in the desired camera frame: a RigidTransform or a 4x4 rigid
+    transform), period (the control period, s). BadInput (a ValueError) names the argument that is not of its type,
+    shape or range.
     """
 
     def __init__(self, n_points: int, points_O: np.ndarray, intrinsics_estimate: Intrinsics, X_CdesO: np.ndarray,
                  period: float):
+        n = check_n_points("n_points", n_points)
+        points_O = check_points("points_O", points_O, n)
+        intrinsics_estimate = check_intrinsics("intrinsics_estimate", intrinsics_estimate)
+        X_CdesO = as_pose_matrix(X_CdesO, "X_CdesO")
+        period = check_period("period", period)
         super().__init__()
-        self._points_O = np.asarray(points_O, dtype=float).reshape(-1, 3)
+        self._points_O = points_O
         self._K = intrinsics_estimate.K
-        self._X_CdesO = np.asarray(X_CdesO, dtype=float)
-        n = n_points
+        self._X_CdesO = X_CdesO
         self._pixels = self.DeclareVectorInputPort("pixels", 2 * n)
         self._visible = self.DeclareVectorInputPort("visible", n)
         self._guess = self.DeclareDiscreteState(np.full(16, np.nan))

@@ -4,7 +4,7 @@ from __future__ import annotations
 from pydrake.systems.framework import LeafSystem
 
 from drakevs.core.se3 import inverse
-from drakevs.systems.ports import as_pose_matrix, pose_value, to_rigid_transform
+from drakevs.systems.ports import as_pose_matrix, check_n_points, pose_value, to_rigid_transform
 
 
 class GroundTruthPoseEstimator(LeafSystem):
@@ -34,13 +34,15 @@ class GroundTruthPoseEstimator(LeafSystem):
     Args:
       n_points: N.
       X_WO, X_WC_desired: the object's pose and the desired camera pose in the scene frame W (RigidTransform or
-        4x4); only X_C*O = X_WC_desired⁻¹ · X_WO is kept.
+        4x4 rigid transform); only X_C*O = X_WC_desired⁻¹ · X_WO is kept.
+    BadInput (a ValueError) names the argument that is not of its type, shape or range.
     """
 
     def __init__(self, n_points: int, X_WO, X_WC_desired):
+        n_points = check_n_points("n_points", n_points)
+        X_CdesO = inverse(as_pose_matrix(X_WC_desired, "X_WC_desired")) @ as_pose_matrix(X_WO, "X_WO")
         super().__init__()
-        self._X_CdesO = to_rigid_transform(inverse(as_pose_matrix(X_WC_desired, "X_WC_desired"))
-                                           @ as_pose_matrix(X_WO, "X_WO"))
+        self._X_CdesO = to_rigid_transform(X_CdesO)
         self.DeclareVectorInputPort("features", 2 * n_points)
         self.DeclareVectorInputPort("visible", n_points)
         self._X_CO = self.DeclareAbstractInputPort("X_CO_true", pose_value())

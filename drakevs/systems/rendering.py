@@ -364,9 +364,14 @@ class CameraPoseToGeometry(LeafSystem):
 
     Inputs:  X_WC (AbstractValue[RigidTransform]: the camera in the scene frame W, m).
     Outputs: geometry_pose (AbstractValue[FramePoseVector]: that pose for the frame, to SceneGraph's source port).
+    Args: source_id (a SourceId), frame_id (a FrameId); BadInput (a ValueError) names one of another type.
     """
 
     def __init__(self, source_id, frame_id):
+        from pydrake.geometry import FrameId, SourceId
+        from drakevs.systems.ports import check_instance
+        check_instance("source_id", source_id, SourceId)
+        check_instance("frame_id", frame_id, FrameId)
         super().__init__()
         self._frame_id = frame_id
         self._in = self.DeclareAbstractInputPort("X_WC", AbstractValue.Make(RigidTransform()))

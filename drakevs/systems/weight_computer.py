@@ -11,7 +11,8 @@ from drakevs.core.features import RowLayout
 from drakevs.core.law import METHODS, Method
 from drakevs.core.step import ControlStep
 from drakevs.core.weights import WeightParams
-from drakevs.systems.ports import as_method, pose_value
+from drakevs.errors import check_array
+from drakevs.systems.ports import as_method, check_instance, check_intrinsics, check_n_points, pose_value
 
 
 class WeightComputer(LeafSystem):
@@ -45,6 +46,9 @@ class WeightComputer(LeafSystem):
       segment_start: the camera origin at the start, in the desired camera frame (3, m); the segment ends at the
         desired origin. A RigidTransform X_C*C (the start pose) is accepted too.
       joint_limits: (lower, upper) in rad adds the `joint_positions` input (robot runs).
+      n_points: N (an integer, at least 1). intrinsics_estimate: the controller's Intrinsics. params: WeightParams.
+      Every argument is checked (the rest by ControlStep): BadInput (a ValueError) names the one that is not of
+      its type, shape or range.
 
     Parameters (one numeric parameter vector in the context, read once per evaluation): [σ_d (px), σ_r (m, times
     path_scale), method] (defaults: params' sigmas and 0; method is an index into `method_names()`, 0 = the
@@ -55,17 +59,20 @@ class WeightComputer(LeafSystem):
     def __init__(self, method: Method | str, n_points: int, intrinsics_estimate: Intrinsics, params: WeightParams,
                  segment_start: np.ndarray, path_scale: float = 1.0, reference_point: int = 0,
                  joint_limits: tuple | None = None):
-        super().__init__()
         method = as_method(method)
+        n = check_n_points("n_points", n_points)
+        intrinsics_estimate = check_intrinsics("intrinsics_estimate", intrinsics_estimate)
+        params = check_instance("params", params, WeightParams)
         if isinstance(segment_start, RigidTransform):
             segment_start = segment_start.translation()
-        n = n_points
+        segment_start = check_array("segment_start", segment_start, (3,))
+        super().__init__()
         # The weights half of the compiled control step, B = 1 (the goal features are the law's business).
         # One step per method the `method` parameter can select, the constructor's first.
         self._methods = (method,) + tuple(m for m in METHODS.values() if m.name != method.name)
         self._steps = [ControlStep(m, np.zeros((1, n, 2)), np.ones((1, n)), intrinsics=intrinsics_estimate,
                                    params=params, reference_point=reference_point,
-                                   segment_start=np.asarray(segment_start, dtype=float)[None],
+                                   segment_start=segment_start,
                                    length_scale=path_scale, joint_limits=joint_limits)
                        for m in self._methods]
         self._default_sigmas = (float(params.sigma_d), float(params.sigma_r))
