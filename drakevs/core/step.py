@@ -569,6 +569,21 @@ def check_joint_velocity_limits(where: str, value, n_joints: int | None) -> np.n
     return limits
 
 
+def _check_override(where: str, value) -> None:
+    """BadInput naming `where` unless value is None (no override) or a positive finite number (a call's gain,
+    sigma_d or sigma_r)."""
+    if value is not None:
+        check_real(where, value, 0.0, low_open=True)
+
+
+def _check_visibility(call: str, visibility) -> None:
+    """BadInput naming `call`'s visibility unless every entry is in [0, 1] (NaN is not)."""
+    visibility = np.asarray(visibility)
+    if visibility.size and not (np.min(visibility) >= 0.0 and np.max(visibility) <= 1.0):
+        bad = visibility[~((visibility >= 0.0) & (visibility <= 1.0))]
+        raise BadInput(f"{call}: visibility must be in [0, 1], got {shown(bad.ravel().tolist())}")
+
+
 def _instance(where: str, value, cls):
     if not isinstance(value, cls):
         raise BadInput(f"{where} must be a {cls.__module__}.{cls.__name__}, got {type(value).__name__}")
@@ -667,14 +682,18 @@ class ControlStep:
     def weights_into(self, pixels, visibility, camera_position, joint_positions, out, *, sigma_d=None,
                      sigma_r=None) -> None:
         """The weights into out (B, 3N+8): row weights, then [λ1, λ2] (joint_positions None off a robot).
-        sigma_d (px) and sigma_r (m, times each task's scale) replace the step's `params` for this call.
-        ValueError (nothing written) where a shape is not the step's (B, N, nq)."""
+        sigma_d (px) and sigma_r (m, times each task's scale), positive and finite, replace the step's `params` for
+        this call. visibility is in [0, 1]. BadInput (a ValueError; nothing written) naming the argument whose shape
+        is not the step's (B, N, nq) or whose value is out of range."""
         q = self._no_q if joint_positions is None or self.q_limits.shape[1] == 0 else joint_positions
         B, n = self.batch, self.n
         self._check_shapes("weights_into", (("pixels", pixels, (B, n, 2)), ("visibility", visibility, (B, n)),
                                             ("camera_position", camera_position, (B, 3)),
                                             ("joint_positions", q, (B, self.q_limits.shape[1])),
                                             ("out", out, (B, self.size + 2))))
+        _check_visibility("weights_into", visibility)
+        _check_override("sigma_d", sigma_d)
+        _check_override("sigma_r", sigma_r)
         pixels, visibility, camera_position, q = (compiled_array(a) for a in (pixels, visibility, camera_position, q))
         shared, task = self.shared, self.task
         if sigma_d is not None:
@@ -689,23 +708,25 @@ class ControlStep:
 
     @staticmethod
     def _check_shapes(call: str, named) -> None:
-        """ValueError naming `call` and each argument of `named` ((name, array, expected shape), ...) whose shape
-        is not the expected one (the compiled step reads as many numbers as the step's shapes say)."""
+        """BadInput (one line) naming `call` and each argument of `named` ((name, array, expected shape), ...) whose
+        shape is not the expected one (the compiled step reads as many numbers as the step's shapes say)."""
         wrong = [f"{name} {np.shape(a)} (expected {shape})" for name, a, shape in named if np.shape(a) != shape]
         if wrong:
-            raise ValueError(f"{call}: wrong shapes: " + ", ".join(wrong))
+            raise BadInput(f"{call}: wrong shapes: " + ", ".join(wrong))
 
     def weights_one(self, pixels, visibility, camera_position, joint_positions, out, sigma_d=None,
                     sigma_r=None) -> None:
         """weights_into for one camera (B = 1, the diagram's weight_computer): 1-D float64 arrays pixels (2N,)
         [u1, v1, ...], visibility (N,), camera_position (3,), joint_positions (nq,) or None off a robot; out (3N+8,)
-        receives the row weights, then [λ1, λ2]. sigma_d, sigma_r as in weights_into. Only the shapes are checked
-        (the compiled entry point reads the memory as float64)."""
+        receives the row weights, then [λ1, λ2]. sigma_d, sigma_r as in weights_into (checked when given). Only the
+        shapes are checked (the compiled entry point reads the memory as float64); BadInput where one is wrong."""
         q = self._no_q1 if joint_positions is None or self._nq == 0 else joint_positions
         if self.batch != 1 or not pixels.ndim == visibility.ndim == camera_position.ndim == out.ndim == q.ndim == 1:
             self._bad_weights_shapes(pixels, visibility, camera_position, out, q)
         const = self.const
         if sigma_d is not None or sigma_r is not None:
+            _check_override("sigma_d", sigma_d)
+            _check_override("sigma_r", sigma_r)
             const = self._const_tuned
             const[:] = self.const
             if sigma_d is not None:
@@ -720,7 +741,7 @@ class ControlStep:
 
     def _bad_weights_shapes(self, pixels, visibility, camera_position, out, q):
         shapes = (pixels.shape, visibility.shape, camera_position.shape, out.shape)
-        raise ValueError(f"weights_one: shapes {self._shapes_weights} expected (pixels, visibility, "
+        raise BadInput(f"weights_one: shapes {self._shapes_weights} expected (pixels, visibility, "
                          f"camera_position, out) and joint_positions {self._shape_q}, got {shapes} and {q.shape}"
                          + ("" if self.batch == 1 else f" (B = 1 only; this step has B = {self.batch})"))
 
@@ -728,13 +749,14 @@ class ControlStep:
         """law_into for one camera (B = 1, the diagram's hybrid_controller) and a method without constraints:
         features (2N,) [x1, y1, ...], depths (N,), X_CdesC (4, 4), w (3N+6,) float64 arrays (any strides; only
         the shapes are checked). Returns `out_one`, the step's own (8,) [V (6), ‖e‖, status], overwritten by the
-        next call. gain as in law_into."""
+        next call. gain as in law_into (checked when given). BadInput where a shape is wrong."""
         if self.constrained:
-            raise ValueError(f"law_one: {self.method.name} is a constrained law (use law_into)")
+            raise BadInput(f"law_one: {self.method.name} is a constrained law (use law_into)")
         if self.batch != 1 or not (features.ndim == depths.ndim == w.ndim == 1 and X_CdesC.ndim == 2):
             self._bad_law_shapes(features, depths, X_CdesC, w)
         const = self.const
         if gain is not None:
+            _check_override("gain", gain)
             const = self._const_tuned
             const[:] = self.const
             const[_GAIN] = float(gain)
@@ -746,12 +768,13 @@ class ControlStep:
         return self.out_one
 
     def _bad_law_shapes(self, features, depths, X_CdesC, w):
-        raise ValueError(f"law_one: shapes {self._shapes_law} expected (features, depths, X_CdesC, w), got "
+        raise BadInput(f"law_one: shapes {self._shapes_law} expected (features, depths, X_CdesC, w), got "
                          f"{(features.shape, depths.shape, X_CdesC.shape, w.shape)}"
                          + ("" if self.batch == 1 else f" (B = 1 only; this step has B = {self.batch})"))
 
     def weights(self, pixels, visibility, camera_position, joint_positions=None):
-        """(w (B, 3N+6), lambdas (B, 2)); joint_positions (B, nq) only on a robot with joint_limits."""
+        """(w (B, 3N+6), lambdas (B, 2)); joint_positions (B, nq) only on a robot with joint_limits; visibility
+        (B, N) in [0, 1]. BadInput as weights_into's."""
         out = np.empty((self.batch, self.size + 2))
         self.weights_into(pixels, visibility, camera_position, joint_positions, out)
         return out[:, :self.size], out[:, self.size:]
@@ -759,19 +782,21 @@ class ControlStep:
     def law_into(self, features, depths, X_CdesC, w, out, visibility=None, joint_positions=None,
                  joint_velocity_map=None, *, gain=None) -> None:
         """The law into out (B, 8): V (6), ‖e‖, status; out (B, 11) also takes the constrained laws' report
-        (active constraint rows, relaxation, core.qp status bits). `gain` (μ, 1/s) replaces the step's for
-        this call.
+        (active constraint rows, relaxation, core.qp status bits). `gain` (μ, 1/s, positive and finite) replaces
+        the step's for this call.
 
         The constrained laws also read visibility (B, N) (> 0: seen; None: every point) and on a robot
         joint_positions (B, nq) with joint_velocity_map (B, nq, 6): P with q̇ = P V (systems.JointVelocityMap).
-        ValueError (nothing written) where a shape is not the step's (B, N, nq).
+        BadInput (a ValueError; nothing written) naming the argument whose shape is not the step's (B, N, nq) or
+        a gain that is not positive and finite.
         """
+        _check_override("gain", gain)
         if self.constrained:
             visibility = self._all_seen if visibility is None else visibility
             if joint_positions is None or self.qp_q_limits.shape[1] == 0:
                 q, P = np.zeros((self.batch, self.qp_q_limits.shape[1])), self._no_P
                 if self.qp_q_limits.shape[1]:
-                    raise ValueError("the constrained law on a robot needs joint_positions and joint_velocity_map")
+                    raise BadInput("the constrained law on a robot needs joint_positions and joint_velocity_map")
             else:
                 q, P = joint_positions, joint_velocity_map
         else:
