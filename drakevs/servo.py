@@ -12,9 +12,11 @@ from drakevs.core.camera import Intrinsics, in_image, normalize
 from drakevs.core.faults import border_fade
 from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import Method, get_method
+from drakevs.core.status import MIN_IMAGE_POINTS
 from drakevs.core.step import ControlStep, check_joint_limits, stack
 from drakevs.core.weights import WeightParams
 from drakevs.errors import BadInput, check_array, shown
+from drakevs.scenarios.tasks import check_pose
 
 
 class VisualServo:
@@ -30,7 +32,8 @@ class VisualServo:
       method: a method name ("ibvs", "pbvs", "2.5d", "kc2011", "hybrid", "hybrid-ibvs", "hybrid-pbvs") or a
         drakevs.core.law.Method.
       desired_pixels: (N, 2) goal pixels (px), what the camera sees at the desired pose; or `desired_features`,
-        (N, 2) normalised (x, y).
+        (N, 2) normalised (x, y). N >= 4 (core.status.MIN_IMAGE_POINTS), as a task's object points: the image-point
+        laws' ΛJ has rank < 6 below four points.
       desired_depths: (N,) depths of the points at the desired pose (m).
       gain: μ (1/s).
       intrinsics: the camera's intrinsics as the controller believes them (drakevs.core.camera.Intrinsics).
@@ -62,6 +65,9 @@ class VisualServo:
             desired_features = normalize(_points("desired_pixels", desired_pixels), self.intrinsics)
         self.desired_features = _points("desired_features", desired_features)
         self.n_points = n = self.desired_features.shape[0]
+        if n < MIN_IMAGE_POINTS:
+            raise BadInput(f"desired_pixels (or desired_features) has {n} points; every method needs at least "
+                           f"{MIN_IMAGE_POINTS}")
         self.desired_depths = _vector("desired_depths", desired_depths, n)
         if not np.all(self.desired_depths > 0):
             raise BadInput(f"desired_depths must be positive (the points in front of the desired camera), got "
@@ -111,7 +117,8 @@ class VisualServo:
         Args:
           pixels: (N, 2) measured pixels (px); or `features`, (N, 2) normalised (x, y) through `intrinsics`.
           depths: (N,) estimated depths Z in the camera frame (m).
-          X_CdesC: the camera C in the desired camera frame C*: a RigidTransform or a 4x4 array (m).
+          X_CdesC: the camera C in the desired camera frame C*: a RigidTransform or a 4x4 array (m), a rigid
+            transform (drakevs.scenarios.tasks.check_pose) when finite; a non-finite entry means "no estimate".
           joint_positions: the arm's q (rad), with `joint_limits` (hybrid-ibvs); None on a free camera.
           visible: (N,) visibility in [0, 1]; None: in front and inside the image, with the 2 px border fade of
             drakevs's camera front end (what the diagram's blocks see with no faults).
@@ -133,6 +140,8 @@ class VisualServo:
         Z = _vector("depths", depths, n, finite=False)
         X = X_CdesC.GetAsMatrix4() if hasattr(X_CdesC, "GetAsMatrix4") else \
             _array("X_CdesC", X_CdesC, (4, 4), finite=False)
+        if np.all(np.isfinite(X)):  # a NaN pose is the estimator's "no estimate": a NaN twist, not bad input
+            check_pose("X_CdesC", X)
         if visible is None:
             visible = in_image(pixels, Z, self.intrinsics) * border_fade(pixels, self.intrinsics)
         visible = _vector("visible", visible, n, finite=False, bools=True)

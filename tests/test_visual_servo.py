@@ -249,3 +249,49 @@ def test_visible_as_a_boolean_mask_is_the_same_as_zeros_and_ones():
     V_float = servo.compute(pixels, Z, X, visible=mask.astype(float))
     np.testing.assert_array_equal(V_mask, V_float)
     np.testing.assert_array_equal(V_list, V_float)
+
+
+# VisualServo.compute's pose and the number of points (probe 3, I5)
+
+def _seed2():
+    from drakevs.core.se3 import inverse
+    from drakevs.scenarios import get_task
+    task = get_task("seed2")
+    pixels_des, Z_des = task.view(task.X_WC_desired)
+    pixels, Z = task.view(task.X_WC_initial)
+    return pixels_des, Z_des, pixels, Z, inverse(task.X_WC_desired) @ task.X_WC_initial
+
+
+def _not_rigid(X, how):
+    Y = X.copy()
+    if how == "doubled":
+        return 2 * Y
+    if how == "bottom_row":
+        Y[3] = (1.0, 2.0, 3.0, 4.0)
+    elif how == "reflected":
+        Y[:3, 0] *= -1.0
+    elif how == "sheared":
+        Y[0, 1] += 0.05
+    elif how == "scaled_rotation":
+        Y[:3, :3] *= 1.01
+    return Y
+
+
+@pytest.mark.parametrize("how", ["doubled", "bottom_row", "reflected", "sheared", "scaled_rotation"])
+@pytest.mark.parametrize("method", ["ibvs", "pbvs", "hybrid", "2.5d"])
+def test_visual_servo_refuses_a_pose_that_is_not_rigid(method, how):
+    import drakevs
+    pixels_des, Z_des, pixels, Z, X = _seed2()
+    servo = drakevs.VisualServo(method, pixels_des, Z_des)
+    servo.compute(pixels, Z, X)  # the rigid pose is taken
+    with pytest.raises(BadInput, match="X_CdesC is not a rigid transform"):
+        servo.compute(pixels, Z, _not_rigid(X, how))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3])
+@pytest.mark.parametrize("method", ["ibvs", "pbvs", "hybrid", "2.5d", "kc2011"])
+def test_visual_servo_needs_four_points_as_a_task_does(method, n):
+    import drakevs
+    pixels_des, Z_des, _, _, _ = _seed2()
+    with pytest.raises(BadInput, match="at least 4"):
+        drakevs.VisualServo(method, pixels_des[:n], Z_des[:n])
