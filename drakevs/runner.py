@@ -173,8 +173,11 @@ def run(task: Task | str, config: RunConfig, keep_loop: bool = False, observer=N
 
     observer (e.g. drakevs.live.LiveView): `observer.started(loop, context)` once the simulator is initialized,
     `observer.step(context)` after each control period; a True from `step` ends the run there (its status is
-    then what the metrics say, with a message)."""
+    then what the metrics say, with a message). An observer without callable `started` and `step` is BadInput
+    (before any work); an exception raised by the observer's own methods propagates to the caller (it is not the
+    run's failure, so it is not reported as status "error")."""
     wall0 = time.perf_counter()
+    check_observer(observer)
     if isinstance(task, str):
         from drakevs.scenarios import get_task
         task = get_task(task)
@@ -214,10 +217,12 @@ def run(task: Task | str, config: RunConfig, keep_loop: bool = False, observer=N
         while not stopped(context) and k < n_steps:
             k += 1
             simulator.AdvanceTo(k * period)
-            if observer is not None and observer.step(context):
+            if observer is not None and _observer_stops(observer, context):
                 message = f"stopped by the observer at t = {context.get_time():.2f} s"
                 break
     except RuntimeError as err:
+        if isinstance(err, _ObserverError):
+            raise err.__cause__ from None  # the user's own exception, as the observer raised it
         status, message = "error", str(err).splitlines()[0]
     simulation_wall = time.perf_counter() - simulation0
     log = collect_log(loop, context)
@@ -237,6 +242,28 @@ def run(task: Task | str, config: RunConfig, keep_loop: bool = False, observer=N
                     simulation_wall_s=simulation_wall, scene=task, config=config,
                     notes=result_notes(config, metrics.get("stability_applicable")))
     return result
+
+
+class _ObserverError(RuntimeError):
+    """Carries an exception of the observer's `step` past run()'s handler of simulation errors (as __cause__)."""
+
+
+def _observer_stops(observer, context) -> bool:
+    try:
+        return bool(observer.step(context))
+    except Exception as err:
+        raise _ObserverError() from err
+
+
+def check_observer(observer) -> None:
+    """BadInput unless observer is None or has callable `started(loop, context)` and `step(context)` (run's
+    observer)."""
+    if observer is None:
+        return
+    missing = [name for name in ("started", "step") if not callable(getattr(observer, name, None))]
+    if missing:
+        raise BadInput(f"observer must have methods started(loop, context) and step(context); "
+                       f"{type(observer).__name__} has no {' or '.join(missing)}")
 
 
 def result_notes(config: RunConfig, stability_applicable) -> list:
