@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import math
 import shutil
 import sys
 from pathlib import Path
@@ -37,6 +38,10 @@ def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress
     out_dir = check_output_directory(out_dir, "out_dir")  # before the runs, not after
     finished = [(r, r.scene) for r in map(Result.read, run_dirs)]  # a damaged directory: BadInput before the runs
     check_one_task([r.task for r, _ in finished] + ([task.name] if configs else []))
+    # The same scene on the same robot (the task as run: placed for an arm), before the runs.
+    check_comparable([(str(d), r.robot, scene) for d, (r, scene) in zip(run_dirs, finished)]
+                     + [(f"{config.method} on {config.robot}", config.robot, _scene_as_run(task, config.robot))
+                        for config in configs])
     results = []
     for k, config in enumerate(configs):
         result = run(task, config)
@@ -85,6 +90,51 @@ def check_one_task(names) -> None:
         raise BadInput(f"the runs compared are of different tasks ({', '.join(names)})")
 
 
+def _scene_as_run(task: Task, robot: str) -> Task:
+    """The task as a run on `robot` runs it (runner.run: placed in front of the arm off the free camera)."""
+    if robot == "free":
+        return task
+    from drakevs.robots.arms import place_for_arm
+    return place_for_arm(task, robot)
+
+
+# What a run's scene holds besides its name and description (run_files.task_to_dict's fields): runs whose scenes
+# differ in one of them are not of one task, whatever their names.
+SCENE_FIELDS = ("scale", "X_WC_initial", "X_WC_desired", "X_WO", "points_O", "intrinsics", "X_RW", "target_motion")
+
+
+def check_comparable(runs) -> None:
+    """BadInput naming two runs and what differs, unless every run of `runs` ((label, robot, scene as run), ...)
+    is on the same robot and of the same scene (SCENE_FIELDS, numbers equal to 1e-9 relative): compare's figures
+    draw every run in one frame and metrics.md heads them with one task, robot and scale."""
+    from drakevs.run_files import task_to_dict
+    runs = [run for run in runs if run[2] is not None]  # a Result built by hand may carry no scene
+    if len(runs) < 2:
+        return
+    first_label, first_robot, first_scene = runs[0]
+    first = task_to_dict(first_scene)
+    for label, robot, scene in runs[1:]:
+        if robot != first_robot:
+            raise BadInput(f"the runs compared are on different robots: {first_label} on {first_robot}, "
+                           f"{label} on {robot}")
+        other = task_to_dict(scene)
+        differ = [name for name in SCENE_FIELDS if not _same(first[name], other[name])]
+        if differ:
+            raise BadInput(f"the runs compared are of different scenes: {first_label} and {label} differ in "
+                           f"{', '.join(differ)}")
+
+
+def _same(a, b) -> bool:
+    """Equal values of task_to_dict (numbers to 1e-9 relative, nested lists and dicts alike)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12) or a == b
+    return a == b
+
+
 JOINTS_FIGURE = "joints.png"  # drawn for runs on an arm only
 
 
@@ -94,6 +144,7 @@ def write_figures(results, out_dir: Path) -> list[Path]:
     out_dir = Path(out_dir)
     result, task = results[0]
     check_one_task(r.task for r, _ in results)
+    check_comparable([(f"{k + 1:02d}-{r.method}", r.robot, scene) for k, (r, scene) in enumerate(results)])
     weights = result.config.weights if result.config is not None else RunConfig().weights
     written = [
         plots.image_trajectories(results, out_dir / "image_trajectories.png", f"{task.name}: image trajectories",
