@@ -28,6 +28,10 @@ MAP_PARAMETERS = {
     "pixel_noise_px": ("faults.pixel_noise_px", (0.0, 0.25, 0.5, 1.0, 2.0, 4.0), False),
     "gain": ("gain", (0.1, 0.25, 0.5, 1.0, 2.0, 5.0, 10.0), True),
 }
+# The command-line option that sets each map parameter (named when both are given: the map would override it).
+MAP_OPTIONS = {"depth_scale": "--depth-scale", "focal_scale": "--focal-scale", "hand_eye_angle": "--hand-eye",
+               "latency_steps": "--latency", "pixel_noise_px": "--pixel-noise", "gain": "--gain"}
+HAND_EYE_ANGLE_INDEX = 3  # the component of the hand_eye row that hand_eye_angle sets
 # The four outcomes of a cell, in legend order.
 OUTCOMES = ("holds, converges", "fails, converges (conservative)", "holds, does not converge",
             "fails, does not converge")
@@ -57,10 +61,15 @@ def parse_grid(name: str, text: str | None, option: str = "--grid") -> tuple:
 
 def check_map(config: RunConfig, name1: str, name2: str, text1: str | None = None, text2: str | None = None):
     """The two grids of a map (parse_grid of --grid1 and --grid2), each value checked as its parameter's own option
-    checks it (BadInput naming the grid and the value), then every cell's configuration, before any work."""
+    checks it (BadInput naming the grid and the value), then every cell's configuration, before any work.
+    A configuration that sets a mapped parameter itself (away from RunConfig's default; for hand_eye_angle, the
+    hand_eye row's angle component) is BadInput naming both: the map would override it in every cell. The other
+    components of the hand_eye row are kept in every cell."""
     if name1 == name2:
         raise BadInput(f"--map needs two different parameters, got {name1} twice")
     values1, values2 = parse_grid(name1, text1, "--grid1"), parse_grid(name2, text2, "--grid2")
+    for name in (name1, name2):
+        check_not_set(config, name)
     for option, name, values in (("--grid1", name1, values1), ("--grid2", name2, values2)):
         for value in values:
             try:
@@ -75,12 +84,35 @@ def check_map(config: RunConfig, name1: str, name2: str, text1: str | None = Non
     return values1, values2
 
 
+def _mapped_value(config: RunConfig, name: str):
+    """The value of map parameter `name` in config (hand_eye_angle: the hand_eye row's angle component)."""
+    value = config
+    for part in MAP_PARAMETERS[name][0].split("."):
+        value = getattr(value, part)
+    return value[HAND_EYE_ANGLE_INDEX] if name == "hand_eye_angle" else value
+
+
+def check_not_set(config: RunConfig, name: str) -> None:
+    """BadInput naming map parameter `name` and its option unless config leaves it at RunConfig's default: a
+    value of its own would be overridden by the map in every cell."""
+    given, default = _mapped_value(config, name), _mapped_value(RunConfig(), name)
+    if given != default:
+        what = f"{MAP_OPTIONS[name]} {given:g}"
+        if name == "hand_eye_angle":
+            what = f"{MAP_OPTIONS[name]} (its component {HAND_EYE_ANGLE_INDEX}, {given:g})"
+        raise BadInput(f"--map {name} varies what {what} sets (the map would override it in every cell): "
+                       f"give one of them")
+
+
 def configure(config: RunConfig, name: str, value) -> RunConfig:
-    """config with map parameter `name` set to `value` (hand_eye_angle: a mount rotation about the optical axis)."""
+    """config with map parameter `name` set to `value` (hand_eye_angle: a mount rotation about the optical axis,
+    the hand_eye row's other components kept)."""
     path = MAP_PARAMETERS[name][0]
     section, _, field = path.rpartition(".")
     if name == "hand_eye_angle":
-        value = (0.0, 0.0, 0.0, float(value), 0.0, 0.0)
+        row = list(config.faults.hand_eye)
+        row[HAND_EYE_ANGLE_INDEX] = float(value)
+        value = tuple(row)
     if not section:
         return config.replace(**{field: value})
     return config.replace(**{section: dataclasses.replace(getattr(config, section), **{field: value})})
@@ -125,7 +157,12 @@ def outcome(cell: dict) -> int | None:
 
 def stability_map(task, config: RunConfig, name1: str, name2: str, values1=None, values2=None, out_dir=".",
                   engine: str = "diagram", progress=None) -> dict:
-    """Run the grid, write map.csv, map.png and map.md into out_dir; return {"cells": [...], "summary": {...}}."""
+    """Run the grid, write map.csv, map.png and map.md into out_dir; return {"cells": [...], "summary": {...}}.
+    BadInput (before any work) where config sets a mapped parameter itself (check_not_set)."""
+    for name in (name1, name2):
+        if name not in MAP_PARAMETERS:
+            raise BadInput(f"unknown map parameter {shown(name)}; expected one of {', '.join(MAP_PARAMETERS)}")
+        check_not_set(config, name)
     if values1 is None or values2 is None:
         d1, d2 = check_map(config, name1, name2)
         values1, values2 = (d1 if values1 is None else tuple(values1)), (d2 if values2 is None else tuple(values2))
