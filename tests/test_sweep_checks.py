@@ -150,7 +150,9 @@ def test_workers_with_a_scheduler_are_refused(tmp_path, capsys, workers):
 
 # ---------------------------------------------------------------- runs.csv: parsed as CSV, damage refused
 
-ODD_NAMES = ["a\nb", "a\r\nb", "a\u2028b", "a\u0085b", 'a,"b"', "a\rb"]
+# Names with quotes and commas (a task's name cannot hold a line end: Task refuses control characters and line
+# separators, tests/test_task_file_inputs.py), which the CSV quotes.
+ODD_NAMES = ['a,"b"', '"a"', "a,b,c", "a'b", '""', "ä, ü"]
 
 
 def _named_tasks(names):
@@ -159,7 +161,7 @@ def _named_tasks(names):
     return [dataclasses.replace(get_task("seed1"), name=name) for name in names]
 
 
-def test_task_names_with_line_ends_and_quotes_survive_runs_csv_and_a_resume(tmp_path):
+def test_task_names_with_quotes_and_commas_survive_runs_csv_and_a_resume(tmp_path):
     tasks = _named_tasks(ODD_NAMES)
     summary = run_sweep(tasks, "ibvs", out_dir=tmp_path, progress=False, engine="batch", config=SHORT)
     assert summary[0]["runs"] == len(ODD_NAMES)
@@ -173,13 +175,13 @@ def test_task_names_with_line_ends_and_quotes_survive_runs_csv_and_a_resume(tmp_
 @pytest.mark.parametrize("tail", ['seed1,ibvs,free,batch,conv', '"a\nb",ibvs,free,batch,converged,', '"a\nb"\n',
                                   '"a\u2028b",ibvs'])
 def test_a_half_written_last_record_is_dropped_even_inside_a_quoted_line_end(tmp_path, tail):
-    tasks = _named_tasks(["a\nb", "seed1"])
+    tasks = _named_tasks(['a,"b"', "seed1"])
     run_sweep(tasks[:1], "ibvs", out_dir=tmp_path, progress=False, engine="batch", config=SHORT)
     with open(tmp_path / RUNS_FILE, "a", newline="") as f:
         f.write(tail)  # as an interruption mid-write leaves it
-    assert [r["task"] for r in read_runs(tmp_path / RUNS_FILE)] == ["a\nb"]
+    assert [r["task"] for r in read_runs(tmp_path / RUNS_FILE)] == ['a,"b"']
     run_sweep(tasks, "ibvs", out_dir=tmp_path, progress=False, engine="batch", config=SHORT)
-    assert [r["task"] for r in read_runs(tmp_path / RUNS_FILE)] == ["a\nb", "seed1"]
+    assert [r["task"] for r in read_runs(tmp_path / RUNS_FILE)] == ['a,"b"', "seed1"]
 
 
 def _damage(kind, path):
