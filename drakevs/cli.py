@@ -452,6 +452,7 @@ def _only_with(args, option: str, dependents: dict) -> None:
 
 
 def cmd_run(args) -> int:
+    from drakevs.run_files import RUN_FILES
     from drakevs.runner import run
     if args.rate is not None and not (math.isfinite(args.rate) and args.rate >= 0):
         raise BadInput(f"--rate must be a non-negative number of simulated seconds per second, got {args.rate}")
@@ -459,7 +460,7 @@ def cmd_run(args) -> int:
     _check_html(args)
     task, (config,) = _task_and_config(args)
     with OutputPlan() as outputs:
-        out = outputs.directory(args.out, "--out")
+        out = outputs.directory(args.out, "--out", writes=RUN_FILES)
         html = outputs.file(args.html, "--html")
         if args.meshcat:
             from drakevs.live import run_live
@@ -488,28 +489,31 @@ def cmd_run(args) -> int:
 
 
 def cmd_compare(args) -> int:
-    from drakevs.compare import compare
+    from drakevs.compare import COMPARE_OUTPUTS, compare
     methods = [m for m in args.methods if m in METHODS]
     run_dirs = [Path(m) for m in args.methods if m not in METHODS]
     task, configs = _task_and_config(args, methods=methods) if methods else (None, [])
     with OutputPlan() as outputs:
-        compare(task, configs, outputs.directory(args.out, "--out"), progress=True, run_dirs=run_dirs)
+        out = outputs.directory(args.out, "--out", writes=COMPARE_OUTPUTS)
+        compare(task, configs, out, progress=True, run_dirs=run_dirs)
     return EXIT_OK
 
 
 def cmd_plot(args) -> int:
-    from drakevs.compare import plot_run_dirs
+    from drakevs.compare import FIGURE_FILES, plot_run_dirs
     if not args.run_dir.is_dir():
         raise BadInput(f"plot: {shown_path(args.run_dir)}: no such directory")
     with OutputPlan() as outputs:  # in place too: a failure leaves no figure of a partial set in DIR
-        out = outputs.directory(args.run_dir if args.out is None else args.out, "DIR" if args.out is None else "--out")
+        out = outputs.directory(args.run_dir if args.out is None else args.out, "DIR" if args.out is None else "--out",
+                                writes=FIGURE_FILES)
         written = plot_run_dirs(args.run_dir, out)
     print(f"{len(written)} figures written to {written[0].parent}")
     return EXIT_OK
 
 
 def cmd_report(args) -> int:
-    from drakevs.report import make_report
+    from drakevs.report import REPORT_OUTPUTS, make_report
+    from drakevs.stability_map import MAP_FILES
     _only_with(args, "--map", {"grid1": "--grid1", "grid2": "--grid2", "engine": "--engine"})
     task, (config,) = _task_and_config(args)
     if args.map:  # the grid checked before any output exists
@@ -520,7 +524,7 @@ def cmd_report(args) -> int:
             from drakevs.batch import check_batch_config
             check_batch_config(config)
     with OutputPlan() as outputs:
-        out_dir = outputs.directory(args.out, "--out")
+        out_dir = outputs.directory(args.out, "--out", writes=MAP_FILES if args.map else REPORT_OUTPUTS)
         if args.map:
             out = stability_map(task, config, a, b, values[0], values[1], out_dir, engine=engine,
                                 progress=lambda line: print(line, file=sys.stderr))
@@ -534,20 +538,21 @@ def cmd_report(args) -> int:
 
 
 def cmd_diagram(args) -> int:
-    from drakevs.diagrams import write_diagram
+    from drakevs.diagrams import diagram_files, write_diagram
     task, (config,) = _task_and_config(args)
     with OutputPlan() as outputs:
-        dot_path, svg_path = write_diagram(task, config, outputs.directory(args.out, "--out"),
+        out = outputs.directory(args.out, "--out", writes=diagram_files(config))
+        dot_path, svg_path = write_diagram(task, config, out,
                                            max_depth=args.max_depth, loggers=args.loggers)
     print(f"diagram written to {dot_path} and {svg_path}")
     return EXIT_OK
 
 
 def cmd_sweep(args) -> int:
-    from drakevs.sweep import format_summary, run_sweep
+    from drakevs.sweep import SWEEP_FILES, format_summary, run_sweep
     config = config_from_args(args)
     with OutputPlan(keep={"runs.csv", "sweep.json"}) as outputs:  # finished runs and their options: kept
-        out = outputs.directory(args.out, "--out")
+        out = outputs.directory(args.out, "--out", writes=SWEEP_FILES)
         summary = run_sweep(args.tasks, args.methods, robot=args.robot, out_dir=out, workers=args.workers,
                             scheduler=args.scheduler, progress=not args.quiet, engine=args.engine, config=config)
     print(format_summary(summary))
@@ -555,10 +560,10 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from drakevs.compare import demo
+    from drakevs.compare import DEMO_OUTPUTS, demo
     RunConfig(robot=args.robot)  # checks the robot before any work
     with OutputPlan() as outputs:
-        demo(outputs.directory(args.out, "--out"), robot=args.robot)
+        demo(outputs.directory(args.out, "--out", writes=DEMO_OUTPUTS), robot=args.robot)
     return EXIT_OK
 
 

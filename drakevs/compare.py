@@ -86,6 +86,12 @@ def check_one_task(names) -> None:
 
 
 JOINTS_FIGURE = "joints.png"  # drawn for runs on an arm only
+FIGURE_FILES = ("image_trajectories.png", "velocity_screw.png", "camera_path.png", "retreat.png", "errors.png",
+                "weights.png", JOINTS_FIGURE)  # what write_figures writes into its directory
+METRICS_FILES = ("metrics.csv", "metrics.md")  # what write_metrics_table writes
+COMPARE_OUTPUTS = (*FIGURE_FILES, *METRICS_FILES, RUNS_DIR + "/")  # what compare writes into out_dir
+DEMO_OUTPUTS = (*(f"{name}/{item}" for name in SEED_TASKS for item in ("", *COMPARE_OUTPUTS)),
+                "replay.html", "diagram.dot", "diagram.svg")  # what demo writes into out_dir
 
 
 def write_figures(results, out_dir: Path) -> list[Path]:

@@ -57,6 +57,12 @@ def render_svg(dot: str) -> bytes:
     return proc.stdout
 
 
+def diagram_files(config: RunConfig, stem: str | None = None) -> tuple[str, str]:
+    """The names write_diagram writes: <stem>.dot and <stem>.svg (stem defaults to closed_loop_<robot>_<vision>)."""
+    stem = stem or f"closed_loop_{config.robot}_{config.vision}"
+    return f"{stem}.dot", f"{stem}.svg"
+
+
 def write_diagram(task: Task, config: RunConfig, out_dir, stem: str | None = None, max_depth: int = 1,
                   loggers: bool = False) -> tuple[Path, Path]:
     """Write <stem>.dot and <stem>.svg into out_dir; stem defaults to closed_loop_<robot>_<vision>."""

@@ -192,8 +192,15 @@ def record_replay(meshcat, task: Task, result, max_fps: float = 50.0) -> None:
 
 
 def write_replay_html(task: Task, result, path, meshcat=None) -> Path:
-    """A self-contained HTML page (opens from file://, no server) replaying the run."""
+    """A self-contained HTML page (opens from file://, no server) replaying the run, written to `path` (its
+    directory created) through `<path>.partial`, renamed over it when whole.
+
+    BadInput naming `path`, before any work, if `path` cannot be such a file: a directory, a name too long, an
+    existing FIFO, device or other entry that is not a regular file (never renamed over)."""
     from pydrake.geometry import Meshcat
+
+    from drakevs.outputs import check_output_file
+    check_output_file(path, "path")
     own = meshcat is None
     if own:
         import logging

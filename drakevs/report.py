@@ -15,6 +15,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drakevs.core.stability import StabilityAnalysis  # noqa: E402
+from drakevs.run_files import RUN_FILES  # noqa: E402
+
+REPORT_OUTPUTS = ("stability.json", "report.md", "report.html", "figures/", *RUN_FILES)  # what make_report writes
 
 
 def make_report(task, config, out_dir) -> tuple:

@@ -19,6 +19,8 @@ import numpy as np
 from drakevs.config import MAX_LATENCY_STEPS, RunConfig, check_integer
 from drakevs.errors import BadInput, shown
 
+MAP_FILES = ("map.csv", "map.png", "map.md")  # what stability_map writes into out_dir
+
 # name: (how it sets a RunConfig, default grid, log axis)
 MAP_PARAMETERS = {
     "depth_scale": ("estimation.depth_scale", (0.2, 0.35, 0.6, 1.0, 1.7, 3.0, 5.0), True),

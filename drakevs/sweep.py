@@ -46,6 +46,7 @@ from drakevs.errors import BadInput, one_line, shown, shown_path
 ENGINES = ("diagram", "batch")
 RUNS_FILE = "runs.csv"
 SETUP_FILE = "sweep.json"  # what the rows of runs.csv were computed with (sweep_setup); kept like runs.csv
+SWEEP_FILES = (RUNS_FILE, SETUP_FILE, "summary.csv", "summary.md")  # what a sweep writes into out_dir
 SHOWN_DIFFERENCES = 6  # a refused resume names this many of the options that differ
 RUN_FIELDS = ("task", "method", "robot", "engine", "status", *METRIC_NAMES, "path_length_ratio", "sim_time_s",
               "wall_time_s", "scale", "message")

@@ -220,3 +220,234 @@ def test_result_write_failing_part_way_leaves_no_partial_files_and_an_earlier_ru
         assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     else:
         assert _tree(tmp_path) == []
+
+
+# --- outputs that exist and are not regular files: refused up front, never renamed over (A1, F1); names too long
+# for the file system: refused up front (F2)
+
+def _no_work(monkeypatch):
+    """Every command's work raises: a check that comes after it fails the test."""
+    def work(*args, **kwargs):
+        raise AssertionError("the command did its work before checking its output paths")
+
+    import drakevs.compare
+    import drakevs.diagrams
+    import drakevs.report
+    import drakevs.stability_map
+    import drakevs.sweep
+    for module, name in ((drakevs.runner, "run"), (drakevs.compare, "compare"), (drakevs.report, "make_report"),
+                         (drakevs.sweep, "run_sweep"), (drakevs.compare, "demo"),
+                         (drakevs.stability_map, "stability_map"), (drakevs.diagrams, "write_diagram")):
+        monkeypatch.setattr(module, name, work)
+
+
+def _special(path, kind):
+    """Make `path` an entry that is not a regular file (or, for "dir", a directory where a file goes)."""
+    import os
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "dir":
+        path.mkdir()
+        (path / "inside.txt").write_text("the user's\n")
+    elif kind == "dangling-link":
+        path.symlink_to(path.parent / "nowhere")
+    elif kind == "link-to-fifo":
+        os.mkfifo(path.parent / "the-fifo")
+        path.symlink_to(path.parent / "the-fifo")
+    return os.lstat(path)
+
+
+SPECIAL_KINDS = ["fifo", "dir", "dangling-link", "link-to-fifo"]
+
+
+@pytest.mark.parametrize("kind", SPECIAL_KINDS)
+@pytest.mark.parametrize("name", ["r.html", "log.csv", "result.json"])  # beside the run's files too
+def test_an_html_target_that_is_not_a_regular_file_is_refused_and_left_as_it_was(tmp_path, capsys, monkeypatch, kind,
+                                                                                 name):
+    import os
+    _no_work(monkeypatch)
+    target = tmp_path / name
+    before = _special(target, kind)
+    assert main(["run", "--duration", "0.1", "--html", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--html" in err and name in err, err
+    after = os.lstat(target)
+    assert (after.st_mode, after.st_ino) == (before.st_mode, before.st_ino)
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".partial")]
+
+
+@pytest.mark.parametrize("kind", ["fifo", "dir"])
+def test_an_html_partial_temporary_that_is_not_a_regular_file_is_refused(tmp_path, capsys, monkeypatch, kind):
+    _no_work(monkeypatch)
+    _special(tmp_path / "r.html.partial", kind)
+    assert main(["run", "--duration", "0.1", "--html", str(tmp_path / "r.html")]) == 2
+    assert "--html" in capsys.readouterr().err and not (tmp_path / "r.html").exists()
+
+
+@pytest.mark.parametrize("kind", SPECIAL_KINDS)
+def test_write_replay_html_refuses_a_path_that_is_not_a_regular_file(tmp_path, kind):
+    from drakevs.replay import write_replay_html
+    _special(tmp_path / "r.html", kind)
+    with pytest.raises(BadInput, match=r"^path:? .*r\.html (exists and )?is"):
+        write_replay_html(None, None, tmp_path / "r.html")  # refused before the task or result is looked at
+
+
+# (command, its options, a name it writes into --out); `--out` is added
+_COMMAND_OUTPUTS = [
+    *((["run", "--duration", "0.1"], name) for name in ("log.csv", "result.json", "setup.json")),
+    *((["compare", "--duration", "0.1"], name) for name in ("metrics.md", "metrics.csv", "errors.png", "runs")),
+    *((["report", "--duration", "0.1"], name) for name in ("report.md", "report.html", "stability.json", "log.csv",
+                                                           "figures")),
+    *((["report", "--duration", "0.1", "--map", "gain", "depth_scale"], name) for name in ("map.md", "map.png")),
+    *((["sweep", "--tasks", "seed"], name) for name in ("runs.csv", "summary.md", "sweep.json")),
+    *((["diagram"], name) for name in ("closed_loop_free_ideal.svg",)),
+    *((["demo"], name) for name in ("replay.html", "seed1", "seed2/metrics.md")),
+]
+
+
+_DIRECTORY_OUTPUTS = ("runs", "figures", "seed1")  # names the commands write as directories
+_TAKEN = [(argv, name, kind) for argv, name in _COMMAND_OUTPUTS
+          for kind in (("file", "fifo") if name in _DIRECTORY_OUTPUTS else ("dir", "fifo"))]
+
+
+@pytest.mark.parametrize("argv,name,kind", _TAKEN, ids=lambda x: "-".join(x) if isinstance(x, list) else x)
+def test_an_output_name_taken_by_another_kind_of_entry_is_refused_before_the_work(tmp_path, capsys, monkeypatch, argv,
+                                                                                  name, kind):
+    import os
+    _no_work(monkeypatch)
+    out = tmp_path / "out"
+    target = out / name
+    target.parent.mkdir(parents=True)
+    if kind == "file":
+        target.write_text("x")
+    else:
+        _special(target, kind)
+    before = _tree(tmp_path)
+    mode = os.lstat(target).st_mode
+    assert main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--out" in err and name in err, err
+    assert _tree(tmp_path) == before and os.lstat(target).st_mode == mode
+
+
+@pytest.mark.parametrize("html", ["b" * 300 + ".html", "b" * 250 + ".html", "d" * 300 + "/r.html"])
+def test_an_html_name_too_long_for_the_file_system_is_refused_before_the_work(tmp_path, capsys, monkeypatch, html):
+    _no_work(monkeypatch)
+    assert main(["run", "--duration", "0.1", "--html", str(tmp_path / html)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("drakevs: error: --html ") and "255" in err, err
+    assert _tree(tmp_path) == []
+
+
+def test_an_html_path_longer_than_a_path_may_be_is_refused(tmp_path, capsys, monkeypatch):
+    _no_work(monkeypatch)
+    html = tmp_path.joinpath(*["d" * 200] * 25, "r.html")  # every name fits; the whole path does not
+    assert main(["run", "--duration", "0.1", "--html", str(html)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("drakevs: error: --html ") and "path may have" in err, err
+    assert _tree(tmp_path) == []
+
+
+# --- a failed command deletes only what it wrote itself (A2): not the user's files, older or written meanwhile
+
+def _foreign_write(code):
+    """Run `code` in another process: a write this command did not make (the user's, or another program's)."""
+    import subprocess
+    import sys
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+_FOREIGN = {  # what another process does to out/ while the command runs
+    "edits an older file": "open('out/notes.md', 'a').write('edited\\n')",
+    "rewrites an older file": "open('out/notes.md', 'w').write('new\\n')",
+    "writes a new file": "open('out/mine.txt', 'w').write('mine\\n')",
+    "writes a run's name": "open('out/result.json', 'w').write('{}')",
+    "writes below": "import os; os.makedirs('out/sub/deeper'); open('out/sub/deeper/mine.csv', 'w').write('x')",
+    "makes an empty directory": "import os; os.mkdir('out/empty')",
+    "writes a .partial": "open('out/theirs.partial', 'w').write('x')",
+}
+
+
+def _own_writes(d):
+    """This command's writes into d, by each way drakevs writes: every one must be undone."""
+    import os
+    (d / "result.json.partial").write_text("{")
+    os.replace(d / "result.json.partial", d / "log.csv")
+    with open(d / "metrics.csv", "w") as f:
+        f.write("a,b\n")
+    (d / "runs" / "01-ibvs").mkdir(parents=True)
+    (d / "runs" / "01-ibvs" / "result.json").write_bytes(b"{}")
+    os.rename(d / "runs", d / "runs2")  # a staged directory swapped in: its files stay recorded
+    fd = os.open(d / "fd.dot", os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
+    os.close(fd)
+    with open(d / "appended.csv", "a") as f:  # new: made by this command
+        f.write("x\n")
+
+
+@pytest.mark.parametrize("failure", [RuntimeError("a bug half-way"), KeyboardInterrupt(), BadInput("late")])
+@pytest.mark.parametrize("foreign", list(_FOREIGN))
+def test_a_failed_command_deletes_only_the_files_it_wrote(tmp_path, monkeypatch, foreign, failure):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.md").write_text("the user's own, older than the command\n")
+    with pytest.raises(type(failure)):
+        with OutputPlan() as outputs:
+            d = outputs.directory(out)
+            _own_writes(d)
+            _foreign_write(_FOREIGN[foreign])
+            raise failure
+    expected = {"edits an older file": ["out/notes.md"], "rewrites an older file": ["out/notes.md"],
+                "writes a new file": ["out/mine.txt", "out/notes.md"],
+                "writes a run's name": ["out/notes.md", "out/result.json"],
+                "writes below": ["out/notes.md", "out/sub", "out/sub/deeper", "out/sub/deeper/mine.csv"],
+                "makes an empty directory": ["out/empty", "out/notes.md"],
+                "writes a .partial": ["out/notes.md", "out/theirs.partial"]}[foreign]
+    assert _tree(tmp_path) == ["out", *expected]
+
+
+def test_a_file_this_command_only_appended_to_is_kept(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "journal.txt").write_text("the user's\n")
+    with pytest.raises(RuntimeError):
+        with OutputPlan() as outputs:
+            with open(outputs.directory(out) / "journal.txt", "a") as f:
+                f.write("appended\n")
+            raise RuntimeError
+    assert (out / "journal.txt").exists()
+
+
+def test_a_plan_records_nothing_outside_its_directories_nor_after_its_block(tmp_path):
+    (tmp_path / "out").mkdir()
+    elsewhere = tmp_path / "cache.json"
+    with pytest.raises(RuntimeError):
+        with OutputPlan() as outputs:
+            outputs.directory(tmp_path / "out")
+            elsewhere.write_text("{}")  # a cache written meanwhile, outside --out
+            raise RuntimeError
+    assert elsewhere.exists()
+    plan = OutputPlan()
+    with plan:
+        d = plan.directory(tmp_path / "out")
+    (d / "later.csv").write_text("x")  # after the block: not this command's
+    plan.clean_up()
+    assert (d / "later.csv").exists()
+
+
+def test_an_interrupted_run_keeps_the_users_files_in_its_out(tmp_path, capsys, monkeypatch):
+    """The probe's case: the user's file in --out, older and edited meanwhile, and one written meanwhile."""
+    out = tmp_path / "victim"
+    (out / "sub").mkdir(parents=True)
+    (out / "notes.md").write_text("old\n")
+
+    def run_then_interrupt(task, config):
+        _foreign_write(f"open({str(out / 'sub' / 'mine.txt')!r}, 'w').write('mine'); "
+                       f"open({str(out / 'notes.md')!r}, 'a').write('edited')")
+        (out / "log.csv.partial").write_text("t\n")  # this command's own half-written file
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(drakevs.runner, "run", run_then_interrupt)
+    assert main(["run", "--duration", "0.1", "--out", str(out)]) == EXIT_INTERRUPTED
+    assert _tree(tmp_path) == ["victim", "victim/notes.md", "victim/sub", "victim/sub/mine.txt"]
+    assert (out / "notes.md").read_text() == "old\nedited"
