@@ -577,8 +577,19 @@ def _error(text: str) -> None:
     print(f"drakevs: error: {one_line(text)}", file=sys.stderr)
 
 
+def _printable_streams() -> None:
+    """stdout and stderr that print any text: a character their encoding lacks (PYTHONIOENCODING=ascii, a C
+    locale) is written as a backslash escape, so that printing never fails after the work is done."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.reconfigure(errors="backslashreplace")
+        except (AttributeError, ValueError, OSError):  # not a text stream of io (replaced by the caller), closed
+            pass
+
+
 def main(argv=None) -> int:
     """The `drakevs` command; returns the exit status (see the module docstring)."""
+    _printable_streams()
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     parser = build_parser()

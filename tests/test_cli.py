@@ -171,3 +171,27 @@ def test_map_options_reach_the_stability_map(tmp_path, monkeypatch, extra, engin
     assert seen["engine"] == engine
     if "--grid1" in extra:
         assert seen["values"] == ((0, 1), (0.5,))
+
+
+# --- printing never fails: a stdout or stderr whose encoding lacks a character of the text (PYTHONIOENCODING=ascii)
+
+@pytest.mark.parametrize("encoding", ["ascii", "latin-1"])
+@pytest.mark.parametrize("argv,status,stream", [
+    (["run", "--help"], 0, "stdout"),                       # 'μ' in the help of --gain
+    (["sweep", "--help"], 0, "stdout"),
+    (["run", "--duration", "0.1"], 0, "stdout"),            # 'Ĵ' in the note of a run
+    (["run", "--task", "ĵ€.yaml"], 2, "stderr"),            # a bad value echoed in the error line
+])
+def test_output_on_a_stream_that_cannot_encode_the_text_is_escaped_not_an_error(monkeypatch, encoding, argv, status,
+                                                                                  stream):
+    import io
+    import sys
+    buffers = {name: io.BytesIO() for name in ("stdout", "stderr")}
+    for name, buffer in buffers.items():
+        monkeypatch.setattr(sys, name, io.TextIOWrapper(buffer, encoding=encoding))
+    assert main(argv) == status
+    for name in buffers:
+        getattr(sys, name).flush()
+    text = buffers[stream].getvalue().decode(encoding)
+    assert text.strip() and "internal error" not in buffers["stderr"].getvalue().decode(encoding)
+    assert "\\u" in text or "\\x" in text  # the characters it lacks, escaped
