@@ -12,17 +12,24 @@ here, not in drakevs.config, so that the core modules (which drakevs.config impo
 from __future__ import annotations
 
 import math
+import re
 
 SHOWN_CHARS = 60  # a value echoed in a message is cut to about this many characters
+_LINE_BREAK = re.compile(r"\s*[\r\n\v\f\x1c-\x1e\x85\u2028\u2029]\s*")  # what str.splitlines splits at
 
 
 class BadInput(ValueError):
-    """Input the user can fix: the message is one line naming the field or option and the value."""
+    """Input the user can fix: the message is one line naming the field or option and the value (line breaks in
+    the text given, with the indentation around them, become one space)."""
+
+    def __init__(self, message="", *args):
+        super().__init__(_LINE_BREAK.sub(" ", str(message)).strip(), *args)
 
 
 def shown(value, limit: int = SHOWN_CHARS) -> str:
-    """repr(value) cut to about `limit` characters (a 100 kB method name is echoed as its first few words)."""
-    text = repr(value)
+    """repr(value) on one line (the line breaks of a numpy array's repr, with the indentation around them, become
+    one space), cut to about `limit` characters (a 100 kB method name is echoed as its first few words)."""
+    text = _LINE_BREAK.sub(" ", repr(value))
     if len(text) <= limit:
         return text
     return f"{text[:limit]}… ({len(text)} characters)"

@@ -105,3 +105,57 @@ def test_the_corpus_is_large_enough_and_a_good_file_runs(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["run", "--task", str(path), "--out", str(out), "--duration", "0.1"]) == 0
     assert (out / "result.json").exists() and (out / "log.csv").exists()
+
+
+# --- BadInput messages are one line, whatever value they echo (I8): numpy arrays of any shape, multi-line text
+
+def _api_calls_with(value):
+    """Calls of the Python API, each handed `value` where an array or a number goes."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    import drakevs
+    from drakevs.config import RunConfig
+    from drakevs.errors import check_array, check_integer, check_real
+    return {
+        "add_visual_servo joint_limits": lambda: drakevs.add_visual_servo(DiagramBuilder(), "seed2",
+                                                                          joint_limits=value),
+        "add_visual_servo joint_velocity_limits": lambda: drakevs.add_visual_servo(
+            DiagramBuilder(), "seed2", joint_limits=[[-1.0] * 7, [1.0] * 7], joint_velocity_limits=value),
+        "RunConfig gain": lambda: RunConfig(gain=value),
+        "RunConfig method": lambda: RunConfig(method=value),
+        "check_real": lambda: check_real("x", value),
+        "check_integer": lambda: check_integer("x", value),
+        "check_array shape": lambda: check_array("x", value, shape=(1,)),
+    }
+
+
+def _bad_values():
+    import numpy as np
+    rng = np.random.default_rng(8)
+    values = [np.array([[-1.0, 1.0]] * 7), np.full((3, 4, 2), np.nan), -np.ones((7, 1)), np.eye(6) * -1e9,
+              "line one\nline two\r\n   indented", np.array(["a\nb", "c"])]
+    for _ in range(6):  # arrays of random shapes and magnitudes
+        shape = tuple(rng.integers(1, 6, size=rng.integers(1, 4)))
+        values.append(rng.normal(size=shape) * 10.0 ** rng.integers(-8, 9) - 5.0)
+    return values
+
+
+@pytest.mark.parametrize("value", _bad_values(), ids=lambda v: f"{type(v).__name__}{getattr(v, 'shape', '')}")
+def test_bad_input_messages_of_array_valued_arguments_are_one_line(value):
+    from drakevs.errors import BadInput
+    raised = 0
+    for name, call in _api_calls_with(value).items():
+        try:
+            call()
+        except BadInput as err:
+            raised += 1
+            message = str(err)
+            assert message and len(message.splitlines()) == 1 and "\n" not in message, (name, message)
+            assert message == message.strip() and "  \n" not in message
+    assert raised >= 3  # the value is bad for most of them
+
+
+def test_bad_input_itself_keeps_one_line():
+    from drakevs.errors import BadInput, shown
+    assert str(BadInput("a\n   b\r\nc")) == "a b c"
+    assert "\n" not in shown(__import__("numpy").eye(4))
