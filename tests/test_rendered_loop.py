@@ -133,3 +133,19 @@ def test_pixel_noise_and_calibration_error_reach_the_rendered_path():
 def test_every_method_converges_rendered_pnp_free_camera(method, name):
     result = run(seed_task(name), RENDERED.replace(method=method))
     assert result.status == "converged", (result.status, result.message, result.metrics["final_pixel_error_px"])
+
+
+@pytest.mark.parametrize("points", [4, 6])
+def test_markers_not_detected_in_the_desired_view_are_named_by_their_point_index_from_0(tmp_path, capsys, points):
+    """A 32x24 image where no marker is found: the points are named 0 .. n-1, as point indices are in task files."""
+    from drakevs.cli import EXIT_BAD_INPUT, main
+    object_points = [[0.1 * k, 0.05 * (k % 2), 0.0] for k in range(points)]
+    task = tmp_path / "small_img.yaml"
+    task.write_text("initial_camera: [0.0, -1.7, 0.0, 0.0, 0.0, -1.57]\n"
+                    "desired_camera: [0.0, -1.5, 0.0, 0.0, 0.0, -1.57]\n"
+                    "intrinsics: {fx: 20.0, fy: 20.0, cx: 16.0, cy: 12.0, width: 32, height: 24}\n"
+                    f"object_points: {object_points}\n"
+                    "run: {weights: {margin_u: 2.0, margin_v: 2.0}}\n")
+    assert main(["run", "--task", str(task), "--vision", "rendered", "--duration", "0.2"]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err
+    assert f"point(s) {', '.join(str(k) for k in range(points))} (counted from 0) not detected" in err, err

@@ -83,8 +83,9 @@ def desired_view(task, config) -> DesiredView:
     if config.vision == "rendered":
         pixels, found = render_view(task, task.X_WC_desired, config.renderer)
         if not np.all(found):
-            missing = ", ".join(str(i + 1) for i in np.flatnonzero(~found))
-            raise BadInput(f"rendered desired view of {task.name}: marker(s) {missing} not detected")
+            missing = ", ".join(str(i) for i in np.flatnonzero(~found))  # 0-based, as in task files
+            raise BadInput(f"rendered desired view of {task.name}: the marker(s) of point(s) {missing} (counted "
+                           "from 0) not detected")
     else:
         pixels, _ = task.view(task.X_WC_desired)
     X_CdesO_true = inverse(task.X_WC_desired) @ task.X_WO
