@@ -180,13 +180,18 @@ class OutputPlan:
     def _record(self, kind: str, path: str, old: str | None) -> None:
         """Note a write of this process (see _audit) if it is inside one of this plan's directories."""
         if kind == "rename":  # a recorded file or directory moved: its record (and those below it) moves along
-            moved = {p: k for p, k in self.written.items() if p == old or p.startswith(old + os.sep)}
+            moved = self._below(old)
+            for p in [*moved, *self._below(path)]:  # what was at the new name is gone; what is there now is old's
+                self.written.pop(p, None)
             for p, k in moved.items():
-                del self.written[p]
                 self.written[path + p[len(old):]] = k
             return
         if any(path == d or path.startswith(d + os.sep) for d in self._scopes):
             self.written.setdefault(path, kind)
+
+    def _below(self, top: str) -> dict[str, str]:
+        """The records of `top` and of what is below it."""
+        return {p: k for p, k in self.written.items() if p == top or p.startswith(top + os.sep)}
 
     def __exit__(self, exc_type, exc, tb):
         if self in _ACTIVE_PLANS:

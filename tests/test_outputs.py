@@ -451,3 +451,17 @@ def test_an_interrupted_run_keeps_the_users_files_in_its_out(tmp_path, capsys, m
     assert main(["run", "--duration", "0.1", "--out", str(out)]) == EXIT_INTERRUPTED
     assert _tree(tmp_path) == ["victim", "victim/notes.md", "victim/sub", "victim/sub/mine.txt"]
     assert (out / "notes.md").read_text() == "old\nedited"
+
+
+def test_a_file_not_written_by_the_command_renamed_over_one_it_wrote_is_kept(tmp_path):
+    import os
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "theirs.txt").write_text("the user's\n")
+    with pytest.raises(RuntimeError):
+        with OutputPlan() as outputs:
+            d = outputs.directory(out)
+            (d / "mine.txt").write_text("this command's\n")
+            os.replace(d / "theirs.txt", d / "mine.txt")  # the name now holds the user's content
+            raise RuntimeError
+    assert (out / "mine.txt").read_text() == "the user's\n"
