@@ -193,8 +193,9 @@ def _damage(kind, path):
             f.write({"invalid-utf8": b"\xff\xfe", "invalid-utf8-row": b"seed2,ibvs,\xe9\n"}[kind])
 
 
-@pytest.mark.parametrize("kind, named", [("invalid-utf8", "is damaged"), ("invalid-utf8-row", "is damaged"),
-                                         ("directory", "is not a file")])
+# A directory where runs.csv goes: refused with the other output names --out must take (drakevs.outputs).
+@pytest.mark.parametrize("kind, named", [("invalid-utf8", " is damaged"), ("invalid-utf8-row", " is damaged"),
+                                         ("directory", " exists and is a directory")])
 def test_a_damaged_runs_csv_is_refused_on_resume_naming_out_and_changing_nothing(tmp_path, capsys, kind, named):
     from drakevs.cli import main
     out = tmp_path / "out"
@@ -206,7 +207,7 @@ def test_a_damaged_runs_csv_is_refused_on_resume_naming_out_and_changing_nothing
     capsys.readouterr()
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"--out {out / RUNS_FILE} {named}" in err and "another --out" in err, err
+    assert err.count("\n") == 1 and f"{out / RUNS_FILE}{named}" in err and "--out" in err, err
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
 
 
