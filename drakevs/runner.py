@@ -116,9 +116,9 @@ class Result:
         or cannot be a writable directory: an existing file, below a file, without permission to write, holding a
         NUL byte, a name too long. Each file is written to a temporary `<name>.partial` first; they are renamed
         into place only once all are written, result.json last; an earlier run's log.csv or setup.json that this
-        result has no counterpart of is removed (Result.read would read it as this run's). A failure part-way (a full disk, an interrupt)
-        removes the temporaries and the directories this call made, and leaves the files of an earlier run in
-        out_dir as they were."""
+        result has no counterpart of is removed (Result.read would read it as this run's). A failure part-way (a
+        full disk, an interrupt) removes the temporaries and the directories this call made, and leaves the files
+        of an earlier run in out_dir as they were."""
         from drakevs.outputs import PARTIAL_SUFFIX, OutputPlan
         from drakevs.run_files import SETUP_FILE, setup_text
         if out_dir is None or not isinstance(out_dir, (str, os.PathLike)):

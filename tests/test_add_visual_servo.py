@@ -283,8 +283,9 @@ _ESTIMATION, _FAULTS = drakevs.config.Estimation, drakevs.config.Faults
 
 
 @pytest.mark.parametrize("method", ["hybrid", "qp", "hybrid-ibvs"])
-@pytest.mark.parametrize("estimation", [_ESTIMATION(), _ESTIMATION(depth="desired"), _ESTIMATION(depth="fixed", fixed_depth_m=0.5),
-                                        _ESTIMATION(depth="pnp")], ids=["true", "desired", "fixed", "pnp"])
+@pytest.mark.parametrize("estimation", [_ESTIMATION(), _ESTIMATION(depth="desired"),
+                                        _ESTIMATION(depth="fixed", fixed_depth_m=0.5), _ESTIMATION(depth="pnp")],
+                         ids=["true", "desired", "fixed", "pnp"])
 @pytest.mark.parametrize("faults", [_FAULTS(), _FAULTS(latency_steps=2), _FAULTS(hand_eye=(0.01, 0, 0, 0, 0, 0))],
                          ids=["none", "latency", "hand-eye"])
 @pytest.mark.parametrize("with_joints", [False, True])

@@ -136,8 +136,9 @@ def get_task_set(spec: str, _including=(), sections: dict | None = None) -> list
 
     A YAML file either is a single task file (loaded by drakevs.scenarios.files.load_task_file) or holds
     `tasks: [...]`, each entry a spec string of its own (a task name, a set, or a task file path relative to
-    the list file). A spec that is as a whole an existing .yaml file is that one file, commas in its path and all. A list that includes itself, directly or not, is refused (BadInput), as is any malformed
-    list; both kinds of file are read by drakevs.scenarios.files.read_yaml (one parse, positions in errors).
+    the list file). A spec that is as a whole an existing .yaml file is that one file, commas in its path and all.
+    A list that includes itself, directly or not, is refused (BadInput), as is any malformed list; both kinds of
+    file are read by drakevs.scenarios.files.read_yaml (one parse, positions in errors).
 
     sections: a dict to receive, for each task file that gives a `run:` or `robot:` section, task name -> (the
     file's path, its run overrides as drakevs.scenarios.files.load_run_file returns them); a task set itself
