@@ -102,10 +102,12 @@ def _compare_cli(methods, out, robot="free"):
                  "--out", str(out)])
 
 
+# Fewer runs, more runs, the same count (slow: 11-13 s each on two cores; the default suite keeps one of them)
+# and a robot's runs replaced by the free camera's.
 @pytest.mark.parametrize("first, second, robots", [
-    ("ibvs", "pbvs", ("free", "free")),
     ("ibvs,pbvs,hybrid", "pbvs", ("free", "free")),
-    ("pbvs", "hybrid,ibvs", ("free", "free")),
+    pytest.param("ibvs", "pbvs", ("free", "free"), marks=pytest.mark.slow),
+    pytest.param("pbvs", "hybrid,ibvs", ("free", "free"), marks=pytest.mark.slow),
     pytest.param("ibvs", "ibvs", ("iiwa", "free"), id="arm-then-free"),
 ])
 def test_a_compare_into_an_earlier_compare_replaces_its_runs_and_plot_redraws_its_figures(
