@@ -6,8 +6,9 @@ before any work starts; any other exception is a bug and is reported as an inter
 `BadInput` derives from ValueError, so `except ValueError` in user code keeps catching it.
 
 Messages name the field or option and the value; `shown(value)` cuts a value to a length that fits one line.
-`check_real` and `check_integer` are the checkers of numbers, `check_array` that of arrays of numbers; they live
-here, not in drakevs.config, so that the core modules (which drakevs.config imports) can check their own parameters.
+`check_real` and `check_integer` are the checkers of numbers, `check_array` that of arrays of numbers,
+`check_instance` that of types; they live here, not in drakevs.config, so that the core modules (which
+drakevs.config imports) can check their own parameters.
 """
 from __future__ import annotations
 
@@ -102,6 +103,13 @@ def check_array(where: str, value, shape: tuple | None = None, *, finite: bool =
     if finite and not np.all(np.isfinite(array)):
         raise BadInput(f"{where} must be finite, got {shown(array.tolist())}")
     return array
+
+
+def check_instance(where: str, value, cls, allow_none: bool = False):
+    """value itself if it is a `cls` (or None with `allow_none`); BadInput naming `where` otherwise."""
+    if (value is None and allow_none) or isinstance(value, cls):
+        return value
+    raise BadInput(f"{where} must be a {cls.__module__}.{cls.__name__}, got {type(value).__name__}")
 
 
 def _is_numpy_real(value) -> bool:

@@ -15,7 +15,7 @@ from drakevs.core.law import Method, get_method
 from drakevs.core.status import MIN_IMAGE_POINTS
 from drakevs.core.step import ControlStep, check_joint_limits, stack
 from drakevs.core.weights import WeightParams
-from drakevs.errors import BadInput, check_array, shown
+from drakevs.errors import BadInput, check_array, check_instance, shown
 from drakevs.scenarios.tasks import check_pose
 
 
@@ -52,9 +52,8 @@ class VisualServo:
                  segment_start=None, interaction: str = "current", length_scale: float = 1.0,
                  reference_point: int = 0, joint_limits=None):
         self.method = method if isinstance(method, Method) else get_method(method)
-        for name, value, kind in (("intrinsics", intrinsics, Intrinsics), ("weights", weights, WeightParams)):
-            if value is not None and not isinstance(value, kind):
-                raise BadInput(f"{name} must be a drakevs {kind.__name__}, got {type(value).__name__}")
+        check_instance("intrinsics", intrinsics, Intrinsics, allow_none=True)
+        check_instance("weights", weights, WeightParams, allow_none=True)
         self.intrinsics = intrinsics or Intrinsics()
         self.params = weights or WeightParams()
         if (desired_pixels is None) == (desired_features is None):
@@ -76,7 +75,7 @@ class VisualServo:
         self.interaction = check_choice("interaction", interaction, INTERACTION_CHOICES)
         self.length_scale = check_real("length_scale", length_scale, 0.0, low_open=True)
         self.reference_point = check_integer("reference_point", reference_point, 0, n - 1)
-        self.joint_limits = None if joint_limits is None else _joint_limits(joint_limits)
+        self.joint_limits = None if joint_limits is None else tuple(check_joint_limits("joint_limits", joint_limits))
         self._segment_given = segment_start is not None
         self._step = self._make_step(_vector("segment_start", segment_start, 3)) if self._segment_given else None
         self.e = self.J = self.row_weights = self.rows = self.V_C = None
@@ -139,7 +138,7 @@ class VisualServo:
             xy = normalize(pixels, self.intrinsics)
         Z = _vector("depths", depths, n, finite=False)
         X = X_CdesC.GetAsMatrix4() if hasattr(X_CdesC, "GetAsMatrix4") else \
-            _array("X_CdesC", X_CdesC, (4, 4), finite=False)
+            check_array("X_CdesC", X_CdesC, (4, 4), finite=False)
         if np.all(np.isfinite(X)):  # a NaN pose is the estimator's "no estimate": a NaN twist, not bad input
             check_pose("X_CdesC", X)
         if visible is None:
@@ -171,20 +170,13 @@ class VisualServo:
             self._step = None
 
 
-def _array(name: str, value, shape: tuple, finite: bool = True, bools: bool = False) -> np.ndarray:
-    """value as a float64 array of `shape`, or BadInput naming `name`: not an array of numbers (strings, also
-    numeric ones, None, ragged lists; booleans unless `bools`, for the `visible` mask), of another shape, or
-    (with `finite`) with a non-finite entry."""
-    return check_array(name, value, shape, finite=finite, bools=bools)
-
-
 def _points(name: str, value, n: int | None = None, finite: bool = True) -> np.ndarray:
     """(N, 2) points (or 2N numbers [x1, y1, ...]); N = n when given, at least one point."""
     a = check_array(name, value, finite=False)
     if a.size == 0 or a.size % 2 or (n is not None and a.size != 2 * n):
         expected = "(N, 2) with N >= 1" if n is None else f"({n}, 2)"
         raise BadInput(f"{name} must have shape {expected}, got {a.shape}")
-    return _array(name, a.reshape(-1, 2) if a.ndim <= 1 else a, (a.size // 2, 2), finite)
+    return check_array(name, a.reshape(-1, 2) if a.ndim <= 1 else a, (a.size // 2, 2), finite=finite)
 
 
 def _vector(name: str, value, n: int, finite: bool = True, bools: bool = False) -> np.ndarray:
@@ -192,10 +184,4 @@ def _vector(name: str, value, n: int, finite: bool = True, bools: bool = False) 
     a = check_array(name, value, finite=False, bools=bools)
     if a.size != n:
         raise BadInput(f"{name} must have {n} entries, got shape {a.shape}")
-    return _array(name, a.ravel(), (n,), finite)
-
-
-def _joint_limits(joint_limits) -> tuple:
-    """(lower, upper) as two (nq,) arrays with lower < upper, or BadInput naming joint_limits."""
-    lower, upper = check_joint_limits("joint_limits", joint_limits)
-    return lower, upper
+    return check_array(name, a.ravel(), (n,), finite=finite)

@@ -63,7 +63,7 @@ from drakevs.core.law import (FULL_STACK, METHOD_FIELDS, Method, Points, PointWe
 from drakevs.core.linalg import cholesky_factor, cholesky_solve, pseudo_inverse_solve, spd_rank_ok
 from drakevs.core.se3 import theta_u_into
 from drakevs.core.weights import WeightParams, kc2011_h, lambda1_softmax, segment_distance_squared
-from drakevs.errors import BadInput, check_array, check_integer, check_real, shown
+from drakevs.errors import BadInput, check_array, check_instance, check_integer, check_real, shown
 
 # The law's statuses. The constrained laws (Solve.CONSTRAINED_QP) add CONSTRAINED (the QP's optimum with at least
 # one constraint active: there V is not −μ (ΛJ)⁺ Λe) and RELAXED (infeasible: the soft rows were relaxed).
@@ -503,10 +503,10 @@ def check_step_arguments(method, features_desired, depths_desired, intrinsics, p
         method = get_method(method)
     elif not isinstance(method, Method):
         raise BadInput(f"method must be a method name or a drakevs.core.law.Method, got {type(method).__name__}")
-    intrinsics = _instance("intrinsics", Intrinsics() if intrinsics is None else intrinsics, Intrinsics)
-    params = _instance("params", WeightParams() if params is None else params, WeightParams)
+    intrinsics = check_instance("intrinsics", Intrinsics() if intrinsics is None else intrinsics, Intrinsics)
+    params = check_instance("params", WeightParams() if params is None else params, WeightParams)
     if constraints is not None:
-        _instance("constraints", constraints, ConstraintParams)
+        check_instance("constraints", constraints, ConstraintParams)
     xy_des = check_array("features_desired", features_desired)
     Z_des = check_array("depths_desired", depths_desired)
     if xy_des.ndim != 3 or xy_des.shape[2] != 2 or 0 in xy_des.shape or Z_des.shape != xy_des.shape[:2]:
@@ -582,12 +582,6 @@ def _check_visibility(call: str, visibility) -> None:
     if visibility.size and not (np.min(visibility) >= 0.0 and np.max(visibility) <= 1.0):
         bad = visibility[~((visibility >= 0.0) & (visibility <= 1.0))]
         raise BadInput(f"{call}: visibility must be in [0, 1], got {shown(bad.ravel().tolist())}")
-
-
-def _instance(where: str, value, cls):
-    if not isinstance(value, cls):
-        raise BadInput(f"{where} must be a {cls.__module__}.{cls.__name__}, got {type(value).__name__}")
-    return value
 
 
 class ControlStep:

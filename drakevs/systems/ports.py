@@ -10,7 +10,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 
-from drakevs.errors import BadInput, check_array, check_integer, check_real, shown
+from drakevs.errors import BadInput, check_array, check_instance, check_integer, check_real, shown
 
 
 def pose_value() -> AbstractValue:
@@ -56,13 +56,6 @@ def check_points(where: str, value, n_points: int | None = None) -> np.ndarray:
     if not np.all(np.isfinite(points)):
         raise BadInput(f"{where} must be finite, got {shown(points.tolist())}")
     return points
-
-
-def check_instance(where: str, value, cls, allow_none: bool = False):
-    """value itself if it is a `cls` (or None with `allow_none`); BadInput naming `where` otherwise."""
-    if (value is None and allow_none) or isinstance(value, cls):
-        return value
-    raise BadInput(f"{where} must be a {cls.__module__}.{cls.__name__}, got {type(value).__name__}")
 
 
 def check_intrinsics(where: str, value):
