@@ -175,7 +175,7 @@ def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task,
     constrained laws' arguments (ControlStep's; qp_joints and P (B, nq, 6) empty off a robot);
     constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step. stability_*: each step with a
     finite twist folded into the task's row of stability_state (core.stability.stability_step_one, the runner's
-    analysis of a log's finite prefix); stability_state None: none. loop_work (5, 6): the loop's own scratch (the
+    analysis of a log's finite prefix); stability_state with no rows: none. loop_work (5, 6): the loop's own scratch (the
     exp map, the hand-eye-mapped twist): it allocates nothing."""
     fx, fy, cx, cy, width, height = camera[0], camera[1], camera[2], camera[3], camera[4], camera[5]
     needed, needs_reference, reference, h, band = int(camera[6]), camera[7] > 0, int(camera[8]), camera[9], camera[10]
@@ -244,7 +244,7 @@ def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task,
                             mapped[r] += hand_eye[r, c] * applied[c]
                     for c in range(6):
                         applied[c] = mapped[c]
-                if stability_state is not None:  # (None: numba compiles the loop without it)
+                if stability_state.shape[0]:  # (no rows: stability off)
                     if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
                         unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
                         stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
@@ -256,8 +256,8 @@ def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task,
                     compose_into(X[b], E, X[b])
 
 
-# Compiled without numba's reference counting (core.jit.njit_uncounted: a view costs nothing), with and without
-# the stability evaluation (numba compiles one specialisation for stability_state None, one for an array).
+# Compiled without numba's reference counting (core.jit.njit_uncounted: a view costs nothing). One specialisation
+# serves the runs with and without the stability evaluation (the arguments' types are the same).
 _steps = njit_uncounted(_free_camera_steps)
 TASK_BLOCK = 64  # tasks a thread steps in a row
 
@@ -350,10 +350,10 @@ class _FreeCameraBatch:
             self._stability_scratch = [(np.zeros(QUANTITIES),) + scratch(len(gains)) for _ in range(self.threads)]
 
     def _stability_arguments(self, thread: int) -> tuple:
-        """The compiled loop's stability_* arguments for one thread (None and placeholders when off)."""
+        """The compiled loop's stability_* arguments for one thread (when off: empty arrays of the same types)."""
         if self._stability is None:
             row, rows = np.zeros(0), np.zeros((0, 0))
-            return None, row, rows, rows, row, rows, self.scale, 0, row, row, rows
+            return rows, row, rows, rows, row, rows, self.scale, 0, row, row, rows
         return self._stability + self._stability_scratch[thread]
 
     def _instants(self, k0: int, k1: int, final: bool, pool) -> None:

@@ -76,11 +76,12 @@ def _pose_after(pose, V, dt, X):
             X_k[i, j] = pose[3 + 3 * i + j]
     X_k[3, 0] = X_k[3, 1] = X_k[3, 2] = 0.0
     X_k[3, 3] = 1.0
-    if dt == 0.0:
-        X[:, :] = X_k[:3]
-        return
-    E = np.empty((4, 4))
-    exp_twist_into(V, E, dt)
-    out = np.empty((4, 4))
-    compose_into(X_k, E, out)
-    X[:, :] = out[:3]
+    out = X_k
+    if dt != 0.0:
+        E = np.empty((4, 4))
+        exp_twist_into(V, E, dt)
+        out = np.empty((4, 4))
+        compose_into(X_k, E, out)
+    for i in range(3):  # element by element: numba's array-to-slice assignment costs ~10 s of compilation
+        for j in range(4):
+            X[i, j] = out[i, j]
