@@ -175,8 +175,8 @@ def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task,
     constrained laws' arguments (ControlStep's; qp_joints and P (B, nq, 6) empty off a robot);
     constraint_steps[b] += [a constraint active or relaxed, relaxed] at each step. stability_*: each step with a
     finite twist folded into the task's row of stability_state (core.stability.stability_step_one, the runner's
-    analysis of a log's finite prefix); stability_state with no rows: none. loop_work (5, 6): the loop's own scratch (the
-    exp map, the hand-eye-mapped twist): it allocates nothing."""
+    analysis of a log's finite prefix); stability_state with no rows: none. loop_work (5, 6): the loop's own
+    scratch (the exp map, the hand-eye-mapped twist): it allocates nothing."""
     fx, fy, cx, cy, width, height = camera[0], camera[1], camera[2], camera[3], camera[4], camera[5]
     needed, needs_reference, reference, h, band = int(camera[6]), camera[7] > 0, int(camera[8]), camera[9], camera[10]
     n = points_W.shape[1]
