@@ -1,7 +1,8 @@
 """Before the tests: numba's compilation of drakevs, once and in two processes side by side (tests/precompile.py).
 
-Skipped when it already ran for these sources (a marker beside drakevs.core.jit's stamp of the compiled sources)
-and in the pytest-xdist workers (the controller runs it before it starts them).
+Only for the whole suite (pytest without file or test arguments: a run of a few tests compiles just what they
+need, as before). Skipped when it already ran for these sources (a marker beside drakevs.core.jit's stamp of the
+compiled sources) and in the pytest-xdist workers (the controller runs it before it starts them).
 """
 from __future__ import annotations
 
@@ -10,6 +11,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -25,6 +28,8 @@ def _marker() -> tuple[Path, str] | None:
 
 def pytest_sessionstart(session):
     if hasattr(session.config, "workerinput"):  # an xdist worker: the controller compiled
+        return
+    if session.config.args_source != pytest.Config.ArgsSource.TESTPATHS:  # some tests named: not the suite
         return
     try:
         import numba  # noqa: F401
