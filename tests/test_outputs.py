@@ -29,17 +29,26 @@ def test_a_run_interrupted_while_writing_leaves_no_partial_files(tmp_path, capsy
     monkeypatch.setattr(drakevs.runner.Result, "write", real_write)
 
 
-def test_a_failure_after_writing_removes_what_this_command_wrote_but_not_older_files(tmp_path):
+def _failing_command(tmp_path, user_file: str, writes, failure=None):
+    """tmp_path/out holding the user's `user_file`, then a command that plans out, calls writes(out) and fails
+    with `failure` (a RuntimeError by default); returns out."""
+    failure = RuntimeError("a bug half-way") if failure is None else failure
     out = tmp_path / "out"
     out.mkdir()
-    (out / "notes.txt").write_text("the user's own file, older than the command\n")
-    with pytest.raises(RuntimeError):
+    (out / user_file).write_text("the user's own, older than the command\n")
+    with pytest.raises(type(failure)):
         with OutputPlan() as outputs:
-            d = outputs.directory(out)
-            (d / "result.json").write_text("{}")
-            (d / "figures").mkdir()
-            (d / "figures" / "a.png").write_bytes(b"png")
-            raise RuntimeError("a bug half-way")
+            writes(outputs.directory(out))
+            raise failure
+    return out
+
+
+def test_a_failure_after_writing_removes_what_this_command_wrote_but_not_older_files(tmp_path):
+    def writes(d):
+        (d / "result.json").write_text("{}")
+        (d / "figures").mkdir()
+        (d / "figures" / "a.png").write_bytes(b"png")
+    _failing_command(tmp_path, "notes.txt", writes)
     assert _tree(tmp_path) == ["out", "out/notes.txt"]
 
 
@@ -388,15 +397,11 @@ def _own_writes(d):
 @pytest.mark.parametrize("foreign", list(_FOREIGN))
 def test_a_failed_command_deletes_only_the_files_it_wrote(tmp_path, monkeypatch, foreign, failure):
     monkeypatch.chdir(tmp_path)
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "notes.md").write_text("the user's own, older than the command\n")
-    with pytest.raises(type(failure)):
-        with OutputPlan() as outputs:
-            d = outputs.directory(out)
-            _own_writes(d)
-            _foreign_write(_FOREIGN[foreign])
-            raise failure
+
+    def writes(d):
+        _own_writes(d)
+        _foreign_write(_FOREIGN[foreign])
+    _failing_command(tmp_path, "notes.md", writes, failure)
     expected = {"edits an older file": ["out/notes.md"], "rewrites an older file": ["out/notes.md"],
                 "writes a new file": ["out/mine.txt", "out/notes.md"],
                 "writes a run's name": ["out/notes.md", "out/result.json"],
@@ -407,14 +412,10 @@ def test_a_failed_command_deletes_only_the_files_it_wrote(tmp_path, monkeypatch,
 
 
 def test_a_file_this_command_only_appended_to_is_kept(tmp_path):
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "journal.txt").write_text("the user's\n")
-    with pytest.raises(RuntimeError):
-        with OutputPlan() as outputs:
-            with open(outputs.directory(out) / "journal.txt", "a") as f:
-                f.write("appended\n")
-            raise RuntimeError
+    def writes(d):
+        with open(d / "journal.txt", "a") as f:
+            f.write("appended\n")
+    out = _failing_command(tmp_path, "journal.txt", writes)
     assert (out / "journal.txt").exists()
 
 
@@ -455,13 +456,9 @@ def test_an_interrupted_run_keeps_the_users_files_in_its_out(tmp_path, capsys, m
 
 def test_a_file_not_written_by_the_command_renamed_over_one_it_wrote_is_kept(tmp_path):
     import os
-    out = tmp_path / "out"
-    out.mkdir()
-    (out / "theirs.txt").write_text("the user's\n")
-    with pytest.raises(RuntimeError):
-        with OutputPlan() as outputs:
-            d = outputs.directory(out)
-            (d / "mine.txt").write_text("this command's\n")
-            os.replace(d / "theirs.txt", d / "mine.txt")  # the name now holds the user's content
-            raise RuntimeError
-    assert (out / "mine.txt").read_text() == "the user's\n"
+
+    def writes(d):
+        (d / "mine.txt").write_text("this command's\n")
+        os.replace(d / "theirs.txt", d / "mine.txt")  # the name now holds the user's content
+    out = _failing_command(tmp_path, "theirs.txt", writes)
+    assert (out / "mine.txt").read_text() == "the user's own, older than the command\n"
