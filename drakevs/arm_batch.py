@@ -204,7 +204,7 @@ class _ArmBatchLoop(_FreeCameraBatch):
         q0 = np.array([initial_joints(t)[0] for t in tasks])
         X_WR = inverse(np.stack([t.X_RW for t in tasks]))
         X_RC, J = camera_kinematics(self.chain, q0)
-        super().__init__(tasks, config, False, stability, seeds, 1, joint_limits=(Q_LOWER, Q_UPPER),
+        super().__init__(tasks, config, False, stability, seeds, joint_limits=(Q_LOWER, Q_UPPER),
                          X_WC_initial=X_WR @ X_RC, joint_velocity_limits=V_LIMIT)
         self.X_WR = X_WR
         self.joints[:] = q0

@@ -13,8 +13,9 @@ number of points and intrinsics share a batch.
 
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
 each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.
-`threads=2` has two threads step each batch, slices of 256 tasks at a time (the compiled loop releases the GIL),
-and cuts a large batch into chunks so that one chunk's Python (setup, results) runs beside another's loop.
+`threads=2` cuts the tasks into chunks, each a batch of its own (set-up, loop, results), which two threads take in
+turn: the compiled loop releases the GIL, so one chunk's Python runs beside another's loop, and no more threads run
+than were asked for.
 """
 from __future__ import annotations
 
@@ -45,7 +46,9 @@ from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, c
 from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
-PIPELINE_TASKS = 1024  # the smallest chunk a pipelined batch is cut into (4 slices of 256 per thread)
+# With threads: at least CHUNKS_PER_THREAD chunks a thread, each of at least CHUNK_TASKS tasks (a batch's set-up and
+# results cost ~1 ms besides their ~14 µs a task).
+CHUNKS_PER_THREAD, CHUNK_TASKS = 4, 256
 
 
 def check_batch_config(config: RunConfig) -> None:
@@ -72,6 +75,18 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     """
     with _collector_paused():
         return _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds, threads)
+
+
+def task_chunks(groups: list[list[int]], count: int, max_batch: int, threads: int) -> list[list[int]]:
+    """The batches the tasks run in: each group (task indices) cut into chunks of at most max_batch; with threads,
+    of at most max(CHUNK_TASKS, count / (CHUNKS_PER_THREAD · threads)) tasks, a group's first half as long."""
+    size = max_batch if threads == 1 else min(max_batch, max(CHUNK_TASKS, -(-count // (CHUNKS_PER_THREAD * threads))))
+    first = size if threads == 1 else max(1, size // 2)
+    chunks = []
+    for indices in groups:
+        starts = [0] + list(range(first, len(indices), size))
+        chunks += [indices[a:b] for a, b in zip(starts, starts[1:] + [len(indices)])]
+    return chunks
 
 
 @contextlib.contextmanager
@@ -115,56 +130,41 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
         groups.setdefault((task.points_O.shape[0], c.fx, c.fy, c.cx, c.cy, c.width, c.height), []).append(i)
     for indices in groups.values():  # the diagram's checks of a run (they read the points' count and the camera)
         check_run(tasks[indices[0]], config)
-    # With threads (and no logs), a batch is cut into chunks of at least PIPELINE_TASKS tasks, four at most, whose
-    # compiled loops run in turn in a background thread while this thread builds the next chunk and the previous
-    # chunk's results (the loop releases the GIL): the Python per task then overlaps the loop.
-    pipelined = threads > 1 and not keep_logs
-    size = min(max_batch, max(PIPELINE_TASKS, -(-len(tasks) // 4))) if pipelined else max_batch
-    chunks = [indices[start:start + size] for indices in groups.values() for start in range(0, len(indices), size)]
+    # With threads, chunks of the groups, which the threads take in turn (each chunk a batch of its own). A
+    # group's first chunk is half as long, so that the threads' Python (set-up and results, one thread at a time
+    # under the GIL) alternates with their compiled loops instead of coinciding.
+    chunks = task_chunks(list(groups.values()), len(tasks), max_batch, threads)
     results: list[Result | None] = [None] * len(tasks)
 
-    def batch_of(chunk):
+    def evaluate(chunk):
         seeds = None if noise_seeds is None else noise_seeds[chunk]
-        return _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds, threads)
-
-    def finish(loop, chunk):
+        loop = _FreeCameraBatch([tasks[i] for i in chunk], config, keep_logs, stability, seeds)
+        loop.advance()
         for i, result in zip(chunk, loop.results()):
             results[i] = result
 
-    if not pipelined:
+    if threads == 1:
         for chunk in chunks:
-            loop = batch_of(chunk)
-            loop.advance()
-            finish(loop, chunk)
+            evaluate(chunk)
         return results
-    runner = ThreadPoolExecutor(1)
+    pool = ThreadPoolExecutor(threads)
     try:
-        previous = None
-        for chunk in chunks:
-            loop = batch_of(chunk)
-            advanced = runner.submit(loop.advance)
-            if previous is not None:
-                previous[1].result()
-                finish(previous[0], previous[2])
-            previous = (loop, advanced, chunk)
-        if previous is not None:
-            previous[1].result()
-            finish(previous[0], previous[2])
-    finally:  # after an error, the chunk queued behind it does not run
-        runner.shutdown(cancel_futures=True)
+        for future in [pool.submit(evaluate, chunk) for chunk in chunks]:
+            future.result()
+    finally:  # after an error, the chunks queued behind it do not run
+        pool.shutdown(cancel_futures=True)
     return results
 
 
-def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task, camera, estimate, points_W, X, X_CdesW,
+def _free_camera_steps(k0, k1, final, plan, shared, task, camera, estimate, points_W, X, X_CdesW,
                        V_previous, V_history, hand_eye, noise, hidden, nan_now, stop, acc, pixels_des, Z_des, joints,
                        joint_limits, move, work, qp_shared, bounds, qp_joints, P, qp_joint_limits, warm, qp_work,
                        constraint_steps, out_pixels, out_depths, out_measured, out_visibility, out_xy, out_Z,
                        out_X_CdesC, out_weights, out_law, out_report, out_applied, stability_state,
                        stability_params, stability_goal, stability_goal_true, stability_gains, stability_M, scale,
                        interaction, stability_q, stability_work, stability_rows, loop_work):
-    """Control instants k0..k1-1 of the tasks below hi in blocks of `block` from lo, lo + stride, .., task by
-    task (each task's state stays in cache): at each
-    instant the stop rule, then, while the task runs (stop[b, 0] == RUNNING), the step and with `move` the
+    """Control instants k0..k1-1 of every task, task by task (each task's state stays in cache): at each instant
+    the stop rule, then, while the task runs (stop[b, 0] == RUNNING), the step and with `move` the
     camera's motion (else out_applied holds the twist for the caller to apply, and k1 = k0 + 1). `final`: after
     instant k1 - 1 the stop rule once more at t = k1·h, without a step (the end of the run).
     camera = [fx, fy, cx, cy, W, H, needed, needs_reference, reference, h, band]; estimate = [f̂x, f̂y, ĉx, ĉy,
@@ -184,82 +184,80 @@ def _free_camera_steps(lo, hi, block, stride, k0, k1, final, plan, shared, task,
     latency = V_history.shape[1]
     E, mapped = loop_work[0:4, 0:4], loop_work[4]
     constant_depth = estimate[5] > 0.0
-    for start in range(lo, hi, stride):
-        for b in range(start, min(start + block, hi)):
-            for k in range(k0, k1 + 1 if final else k1):
-                if stop[b, 0] != RUNNING:
-                    break
-                j = k - k0
-                noise_k = noise[0 if noise.shape[0] == 1 else j]
-                pixels, Z = out_pixels[b], out_depths[b]
-                view_into(X[b], points_W[b], fx, fy, cx, cy, pixels, Z)
-                measured, visibility = out_measured[b], out_visibility[b]
-                for i in range(n):  # the camera's visibility, then the faults' measurement (in place)
-                    visibility[i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], Z[i], width, height) else 0.0
-                measured_view_into(pixels, visibility, noise_k[0 if noise_k.shape[0] == 1 else b], hidden[j],
-                                   nan_now[j], width, height, band, measured, visibility)
-                reason, seen = stop_reason(V_previous[b], X[b], pixels, Z, visibility, needed, needs_reference,
-                                           reference)
-                if reason != RUNNING:
-                    stop[b, 0], stop[b, 1], stop[b, 2] = reason, k, seen
-                    break
-                if k == k1:  # the stop rule alone
-                    break
-                xy, Z_hat = out_xy[b], out_Z[b]
-                for i in range(n):  # the feature extractor: normalised with the estimated intrinsics, scaled depths
-                    xy[i, 0] = (measured[i, 0] - estimate[2]) / estimate[0]
-                    xy[i, 1] = (measured[i, 1] - estimate[3]) / estimate[1]
-                    Z_hat[i] = Z_des[b, i] if constant_depth else estimate[4] * Z[i]
-                X_CdesC = out_X_CdesC[b]
-                compose_into(X_CdesW[b], X[b], X_CdesC)
-                w = out_weights[b]
-                w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3],
-                                                    joints[b], joint_limits, w[:size])
-                law = out_law[b]
-                report = out_report[b]
-                report[:] = 0.0
-                status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6],
-                                          qp_shared, visibility, bounds[b], qp_joints[b], P[b], qp_joint_limits,
-                                          warm[b], qp_work, report)
-                law[7] = status
-                if report[2] == report[2]:  # the constrained laws' report (core.constraints.constraint_step_counts)
-                    relaxed = (int(report[2]) & QP_RELAXED) != 0
-                    constraint_steps[b, 0] += 1.0 if (report[0] > 0 or relaxed) else 0.0
-                    constraint_steps[b, 1] += 1.0 if relaxed else 0.0
-                V = law[:6]
-                accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
-                applied = out_applied[b]
+    for b in range(X.shape[0]):
+        for k in range(k0, k1 + 1 if final else k1):
+            if stop[b, 0] != RUNNING:
+                break
+            j = k - k0
+            noise_k = noise[0 if noise.shape[0] == 1 else j]
+            pixels, Z = out_pixels[b], out_depths[b]
+            view_into(X[b], points_W[b], fx, fy, cx, cy, pixels, Z)
+            measured, visibility = out_measured[b], out_visibility[b]
+            for i in range(n):  # the camera's visibility, then the faults' measurement (in place)
+                visibility[i] = 1.0 if in_image_one(pixels[i, 0], pixels[i, 1], Z[i], width, height) else 0.0
+            measured_view_into(pixels, visibility, noise_k[0 if noise_k.shape[0] == 1 else b], hidden[j],
+                               nan_now[j], width, height, band, measured, visibility)
+            reason, seen = stop_reason(V_previous[b], X[b], pixels, Z, visibility, needed, needs_reference,
+                                       reference)
+            if reason != RUNNING:
+                stop[b, 0], stop[b, 1], stop[b, 2] = reason, k, seen
+                break
+            if k == k1:  # the stop rule alone
+                break
+            xy, Z_hat = out_xy[b], out_Z[b]
+            for i in range(n):  # the feature extractor: normalised with the estimated intrinsics, scaled depths
+                xy[i, 0] = (measured[i, 0] - estimate[2]) / estimate[0]
+                xy[i, 1] = (measured[i, 1] - estimate[3]) / estimate[1]
+                Z_hat[i] = Z_des[b, i] if constant_depth else estimate[4] * Z[i]
+            X_CdesC = out_X_CdesC[b]
+            compose_into(X_CdesW[b], X[b], X_CdesC)
+            w = out_weights[b]
+            w[size], w[size + 1] = _weights_one(plan, shared, task[b], measured, visibility, X_CdesC[:3, 3],
+                                                joints[b], joint_limits, w[:size])
+            law = out_law[b]
+            report = out_report[b]
+            report[:] = 0.0
+            status, law[6] = _law_one(plan, shared, task[b], xy, Z_hat, X_CdesC, w[:size], work, law[:6],
+                                      qp_shared, visibility, bounds[b], qp_joints[b], P[b], qp_joint_limits,
+                                      warm[b], qp_work, report)
+            law[7] = status
+            if report[2] == report[2]:  # the constrained laws' report (core.constraints.constraint_step_counts)
+                relaxed = (int(report[2]) & QP_RELAXED) != 0
+                constraint_steps[b, 0] += 1.0 if (report[0] > 0 or relaxed) else 0.0
+                constraint_steps[b, 1] += 1.0 if relaxed else 0.0
+            V = law[:6]
+            accumulate_one(acc[b], k, X[b], pixels, pixels_des[b], V, joints[b], joint_limits, width, height)
+            applied = out_applied[b]
+            for c in range(6):
+                V_previous[b, c] = V[c]
+                applied[c] = V[c]
+            if latency:  # slot k % latency holds V_(k - latency): zero before the start (the delay's initial state)
+                slot = k % latency
                 for c in range(6):
-                    V_previous[b, c] = V[c]
-                    applied[c] = V[c]
-                if latency:  # slot k % latency holds V_(k - latency): zero before the start (the delay's initial state)
-                    slot = k % latency
+                    applied[c] = V_history[b, slot, c]
+                    V_history[b, slot, c] = V[c]
+            if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
+                for r in range(6):
+                    mapped[r] = 0.0
                     for c in range(6):
-                        applied[c] = V_history[b, slot, c]
-                        V_history[b, slot, c] = V[c]
-                if hand_eye.shape[0]:  # the mount error's adjoint, as the diagram's MatrixGain
-                    for r in range(6):
-                        mapped[r] = 0.0
-                        for c in range(6):
-                            mapped[r] += hand_eye[r, c] * applied[c]
-                    for c in range(6):
-                        applied[c] = mapped[c]
-                if stability_state.shape[0]:  # (no rows: stability off)
-                    if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
-                        unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
-                        stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
-                                           stability_M, stability_goal[b], points_W[b], X_CdesW[b],
-                                           stability_goal_true[b], scale[b], stability_gains, stability_params,
-                                           stability_state[b], stability_q, stability_work, stability_rows)
-                if move:
-                    exp_twist_into(applied, E, h)
-                    compose_into(X[b], E, X[b])
+                        mapped[r] += hand_eye[r, c] * applied[c]
+                for c in range(6):
+                    applied[c] = mapped[c]
+            if stability_state.shape[0]:  # (no rows: stability off)
+                if math.isfinite(V[0] + V[1] + V[2] + V[3] + V[4] + V[5]):
+                    unsettled = not pixel_error_one(pixels, pixels_des[b]) < SETTLED_PIXEL_ERROR_PX
+                    stability_step_one(k * h, unsettled, interaction, xy, Z_hat, X_CdesC, w[:size], applied, X[b],
+                                       stability_M, stability_goal[b], points_W[b], X_CdesW[b],
+                                       stability_goal_true[b], scale[b], stability_gains, stability_params,
+                                       stability_state[b], stability_q, stability_work, stability_rows)
+            if move:
+                exp_twist_into(applied, E, h)
+                compose_into(X[b], E, X[b])
 
 
 # Compiled without numba's reference counting (core.jit.njit_uncounted: a view costs nothing). One specialisation
 # serves the runs with and without the stability evaluation (the arguments' types are the same).
 _steps = njit_uncounted(_free_camera_steps)
-TASK_BLOCK = 64  # tasks a thread steps in a row
 
 
 class _FreeCameraBatch:
@@ -268,10 +266,9 @@ class _FreeCameraBatch:
 
     move = True  # the compiled loop applies X ← X·exp(hV) itself
 
-    def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool, seeds, threads: int,
+    def __init__(self, tasks: list[Task], config: RunConfig, keep_logs: bool, stability: bool, seeds,
                  joint_limits=None, X_WC_initial=None, joint_velocity_limits=None):
         self.tasks, self.config, self.keep_logs, self.stability = tasks, config, keep_logs, stability
-        self.threads = max(1, int(threads))
         B, n = len(tasks), tasks[0].n_points
         self.B, self.n = B, n
         intr = tasks[0].intrinsics
@@ -327,10 +324,8 @@ class _FreeCameraBatch:
                         visibility=np.zeros((B, n)), xy=np.zeros((B, n, 2)), Z=np.zeros((B, n)),
                         X_CdesC=np.zeros((B, 4, 4)), weights=np.zeros((B, size + 2)), law=np.zeros((B, 8)),
                         report=np.zeros((B, 3)), applied=np.zeros((B, 6)))
-        # Per thread: the law's scratch and the constrained solve's (the per-task state is in the step).
-        self.loop_works = [np.zeros((5, 6)) for _ in range(self.threads)]
-        self.works = [(np.zeros(work_shape(len(self.step.rows))), self.step.qp_work.copy())
-                      for _ in range(self.threads)]
+        # The loop's scratch, the law's (the per-task state is in the step).
+        self.loop_work, self.work = np.zeros((5, 6)), np.zeros(work_shape(len(self.step.rows)))
         estimated = estimated_settings(config)
         # The stability analysis streamed with the runner's definitions (runner.analyse_run), its metrics only
         # (full=False: not the summary's rows range and loop radius): O(B·rows) memory.
@@ -346,17 +341,12 @@ class _FreeCameraBatch:
             acc = self.stability_acc
             acc._ready(len(gains), 1)  # sizes its state rows
             self._stability = (acc.state, acc.params, goal, goal_true, gains, M, self.scale,
-                               interaction_code(config.interaction))
-            self._stability_scratch = [(np.zeros(QUANTITIES),) + scratch(len(gains)) for _ in range(self.threads)]
-
-    def _stability_arguments(self, thread: int) -> tuple:
-        """The compiled loop's stability_* arguments for one thread (when off: empty arrays of the same types)."""
-        if self._stability is None:
+                               interaction_code(config.interaction), np.zeros(QUANTITIES)) + scratch(len(gains))
+        else:  # the compiled loop's stability_* arguments when off: empty arrays of the same types
             row, rows = np.zeros(0), np.zeros((0, 0))
-            return rows, row, rows, rows, row, rows, self.scale, 0, row, row, rows
-        return self._stability + self._stability_scratch[thread]
+            self._stability = (rows, row, rows, rows, row, rows, self.scale, 0, row, row, rows)
 
-    def _instants(self, k0: int, k1: int, final: bool, pool) -> None:
+    def _instants(self, k0: int, k1: int, final: bool) -> None:
         """Control instants k0..k1-1 for every running task, then with `final` the stop rule at k1 alone."""
         f, n = self.faults, self.n
         instants = range(k0, k1 + final)
@@ -369,26 +359,13 @@ class _FreeCameraBatch:
         nan_now = np.array([f.nan_from_s is not None and t >= f.nan_from_s for t in times])
         o = self.out
         s = self.step
-
-        # Thread `index` (its own scratch) steps blocks index, index + threads, ... of TASK_BLOCK tasks in one
-        # compiled call: it does not come back to Python, whose lock another thread (the pipeline's,
-        # evaluate_batch) may hold for milliseconds at a time. (Blocks, not single tasks, so that two threads do
-        # not write the same cache lines of the per-task arrays.)
-        def worker(index):
-            block = TASK_BLOCK if pool is not None else max(1, self.B)
-            _steps(index * block, self.B, block, self.threads * block, k0, k1, final, s.plan, s.shared, s.task,
-                  self.camera, self.estimate, self.points_W, self.X, self.X_CdesW, self.V_previous, self.V_history,
-                  self.hand_eye, noise, hidden, nan_now, self.stop, self.metrics.acc, self.pixels_des, self.Z_des,
-                  self.joints, self.joint_limits, self.move, self.works[index][0],
-                  s.qp_shared if s.constrained else None,
-                  s.bounds, self.qp_joints, self.joint_velocity_map, s.qp_q_limits, s.warm,
-                  self.works[index][1], self.constraint_steps, o["pixels"], o["depths"], o["measured"],
-                  o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"],
-                  o["applied"], *self._stability_arguments(index), self.loop_works[index])
-        if pool is None:
-            worker(0)
-        else:
-            list(pool.map(worker, range(self.threads)))
+        _steps(k0, k1, final, s.plan, s.shared, s.task, self.camera, self.estimate, self.points_W, self.X,
+               self.X_CdesW, self.V_previous, self.V_history, self.hand_eye, noise, hidden, nan_now, self.stop,
+               self.metrics.acc, self.pixels_des, self.Z_des, self.joints, self.joint_limits, self.move, self.work,
+               s.qp_shared if s.constrained else None, s.bounds, self.qp_joints, self.joint_velocity_map,
+               s.qp_q_limits, s.warm, s.qp_work, self.constraint_steps, o["pixels"], o["depths"], o["measured"],
+               o["visibility"], o["xy"], o["Z"], o["X_CdesC"], o["weights"], o["law"], o["report"], o["applied"],
+               *self._stability, self.loop_work)
 
     def run(self) -> list[Result]:
         self.advance()
@@ -402,36 +379,31 @@ class _FreeCameraBatch:
         h = cfg.period
         n_steps = self.n_steps = int(round(cfg.duration / h)) + 1
         logs = self.logs = [[] for _ in range(self.B)] if self.keep_logs else None
-        pool = ThreadPoolExecutor(self.threads) if self.threads > 1 else None
         # Whatever Python does between instants (logs, stability, a robot's motion) needs one instant a call;
         # otherwise the compiled loop runs whole chunks of instants, task by task (a chunk's noise held at once).
         per_instant = logs is not None or not self.move
         noise_floats = 2 * self.n * (1 if np.ndim(self.seeds) == 0 else self.B)
         chunk = 1 if per_instant else n_steps if self.faults.pixel_noise_px == 0.0 else \
             max(1, min(n_steps, 4_000_000 // noise_floats))
-        try:
-            # The check at each t_k, then the step; the last check sees X at t = n_steps·h, one period after the
-            # last logged step (as the runner's loop: one AdvanceTo per period, the monitor before each).
-            for k0 in range(0, n_steps, chunk):
-                k1 = min(k0 + chunk, n_steps)
-                running = self.stop[:, 0] == RUNNING
-                if not np.any(running):
-                    break
-                if not per_instant:
-                    self._instants(k0, k1, k1 == n_steps, pool)
-                    continue
-                X_before = self.X[running].copy() if logs is not None else None
-                self._instants(k0, k1, False, pool)
-                stepped = running & (self.stop[:, 0] == RUNNING)
-                if logs is not None:
-                    self._log(logs, k0 * h, stepped, X_before[stepped[running]])
-                if not self.move and np.any(stepped):
-                    self._advance(stepped)
-            if per_instant:
-                self._instants(n_steps, n_steps, True, pool)
-        finally:
-            if pool is not None:
-                pool.shutdown()
+        # The check at each t_k, then the step; the last check sees X at t = n_steps·h, one period after the last
+        # logged step (as the runner's loop: one AdvanceTo per period, the monitor before each).
+        for k0 in range(0, n_steps, chunk):
+            k1 = min(k0 + chunk, n_steps)
+            running = self.stop[:, 0] == RUNNING
+            if not np.any(running):
+                break
+            if not per_instant:
+                self._instants(k0, k1, k1 == n_steps)
+                continue
+            X_before = self.X[running].copy() if logs is not None else None
+            self._instants(k0, k1, False)
+            stepped = running & (self.stop[:, 0] == RUNNING)
+            if logs is not None:
+                self._log(logs, k0 * h, stepped, X_before[stepped[running]])
+            if not self.move and np.any(stepped):
+                self._advance(stepped)
+        if per_instant:
+            self._instants(n_steps, n_steps, True)
         self.wall = time.perf_counter() - wall0
 
     def results(self) -> list[Result]:

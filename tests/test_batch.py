@@ -1,6 +1,8 @@
 """The batch evaluator reproduces the Drake diagram step for step (docs/conventions.md, "Time")."""
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from drakevs.batch import evaluate_batch
 from drakevs.config import Estimation, Faults, RunConfig
@@ -240,8 +242,8 @@ def test_a_nan_state_ends_the_run_diverged_in_both_engines():
 @pytest.mark.parametrize("method,faults,stability", [("hybrid", Faults(), True),
                                                      ("kc2011", Faults(pixel_noise_px=0.3, latency_steps=2), False)])
 def test_two_threads_give_the_one_thread_results_to_the_bit(method, faults, stability):
-    """Threads take slices of 256 tasks: 600 tasks are 3 slices, some tasks stop early; every metric and status
-    must be the one-thread run's, exactly (the slices share no state)."""
+    """Threads take chunks of at least 256 tasks (batch.CHUNK_TASKS): 600 tasks are 3 chunks, some tasks stop
+    early; every metric and status must be the one-thread run's, exactly (the chunks share no state)."""
     from drakevs.scenarios.benchmarks import random_tasks
     tasks = random_tasks(600, seed=3)
     config = RunConfig(method=method, duration=0.6, faults=faults)
@@ -311,12 +313,13 @@ def test_the_loop_with_and_without_the_stability_step_gives_the_same_bits(method
 
 
 @pytest.mark.parametrize("stability", [False, True])
-def test_a_pipelined_batch_gives_the_one_thread_results_to_the_bit(stability):
-    """With two threads a batch of 2100 tasks runs as three chunks whose loops overlap the Python of the others
-    (batch.PIPELINE_TASKS); every status, message and metric must be the one-thread run's, exactly."""
-    from drakevs.batch import PIPELINE_TASKS
+def test_a_batch_in_chunks_gives_the_one_thread_results_to_the_bit(stability):
+    """With two threads 2100 tasks run as eight chunks (batch.CHUNKS_PER_THREAD), whose loops overlap the Python
+    of the others; every status, message and metric must be the one-thread run's, exactly, in the tasks' order."""
+    from drakevs.batch import CHUNK_TASKS, CHUNKS_PER_THREAD
     from drakevs.scenarios.benchmarks import random_tasks
-    tasks = random_tasks(2 * PIPELINE_TASKS + 52, seed=7)
+    tasks = random_tasks(2100, seed=7)
+    assert -(-2100 // (2 * CHUNKS_PER_THREAD)) > CHUNK_TASKS  # more tasks than the smallest chunks hold
     config = RunConfig(method="hybrid", duration=0.3, faults=Faults(pixel_noise_px=0.2, latency_steps=1))
     seeds = np.arange(len(tasks))
     one = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds)
@@ -327,3 +330,26 @@ def test_a_pipelined_batch_gives_the_one_thread_results_to_the_bit(stability):
     for a, b in zip(one, two):
         for key, value in a.metrics.items():
             assert (value == b.metrics[key]) or (value != value and b.metrics[key] != b.metrics[key]), key
+
+
+@settings(max_examples=300, deadline=None, database=None)
+@given(sizes=st.lists(st.integers(1, 3000), min_size=1, max_size=4), max_batch=st.integers(1, 5000),
+       threads=st.integers(1, 4))
+def test_the_chunks_hold_every_task_once_in_its_group_order(sizes, max_batch, threads):
+    """batch.task_chunks: every index of every group once, a group's order kept, no chunk across groups, none
+    empty or above max_batch; with threads a group's first chunk at most half the others' size."""
+    from drakevs.batch import CHUNK_TASKS, CHUNKS_PER_THREAD, task_chunks
+    groups, start = [], 0
+    for n in sizes:
+        groups.append(list(range(start, start + n)))
+        start += n
+    chunks = task_chunks(groups, start, max_batch, threads)
+    assert [i for chunk in chunks for i in chunk] == list(range(start))
+    assert all(0 < len(chunk) <= max_batch for chunk in chunks)
+    assert all(sum(chunk[0] in g and chunk[-1] in g for g in map(set, groups)) == 1 for chunk in chunks)
+    if threads > 1:
+        size = min(max_batch, max(CHUNK_TASKS, -(-start // (CHUNKS_PER_THREAD * threads))))
+        firsts = [next(c for c in chunks if c[0] == g[0]) for g in groups]
+        assert all(len(c) <= max(1, size // 2) for c in firsts) and all(len(c) <= size for c in chunks)
+    else:
+        assert len(chunks) == sum(-(-n // max_batch) for n in sizes)
