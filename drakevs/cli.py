@@ -25,6 +25,7 @@ from drakevs.core.features import INTERACTION_CHOICES
 from drakevs.core.law import METHODS
 from drakevs.errors import BadInput, one_line, shown, shown_path
 from drakevs.outputs import OutputPlan
+from drakevs.precompile import ahead_of_runs
 
 EXIT_OK = 0
 EXIT_INTERNAL_ERROR = 1
@@ -399,6 +400,10 @@ def config_from_args(args, method: str | None = None, file_overrides: dict | Non
     return base.replace(**top)
 
 
+def _say(line: str) -> None:
+    print(line, file=sys.stderr)
+
+
 def _task_and_config(args, methods=(None,)):
     """The task and one RunConfig per method (None: the --method option), checked together before any work;
     a task file is read once."""
@@ -512,8 +517,9 @@ def cmd_run(args) -> int:
             from drakevs.live import run_live
             rate = 1.0 if args.rate is None else args.rate  # 0: as fast as it goes
             result, _ = run_live(task, config, rate=rate or None, keep_open=args.keep_open,
-                                 out=lambda line: print(line, file=sys.stderr))
+                                 out=_say)
         else:
+            ahead_of_runs([config.method], _say)  # (the task and config checked above)
             result = run(task, config)
         if out:
             result.write(out)
@@ -541,7 +547,8 @@ def cmd_compare(args) -> int:
     task, configs = _task_and_config(args, methods=methods) if methods else (None, [])
     with OutputPlan() as outputs:
         out = outputs.directory(args.out, "--out", writes=COMPARE_OUTPUTS)
-        compare(task, configs, out, progress=True, run_dirs=run_dirs)
+        compare(task, configs, out, progress=True, run_dirs=run_dirs,
+                before_runs=lambda: ahead_of_runs(methods, _say))
     return EXIT_OK
 
 
@@ -573,7 +580,7 @@ def cmd_report(args) -> int:
         out_dir = outputs.directory(args.out, "--out", writes=MAP_FILES if args.map else REPORT_OUTPUTS)
         if args.map:
             out = stability_map(task, config, a, b, values[0], values[1], out_dir, engine=engine,
-                                progress=lambda line: print(line, file=sys.stderr))
+                                progress=_say)
             s = out["summary"]
             print(f"stability map written to {args.out}/map.png, map.csv and map.md: condition held in "
                   f"{s['condition_holds']} of {s['cells']} cells, converged in {s['converged']}")
@@ -613,7 +620,9 @@ def cmd_demo(args) -> int:
     from drakevs.compare import DEMO_OUTPUTS, demo
     RunConfig(robot=args.robot)  # checks the robot before any work
     with OutputPlan() as outputs:
-        demo(outputs.directory(args.out, "--out", writes=DEMO_OUTPUTS), robot=args.robot)
+        out = outputs.directory(args.out, "--out", writes=DEMO_OUTPUTS)
+        ahead_of_runs(METHODS, _say)
+        demo(out, robot=args.robot)
     return EXIT_OK
 
 

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from drakevs import plots
-from drakevs.config import RunConfig
+from drakevs.config import RunConfig, check_run
 from drakevs.core.law import METHODS
 from drakevs.core.metrics import METRIC_NAMES
 from drakevs.errors import BadInput
@@ -25,14 +25,16 @@ KEY_COLUMNS = (("convergence_time_s", "conv. time (s)"), ("final_pixel_error_px"
 
 
 def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress: bool = False,
-            run_dirs=()) -> list:
+            run_dirs=(), before_runs=None) -> list:
     """Run every config on the task and read every finished run directory of `run_dirs` (Result.read); write the
     figures, metrics.csv (every metric), metrics.md (key ones) and each run's files under runs/NN-<method>/, from
     which `drakevs plot` redraws the figures. `task` may be None when every run comes from a directory.
 
     An out_dir that already holds a compare is overwritten, as `run --out` overwrites a run directory: its runs/
     is replaced as a whole by this compare's (written beside it and swapped in), so that runs/ and metrics.csv
-    describe exactly this compare; run directories of `run_dirs` inside the old runs/ are read before."""
+    describe exactly this compare; run directories of `run_dirs` inside the old runs/ are read before.
+    `before_runs()`, if given, is called after every check, before the first run (the command line's compilation
+    ahead of the runs, drakevs.precompile)."""
     from drakevs.outputs import check_output_directory
     from drakevs.runner import Result
     out_dir = check_output_directory(out_dir, "out_dir")  # before the runs, not after
@@ -42,6 +44,10 @@ def compare(task: Task | None, configs: list[RunConfig], out_dir: Path, progress
     check_comparable([(str(d), r.robot, scene) for d, (r, scene) in zip(run_dirs, finished)]
                      + [(f"{config.method} on {config.robot}", config.robot, _scene_as_run(task, config.robot))
                         for config in configs])
+    for config in configs:
+        check_run(task, config)
+    if before_runs is not None and configs:
+        before_runs()
     results = []
     for k, config in enumerate(configs):
         result = run(task, config)

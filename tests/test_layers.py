@@ -9,7 +9,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "drakevs"
 SHELL = {"drakevs.cli", "drakevs.report", "drakevs.runner", "drakevs.plots", "drakevs.compare", "drakevs.replay",
-         "drakevs.sweep", "drakevs.live", "drakevs.stability_map", "drakevs.outputs"}
+         "drakevs.sweep", "drakevs.live", "drakevs.stability_map", "drakevs.outputs", "drakevs.precompile"}
 
 
 def _module_name(path: Path) -> str:

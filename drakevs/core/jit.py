@@ -17,19 +17,22 @@ from pathlib import Path
 import numpy as np
 
 
+# The hash of the sources that compile with `njit`, as of their caches (drakevs.precompile keeps its marker beside).
+STAMP = Path(__file__).resolve().parent / "__pycache__" / "njit-sources.sha1"
+
+
 def _drop_stale_caches() -> None:
     root = Path(__file__).resolve().parents[1]  # the drakevs package
     sources = sorted(p for p in root.rglob("*.py") if "njit" in p.read_text(encoding="utf-8", errors="ignore"))
     digest = hashlib.sha1(b"".join(p.read_bytes() for p in sources)).hexdigest()
-    stamp = root / "core" / "__pycache__" / "njit-sources.sha1"
     try:
-        if stamp.exists() and stamp.read_text() == digest:
+        if STAMP.exists() and STAMP.read_text() == digest:
             return
         for source in sources:
             for cached in (source.parent / "__pycache__").glob(source.stem + ".*.nb[ic]"):
                 cached.unlink(missing_ok=True)
-        stamp.parent.mkdir(exist_ok=True)
-        stamp.write_text(digest)
+        STAMP.parent.mkdir(exist_ok=True)
+        STAMP.write_text(digest)
     except OSError:  # a read-only install: numba then caches elsewhere or not at all
         pass
 
