@@ -90,6 +90,8 @@ def _diagram(method: str) -> None:
     run(seed_task("seed2"), RunConfig(method=method, duration=0.2))
 
 
+TIMEOUT_S = 1800.0  # a part's process is stopped after this long (a fresh clone's longest part: ~90-170 s)
+
 # name: (function, method). The heaviest compilations, measured on a fresh clone (examples/measurements/
 # one_step.md, "Fifteenth session"): step-qp ~120 s, stability ~60 s, batch and batch-qp ~60 s each, step ~25 s.
 PARTS = {
@@ -148,12 +150,21 @@ def ahead(groups: list[list[str]], say=None) -> bool:
         return False
     root = Path(__file__).resolve().parents[1]
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")])))
-    processes = [subprocess.Popen([sys.executable, "-m", "drakevs.precompile", *group], env=env,
-                                  stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-                 for group in groups]
+    processes = []
+    try:
+        for group in groups:
+            processes.append(subprocess.Popen([sys.executable, "-m", "drakevs.precompile", *group], env=env,
+                                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True))
+    except OSError as err:  # no process to be had: the command compiles for itself
+        if say:
+            say(f"precompile: no process started ({err})")
     ran = []
     for group, process in zip(groups, processes):
-        output, _ = process.communicate()
+        try:
+            output, _ = process.communicate(timeout=TIMEOUT_S)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            output, _ = process.communicate()
         lines = output.strip().splitlines()
         if process.returncode == 0:
             ran += group

@@ -80,3 +80,19 @@ def test_the_announcement_names_what_happens(marker, monkeypatch):
     monkeypatch.setattr(precompile, "ahead", lambda groups: lines.append(groups))
     precompile.ahead_of_runs(["hybrid"], lines.append)
     assert "compiling" in lines[0] and "once" in lines[0] and lines[1] == precompile.for_runs(["hybrid"])
+
+
+def test_no_process_to_be_had_changes_nothing(marker, monkeypatch):
+    def refuse(*args, **kwargs):
+        raise OSError("no such file")
+    monkeypatch.setattr(precompile.subprocess, "Popen", refuse)
+    lines = []
+    assert not precompile.ahead([["step"]], lines.append)
+    assert precompile.done_parts() == set() and "no process started" in lines[0]
+
+
+def test_a_part_past_its_time_is_stopped_and_not_recorded(marker, monkeypatch):
+    monkeypatch.setattr(precompile, "TIMEOUT_S", 0.01)
+    lines = []
+    assert not precompile.ahead([["step"]], lines.append)
+    assert precompile.done_parts() == set() and "failed" in lines[0]
