@@ -239,17 +239,21 @@ def test_a_nan_state_ends_the_run_diverged_in_both_engines():
     _assert_same_metrics_nan_ok(d.metrics, s.metrics)
 
 
-@pytest.mark.parametrize("method,faults,stability", [("hybrid", Faults(), True),
-                                                     ("kc2011", Faults(pixel_noise_px=0.3, latency_steps=2), False)])
-def test_two_threads_give_the_one_thread_results_to_the_bit(method, faults, stability):
+@pytest.mark.parametrize("method,faults,stability,keep_logs", [
+    ("hybrid", Faults(), True, False), ("kc2011", Faults(pixel_noise_px=0.3, latency_steps=2), False, False),
+    ("hybrid", Faults(pixel_noise_px=0.2), True, True)])
+def test_two_threads_give_the_one_thread_results_to_the_bit(method, faults, stability, keep_logs):
     """Threads take chunks of at least 256 tasks (batch.CHUNK_TASKS): 600 tasks are 3 chunks, some tasks stop
-    early; every metric and status must be the one-thread run's, exactly (the chunks share no state)."""
+    early; every metric, status and log must be the one-thread run's, exactly (the chunks share no state)."""
     from drakevs.scenarios.benchmarks import random_tasks
     tasks = random_tasks(600, seed=3)
-    config = RunConfig(method=method, duration=0.6, faults=faults)
+    config = RunConfig(method=method, duration=0.3 if keep_logs else 0.6, faults=faults)
     seeds = np.arange(600) if faults.pixel_noise_px else None
-    one = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds)
-    two = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds, threads=2)
+    one = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds, keep_logs=keep_logs)
+    two = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds, threads=2, keep_logs=keep_logs)
+    if keep_logs:
+        assert all(np.array_equal(a.log.pixels, b.log.pixels) and np.array_equal(a.log.V_C, b.log.V_C)
+                   for a, b in zip(one, two))
     assert [r.status for r in one] == [r.status for r in two]
     assert [r.message for r in one] == [r.message for r in two]
     for a, b in zip(one, two):
