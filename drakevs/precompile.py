@@ -182,9 +182,11 @@ def ahead(groups: list[list[str]], say=None) -> bool:
 
 def ahead_of_runs(methods, announce=None) -> None:
     """ahead(for_runs(methods)) if a part of it is not compiled yet, after `announce(line)` (None: silently): what
-    the command line does before its first diagram runs."""
+    the command line does before its first diagram runs. The environment variable DRAKEVS_PRECOMPILE=0 turns it
+    off (each process then compiles what it calls, in turn)."""
     groups = for_runs(methods)
-    if _marker() is None or done_parts() >= {part for group in groups for part in group}:
+    if os.environ.get("DRAKEVS_PRECOMPILE") == "0" or _marker() is None \
+            or done_parts() >= {part for group in groups for part in group}:
         return
     if announce is not None:
         announce("compiling drakevs's numba code in two processes, once for this version of drakevs "

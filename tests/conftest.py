@@ -6,9 +6,14 @@ the pytest-xdist workers (the controller compiles before it starts them).
 """
 from __future__ import annotations
 
+import os
 import time
 
 import pytest
+
+# The command line's own compilation ahead of its runs (drakevs.precompile.ahead_of_runs) off in the tests: what a
+# test's command prints must not depend on what an earlier process left compiled. The suite compiles below.
+os.environ["DRAKEVS_PRECOMPILE"] = "0"
 
 # The two processes' parts, balanced by their compile times on a fresh clone (examples/measurements/one_step.md,
 # "Fifteenth session"). A callee both reach is compiled by the first and loaded by the other: the second group

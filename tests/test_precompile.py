@@ -78,8 +78,16 @@ def test_the_command_line_compiles_ahead_after_its_checks_only(monkeypatch, tmp_
 def test_the_announcement_names_what_happens(marker, monkeypatch):
     lines = []
     monkeypatch.setattr(precompile, "ahead", lambda groups: lines.append(groups))
+    monkeypatch.setenv("DRAKEVS_PRECOMPILE", "0")  # (as tests/conftest.py sets it): off
+    precompile.ahead_of_runs(["hybrid"], lines.append)
+    assert lines == []
+    monkeypatch.delenv("DRAKEVS_PRECOMPILE")
     precompile.ahead_of_runs(["hybrid"], lines.append)
     assert "compiling" in lines[0] and "once" in lines[0] and lines[1] == precompile.for_runs(["hybrid"])
+    lines.clear()
+    marker.write_text(f"{precompile._marker()[1]}\nstability\nstep\n")  # both parts done
+    precompile.ahead_of_runs(["hybrid"], lines.append)
+    assert lines == []
 
 
 def test_no_process_to_be_had_changes_nothing(marker, monkeypatch):
