@@ -47,7 +47,7 @@ from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
 # With threads: at least CHUNKS_PER_THREAD chunks a thread, each of at least CHUNK_TASKS tasks (a batch's set-up and
-# results cost ~1 ms besides their ~14 µs a task).
+# results cost ~0.4 ms besides their ~7 µs a task; examples/measurements/one_step.md, "Fifteenth session").
 CHUNKS_PER_THREAD, CHUNK_TASKS = 4, 256
 
 

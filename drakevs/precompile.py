@@ -35,21 +35,24 @@ def _step(method: str) -> None:
     pixels, Z = task.view(X)
     X_CdesC = inverse(task.X_WC_desired) @ X
     xy, visibility = normalize(pixels, task.intrinsics), np.ones((1, task.n_points))
-    for q_limits in (None, np.array([[-1.0] * 7, [1.0] * 7])):
-        step = ControlStep(method, normalize(pixels_des, task.intrinsics)[None], Z_des[None],
+
+    def control_step(joint_limits):
+        return ControlStep(method, normalize(pixels_des, task.intrinsics)[None], Z_des[None],
                            intrinsics=task.intrinsics, segment_start=task.X_CdesC_initial[None, :3, 3],
-                           length_scale=task.scale, joint_limits=q_limits)
-        q = None if q_limits is None else np.zeros((1, 7))
-        if not step.constrained:
-            out = np.zeros(step.size + 2)
-            step.weights_one(pixels.ravel(), visibility[0], X_CdesC[:3, 3].copy(), None, out)
-            step.law_one(xy.ravel(), Z, X_CdesC, out[:-2].copy())
-            return
-        w, _ = step.weights(pixels[None], visibility, X_CdesC[None, :3, 3], q)
-        extra = {"visibility": visibility}
-        if q is not None:
-            extra.update(joint_positions=q, joint_velocity_map=np.zeros((1, 7, 6)))
-        step.law(xy[None], Z[None], X_CdesC[None], w, **extra)
+                           length_scale=task.scale, joint_limits=joint_limits)
+
+    step = control_step(None)
+    if not step.constrained:
+        out = np.zeros(step.size + 2)
+        step.weights_one(pixels.ravel(), visibility[0], X_CdesC[:3, 3].copy(), None, out)
+        step.law_one(xy.ravel(), Z, X_CdesC, out[:-2].copy())
+        return
+    w, _ = step.weights(pixels[None], visibility, X_CdesC[None, :3, 3])
+    step.law(xy[None], Z[None], X_CdesC[None], w, visibility=visibility)
+    step, q = control_step(np.array([[-1.0] * 7, [1.0] * 7])), np.zeros((1, 7))  # on a robot
+    w, _ = step.weights(pixels[None], visibility, X_CdesC[None, :3, 3], q)
+    step.law(xy[None], Z[None], X_CdesC[None], w, visibility=visibility, joint_positions=q,
+             joint_velocity_map=np.zeros((1, 7, 6)))
 
 
 def _stability(method: str) -> None:
