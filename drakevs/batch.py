@@ -13,8 +13,8 @@ number of points and intrinsics share a batch.
 
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
 each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.
-`threads=2` cuts the tasks into chunks, each a batch of its own (set-up, loop, results), which two threads take in
-turn: the compiled loop releases the GIL, so one chunk's Python runs beside another's loop, and no more threads run
+`threads=2` cuts the tasks into chunks that shrink towards the end (`task_chunks`), each a batch of its own (set-up,
+loop, results), which two threads take in turn: the compiled loop releases the GIL, so one chunk's Python runs beside another's loop, and no more threads run
 than were asked for.
 """
 from __future__ import annotations
@@ -46,9 +46,9 @@ from drakevs.runner import (NOT_ESTIMATED_REASON, Result, RunLog, analyse_run, c
 from drakevs.scenarios.tasks import Task
 
 DEFAULT_MAX_BATCH = 10_000
-# With threads: at least CHUNKS_PER_THREAD chunks a thread, each of at least CHUNK_TASKS tasks (a batch's set-up and
-# results cost ~0.4 ms besides their ~7 µs a task; examples/measurements/one_step.md, "Fifteenth session").
-CHUNKS_PER_THREAD, CHUNK_TASKS = 4, 256
+# With threads, guided chunks: each holds 1/(GUIDED_SHARE · threads) of the tasks not yet cut, at least CHUNK_TASKS
+# (a batch's set-up and results cost ~0.4 ms besides their ~7 µs a task; examples/measurements/one_step.md).
+GUIDED_SHARE, CHUNK_TASKS = 2, 256
 
 
 def check_batch_config(config: RunConfig) -> None:
@@ -78,14 +78,20 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
 
 
 def task_chunks(groups: list[list[int]], count: int, max_batch: int, threads: int) -> list[list[int]]:
-    """The batches the tasks run in: each group (task indices) cut into chunks of at most max_batch; with threads,
-    of at most max(CHUNK_TASKS, count / (CHUNKS_PER_THREAD · threads)) tasks, a group's first half as long."""
-    size = max_batch if threads == 1 else min(max_batch, max(CHUNK_TASKS, -(-count // (CHUNKS_PER_THREAD * threads))))
-    first = size if threads == 1 else max(1, size // 2)
-    chunks = []
+    """The batches the tasks run in, in the order the threads take them: each group (task indices) cut into chunks
+    of at most max_batch. With threads, the first chunk holds CHUNK_TASKS, so that a compiled loop starts soon and
+    the next chunk's set-up runs beside it; then each holds ceil(left / (GUIDED_SHARE · threads)) of the `left`
+    tasks not yet cut, at least CHUNK_TASKS: the chunks shrink towards the end, so that the threads finish together
+    whatever a chunk costs, and consecutive ones differ, so that the threads' Python alternates."""
+    chunks, left = [], count
     for indices in groups:
-        starts = [0] + list(range(first, len(indices), size))
-        chunks += [indices[a:b] for a, b in zip(starts, starts[1:] + [len(indices)])]
+        a = 0
+        while a < len(indices):
+            size = max_batch if threads == 1 else min(max_batch, CHUNK_TASKS if not chunks else max(
+                CHUNK_TASKS, -(-left // (GUIDED_SHARE * threads))))
+            chunks.append(indices[a:a + size])
+            a += len(chunks[-1])
+            left -= len(chunks[-1])
     return chunks
 
 
@@ -130,9 +136,8 @@ def _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds,
         groups.setdefault((task.points_O.shape[0], c.fx, c.fy, c.cx, c.cy, c.width, c.height), []).append(i)
     for indices in groups.values():  # the diagram's checks of a run (they read the points' count and the camera)
         check_run(tasks[indices[0]], config)
-    # With threads, chunks of the groups, which the threads take in turn (each chunk a batch of its own). A
-    # group's first chunk is half as long, so that the threads' Python (set-up and results, one thread at a time
-    # under the GIL) alternates with their compiled loops instead of coinciding.
+    # With threads, chunks of the groups, which the threads take in turn (each chunk a batch of its own): one
+    # thread's Python (set-up and results, under the GIL) runs beside the other's compiled loop.
     chunks = task_chunks(list(groups.values()), len(tasks), max_batch, threads)
     results: list[Result | None] = [None] * len(tasks)
 

@@ -318,12 +318,14 @@ def test_the_loop_with_and_without_the_stability_step_gives_the_same_bits(method
 
 @pytest.mark.parametrize("stability", [False, True])
 def test_a_batch_in_chunks_gives_the_one_thread_results_to_the_bit(stability):
-    """With two threads 2100 tasks run as eight chunks (batch.CHUNKS_PER_THREAD), whose loops overlap the Python
-    of the others; every status, message and metric must be the one-thread run's, exactly, in the tasks' order."""
-    from drakevs.batch import CHUNK_TASKS, CHUNKS_PER_THREAD
+    """With two threads 2100 tasks run as seven chunks of 256 to 461 tasks and one of 9 (batch.task_chunks), whose
+    loops overlap the Python of the others; every status, message and metric must be the one-thread run's,
+    exactly, in the tasks' order."""
+    from drakevs.batch import task_chunks
     from drakevs.scenarios.benchmarks import random_tasks
     tasks = random_tasks(2100, seed=7)
-    assert -(-2100 // (2 * CHUNKS_PER_THREAD)) > CHUNK_TASKS  # more tasks than the smallest chunks hold
+    assert [len(c) for c in task_chunks([list(range(2100))], 2100, 10_000, 2)] == [256, 461, 346, 260, 256, 256,
+                                                                                    256, 9]
     config = RunConfig(method="hybrid", duration=0.3, faults=Faults(pixel_noise_px=0.2, latency_steps=1))
     seeds = np.arange(len(tasks))
     one = evaluate_batch(tasks, config, stability=stability, noise_seeds=seeds)
@@ -341,8 +343,10 @@ def test_a_batch_in_chunks_gives_the_one_thread_results_to_the_bit(stability):
        threads=st.integers(1, 4))
 def test_the_chunks_hold_every_task_once_in_its_group_order(sizes, max_batch, threads):
     """batch.task_chunks: every index of every group once, a group's order kept, no chunk across groups, none
-    empty or above max_batch; with threads a group's first chunk at most half the others' size."""
-    from drakevs.batch import CHUNK_TASKS, CHUNKS_PER_THREAD, task_chunks
+    empty or above max_batch. With threads (guided chunks): the first at most CHUNK_TASKS; each at most its share
+    1/(GUIDED_SHARE · threads) of the tasks left or CHUNK_TASKS; the others, apart from a group's last, at least
+    CHUNK_TASKS (or max_batch) and shrinking towards the end."""
+    from drakevs.batch import CHUNK_TASKS, GUIDED_SHARE, task_chunks
     groups, start = [], 0
     for n in sizes:
         groups.append(list(range(start, start + n)))
@@ -351,9 +355,13 @@ def test_the_chunks_hold_every_task_once_in_its_group_order(sizes, max_batch, th
     assert [i for chunk in chunks for i in chunk] == list(range(start))
     assert all(0 < len(chunk) <= max_batch for chunk in chunks)
     assert all(sum(chunk[0] in g and chunk[-1] in g for g in map(set, groups)) == 1 for chunk in chunks)
-    if threads > 1:
-        size = min(max_batch, max(CHUNK_TASKS, -(-start // (CHUNKS_PER_THREAD * threads))))
-        firsts = [next(c for c in chunks if c[0] == g[0]) for g in groups]
-        assert all(len(c) <= max(1, size // 2) for c in firsts) and all(len(c) <= size for c in chunks)
-    else:
+    if threads == 1:
         assert len(chunks) == sum(-(-n // max_batch) for n in sizes)
+        return
+    assert len(chunks[0]) <= CHUNK_TASKS
+    left = start - np.cumsum([0] + [len(c) for c in chunks[:-1]])  # the tasks not yet cut before each chunk
+    assert all(len(c) <= max(CHUNK_TASKS, -(-int(k) // (GUIDED_SHARE * threads))) for c, k in zip(chunks, left))
+    ends = {g[-1] for g in groups}
+    inner = [len(c) for c in chunks[1:] if c[-1] not in ends]  # chunks not cut short by their group's end
+    assert all(size >= min(CHUNK_TASKS, max_batch) for size in inner)
+    assert all(a >= b for a, b in zip(inner, inner[1:]))
