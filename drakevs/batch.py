@@ -14,8 +14,8 @@ number of points and intrinsics share a batch.
 Metrics are accumulated step by step (memory O(B), not O(B·T)); `keep_logs=True` also returns the full RunLog of
 each task, and then its metrics come from drakevs.runner.compute_run_metrics on that log, as for a diagram run.
 `threads=2` cuts the tasks into chunks that shrink towards the end (`task_chunks`), each a batch of its own (set-up,
-loop, results), which two threads take in turn: the compiled loop releases the GIL, so one chunk's Python runs beside another's loop, and no more threads run
-than were asked for.
+loop, results), which two threads take in turn: the compiled loop releases the GIL, so one chunk's Python runs
+beside another's loop, and no more threads run than were asked for.
 """
 from __future__ import annotations
 
