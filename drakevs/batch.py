@@ -27,6 +27,7 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
+from drakevs.builders import controller_goal
 from drakevs.config import MAX_SEED, RunConfig, check_integer, check_run
 from drakevs.errors import BadInput, shown
 from drakevs.core.camera import in_image_one, view, view_into
@@ -287,15 +288,11 @@ class _FreeCameraBatch:
         self.X_WCdes = np.array([t.X_WC_desired for t in tasks], dtype=float)
         self.X_CdesW = np.ascontiguousarray(inverse(self.X_WCdes))
         self.scale = np.array([t.scale for t in tasks], dtype=float)
-        # builders.desired_features of ideal vision for the whole batch: the desired view through the estimated
-        # model.
+        # The goal, as builders.desired_features gives it with ideal vision. The depth estimates: the true ones,
+        # or the goal's (desired Z*, or fixed) as the diagram's constant depth source gives them; every one times
+        # depth_scale.
         self.pixels_des, depths_des = view(self.X_WCdes, self.points_W, intr)
-        self.xy_des = (self.pixels_des - self.intrinsics_estimate.center) / self.intrinsics_estimate.focal
-        if config.depth_model == "fixed":
-            depths_des = np.full_like(depths_des, est.fixed_depth_m)
-        # The depth estimates: the true ones, or the goal's (desired Z*, or fixed) as the diagram's constant depth
-        # source gives them; every one times depth_scale.
-        self.Z_des = est.depth_scale * depths_des
+        self.xy_des, self.Z_des = controller_goal(self.pixels_des, depths_des, intr, config)
         self.joint_limits = np.zeros((2, 0)) if joint_limits is None else np.array(joint_limits, dtype=float)
         self.joints = np.zeros((B, self.joint_limits.shape[1]))  # a robot's q at the current instant
         self.step = ControlStep(config.method, self.xy_des, self.Z_des, intrinsics=self.intrinsics_estimate,

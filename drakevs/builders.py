@@ -85,11 +85,17 @@ def desired_features(task, config: RunConfig):
         pixels, depths = view.pixels, view.depths
     else:
         pixels, depths = task.view(task.X_WC_desired)
-    intrinsics_estimate = task.intrinsics.with_errors(config.estimation.focal_scale,
-                                                      config.estimation.principal_offset_px)
-    if config.depth_model == "fixed":  # the controller believes every depth is this, at the goal too
-        depths = np.full(task.n_points, config.estimation.fixed_depth_m)
-    return normalize(pixels, intrinsics_estimate), config.estimation.depth_scale * depths
+    return controller_goal(pixels, depths, task.intrinsics, config)
+
+
+def controller_goal(pixels, depths, intrinsics, config: RunConfig):
+    """The goal (xy (..., N, 2), Z (..., N)) the controller stores, from the desired view, pixels (..., N, 2) and
+    depths (..., N) of the camera `intrinsics`: normalised through its estimated model (config.estimation), its
+    depths times depth_scale, or with the fixed depth model the fixed depth (at the goal too)."""
+    est = config.estimation
+    if config.depth_model == "fixed":
+        depths = np.full(np.shape(depths), est.fixed_depth_m)
+    return normalize(pixels, intrinsics.with_errors(est.focal_scale, est.principal_offset_px)), est.depth_scale * depths
 
 
 def add_visual_servo(builder, task, config: RunConfig | None = None, *, joint_limits=None, station=None,

@@ -317,26 +317,32 @@ def _pseudo_inverse_product(A, B, m, P, V, x):
 
 @njit
 def full_quantities_one(J_hat, J_true, w, M, params, q, rows):
-    """q's rank and condition number of Ĵ_h (LAPACK's SVD), the extreme eigenvalues of sym(J_hMĴ_h⁺) over the
-    active rows and the frozen loop's spectral radius (~100 µs in all), after `quantities_one` on the same
-    arguments (its P is read from `rows`) and before `fold_one`: the runner's full analysis. Allocates."""
+    """q's rank and condition number of Ĵ_h, the extreme eigenvalues of sym(J_hMĴ_h⁺) over the active rows and
+    the frozen loop's spectral radius (~100 µs in all), after `quantities_one` on the same arguments (its P is
+    read from `rows`) and before `fold_one`: the runner's full analysis. Ĵ_h's singular values σ_j and Ĵ_h⁺ come
+    from core.linalg's SVD (Ĵ_h V = U Σ: Ĵ_h⁺ = Σ_j V_j (U Σ)_jᵀ / σ_j² over σ_j > RANK_RCOND · σ_max). Allocates."""
     R = w.shape[0]
-    A, B, P = rows[:R], rows[R:2 * R], rows[2 * R:2 * R + 6]
+    A, B, P, V = rows[:R], rows[R:2 * R], rows[2 * R:2 * R + 6], rows[2 * R + 6:2 * R + 12]
     m, finite = _active_rows(J_hat, J_true, w, M, A, B)
     if not finite:
         return
-    JhM, pinv, rank = np.ascontiguousarray(B[:m]), np.zeros((6, m)), 0  # Ĵ_h⁺ = V diag(1/σ) Uᵀ
-    if m:
-        U, sv, Vt = np.linalg.svd(np.ascontiguousarray(A[:m]), full_matrices=False)
-        while rank < sv.shape[0] and sv[rank] > RANK_RCOND * sv[0]:
+    orthogonal_columns(A, m, V)
+    norm2 = np.zeros(6)
+    for j in range(6):
+        for i in range(m):
+            norm2[j] += A[i, j] * A[i, j]
+    cutoff2 = (RANK_RCOND * math.sqrt(norm2.max())) ** 2
+    pinv, rank = np.zeros((6, m)), 0
+    for j in range(6):
+        if norm2[j] > cutoff2:
             rank += 1
-        for j in range(rank):
             for r in range(6):
                 for i in range(m):
-                    pinv[r, i] += Vt[j, r] * U[i, j] / sv[j]
-        q[_CONDITION] = sv[0] / sv[5] if rank == 6 else math.inf
+                    pinv[r, i] += V[r, j] * A[i, j] / norm2[j]
     q[_RANK] = rank
-    _rows_range_and_radius(JhM, pinv, P, params, q)
+    if m:
+        q[_CONDITION] = math.sqrt(norm2.max() / norm2.min()) if rank == 6 else math.inf
+    _rows_range_and_radius(np.ascontiguousarray(B[:m]), pinv, P, params, q)
 
 
 @njit(inline=True)
