@@ -668,16 +668,6 @@ class ControlStep:
             self.qp_q_limits[1] = self.q_limits[1] - c.joint_margin_rad
             self.qp_q_limits[2] = np.inf if joint_velocity_limits is None else joint_velocity_limits
 
-    def select(self, keep) -> None:
-        """Keep only the tasks `keep` (a boolean mask or indices over the current B)."""
-        self.task = self.task[keep]
-        self._no_q = self._no_q[keep]
-        self._task_tuned = self.task.copy()
-        self.batch = self.task.shape[0]
-        for name in ("bounds", "warm", "_all_seen", "_no_P", "_no_qp_q"):
-            setattr(self, name, getattr(self, name)[keep])
-        self._setup_one()
-
     def weights_into(self, pixels, visibility, camera_position, joint_positions, out, *, sigma_d=None,
                      sigma_r=None) -> None:
         """The weights into out (B, 3N+8): row weights, then [λ1, λ2] (joint_positions None off a robot).
