@@ -72,7 +72,8 @@ def evaluate_batch(tasks: list[Task], config: RunConfig, keep_logs: bool = False
     Results carry status, metrics (docs/metrics.md), sim_time_s and scale like drakevs.runner.run;
     wall_time_s is the task's share of its batch's wall time; `log` is set only with keep_logs.
     stability=False leaves the stability metrics None (they cost a pseudo-inverse and an eigen-decomposition per
-    task and step). threads: how many threads share each batch's compiled loop.
+    task and step). threads: how many threads take the batches in turn (with more than one, chunks that shrink
+    towards the end, `task_chunks`); the results are the one-thread ones to the bit.
     """
     with _collector_paused():
         return _evaluate_batch(tasks, config, keep_logs, stability, max_batch, noise_seeds, threads)
