@@ -2,6 +2,7 @@
 task files, and what the stability analysis makes of them."""
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from drakevs.config import Estimation, RunConfig
 from drakevs.core.camera import points_in_camera
@@ -62,6 +63,37 @@ def test_the_batch_engine_takes_the_constant_depth_models():
         assert b.metrics["final_pixel_error_px"] == pytest.approx(d.metrics["final_pixel_error_px"], abs=1e-9)
 
 
+
+
+@settings(max_examples=80, deadline=None, database=None)
+@given(depth_scale=st.floats(1e-3, 1e3), focal_scale=st.floats(0.2, 5.0), du=st.floats(-100, 100),
+       dv=st.floats(-100, 100), depth=st.sampled_from(["true", "desired", "fixed"]), fixed_m=st.floats(1e-3, 1e3))
+def test_the_controller_goal_is_one_formula_for_one_task_and_for_a_batch(depth_scale, focal_scale, du, dv, depth,
+                                                                           fixed_m):
+    """builders.controller_goal, which both engines take the goal from: x̂ = (u − ĉx)/f̂x, ŷ = (v − ĉy)/f̂y through
+    the estimated intrinsics and Ẑ = depth_scale · Z (Z the fixed depth with that model) for the diagram's task
+    (desired_features), and over a batch axis each row what its view alone gives, to the bit."""
+    from drakevs.builders import controller_goal, desired_features
+    from drakevs.core.camera import view
+    est = Estimation(depth_scale=depth_scale, focal_scale=focal_scale, principal_offset_px=(du, dv), depth=depth,
+                     fixed_depth_m=fixed_m if depth == "fixed" else None)
+    config = RunConfig(estimation=est)
+    c = SEED1.intrinsics
+    xy, Z = desired_features(SEED1, config)
+    pixels, depths = SEED1.view(SEED1.X_WC_desired)
+    np.testing.assert_allclose(xy[:, 0], (pixels[:, 0] - (c.cx + du)) / (c.fx * focal_scale), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(xy[:, 1], (pixels[:, 1] - (c.cy + dv)) / (c.fy * focal_scale), rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(Z, depth_scale * (fixed_m if depth == "fixed" else depths), rtol=1e-15)
+    X = np.stack([SEED1.X_WC_desired, SEED1.X_WC_initial, SEED1.X_WC_desired])
+    batch_pixels, batch_depths = view(X, np.broadcast_to(SEED1.points_W, (3,) + SEED1.points_W.shape), c)
+    batch_xy, batch_Z = controller_goal(batch_pixels, batch_depths, c, config)
+    assert batch_xy.shape == (3, SEED1.n_points, 2) and batch_Z.shape == (3, SEED1.n_points)
+    for b in range(3):
+        one_xy, one_Z = controller_goal(batch_pixels[b], batch_depths[b], c, config)
+        np.testing.assert_array_equal(batch_xy[b], one_xy)
+        np.testing.assert_array_equal(batch_Z[b], one_Z)
+    np.testing.assert_array_equal(batch_xy[0], xy)
+    np.testing.assert_array_equal(batch_Z[0], Z)
 
 
 def test_bad_depth_models_are_bad_input():
