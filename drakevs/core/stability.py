@@ -326,23 +326,30 @@ def full_quantities_one(J_hat, J_true, w, M, params, q, rows):
     m, finite = _active_rows(J_hat, J_true, w, M, A, B)
     if not finite:
         return
-    orthogonal_columns(A, m, V)
-    norm2 = np.zeros(6)
+    _orthogonal_columns_call(A, m, V)
+    norm2 = np.zeros(6)  # σ_j²
+    largest, smallest = 0.0, math.inf
     for j in range(6):
         for i in range(m):
             norm2[j] += A[i, j] * A[i, j]
-    cutoff2 = (RANK_RCOND * math.sqrt(norm2.max())) ** 2
+        largest, smallest = max(largest, norm2[j]), min(smallest, norm2[j])
     pinv, rank = np.zeros((6, m)), 0
     for j in range(6):
-        if norm2[j] > cutoff2:
+        if norm2[j] > RANK_RCOND * RANK_RCOND * largest:
             rank += 1
             for r in range(6):
                 for i in range(m):
                     pinv[r, i] += V[r, j] * A[i, j] / norm2[j]
     q[_RANK] = rank
     if m:
-        q[_CONDITION] = math.sqrt(norm2.max() / norm2.min()) if rank == 6 else math.inf
+        q[_CONDITION] = math.sqrt(largest / smallest) if rank == 6 else math.inf
     _rows_range_and_radius(np.ascontiguousarray(B[:m]), pinv, P, params, q)
+
+
+@njit
+def _orthogonal_columns_call(A, m, V):
+    """core.linalg.orthogonal_columns as a call: not compiled into full_quantities_one once more."""
+    orthogonal_columns(A, m, V)
 
 
 @njit(inline=True)
