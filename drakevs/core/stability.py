@@ -544,7 +544,7 @@ def stacks_one(interaction, xy, Z, X_CdesC, goal, X_WC, points_W, X_CdesW, goal_
     return e_hat, J_hat, e_true, J_true
 
 
-@njit(inline=True)
+@njit
 def _stack(interaction, xy, Z, X, goal, s, e, J, e_des, J_des, xy_des, Z_des):
     """Every row of RowLayout at the state (xy, Z, X = X_C*C) against the flat goal, with the interaction choice
     (core.step's writers; e_des .. Z_des scratch)."""
